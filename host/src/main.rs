@@ -17,7 +17,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Measure speed: `protocol`.
+    /// Run the course's A* test suite on a directory of maps and queries.
+    PlanTest(cmd::plan::PlanTestArgs),
+    /// Plan one path on a map.
+    Plan(cmd::plan::PlanArgs),
+    /// Measure speed: `protocol`, `astar`.
     Bench {
         #[command(subcommand)]
         what: cmd::bench::BenchCmd,
@@ -38,5 +42,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Bench { what } => cmd::bench::run(what),
+        Command::PlanTest(a) => cmd::plan::plan_test(a),
+        Command::Plan(a) => cmd::plan::plan(a),
     }
 }

@@ -5,10 +5,94 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Subcommand;
 
+use std::path::PathBuf;
+
 use botlab::bench;
+
+use super::plan::load_cases;
+
+fn astar(dir: Option<PathBuf>, repeats: usize, json: bool) -> Result<ExitCode> {
+    let dir = dir.unwrap_or_else(|| super::data_dir().join("botlab/astar"));
+    let (cases, errors) = load_cases(&dir)?;
+    for e in &errors {
+        eprintln!("botlab: warning: skipping {e}");
+    }
+    let r = bench::astar::run(&cases, repeats);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if !r.compared {
+        println!(
+            "(pathfinding not compiled in: build with `--features compare` for the side-by-side)"
+        );
+    }
+    println!("2D A*: median us per query, ours vs pathfinding, same grid and cost function");
+    for c in &r.cases {
+        let pairs: Vec<String> = c
+            .ours_us
+            .iter()
+            .enumerate()
+            .map(|(i, o)| match c.pathfinding_us.get(i) {
+                Some(t) => format!("{o:.1}/{t:.1}"),
+                None => format!("{o:.1}"),
+            })
+            .collect();
+        println!(
+            "  {:<12} {:<8} {}  equal cost: {}  speedup x{:.2}",
+            c.name,
+            c.cost,
+            pairs.join("  "),
+            c.equal_cost,
+            c.speedup
+        );
+    }
+    println!(
+        "3D weighted A* (w=20): cost / optimal, bearing heuristic (ours) vs goal heading (eq. 19)"
+    );
+    for h in &r.heuristic {
+        let ratio = |v: &[f64]| {
+            v.iter()
+                .zip(&h.optimal)
+                .map(|(c, o)| c / o)
+                .fold(1.0f64, f64::max)
+        };
+        let mean = |v: &[f64]| {
+            if v.is_empty() {
+                1.0
+            } else {
+                v.iter().zip(&h.optimal).map(|(c, o)| c / o).sum::<f64>() / v.len() as f64
+            }
+        };
+        println!(
+            "  {:<12} ours: mean x{:.3} worst x{:.3} ({} exp)   eq. 19: mean x{:.3} worst x{:.3} ({} exp)",
+            h.name,
+            mean(&h.bearing),
+            ratio(&h.bearing),
+            h.expansions.0,
+            mean(&h.goal_heading),
+            ratio(&h.goal_heading),
+            h.expansions.1
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
 
 #[derive(Subcommand)]
 pub enum BenchCmd {
+    /// 2D A* against the pathfinding crate (build with `--features compare`), and the 3D
+    /// weighted heuristic of the report against ours, on the course's A* maps.
+    Astar {
+        /// Directory of NAME.map + NAME_poses*.txt (default: $BOTLAB_DATA/botlab/astar).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+        /// Runs per query; the median is reported.
+        #[arg(long, default_value_t = 21)]
+        repeats: usize,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Encode + decode time and wire size of a Telemetry frame.
     Protocol {
         /// Print one JSON object instead of a table.
@@ -22,6 +106,7 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
+        BenchCmd::Astar { dir, repeats, json } => astar(dir, repeats, json),
         BenchCmd::Protocol { json, samples } => {
             let r = bench::protocol::run(samples.max(1));
             if json {

@@ -1,3 +1,11 @@
 //! One module per subcommand: parse arguments, call the library, print.
 
 pub mod bench;
+pub mod plan;
+
+/// The data directory: `$BOTLAB_DATA`, else `../shared/data`.
+pub fn data_dir() -> std::path::PathBuf {
+    std::env::var_os("BOTLAB_DATA")
+        .map(Into::into)
+        .unwrap_or_else(|| "../shared/data".into())
+}

@@ -1,0 +1,7 @@
+//! Occupancy grids and their file formats.
+
+mod format;
+mod grid;
+
+pub use format::{parse_botlab_map, write_botlab_map, MapParseError};
+pub use grid::{Cell, OccupancyGrid};
