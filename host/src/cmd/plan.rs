@@ -274,10 +274,15 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
         grid.world_to_cell(from.0, from.1),
         grid.world_to_cell(to.0, to.1),
     );
+    let (mut p2, mut p3) = (AStar2d::new(cost), AStar3d::new(cost, 8));
+    match a.planner {
+        PlannerArg::Astar2d => p2.prepare(&distances),
+        _ => p3.prepare(&distances),
+    }
     let t = Instant::now();
     let result: Result<GridPath, _> = match a.planner {
-        PlannerArg::Astar2d => AStar2d::new(cost).plan(&distances, s, g),
-        _ => AStar3d::new(cost, 8).plan(&distances, s, from.2.unwrap_or(0.0), g, to.2),
+        PlannerArg::Astar2d => p2.plan(&distances, s, g),
+        _ => p3.plan(&distances, s, from.2.unwrap_or(0.0), g, to.2),
     };
     let us = t.elapsed().as_secs_f64() * 1e6;
     let p = result.with_context(|| {

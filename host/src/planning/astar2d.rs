@@ -44,16 +44,16 @@ impl AStar2d {
         let sc = &mut self.scratch;
         sc.begin(w * grid.height);
         sc.set(si as usize, 0.0, u32::MAX);
-        sc.open.push(Open {
-            f: h_of(start),
-            g: 0.0,
-            state: si,
-        });
+        sc.open.push(Open::new(h_of(start), 0.0, si));
         let step_len = [res, res * std::f64::consts::SQRT_2];
+        let radius = grid.config.robot_radius_m as f32;
+        let wi = w as isize;
+        let offsets: [isize; 8] = NEIGHBORS_8.map(|(dx, dy)| dy as isize * wi + dx as isize);
         let mut expansions = 0;
-        while let Some(Open { g, state, .. }) = sc.open.pop() {
+        while let Some(Open { state, .. }) = sc.open.pop() {
             let i = state as usize;
-            if sc.is_closed(i) || g > sc.g(i) {
+            let g = sc.g(i);
+            if sc.is_closed(i) {
                 continue;
             }
             if state == gi {
@@ -69,22 +69,29 @@ impl AStar2d {
             if expansions > cfg.max_expansions {
                 return Err(PlanError::ExpansionLimit(cfg.max_expansions));
             }
-            let c = ((i % w) as i32, (i / w) as i32);
+            let (x, y) = (i % w, i / w);
             let pc = cfg.penalty(grid.distance_at(i));
-            for (k, (dx, dy)) in NEIGHBORS_8.iter().enumerate() {
-                let n = (c.0 + dx, c.1 + dy);
-                let Some(j) = grid.index(n) else { continue };
-                if !grid.is_safe_at(j) || sc.is_closed(j) {
+            let interior = x > 0 && y > 0 && x + 1 < w && y + 1 < grid.height;
+            for (k, &off) in offsets.iter().enumerate() {
+                let j = if interior {
+                    (i as isize + off) as usize
+                } else {
+                    let (dx, dy) = NEIGHBORS_8[k];
+                    match grid.index((x as i32 + dx, y as i32 + dy)) {
+                        Some(j) => j,
+                        None => continue,
+                    }
+                };
+                let dj = grid.distance_at(j);
+                // Safe means farther from obstacles than the robot radius (as is_safe_at).
+                if dj <= radius || sc.is_closed(j) {
                     continue;
                 }
-                let ng = g + cfg.step(step_len[k & 1], pc, cfg.penalty(grid.distance_at(j)));
+                let ng = g + cfg.step(step_len[k & 1], pc, cfg.penalty(dj));
                 if ng < sc.g(j) {
                     sc.set(j, ng, state);
-                    sc.open.push(Open {
-                        f: ng + h_of(n),
-                        g: ng,
-                        state: j as u32,
-                    });
+                    let n = ((j % w) as i32, (j / w) as i32);
+                    sc.open.push(Open::new(ng + h_of(n), ng, j as u32));
                 }
             }
         }
@@ -98,7 +105,7 @@ fn trace(sc: &Scratch, goal: u32, w: usize) -> Vec<Cell> {
     while s != u32::MAX {
         let i = s as usize;
         cells.push(((i % w) as i32, (i / w) as i32));
-        s = sc.parent[i];
+        s = sc.parent(i);
     }
     cells.reverse();
     cells

@@ -164,9 +164,10 @@ impl AStar3d {
             state: s0 as u32,
         });
         let mut expansions = 0;
-        while let Some(Open { g, state, .. }) = sc.open.pop() {
+        while let Some(Open { state, .. }) = sc.open.pop() {
             let s = state as usize;
-            if sc.is_closed(s) || g > sc.g(s) {
+            let g = sc.g(s);
+            if sc.is_closed(s) {
                 continue;
             }
             let (ci, slot) = (s / slots, s % slots);
@@ -190,11 +191,7 @@ impl AStar3d {
                 let ng = g + turn * angdist(heading, goal_heading);
                 if ng < sc.g(t) {
                     sc.set(t, ng, state);
-                    sc.open.push(Open {
-                        f: ng,
-                        g: ng,
-                        state: t as u32,
-                    });
+                    sc.open.push(Open::new(ng, ng, t as u32));
                 }
             }
             let pc = cfg.penalty(grid.distance_at(ci));
@@ -224,11 +221,8 @@ impl AStar3d {
                     if reopen {
                         sc.reopen(t);
                     }
-                    sc.open.push(Open {
-                        f: ng + h_of(n, mv.angle),
-                        g: ng,
-                        state: t as u32,
-                    });
+                    sc.open
+                        .push(Open::new(ng + h_of(n, mv.angle), ng, t as u32));
                 }
             }
         }
@@ -245,7 +239,7 @@ fn trace(sc: &Scratch, last: u32, slots: usize, w: usize) -> Vec<crate::map::Cel
         if cells.last() != Some(&c) {
             cells.push(c);
         }
-        s = sc.parent[s as usize];
+        s = sc.parent(s as usize);
     }
     cells.reverse();
     cells

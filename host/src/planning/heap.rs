@@ -4,11 +4,24 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+///
+/// 16 bytes: the exact g lives in [`Scratch`]; the entry keeps an f32 copy for tie-breaking only.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Open {
     pub f: f64,
-    pub g: f64,
+    pub g: f32,
     pub state: u32,
+}
+
+impl Open {
+    #[inline]
+    pub fn new(f: f64, g: f64, state: u32) -> Self {
+        Self {
+            f,
+            g: g as f32,
+            state,
+        }
+    }
 }
 
 impl PartialEq for Open {
@@ -32,13 +45,19 @@ impl Ord for Open {
     }
 }
 
+/// One search state's bookkeeping, kept together so a relaxation touches one cache line.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    g: f64,
+    parent: u32,
+    /// `2 * generation` once reached in this search, `2 * generation + 1` once closed.
+    mark: u32,
+}
+
 /// Per-search buffers indexed by state, reset in O(1) by a generation stamp.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
-    pub g: Vec<f64>,
-    pub parent: Vec<u32>,
-    stamp: Vec<u32>,
-    closed: Vec<u32>,
+    nodes: Vec<Node>,
     generation: u32,
     pub open: BinaryHeap<Open>,
 }
@@ -46,17 +65,20 @@ pub(crate) struct Scratch {
 impl Scratch {
     /// Starts a new search over `n` states.
     pub fn begin(&mut self, n: usize) {
-        if self.g.len() != n {
-            self.g = vec![f64::INFINITY; n];
-            self.parent = vec![u32::MAX; n];
-            self.stamp = vec![0; n];
-            self.closed = vec![0; n];
+        if self.nodes.len() != n {
+            self.nodes = vec![
+                Node {
+                    g: f64::INFINITY,
+                    parent: u32::MAX,
+                    mark: 0,
+                };
+                n
+            ];
             self.generation = 0;
         }
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            self.stamp.fill(0);
-            self.closed.fill(0);
+        self.generation += 1;
+        if self.generation >= u32::MAX / 2 {
+            self.nodes.iter_mut().for_each(|n| n.mark = 0);
             self.generation = 1;
         }
         self.open.clear();
@@ -64,32 +86,43 @@ impl Scratch {
 
     #[inline]
     pub fn g(&self, s: usize) -> f64 {
-        if self.stamp[s] == self.generation {
-            self.g[s]
+        let n = &self.nodes[s];
+        if n.mark >> 1 == self.generation {
+            n.g
         } else {
             f64::INFINITY
         }
     }
 
     #[inline]
+    pub fn parent(&self, s: usize) -> u32 {
+        self.nodes[s].parent
+    }
+
+    /// Records a better path to `s`; an already closed state stays closed.
+    #[inline]
     pub fn set(&mut self, s: usize, g: f64, parent: u32) {
-        self.stamp[s] = self.generation;
-        self.g[s] = g;
-        self.parent[s] = parent;
+        let gen = self.generation;
+        let n = &mut self.nodes[s];
+        if n.mark >> 1 != gen {
+            n.mark = gen << 1;
+        }
+        n.g = g;
+        n.parent = parent;
     }
 
     #[inline]
     pub fn is_closed(&self, s: usize) -> bool {
-        self.closed[s] == self.generation
+        self.nodes[s].mark == (self.generation << 1) | 1
     }
 
     #[inline]
     pub fn close(&mut self, s: usize) {
-        self.closed[s] = self.generation;
+        self.nodes[s].mark = (self.generation << 1) | 1;
     }
 
     #[inline]
     pub fn reopen(&mut self, s: usize) {
-        self.closed[s] = 0;
+        self.nodes[s].mark = self.generation << 1;
     }
 }
