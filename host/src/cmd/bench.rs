@@ -47,6 +47,24 @@ fn astar(dir: Option<PathBuf>, repeats: usize, json: bool) -> Result<ExitCode> {
             c.speedup
         );
     }
+    if r.compared {
+        for label in ["distance", "penalty"] {
+            let (o, t) =
+                r.cases
+                    .iter()
+                    .filter(|c| c.cost == label)
+                    .fold((0.0, 0.0), |(o, t), c| {
+                        (
+                            o + c.ours_us.iter().sum::<f64>(),
+                            t + c.pathfinding_us.iter().sum::<f64>(),
+                        )
+                    });
+            println!(
+                "  all cases, {label}: ours {o:.1} us, pathfinding {t:.1} us, speedup x{:.2}",
+                t / o.max(1e-9)
+            );
+        }
+    }
     println!(
         "3D weighted A* (w=20): cost / optimal, bearing heuristic (ours) vs goal heading (eq. 19)"
     );
