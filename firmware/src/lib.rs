@@ -3,4 +3,12 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod encoder;
+pub mod motor;
+pub mod odometry;
+pub mod params;
+pub mod pid;
+pub mod speed;
+pub mod watchdog;
+
 pub use botlab_protocol as protocol;
