@@ -1,0 +1,343 @@
+//! The whole motor controller: obeys host commands, closes both speed loops, integrates
+//! odometry, stops by itself when the host goes quiet, and produces telemetry.
+//!
+//! It takes plain inputs (decoded frames, encoder counts, an IMU sample, the time) and drives
+//! two [`Motor`]s, so it runs the same on a board, in the mock MCU and in tests.
+
+use botlab_protocol::{
+    handshake, Ack, HostMsg, McuHello, McuMsg, Nack, NackReason, Params, Status, Telemetry,
+    PROTOCOL_VERSION, SCHEMA_HASH,
+};
+
+use crate::motor::{Motor, MotorConfig};
+use crate::odometry::Odometry;
+use crate::params::validate;
+use crate::pid::{PidLimits, SpeedPid};
+use crate::speed::SpeedEstimator;
+use crate::watchdog::Watchdog;
+
+/// One IMU reading.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ImuSample {
+    /// Yaw rate, rad/s.
+    pub gyro_z_rad_s: f32,
+    /// Acceleration in the body frame, m/s^2.
+    pub accel_m_s2: [f32; 3],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    /// Wheel speed targets, m/s.
+    Speed([f32; 2]),
+    /// Raw duties.
+    OpenLoop([f32; 2]),
+}
+
+/// The controller over a left and a right motor.
+pub struct Controller<L, R> {
+    params: Params,
+    left: L,
+    right: R,
+    pid: [SpeedPid; 2],
+    speed: [SpeedEstimator; 2],
+    odom: Odometry,
+    watchdog: Watchdog,
+    mode: Mode,
+    connected: bool,
+    status: Status,
+    boot_id: u32,
+    board: &'static str,
+    last_counts: Option<[i32; 2]>,
+    telemetry_counts: [i32; 2],
+    wheel_speed: [f32; 2],
+    last_step_us: Option<u64>,
+    next_telemetry_us: u64,
+    imu: Option<ImuSample>,
+    battery_mv: u16,
+    last_duty: [f32; 2],
+}
+
+fn limits(p: &Params) -> PidLimits {
+    PidLimits {
+        max_duty: p.max_duty,
+        max_accel_m_s2: p.max_accel_m_s2,
+    }
+}
+
+impl<L: Motor, R: Motor> Controller<L, R> {
+    /// A controller with `params` (validated by the caller, e.g. loaded from a store, or the
+    /// defaults), a random `boot_id` and the board's name.
+    pub fn new(left: L, right: R, params: Params, boot_id: u32, board: &'static str) -> Self {
+        let params = if validate(&params).is_ok() {
+            params
+        } else {
+            Params::default()
+        };
+        let mut c = Self {
+            params,
+            left,
+            right,
+            pid: [0, 1]
+                .map(|i| SpeedPid::new(params.pid[i], params.feedforward[i], limits(&params))),
+            speed: [SpeedEstimator::new(10_000), SpeedEstimator::new(10_000)],
+            odom: Odometry::new(params.wheel_base_m, params.gyro_threshold_rad_s),
+            watchdog: Watchdog::new(params.cmd_timeout_ms),
+            mode: Mode::Speed([0.0; 2]),
+            connected: false,
+            status: Status(0),
+            boot_id,
+            board,
+            last_counts: None,
+            telemetry_counts: [0; 2],
+            wheel_speed: [0.0; 2],
+            last_step_us: None,
+            next_telemetry_us: 0,
+            imu: None,
+            battery_mv: 0,
+            last_duty: [0.0; 2],
+        };
+        c.left.brake();
+        c.right.brake();
+        c
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Status bits as the next telemetry will carry them.
+    pub fn status(&self) -> Status {
+        self.status
+    }
+
+    /// The introduction sent at boot and in answer to the host's `Hello`.
+    pub fn hello(&self) -> McuMsg {
+        let mut firmware_version = heapless::String::new();
+        let _ = firmware_version.push_str(env!("CARGO_PKG_VERSION"));
+        let mut board = heapless::String::new();
+        for ch in self.board.chars() {
+            if board.push(ch).is_err() {
+                break;
+            }
+        }
+        McuMsg::Hello(McuHello {
+            protocol_version: PROTOCOL_VERSION,
+            schema_hash: SCHEMA_HASH,
+            firmware_version,
+            board,
+            boot_id: self.boot_id,
+        })
+    }
+
+    /// Handles one command frame received at `now_us`; returns the reply to send.
+    pub fn handle(&mut self, seq: u16, msg: &HostMsg, now_us: u64) -> McuMsg {
+        let ack = McuMsg::Ack(Ack { seq });
+        let nack = |reason| McuMsg::Nack(Nack { seq, reason });
+        if let HostMsg::Hello(h) = msg {
+            self.connected = handshake::check(h.protocol_version, h.schema_hash).is_ok();
+            return self.hello();
+        }
+        if !self.connected {
+            return nack(NackReason::NotConnected);
+        }
+        let finite = |a: f32, b: f32| a.is_finite() && b.is_finite();
+        match *msg {
+            HostMsg::Hello(_) => unreachable!("handled above"),
+            HostMsg::Twist(t) => {
+                if !finite(t.v_m_s, t.omega_rad_s) {
+                    return nack(NackReason::InvalidCommand);
+                }
+                let half = 0.5 * self.params.wheel_base_m * t.omega_rad_s;
+                self.mode = Mode::Speed([t.v_m_s - half, t.v_m_s + half]);
+                self.watchdog.feed(now_us);
+                ack
+            }
+            HostMsg::WheelSpeeds(w) => {
+                if !finite(w.left_m_s, w.right_m_s) {
+                    return nack(NackReason::InvalidCommand);
+                }
+                self.mode = Mode::Speed([w.left_m_s, w.right_m_s]);
+                self.watchdog.feed(now_us);
+                ack
+            }
+            HostMsg::Pwm(p) => {
+                if !finite(p.left, p.right) || p.left.abs() > 1.0 || p.right.abs() > 1.0 {
+                    return nack(NackReason::InvalidCommand);
+                }
+                self.mode = Mode::OpenLoop([p.left, p.right]);
+                self.watchdog.feed(now_us);
+                ack
+            }
+            HostMsg::Stop => {
+                self.mode = Mode::Speed([0.0; 2]);
+                self.watchdog.feed(now_us);
+                ack
+            }
+            HostMsg::Heartbeat => {
+                self.watchdog.feed(now_us);
+                ack
+            }
+            HostMsg::SetParams(p) => match validate(&p) {
+                Ok(()) => {
+                    self.apply_params(p);
+                    McuMsg::Params(self.params)
+                }
+                Err(field) => nack(NackReason::InvalidParam(field)),
+            },
+            HostMsg::GetParams => McuMsg::Params(self.params),
+            HostMsg::ResetOdometry(pose) => {
+                if !(finite(pose.x_m, pose.y_m) && pose.theta_rad.is_finite()) {
+                    return nack(NackReason::InvalidCommand);
+                }
+                self.odom.reset(pose);
+                ack
+            }
+            // The calibration routine is not in this build yet; say so rather than pretend.
+            HostMsg::StartCalibration => nack(NackReason::Busy),
+            HostMsg::TimeSync(_) => ack,
+        }
+    }
+
+    fn apply_params(&mut self, p: Params) {
+        self.params = p;
+        for i in 0..2 {
+            self.pid[i].gains = p.pid[i];
+            self.pid[i].ff = p.feedforward[i];
+            self.pid[i].limits = limits(&p);
+        }
+        self.odom.wheel_base_m = p.wheel_base_m;
+        self.odom.gyro_threshold_rad_s = p.gyro_threshold_rad_s;
+        self.watchdog.set_timeout_ms(p.cmd_timeout_ms);
+    }
+
+    /// One control step at `now_us` with the raw cumulative encoder counts and the IMU (if
+    /// any). Call it at `control_rate_hz`.
+    pub fn step(
+        &mut self,
+        now_us: u64,
+        raw_counts: [i32; 2],
+        imu: Option<ImuSample>,
+        battery_mv: u16,
+    ) {
+        let p = self.params;
+        let counts = [0, 1].map(|i| {
+            if p.encoder_inverted[i] {
+                raw_counts[i].wrapping_neg()
+            } else {
+                raw_counts[i]
+            }
+        });
+        let m_per_tick = 2.0 * core::f32::consts::PI * p.wheel_radius_m / p.ticks_per_rev;
+        let dt = self
+            .last_step_us
+            .map_or(0.0, |t| now_us.saturating_sub(t) as f32 * 1e-6);
+        self.last_step_us = Some(now_us);
+        let prev = self.last_counts.unwrap_or(counts);
+        if self.last_counts.is_none() {
+            self.telemetry_counts = counts;
+        }
+        self.last_counts = Some(counts);
+        for ((v, est), &c) in self
+            .wheel_speed
+            .iter_mut()
+            .zip(&mut self.speed)
+            .zip(&counts)
+        {
+            *v = est.update(now_us, c) * m_per_tick;
+        }
+        self.imu = imu;
+        self.battery_mv = battery_mv;
+        let d = [0, 1].map(|i| counts[i].wrapping_sub(prev[i]) as f32 * m_per_tick);
+        self.odom
+            .update(d[0], d[1], imu.map(|s| s.gyro_z_rad_s), dt);
+
+        let tripped = self.watchdog.check(now_us);
+        if tripped {
+            // Ramp to rest through the speed loop (its acceleration limit bounds the time).
+            self.mode = Mode::Speed([0.0; 2]);
+        }
+        let duty = match self.mode {
+            Mode::OpenLoop(duty) => duty,
+            Mode::Speed(target) => {
+                [0, 1].map(|i| self.pid[i].update(target[i], self.wheel_speed[i], dt))
+            }
+        };
+        // Commanded to rest and the ramp is down: brake (closing the loop around zero would
+        // only dither on the last encoder tick).
+        let at_rest = matches!(self.mode, Mode::Speed(t) if t == [0.0; 2])
+            && self.pid.iter().all(|p| p.ramped_setpoint() == 0.0);
+        if at_rest {
+            self.pid.iter_mut().for_each(SpeedPid::reset);
+            self.left.brake();
+            self.right.brake();
+            self.last_duty = [0.0; 2];
+        } else {
+            // Polarity and the duty limit are the drivers' own (see `motor_configs`).
+            self.left.set(duty[0]);
+            self.right.set(duty[1]);
+            self.last_duty = duty;
+        }
+        self.status.set(Status::WATCHDOG_TRIPPED, tripped);
+        self.status.set(Status::MOTORS_ENABLED, !at_rest);
+        self.status
+            .set(Status::OPEN_LOOP, matches!(self.mode, Mode::OpenLoop(_)));
+        self.status.set(Status::IMU_MISSING, imu.is_none());
+    }
+
+    /// The telemetry sample when one is due at `now_us` (every 1 / `telemetry_rate_hz`).
+    pub fn telemetry(&mut self, now_us: u64) -> Option<Telemetry> {
+        if now_us < self.next_telemetry_us {
+            return None;
+        }
+        let period = 1_000_000 / u64::from(self.params.telemetry_rate_hz.max(1));
+        self.next_telemetry_us = if now_us - self.next_telemetry_us > period {
+            now_us + period
+        } else {
+            self.next_telemetry_us + period
+        };
+        let counts = self.last_counts.unwrap_or([0; 2]);
+        let delta =
+            [0, 1].map(|i| clamp_i16(counts[i].wrapping_sub(self.telemetry_counts[i]) as f32));
+        self.telemetry_counts = counts;
+        let (v, w) = self.odom.velocity();
+        let imu = self.imu.unwrap_or_default();
+        Some(Telemetry {
+            mcu_time_us: now_us,
+            ticks: counts,
+            delta_ticks: delta,
+            wheel_speed_mm_s: self.wheel_speed.map(|s| clamp_i16(s * 1000.0)),
+            pose: self.odom.pose(),
+            v_mm_s: clamp_i16(v * 1000.0),
+            omega_mrad_s: clamp_i16(w * 1000.0),
+            gyro_z_mrad_s: clamp_i16(imu.gyro_z_rad_s * 1000.0),
+            accel_mm_s2: imu.accel_m_s2.map(|a| clamp_i16(a * 1000.0)),
+            battery_mv: self.battery_mv,
+            status: self.status,
+        })
+    }
+}
+
+impl<L, R> Controller<L, R> {
+    /// The duties last sent to the motors (left, right); 0 while braked.
+    pub fn duties(&self) -> [f32; 2] {
+        self.last_duty
+    }
+
+    /// The motor configurations the parameters ask for (left, right), for a board to apply to
+    /// its drivers after `SetParams`.
+    pub fn motor_configs(&self) -> [MotorConfig; 2] {
+        [0, 1].map(|i| MotorConfig {
+            inverted: self.params.motor_inverted[i],
+            max_duty: self.params.max_duty,
+        })
+    }
+}
+
+fn clamp_i16(v: f32) -> i16 {
+    if v.is_nan() {
+        0
+    } else {
+        v.clamp(f32::from(i16::MIN), f32::from(i16::MAX)) as i16
+    }
+}

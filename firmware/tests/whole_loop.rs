@@ -1,0 +1,252 @@
+//! The whole controller loop: protocol frames in, replies, motor commands and telemetry out,
+//! against two simulated wheels.
+
+use botlab_firmware::controller::Controller;
+use botlab_firmware::motor::Motor;
+use botlab_protocol::{
+    encode, HostDecoder, HostHello, HostMsg, McuMsg, NackReason, ParamField, Params, Status, Twist,
+    HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+};
+
+/// A motor that records its duty and moves a first-order wheel.
+#[derive(Default)]
+struct SimWheel {
+    duty: f32,
+    braked: bool,
+    v: f64,
+    travel_m: f64,
+}
+
+impl Motor for SimWheel {
+    fn set(&mut self, duty: f32) {
+        self.duty = duty.clamp(-1.0, 1.0);
+        self.braked = false;
+    }
+    fn coast(&mut self) {
+        self.duty = 0.0;
+    }
+    fn brake(&mut self) {
+        self.duty = 0.0;
+        self.braked = true;
+    }
+}
+
+const M_PER_TICK: f64 = 2.0 * std::f64::consts::PI * 0.042 / 979.62;
+
+struct Rig {
+    c: Controller<SimWheel, SimWheel>,
+    wheels: [SimWheel; 2],
+    t_us: u64,
+    seq: u16,
+    decoder: HostDecoder,
+}
+
+impl Rig {
+    fn new() -> Self {
+        Self {
+            c: Controller::new(
+                SimWheel::default(),
+                SimWheel::default(),
+                Params::default(),
+                0x1234,
+                "test",
+            ),
+            wheels: Default::default(),
+            t_us: 0,
+            seq: 0,
+            decoder: HostDecoder::new(),
+        }
+    }
+
+    /// Sends a command through the real framing and returns the reply.
+    fn send(&mut self, msg: HostMsg) -> McuMsg {
+        let mut buf = [0u8; HOST_FRAME_MAX];
+        self.seq += 1;
+        let n = encode(self.seq, &msg, &mut buf).unwrap();
+        let mut reply = None;
+        let (c, t) = (&mut self.c, self.t_us);
+        self.decoder.feed(&buf[..n], |f| {
+            let f = f.unwrap();
+            reply = Some(c.handle(f.seq, &f.msg, t));
+        });
+        reply.unwrap()
+    }
+
+    /// Runs the 500 Hz loop for `ms` milliseconds; the wheels follow duty with a 50 ms lag.
+    fn run_ms(&mut self, ms: u64) -> Vec<(u64, [f64; 2], Status)> {
+        let mut out = Vec::new();
+        for _ in 0..ms / 2 {
+            let counts = [0, 1].map(|i| (self.wheels[i].travel_m / M_PER_TICK).floor() as i32);
+            self.c.step(self.t_us, counts, None, 7400);
+            // Copy the controller's motor commands onto the plant.
+            let duties = self.c_duties();
+            for (w, d) in self.wheels.iter_mut().zip(duties) {
+                for _ in 0..20 {
+                    let target = 0.6 * f64::from(d);
+                    w.v += (target - w.v) / 0.05 * 1e-4;
+                    w.travel_m += w.v * 1e-4;
+                }
+            }
+            out.push((
+                self.t_us,
+                [self.wheels[0].v, self.wheels[1].v],
+                self.c.status(),
+            ));
+            self.t_us += 2000;
+        }
+        out
+    }
+
+    fn c_duties(&self) -> [f32; 2] {
+        self.c.duties()
+    }
+}
+
+fn hello() -> HostMsg {
+    HostMsg::Hello(HostHello {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+    })
+}
+
+#[test]
+fn refuses_commands_before_a_compatible_hello() {
+    let mut r = Rig::new();
+    let twist = HostMsg::Twist(Twist {
+        v_m_s: 0.2,
+        omega_rad_s: 0.0,
+    });
+    assert!(
+        matches!(r.send(twist.clone()), McuMsg::Nack(n) if n.reason == NackReason::NotConnected)
+    );
+    let bad = HostMsg::Hello(HostHello {
+        protocol_version: PROTOCOL_VERSION + 1,
+        schema_hash: SCHEMA_HASH,
+    });
+    assert!(matches!(r.send(bad), McuMsg::Hello(_)));
+    assert!(matches!(r.send(twist.clone()), McuMsg::Nack(_)));
+    match r.send(hello()) {
+        McuMsg::Hello(h) => assert_eq!((h.boot_id, h.board.as_str()), (0x1234, "test")),
+        m => panic!("{m:?}"),
+    }
+    assert!(matches!(r.send(twist), McuMsg::Ack(a) if a.seq == r.seq));
+}
+
+#[test]
+fn twist_drives_and_the_watchdog_stops_the_wheels() {
+    let mut r = Rig::new();
+    r.send(hello());
+    r.send(HostMsg::Twist(Twist {
+        v_m_s: 0.3,
+        omega_rad_s: 0.0,
+    }));
+    // Keep commanding for a second with heartbeats every 100 ms.
+    let mut trace = Vec::new();
+    for _ in 0..10 {
+        trace.extend(r.run_ms(100));
+        r.send(HostMsg::Heartbeat);
+    }
+    let (_, v, st) = *trace.last().unwrap();
+    assert!(
+        (v[0] - 0.3).abs() < 0.02 && (v[1] - 0.3).abs() < 0.02,
+        "{v:?}"
+    );
+    assert!(!st.contains(Status::WATCHDOG_TRIPPED));
+    // Silence: within cmd_timeout (250 ms) plus the ramp (0.3 m/s at 2 m/s^2 = 150 ms) plus the
+    // wheels' lag, the robot is at rest and the flag is set.
+    let t0 = r.t_us;
+    let after = r.run_ms(1000);
+    let trip = after
+        .iter()
+        .find(|s| s.2.contains(Status::WATCHDOG_TRIPPED))
+        .unwrap()
+        .0
+        - t0;
+    // The first 500 Hz step past the 250 ms timeout.
+    assert!(trip <= 252_000, "tripped after {trip} us");
+    let stopped = after
+        .iter()
+        .find(|s| s.1.iter().all(|v| v.abs() < 0.01))
+        .unwrap()
+        .0
+        - t0;
+    println!(
+        "tripped after {} ms, wheels below 1 cm/s after {} ms",
+        trip / 1000,
+        stopped / 1000
+    );
+    assert!(
+        stopped <= 250_000 + 150_000 + 150_000,
+        "stopped after {stopped} us"
+    );
+    let end = after.last().unwrap();
+    assert!(
+        end.1.iter().all(|v| v.abs() < 1e-3),
+        "{end:?} duties {:?}",
+        r.c.duties()
+    );
+    // The next valid command clears the flag.
+    r.send(HostMsg::Twist(Twist {
+        v_m_s: 0.1,
+        omega_rad_s: 0.0,
+    }));
+    let s = r.run_ms(10);
+    assert!(!s.last().unwrap().2.contains(Status::WATCHDOG_TRIPPED));
+}
+
+#[test]
+fn bad_params_are_refused_and_nothing_changes() {
+    let mut r = Rig::new();
+    r.send(hello());
+    let bad = Params {
+        wheel_base_m: -1.0,
+        ..Params::default()
+    };
+    match r.send(HostMsg::SetParams(bad)) {
+        McuMsg::Nack(n) => assert_eq!(n.reason, NackReason::InvalidParam(ParamField::WheelBase)),
+        m => panic!("{m:?}"),
+    }
+    assert_eq!(*r.c.params(), Params::default());
+    let good = Params {
+        cmd_timeout_ms: 500,
+        ..Params::default()
+    };
+    assert!(
+        matches!(r.send(HostMsg::SetParams(good)), McuMsg::Params(p) if p.cmd_timeout_ms == 500)
+    );
+    let nan = HostMsg::Twist(Twist {
+        v_m_s: f32::NAN,
+        omega_rad_s: 0.0,
+    });
+    assert!(matches!(r.send(nan), McuMsg::Nack(n) if n.reason == NackReason::InvalidCommand));
+}
+
+#[test]
+fn telemetry_at_its_rate_with_odometry() {
+    let mut r = Rig::new();
+    r.send(hello());
+    let mut n = 0;
+    let mut last = None;
+    for _ in 0..500 {
+        r.send(HostMsg::Twist(Twist {
+            v_m_s: 0.2,
+            omega_rad_s: 0.0,
+        }));
+        r.run_ms(2);
+        if let Some(t) = r.c.telemetry(r.t_us) {
+            n += 1;
+            last = Some(t);
+        }
+    }
+    // One second at 100 Hz.
+    assert!((99..=101).contains(&n), "{n}");
+    let t = last.unwrap();
+    let travelled = r.wheels[0].travel_m;
+    assert!(
+        (f64::from(t.pose.x_m) - travelled).abs() < 0.005,
+        "{} vs {travelled}",
+        t.pose.x_m
+    );
+    assert!(t.status.contains(Status::MOTORS_ENABLED) && t.status.contains(Status::IMU_MISSING));
+    assert_eq!(t.battery_mv, 7400);
+}
