@@ -3,6 +3,16 @@
 /// A cell index pair `(x, y)`; x runs along world x, y along world y.
 pub type Cell = (i32, i32);
 
+/// Index `y * width + x` of a cell in a `width` x `height` grid, or `None` outside it.
+#[inline]
+pub fn cell_index(width: usize, height: usize, (x, y): Cell) -> Option<usize> {
+    if x >= 0 && y >= 0 && (x as usize) < width && (y as usize) < height {
+        Some(y as usize * width + x as usize)
+    } else {
+        None
+    }
+}
+
 /// A grid of int8 log-odds (positive: occupied, negative: free, 0: unknown).
 ///
 /// Cell `(x, y)` covers world `[origin_x + x * res, origin_x + (x + 1) * res)` and likewise in y;
@@ -44,12 +54,8 @@ impl OccupancyGrid {
 
     /// Index of a cell, or `None` outside the grid.
     #[inline]
-    pub fn index(&self, (x, y): Cell) -> Option<usize> {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            Some(y as usize * self.width + x as usize)
-        } else {
-            None
-        }
+    pub fn index(&self, c: Cell) -> Option<usize> {
+        cell_index(self.width, self.height, c)
     }
 
     /// True when the cell is inside the grid.

@@ -4,4 +4,4 @@ mod format;
 mod grid;
 
 pub use format::{parse_botlab_map, write_botlab_map, MapParseError};
-pub use grid::{Cell, OccupancyGrid};
+pub use grid::{cell_index, Cell, OccupancyGrid};

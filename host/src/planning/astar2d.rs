@@ -1,7 +1,7 @@
 //! 2D A* over grid cells: 8-connected, octile heuristic, obstacle-proximity penalty.
 
 use super::distance::NEIGHBORS_8;
-use super::heap::{Open, Scratch};
+use super::heap::{trace, Open, Scratch};
 use super::{check_query, octile, CostConfig, GridPath, ObstacleDistanceGrid, PlanError};
 use crate::map::Cell;
 
@@ -57,7 +57,7 @@ impl AStar2d {
                 continue;
             }
             if state == gi {
-                let cells = trace(sc, gi, w);
+                let cells = trace(sc, gi, 1, w);
                 return Ok(GridPath {
                     cells,
                     cost: g,
@@ -97,18 +97,6 @@ impl AStar2d {
         }
         Err(PlanError::NoPath)
     }
-}
-
-fn trace(sc: &Scratch, goal: u32, w: usize) -> Vec<Cell> {
-    let mut cells = Vec::new();
-    let mut s = goal;
-    while s != u32::MAX {
-        let i = s as usize;
-        cells.push(((i % w) as i32, (i / w) as i32));
-        s = sc.parent(i);
-    }
-    cells.reverse();
-    cells
 }
 
 #[cfg(test)]

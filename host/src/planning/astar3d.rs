@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use super::distance::NEIGHBORS_8;
-use super::heap::{Open, Scratch};
+use super::heap::{trace, Open, Scratch};
 use super::{check_query, octile, CostConfig, GridPath, ObstacleDistanceGrid, PlanError};
 use crate::map::Cell;
 
@@ -228,21 +228,6 @@ impl AStar3d {
         }
         Err(PlanError::NoPath)
     }
-}
-
-fn trace(sc: &Scratch, last: u32, slots: usize, w: usize) -> Vec<crate::map::Cell> {
-    let mut cells: Vec<Cell> = Vec::new();
-    let mut s = last;
-    while s != u32::MAX {
-        let ci = s as usize / slots;
-        let c = ((ci % w) as i32, (ci / w) as i32);
-        if cells.last() != Some(&c) {
-            cells.push(c);
-        }
-        s = sc.parent(s as usize);
-    }
-    cells.reverse();
-    cells
 }
 
 #[cfg(test)]

@@ -140,12 +140,8 @@ impl ObstacleDistanceGrid {
 
     /// Index of a cell, `None` outside the grid.
     #[inline]
-    pub fn index(&self, (x, y): Cell) -> Option<usize> {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            Some(y as usize * self.width + x as usize)
-        } else {
-            None
-        }
+    pub fn index(&self, c: Cell) -> Option<usize> {
+        crate::map::cell_index(self.width, self.height, c)
     }
 
     fn label_components(&mut self) {

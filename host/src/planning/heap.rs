@@ -126,3 +126,20 @@ impl Scratch {
         self.nodes[s].mark = self.generation << 1;
     }
 }
+
+/// The cells of the path ending at state `last`, start first. A state is
+/// `cell_index * slots + slot`; consecutive states in one cell (turning in place) give one cell.
+pub(crate) fn trace(sc: &Scratch, last: u32, slots: usize, width: usize) -> Vec<crate::map::Cell> {
+    let mut cells: Vec<crate::map::Cell> = Vec::new();
+    let mut s = last;
+    while s != u32::MAX {
+        let ci = s as usize / slots;
+        let c = ((ci % width) as i32, (ci / width) as i32);
+        if cells.last() != Some(&c) {
+            cells.push(c);
+        }
+        s = sc.parent(s as usize);
+    }
+    cells.reverse();
+    cells
+}
