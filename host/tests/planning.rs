@@ -5,6 +5,7 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use botlab::map::{parse_botlab_map, Cell, OccupancyGrid};
+use botlab::planning::distance::NEIGHBORS_8;
 use botlab::planning::suite::{self, PlannerKind};
 use botlab::planning::{
     AStar2d, AStar3d, CostConfig, DistanceConfig, ObstacleDistanceGrid, PlanError,
@@ -13,16 +14,6 @@ use proptest::prelude::*;
 
 /// Reference: Dijkstra over safe cells with the same step costs (integer-keyed on ordered bits).
 fn dijkstra(d: &ObstacleDistanceGrid, cfg: &CostConfig, s: Cell, g: Cell) -> Option<f64> {
-    const N8: [(i32, i32); 8] = [
-        (1, 0),
-        (1, 1),
-        (0, 1),
-        (-1, 1),
-        (-1, 0),
-        (-1, -1),
-        (0, -1),
-        (1, -1),
-    ];
     if !d.is_safe(s) || !d.is_safe(g) {
         return None;
     }
@@ -39,7 +30,7 @@ fn dijkstra(d: &ObstacleDistanceGrid, cfg: &CostConfig, s: Cell, g: Cell) -> Opt
         if c == g {
             return Some(dc);
         }
-        for (k, (dx, dy)) in N8.iter().enumerate() {
+        for (k, (dx, dy)) in NEIGHBORS_8.iter().enumerate() {
             let n = (c.0 + dx, c.1 + dy);
             if !d.is_safe(n) {
                 continue;
