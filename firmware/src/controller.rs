@@ -9,9 +9,10 @@ use botlab_protocol::{
     PROTOCOL_VERSION, SCHEMA_HASH,
 };
 
+use crate::calibration::{Calibration, CalibrationConfig, CalibrationError};
 use crate::motor::{Motor, MotorConfig};
 use crate::odometry::Odometry;
-use crate::params::validate;
+use crate::params::{validate, ParamStore};
 use crate::pid::{PidLimits, SpeedPid};
 use crate::speed::SpeedEstimator;
 use crate::watchdog::Watchdog;
@@ -55,6 +56,11 @@ pub struct Controller<L, R> {
     imu: Option<ImuSample>,
     battery_mv: u16,
     last_duty: [f32; 2],
+    calibration: Option<Calibration>,
+    calibration_config: CalibrationConfig,
+    last_calibration: Option<Result<(), CalibrationError>>,
+    /// The parameters changed since they were last stored.
+    unsaved: bool,
 }
 
 fn limits(p: &Params) -> PidLimits {
@@ -65,14 +71,18 @@ fn limits(p: &Params) -> PidLimits {
 }
 
 impl<L: Motor, R: Motor> Controller<L, R> {
-    /// A controller with `params` (validated by the caller, e.g. loaded from a store, or the
-    /// defaults), a random `boot_id` and the board's name.
-    pub fn new(left: L, right: R, params: Params, boot_id: u32, board: &'static str) -> Self {
-        let params = if validate(&params).is_ok() {
-            params
-        } else {
-            Params::default()
-        };
+    /// A controller with `params` (e.g. loaded from a store; `None` or an invalid set means
+    /// the defaults, and the status says `UNCALIBRATED`), a random `boot_id` and the board's
+    /// name.
+    pub fn new(
+        left: L,
+        right: R,
+        params: Option<Params>,
+        boot_id: u32,
+        board: &'static str,
+    ) -> Self {
+        let stored = params.filter(|p| validate(p).is_ok());
+        let params = stored.unwrap_or_default();
         let mut c = Self {
             params,
             left,
@@ -84,7 +94,11 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             watchdog: Watchdog::new(params.cmd_timeout_ms),
             mode: Mode::Speed([0.0; 2]),
             connected: false,
-            status: Status(0),
+            status: Status(if stored.is_some() {
+                0
+            } else {
+                Status::UNCALIBRATED
+            }),
             boot_id,
             board,
             last_counts: None,
@@ -95,10 +109,21 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             imu: None,
             battery_mv: 0,
             last_duty: [0.0; 2],
+            calibration: None,
+            calibration_config: CalibrationConfig::default(),
+            last_calibration: None,
+            unsaved: false,
         };
+        c.configure_motors();
         c.left.brake();
         c.right.brake();
         c
+    }
+
+    fn configure_motors(&mut self) {
+        let [l, r] = self.motor_configs();
+        self.left.configure(l);
+        self.right.configure(r);
     }
 
     /// The parameters in force.
@@ -109,6 +134,32 @@ impl<L: Motor, R: Motor> Controller<L, R> {
     /// Status bits as the next telemetry will carry them.
     pub fn status(&self) -> Status {
         self.status
+    }
+
+    /// Sets the timing and levels used by the next `StartCalibration`.
+    pub fn set_calibration_config(&mut self, cfg: CalibrationConfig) {
+        self.calibration_config = cfg;
+    }
+
+    /// How the last calibration ended (`None` while one runs or before the first).
+    pub fn last_calibration(&self) -> Option<Result<(), CalibrationError>> {
+        self.last_calibration
+    }
+
+    /// True while the parameters differ from what was last stored.
+    pub fn has_unsaved_params(&self) -> bool {
+        self.unsaved
+    }
+
+    /// Stores the parameters if they changed and the motors are at rest (flash writes stall
+    /// the CPU, so never while driving). Returns whether it wrote.
+    pub fn persist<S: ParamStore>(&mut self, store: &mut S) -> Result<bool, S::Error> {
+        if !self.unsaved || self.status.contains(Status::MOTORS_ENABLED) {
+            return Ok(false);
+        }
+        store.save(&self.params)?;
+        self.unsaved = false;
+        Ok(true)
     }
 
     /// The introduction sent at boot and in answer to the host's `Hello`.
@@ -142,6 +193,23 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             return nack(NackReason::NotConnected);
         }
         let finite = |a: f32, b: f32| a.is_finite() && b.is_finite();
+        if let Some(cal) = &mut self.calibration {
+            // Calibrating: the host keeps the watchdog fed and may stop it; anything that
+            // moves the wheels or changes parameters waits.
+            match msg {
+                HostMsg::Stop => {
+                    cal.abort();
+                    self.watchdog.feed(now_us);
+                    return ack;
+                }
+                HostMsg::Heartbeat | HostMsg::TimeSync(_) => {
+                    self.watchdog.feed(now_us);
+                    return ack;
+                }
+                HostMsg::GetParams => return McuMsg::Params(self.params),
+                _ => return nack(NackReason::Busy),
+            }
+        }
         match *msg {
             HostMsg::Hello(_) => unreachable!("handled above"),
             HostMsg::Twist(t) => {
@@ -181,6 +249,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             HostMsg::SetParams(p) => match validate(&p) {
                 Ok(()) => {
                     self.apply_params(p);
+                    self.unsaved = true;
                     McuMsg::Params(self.params)
                 }
                 Err(field) => nack(NackReason::InvalidParam(field)),
@@ -193,8 +262,12 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 self.odom.reset(pose);
                 ack
             }
-            // The calibration routine is not in this build yet; say so rather than pretend.
-            HostMsg::StartCalibration => nack(NackReason::Busy),
+            HostMsg::StartCalibration => {
+                self.calibration = Some(Calibration::start(self.calibration_config, &self.params));
+                self.last_calibration = None;
+                self.watchdog.feed(now_us);
+                ack
+            }
             HostMsg::TimeSync(_) => ack,
         }
     }
@@ -209,6 +282,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.odom.wheel_base_m = p.wheel_base_m;
         self.odom.gyro_threshold_rad_s = p.gyro_threshold_rad_s;
         self.watchdog.set_timeout_ms(p.cmd_timeout_ms);
+        self.configure_motors();
     }
 
     /// One control step at `now_us` with the raw cumulative encoder counts and the IMU (if
@@ -253,6 +327,33 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             .update(d[0], d[1], imu.map(|s| s.gyro_z_rad_s), dt);
 
         let tripped = self.watchdog.check(now_us);
+        if let Some(cal) = &mut self.calibration {
+            if tripped {
+                cal.abort();
+            }
+            let duty = cal.step(now_us, raw_counts, imu.map(|s| s.gyro_z_rad_s));
+            if let Some(outcome) = cal.outcome() {
+                self.calibration = None;
+                self.last_calibration = Some(outcome.map(|r| {
+                    self.apply_params(r.apply(self.params));
+                    self.unsaved = true;
+                    self.status.set(Status::UNCALIBRATED, false);
+                }));
+                self.mode = Mode::Speed([0.0; 2]);
+                self.pid.iter_mut().for_each(SpeedPid::reset);
+            } else {
+                self.left.set(duty[0]);
+                self.right.set(duty[1]);
+                self.last_duty = duty;
+                self.status.set(Status::CALIBRATING, true);
+                self.status.set(Status::WATCHDOG_TRIPPED, false);
+                self.status.set(Status::MOTORS_ENABLED, true);
+                self.status.set(Status::OPEN_LOOP, true);
+                self.status.set(Status::IMU_MISSING, imu.is_none());
+                return;
+            }
+        }
+        self.status.set(Status::CALIBRATING, false);
         if tripped {
             // Ramp to rest through the speed loop (its acceleration limit bounds the time).
             self.mode = Mode::Speed([0.0; 2]);
@@ -324,8 +425,8 @@ impl<L, R> Controller<L, R> {
         self.last_duty
     }
 
-    /// The motor configurations the parameters ask for (left, right), for a board to apply to
-    /// its drivers after `SetParams`.
+    /// The motor configurations the parameters ask for (left, right); the controller applies
+    /// them to its motors whenever the parameters change.
     pub fn motor_configs(&self) -> [MotorConfig; 2] {
         [0, 1].map(|i| MotorConfig {
             inverted: self.params.motor_inverted[i],

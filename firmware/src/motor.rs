@@ -11,6 +11,8 @@ pub trait Motor {
     fn coast(&mut self);
     /// Shorts the windings: the motor stops quickly.
     fn brake(&mut self);
+    /// Applies polarity and the duty limit (the controller calls it when parameters change).
+    fn configure(&mut self, config: MotorConfig);
 }
 
 /// Polarity and duty limits of a motor.
@@ -78,6 +80,10 @@ impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> DualInputMotor<P, A, B> {
 }
 
 impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> Motor for DualInputMotor<P, A, B> {
+    fn configure(&mut self, config: MotorConfig) {
+        self.config = config;
+    }
+
     fn set(&mut self, duty: f32) {
         let d = limited(&self.config, duty);
         if d == 0.0 {
@@ -126,6 +132,10 @@ impl<P: SetDutyCycle, D: OutputPin> PwmDirMotor<P, D> {
 }
 
 impl<P: SetDutyCycle, D: OutputPin> Motor for PwmDirMotor<P, D> {
+    fn configure(&mut self, config: MotorConfig) {
+        self.config = config;
+    }
+
     fn set(&mut self, duty: f32) {
         let d = limited(&self.config, duty);
         let _ = self.dir.set_state((d < 0.0).into());

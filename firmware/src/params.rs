@@ -1,6 +1,63 @@
 //! Parameter validation and persistence.
+//!
+//! A stored parameter set is a self-checking record, so a board can keep it in a flash
+//! sector and a blank, torn or foreign sector reads as "nothing stored":
+//!
+//! ```text
+//! magic "BLPR" | schema hash u64 LE | length u16 LE | postcard(Params) | CRC-32 LE
+//! ```
+//!
+//! The schema hash ties a record to the message definitions it was written with; after an
+//! upgrade that changes [`Params`] the old record is ignored (defaults apply, the status says
+//! `UNCALIBRATED`) rather than misread.
 
-use botlab_protocol::{ParamField, Params};
+use botlab_protocol::frame::CRC32;
+use botlab_protocol::{ParamField, Params, SCHEMA_HASH};
+use postcard::experimental::max_size::MaxSize;
+
+const MAGIC: [u8; 4] = *b"BLPR";
+const HEADER_LEN: usize = 4 + 8 + 2;
+
+/// The largest stored record, bytes.
+pub const RECORD_MAX: usize = HEADER_LEN + Params::POSTCARD_MAX_SIZE + 4;
+
+/// Writes `params` as a record into `out`; returns its length.
+pub fn encode_record(params: &Params, out: &mut [u8; RECORD_MAX]) -> usize {
+    out[..4].copy_from_slice(&MAGIC);
+    out[4..12].copy_from_slice(&SCHEMA_HASH.to_le_bytes());
+    let body_len = match postcard::to_slice(params, &mut out[HEADER_LEN..RECORD_MAX - 4]) {
+        Ok(body) => body.len(),
+        // The buffer is sized from the type's maximum, so this cannot happen.
+        Err(_) => unreachable!("RECORD_MAX holds any Params"),
+    };
+    out[12..14].copy_from_slice(&(body_len as u16).to_le_bytes());
+    let end = HEADER_LEN + body_len;
+    let crc = CRC32.checksum(&out[..end]);
+    out[end..end + 4].copy_from_slice(&crc.to_le_bytes());
+    end + 4
+}
+
+/// Reads a record written by [`encode_record`] (trailing bytes, e.g. erased flash, are
+/// ignored). `None` for a blank, corrupt or foreign record, or one whose values are invalid.
+pub fn decode_record(bytes: &[u8]) -> Option<Params> {
+    if bytes.len() < HEADER_LEN + 4 || bytes[..4] != MAGIC {
+        return None;
+    }
+    if bytes[4..12] != SCHEMA_HASH.to_le_bytes() {
+        return None;
+    }
+    let body_len = usize::from(u16::from_le_bytes([bytes[12], bytes[13]]));
+    let end = HEADER_LEN + body_len;
+    if body_len > Params::POSTCARD_MAX_SIZE || bytes.len() < end + 4 {
+        return None;
+    }
+    let crc = u32::from_le_bytes([bytes[end], bytes[end + 1], bytes[end + 2], bytes[end + 3]]);
+    if CRC32.checksum(&bytes[..end]) != crc {
+        return None;
+    }
+    let params: Params = postcard::from_bytes(&bytes[HEADER_LEN..end]).ok()?;
+    validate(&params).ok().map(|()| params)
+}
 
 /// Where parameters survive a reset (flash, EEPROM, a file for the mock MCU).
 pub trait ParamStore {
@@ -80,6 +137,41 @@ pub fn validate(p: &Params) -> Result<(), ParamField> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn records_round_trip_and_damage_reads_as_nothing() {
+        let mut p = Params::default();
+        p.feedforward[1].fwd_slope = 1.234;
+        p.motor_inverted = [true, false];
+        let mut buf = [0xFF; RECORD_MAX];
+        let n = encode_record(&p, &mut buf);
+        assert_eq!(
+            decode_record(&buf),
+            Some(p),
+            "erased flash after the record is ignored"
+        );
+        assert_eq!(decode_record(&buf[..n]), Some(p));
+        assert_eq!(decode_record(&[0xFF; RECORD_MAX]), None, "blank flash");
+        assert_eq!(decode_record(&buf[..n - 1]), None, "torn write");
+        for i in 0..n {
+            let mut bad = buf;
+            bad[i] ^= 0x10;
+            assert_eq!(decode_record(&bad), None, "flipped bit in byte {i}");
+        }
+        let mut foreign = buf;
+        foreign[4] ^= 1; // another schema; the CRC is then wrong too, fix it up
+        let crc = CRC32.checksum(&foreign[..n - 4]).to_le_bytes();
+        foreign[n - 4..n].copy_from_slice(&crc);
+        assert_eq!(decode_record(&foreign), None, "record from another schema");
+        let mut invalid = p;
+        invalid.wheel_radius_m = 0.0;
+        encode_record(&invalid, &mut buf);
+        assert_eq!(
+            decode_record(&buf),
+            None,
+            "stored values are validated again"
+        );
+    }
 
     #[test]
     fn defaults_are_valid_and_bad_fields_are_named() {

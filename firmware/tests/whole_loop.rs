@@ -2,7 +2,7 @@
 //! against two simulated wheels.
 
 use botlab_firmware::controller::Controller;
-use botlab_firmware::motor::Motor;
+use botlab_firmware::motor::{Motor, MotorConfig};
 use botlab_protocol::{
     encode, HostDecoder, HostHello, HostMsg, McuMsg, NackReason, ParamField, Params, Status, Twist,
     HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
@@ -29,6 +29,7 @@ impl Motor for SimWheel {
         self.duty = 0.0;
         self.braked = true;
     }
+    fn configure(&mut self, _: MotorConfig) {}
 }
 
 const M_PER_TICK: f64 = 2.0 * std::f64::consts::PI * 0.042 / 979.62;
@@ -47,7 +48,7 @@ impl Rig {
             c: Controller::new(
                 SimWheel::default(),
                 SimWheel::default(),
-                Params::default(),
+                Some(Params::default()),
                 0x1234,
                 "test",
             ),
