@@ -131,6 +131,11 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         &self.params
     }
 
+    /// True once the host sent a compatible `Hello`.
+    pub fn connected(&self) -> bool {
+        self.connected
+    }
+
     /// Status bits as the next telemetry will carry them.
     pub fn status(&self) -> Status {
         self.status

@@ -6,6 +6,8 @@
 pub mod calibration;
 pub mod controller;
 pub mod encoder;
+pub mod imu;
+pub mod led;
 pub mod motor;
 pub mod odometry;
 pub mod params;
