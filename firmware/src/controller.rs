@@ -56,6 +56,8 @@ pub struct Controller<L, R> {
     imu: Option<ImuSample>,
     battery_mv: u16,
     last_duty: [f32; 2],
+    /// Wheel travel per encoder tick, m, from the parameters.
+    m_per_tick: f32,
     calibration: Option<Calibration>,
     calibration_config: CalibrationConfig,
     last_calibration: Option<Result<(), CalibrationError>>,
@@ -109,6 +111,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             imu: None,
             battery_mv: 0,
             last_duty: [0.0; 2],
+            m_per_tick: m_per_tick(&params),
             calibration: None,
             calibration_config: CalibrationConfig::default(),
             last_calibration: None,
@@ -287,6 +290,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.odom.wheel_base_m = p.wheel_base_m;
         self.odom.gyro_threshold_rad_s = p.gyro_threshold_rad_s;
         self.watchdog.set_timeout_ms(p.cmd_timeout_ms);
+        self.m_per_tick = m_per_tick(&p);
         self.configure_motors();
     }
 
@@ -307,10 +311,10 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 raw_counts[i]
             }
         });
-        let m_per_tick = 2.0 * core::f32::consts::PI * p.wheel_radius_m / p.ticks_per_rev;
-        let dt = self
-            .last_step_us
-            .map_or(0.0, |t| now_us.saturating_sub(t) as f32 * 1e-6);
+        let m_per_tick = self.m_per_tick;
+        let dt = self.last_step_us.map_or(0.0, |t| {
+            now_us.saturating_sub(t).min(u64::from(u32::MAX)) as u32 as f32 * 1e-6
+        });
         self.last_step_us = Some(now_us);
         let prev = self.last_counts.unwrap_or(counts);
         if self.last_counts.is_none() {
@@ -438,6 +442,10 @@ impl<L, R> Controller<L, R> {
             max_duty: self.params.max_duty,
         })
     }
+}
+
+fn m_per_tick(p: &Params) -> f32 {
+    2.0 * core::f32::consts::PI * p.wheel_radius_m / p.ticks_per_rev
 }
 
 fn clamp_i16(v: f32) -> i16 {

@@ -12,6 +12,7 @@ pub mod motor;
 pub mod odometry;
 pub mod params;
 pub mod pid;
+pub mod selftest;
 pub mod speed;
 pub mod watchdog;
 

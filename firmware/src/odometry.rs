@@ -11,9 +11,29 @@ pub struct Odometry {
     /// 0 disables fusion.
     pub gyro_threshold_rad_s: f32,
     pose: Pose2,
-    v: f32,
-    omega: f32,
+    /// cos and sin of the heading, carried along by small rotations (see `update`).
+    heading: (f32, f32),
+    /// Updates since `heading` was last computed from the angle.
+    since_resync: u8,
+    /// The last step's (distance m, turn rad, time s).
+    last: (f32, f32, f32),
     gyro_used: u32,
+}
+
+/// Updates between recomputing cos and sin of the heading from the angle, so rounding in
+/// the incremental rotation never accumulates.
+const RESYNC_EVERY: u8 = 128;
+
+/// Turns per step above which cos and sin are computed directly instead of by series.
+const SERIES_LIMIT_RAD: f32 = 0.05;
+
+/// cos and sin of a small angle by their Taylor series to the 3rd order: error below
+/// a^4 / 24, 3e-8 for a half-step of 0.025 rad (12 rad/s at 1 kHz), below f32's resolution
+/// of the heading; five multiplies where libm's sinf and cosf cost thousands of
+/// instructions each on a Cortex-M0 without an FPU.
+fn small_cos_sin(a: f32) -> (f32, f32) {
+    let a2 = a * a;
+    (1.0 - 0.5 * a2, a - a * a2 * (1.0 / 6.0))
 }
 
 impl Odometry {
@@ -23,8 +43,9 @@ impl Odometry {
             wheel_base_m,
             gyro_threshold_rad_s,
             pose: Pose2::default(),
-            v: 0.0,
-            omega: 0.0,
+            heading: (1.0, 0.0),
+            since_resync: 0,
+            last: (0.0, 0.0, 1.0),
             gyro_used: 0,
         }
     }
@@ -36,7 +57,8 @@ impl Odometry {
 
     /// Last body velocity (v m/s, omega rad/s).
     pub fn velocity(&self) -> (f32, f32) {
-        (self.v, self.omega)
+        let (ds, dtheta, dt) = self.last;
+        (ds / dt, dtheta / dt)
     }
 
     /// Steps in which the gyro overrode the wheels.
@@ -47,6 +69,16 @@ impl Odometry {
     /// Sets the pose.
     pub fn reset(&mut self, pose: Pose2) {
         self.pose = pose;
+        self.pose.theta_rad = wrap(pose.theta_rad);
+        self.resync();
+    }
+
+    fn resync(&mut self) {
+        self.heading = (
+            libm::cosf(self.pose.theta_rad),
+            libm::sinf(self.pose.theta_rad),
+        );
+        self.since_resync = 0;
     }
 
     /// Advances by wheel travels `dl_m`, `dr_m` over `dt_s`, with the gyro's yaw rate if there is
@@ -58,25 +90,53 @@ impl Odometry {
         let ds = 0.5 * (dl_m + dr_m);
         let mut dtheta = (dr_m - dl_m) / self.wheel_base_m;
         if let Some(g) = gyro_z_rad_s.filter(|g| g.is_finite()) {
+            // |g - dtheta / dt| > threshold, without the division.
+            let g_turn = g * dt_s;
             if self.gyro_threshold_rad_s > 0.0
-                && libm::fabsf(g - dtheta / dt_s) > self.gyro_threshold_rad_s
+                && libm::fabsf(g_turn - dtheta) > self.gyro_threshold_rad_s * dt_s
             {
-                dtheta = g * dt_s;
+                dtheta = g_turn;
                 self.gyro_used += 1;
             }
         }
-        let mid = self.pose.theta_rad + 0.5 * dtheta;
-        self.pose.x_m += ds * libm::cosf(mid);
-        self.pose.y_m += ds * libm::sinf(mid);
         self.pose.theta_rad = wrap(self.pose.theta_rad + dtheta);
-        self.v = ds / dt_s;
-        self.omega = dtheta / dt_s;
+        if libm::fabsf(dtheta) > SERIES_LIMIT_RAD || self.since_resync >= RESYNC_EVERY {
+            let mid = self.pose.theta_rad - 0.5 * dtheta;
+            self.pose.x_m += ds * libm::cosf(mid);
+            self.pose.y_m += ds * libm::sinf(mid);
+            self.resync();
+        } else {
+            // Rotate (cos, sin) of the heading by half a step to the midpoint, move, and by
+            // the other half to the new heading.
+            let (hc, hs) = small_cos_sin(0.5 * dtheta);
+            let (c, s) = self.heading;
+            let (mc, ms) = (c * hc - s * hs, s * hc + c * hs);
+            self.pose.x_m += ds * mc;
+            self.pose.y_m += ds * ms;
+            self.heading = (mc * hc - ms * hs, ms * hc + mc * hs);
+            self.since_resync += 1;
+        }
+        // Velocity is divided out when asked for (telemetry runs slower than the loop).
+        self.last = (ds, dtheta, dt_s);
     }
 }
 
 /// Wraps an angle into -pi..pi.
 pub fn wrap(a: f32) -> f32 {
     use core::f32::consts::PI;
+    // The common case, one step past the edge, without fmodf.
+    if (-PI..PI).contains(&a) {
+        return a;
+    }
+    if (PI..3.0 * PI).contains(&a) {
+        return a - 2.0 * PI;
+    }
+    if (-3.0 * PI..-PI).contains(&a) {
+        return a + 2.0 * PI;
+    }
+    if !a.is_finite() {
+        return a;
+    }
     let mut a = libm::fmodf(a + PI, 2.0 * PI);
     if a < 0.0 {
         a += 2.0 * PI;
@@ -135,6 +195,33 @@ mod tests {
         o.update(0.0, 0.00156, Some(1.0), 0.01);
         assert_eq!(o.gyro_used(), 0);
         assert!((o.pose().theta_rad - 0.01).abs() < 1e-6);
+    }
+
+    #[test]
+    fn ten_laps_of_a_circle_close_on_themselves() {
+        // Radius 0.5 m at 0.3 m/s, 500 Hz: the heading is carried by small rotations, with a
+        // resync every 128 steps; ten laps end where they started.
+        let (b, r) = (0.156f32, 0.5f32);
+        let mut o = Odometry::new(b, 0.0);
+        o.reset(Pose2 {
+            x_m: 0.0,
+            y_m: -r,
+            theta_rad: 0.0,
+        });
+        let dth = 0.3 / r * 0.002;
+        let steps = (10.0 * 2.0 * PI / dth).round() as usize;
+        let mut worst = 0.0f32;
+        for _ in 0..steps {
+            o.update((r - b / 2.0) * dth, (r + b / 2.0) * dth, None, 0.002);
+            let p = o.pose();
+            worst = worst.max((libm::hypotf(p.x_m, p.y_m) - r).abs());
+        }
+        let p = o.pose();
+        assert!(worst < 2e-3, "left the circle by {worst}");
+        assert!(libm::hypotf(p.x_m, p.y_m + r) < 0.01, "{p:?}");
+        // A sharp turn in one step takes the direct path.
+        o.update(-0.05, 0.05, None, 0.002);
+        assert!((wrap(o.pose().theta_rad - p.theta_rad) - 0.1 / b).abs() < 1e-4);
     }
 
     #[test]

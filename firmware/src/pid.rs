@@ -70,7 +70,7 @@ impl SpeedPid {
             return 0.0;
         }
         let a = self.limits.max_accel_m_s2;
-        self.ramped = if a > 0.0 {
+        self.ramped = if a > 0.0 && target != self.ramped {
             let step = a * dt_s;
             self.ramped + (target - self.ramped).clamp(-step, step)
         } else {
@@ -79,12 +79,13 @@ impl SpeedPid {
         let sp = self.ramped;
         let err = sp - measured;
         // Derivative on measurement: no kick when the setpoint steps.
-        let d = match self.prev_meas {
-            Some(p) => -(measured - p) / dt_s,
-            None => 0.0,
-        };
+        let mut base = self.feedforward(sp) + self.gains.kp * err;
+        if self.gains.kd != 0.0 {
+            if let Some(p) = self.prev_meas {
+                base -= self.gains.kd * (measured - p) / dt_s;
+            }
+        }
         self.prev_meas = Some(measured);
-        let base = self.feedforward(sp) + self.gains.kp * err + self.gains.kd * d;
         let candidate = self.integral + self.gains.ki * err * dt_s;
         let out = base + candidate;
         // Anti-windup: integrate only while the output is not saturated in the same direction.

@@ -58,7 +58,8 @@ impl SpeedEstimator {
         if dt == 0 {
             return 0.0;
         }
-        let windowed = dc as f32 * 1e6 / dt as f32;
+        // The window is far shorter than 2^32 us, so the cheaper u32 conversion is exact.
+        let windowed = dc as f32 * 1e6 / dt as u32 as f32;
         if dc != 0 {
             return windowed;
         }
@@ -66,7 +67,7 @@ impl SpeedEstimator {
         let Some((tl, _)) = self.last_tick else {
             return 0.0;
         };
-        let since = t_us.saturating_sub(tl).max(1) as f32;
+        let since = t_us.saturating_sub(tl).clamp(1, u64::from(u32::MAX)) as u32 as f32;
         let bound = 1e6 / since;
         if bound < self.stop_tps {
             0.0

@@ -1,0 +1,368 @@
+//! The core's checks in a form that runs without std: on the host (`tests/selftest.rs`) and
+//! on an emulated Cortex-M0 (`boards/qemu-m0`), so the code is tested on the instruction set
+//! it ships on (soft float, 32-bit, thumbv6m) and not only on x86.
+//!
+//! Each check drives the public API the way the host tests do, with plants in `f32`, and
+//! returns the first broken expectation. Nothing here allocates.
+
+use core::cell::Cell;
+
+use botlab_protocol::{
+    encode, HostDecoder, HostHello, HostMsg, McuDecoder, McuMsg, Params, Pose2, Status, Twist,
+    HOST_FRAME_MAX, MCU_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+};
+
+use crate::calibration::LineFit;
+use crate::controller::{Controller, ImuSample};
+use crate::encoder::{CountSource, Quadrature};
+use crate::motor::{Motor, MotorConfig};
+use crate::odometry::Odometry;
+use crate::params::{decode_record, encode_record, RECORD_MAX};
+use crate::pid::{PidLimits, SpeedPid};
+use crate::speed::SpeedEstimator;
+
+/// A broken expectation: which, and the measured value where there is one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Failure {
+    /// What was expected.
+    pub what: &'static str,
+    /// The value measured.
+    pub value: f32,
+}
+
+/// The result of one check.
+pub type Outcome = Result<(), Failure>;
+
+fn expect(ok: bool, what: &'static str, value: f32) -> Outcome {
+    if ok {
+        Ok(())
+    } else {
+        Err(Failure { what, value })
+    }
+}
+
+/// Every check, by name.
+pub const ALL: &[(&str, fn() -> Outcome)] = &[
+    ("protocol_round_trip", protocol_round_trip),
+    ("quadrature_bounce", quadrature_bounce),
+    ("pid_step_response", pid_step_response),
+    ("odometry_arc", odometry_arc),
+    ("watchdog_stops_wheels", watchdog_stops_wheels),
+    ("least_squares_fit", least_squares_fit),
+    ("param_record", param_record),
+];
+
+/// Frames through COBS, CRC and postcard and back, with garbage between them; one frame
+/// against its golden bytes.
+pub fn protocol_round_trip() -> Outcome {
+    let mut buf = [0u8; HOST_FRAME_MAX];
+    let msg = HostMsg::Twist(Twist {
+        v_m_s: 0.25,
+        omega_rad_s: -0.5,
+    });
+    let n = encode(1, &msg, &mut buf).map_err(|_| Failure {
+        what: "encode",
+        value: 0.0,
+    })?;
+    expect(
+        buf[..n] == GOLDEN_TWIST,
+        "Twist frame equals its golden bytes",
+        n as f32,
+    )?;
+    let mut dec = HostDecoder::new();
+    let mut got = 0u32;
+    let mut ok = true;
+    for chunk in [&[0x13, 0x37, 0x00][..], &buf[..n], &buf[..n]] {
+        dec.feed(chunk, |f| match f {
+            Ok(f) => {
+                got += 1;
+                ok &= f.msg == msg;
+            }
+            Err(_) => {}
+        });
+    }
+    expect(ok && got == 2, "two frames back, equal", got as f32)?;
+
+    let mut out = [0u8; MCU_FRAME_MAX];
+    let mut mdec = McuDecoder::new();
+    let mut seen = 0u32;
+    for seq in 0..200u16 {
+        let t = botlab_protocol::Telemetry {
+            mcu_time_us: u64::from(seq) * 10_000,
+            ticks: [i32::from(seq) * 97, -i32::from(seq)],
+            pose: Pose2 {
+                x_m: f32::from(seq) * 0.01,
+                y_m: -0.5,
+                theta_rad: 3.0,
+            },
+            status: Status(Status::MOTORS_ENABLED),
+            ..Default::default()
+        };
+        let m = McuMsg::Telemetry(t);
+        let n = encode(seq, &m, &mut out).map_err(|_| Failure {
+            what: "encode telemetry",
+            value: f32::from(seq),
+        })?;
+        mdec.feed(&out[..n], |f| {
+            if matches!(f, Ok(ref f) if f.msg == m) {
+                seen += 1;
+            }
+        });
+    }
+    expect(seen == 200, "200 telemetry frames back", seen as f32)?;
+    expect(
+        mdec.stats().lost == 0,
+        "no frames lost",
+        mdec.stats().lost as f32,
+    )
+}
+
+/// `encode(1, HostMsg::Twist { v_m_s: 0.25, omega_rad_s: -0.5 })`, from the golden table
+/// of `protocol/SPEC.md`.
+pub const GOLDEN_TWIST: [u8; 17] = [
+    0x02, 0x01, 0x02, 0x01, 0x01, 0x03, 0x80, 0x3e, 0x01, 0x01, 0x06, 0xbf, 0x4d, 0xc6, 0x0d, 0xe6,
+    0x00,
+];
+
+const FWD: [(bool, bool); 4] = [(false, false), (true, false), (true, true), (false, true)];
+
+/// Quadrature decoding with contact bounce and illegal jumps.
+pub fn quadrature_bounce() -> Outcome {
+    let mut q = Quadrature::new();
+    for i in 0..=4000 {
+        let (a, b) = FWD[i % 4];
+        q.update(a, b);
+        // Bounce on every second edge: back and forth again.
+        if i % 2 == 0 && i > 0 {
+            let (pa, pb) = FWD[(i - 1) % 4];
+            q.update(pa, pb);
+            q.update(a, b);
+        }
+    }
+    expect(q.count() == 4000, "4000 counts forward", q.count() as f32)?;
+    // From (false, false) to (true, true) and back: both lines change, twice.
+    q.update(true, true);
+    q.update(false, false);
+    expect(
+        q.illegal() == 2,
+        "two illegal transitions",
+        q.illegal() as f32,
+    )?;
+    expect(
+        q.count() == 4000,
+        "illegal jumps do not count",
+        q.count() as f32,
+    )?;
+    for i in (0..4000).rev() {
+        let (a, b) = FWD[i % 4];
+        q.update(a, b);
+    }
+    expect(q.count() == 0, "back to zero", q.count() as f32)
+}
+
+/// A DC motor with inertia, friction, a deadband and encoder quantisation, at 10 kHz.
+struct Plant {
+    v: f32,
+    travel_m: f32,
+}
+
+impl Plant {
+    fn step(&mut self, duty: f32, dt: f32) {
+        let (tau, gain, deadband, friction) = (0.04, 0.55, 0.06, 0.15);
+        let eff = if duty.abs() <= deadband {
+            0.0
+        } else {
+            duty - deadband * duty.signum()
+        };
+        let mut a = (gain * eff - self.v) / tau;
+        if self.v.abs() > 1e-6 {
+            a -= friction * self.v.signum();
+        } else if (gain * eff / tau).abs() < friction {
+            a = 0.0;
+        }
+        self.v += a * dt;
+        self.travel_m += self.v * dt;
+    }
+}
+
+/// Step to 0.3 m/s: under 10 % overshoot, settled within 5 % in 150 ms (as
+/// `tests/pid_plant.rs` on the host).
+pub fn pid_step_response() -> Outcome {
+    let ticks_per_m = 979.62 / (2.0 * core::f32::consts::PI * 0.042);
+    let mut pid = SpeedPid::new(
+        botlab_protocol::PidGains {
+            kp: 1.5,
+            ki: 15.0,
+            kd: 0.0,
+        },
+        botlab_protocol::FeedForward {
+            fwd_slope: 1.0 / 0.55,
+            fwd_intercept: 0.071,
+            rev_slope: 1.0 / 0.55,
+            rev_intercept: -0.071,
+        },
+        PidLimits {
+            max_duty: 1.0,
+            max_accel_m_s2: 0.0,
+        },
+    );
+    let mut est = SpeedEstimator::new(10_000);
+    let mut plant = Plant {
+        v: 0.0,
+        travel_m: 0.0,
+    };
+    let (mut peak, mut last_out) = (0.0f32, 0usize);
+    for i in 0..500usize {
+        let ticks = libm::floorf(plant.travel_m * ticks_per_m) as i32;
+        let meas = est.update(i as u64 * 2000, ticks) / ticks_per_m;
+        let duty = pid.update(0.3, meas, 0.002);
+        for _ in 0..20 {
+            plant.step(duty, 1e-4);
+        }
+        peak = peak.max(plant.v);
+        if (plant.v - 0.3).abs() > 0.015 {
+            last_out = i + 1;
+        }
+    }
+    let overshoot = (peak - 0.3) / 0.3;
+    expect(overshoot < 0.10, "overshoot under 10 %", overshoot)?;
+    expect(
+        last_out * 2 <= 150,
+        "settled within 150 ms",
+        last_out as f32 * 2.0,
+    )
+}
+
+/// A constant-curvature arc against the closed form.
+pub fn odometry_arc() -> Outcome {
+    let (b, r) = (0.156f32, 0.5f32);
+    let mut o = Odometry::new(b, 0.1);
+    // Quarter circle of radius r, left turn, in 1000 steps.
+    let arc = core::f32::consts::FRAC_PI_2;
+    let n = 1000;
+    for _ in 0..n {
+        let dth = arc / n as f32;
+        o.update((r - b / 2.0) * dth, (r + b / 2.0) * dth, None, 0.002);
+    }
+    let p = o.pose();
+    let err = libm::hypotf(p.x_m - r, p.y_m - r);
+    expect(err < 1e-3, "quarter arc ends at (r, r)", err)?;
+    expect(
+        (p.theta_rad - arc).abs() < 1e-4,
+        "heading pi/2",
+        p.theta_rad,
+    )
+}
+
+/// A motor that only remembers its duty.
+struct CellMotor<'a>(&'a Cell<f32>);
+
+impl Motor for CellMotor<'_> {
+    fn set(&mut self, duty: f32) {
+        self.0.set(duty);
+    }
+    fn coast(&mut self) {
+        self.0.set(0.0);
+    }
+    fn brake(&mut self) {
+        self.0.set(0.0);
+    }
+    fn configure(&mut self, _: MotorConfig) {}
+}
+
+fn host_frame(seq: u16, msg: &HostMsg, c: &mut Controller<CellMotor, CellMotor>, t: u64) {
+    let mut buf = [0u8; HOST_FRAME_MAX];
+    if let Ok(n) = encode(seq, msg, &mut buf) {
+        let mut dec = HostDecoder::new();
+        dec.feed(&buf[..n], |f| {
+            if let Ok(f) = f {
+                c.handle(f.seq, &f.msg, t);
+            }
+        });
+    }
+}
+
+/// Frames in, a twist drives, silence stops the wheels within the timeout plus the ramp.
+pub fn watchdog_stops_wheels() -> Outcome {
+    let (l, r) = (Cell::new(0.0), Cell::new(0.0));
+    let mut c = Controller::new(CellMotor(&l), CellMotor(&r), None, 1, "selftest");
+    let hello = HostMsg::Hello(HostHello {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+    });
+    host_frame(1, &hello, &mut c, 0);
+    expect(c.connected(), "connected after Hello", 0.0)?;
+    let twist = HostMsg::Twist(Twist {
+        v_m_s: 0.3,
+        omega_rad_s: 0.0,
+    });
+    host_frame(2, &twist, &mut c, 0);
+    let (mut travel, mut v) = ([0.0f32; 2], [0.0f32; 2]);
+    let m_per_tick = 2.0 * core::f32::consts::PI * 0.042 / 979.62;
+    let mut stopped_at = None;
+    for i in 0..1000u64 {
+        let t = i * 2000;
+        if t < 500_000 && i % 50 == 0 {
+            host_frame(3 + i as u16, &HostMsg::Heartbeat, &mut c, t);
+        }
+        let counts = travel.map(|x| libm::floorf(x / m_per_tick) as i32);
+        let imu = ImuSample::default();
+        c.step(t, counts, Some(imu), 7400);
+        let _ = c.telemetry(t);
+        for (w, d) in [l.get(), r.get()].into_iter().enumerate() {
+            for _ in 0..20 {
+                v[w] += (0.6 * d - v[w]) / 0.05 * 1e-4;
+                travel[w] += v[w] * 1e-4;
+            }
+        }
+        if t == 450_000 {
+            expect(v[0] > 0.25 && v[1] > 0.25, "driving at 0.3 m/s", v[0])?;
+        }
+        if t > 500_000 && stopped_at.is_none() && v[0].abs() < 0.01 && v[1].abs() < 0.01 {
+            stopped_at = Some(t);
+        }
+    }
+    expect(
+        c.status().contains(Status::WATCHDOG_TRIPPED),
+        "watchdog flag set",
+        0.0,
+    )?;
+    // Last heartbeat at 450 ms: 250 ms timeout + 150 ms ramp (0.3 m/s at 2 m/s^2) + lag.
+    let t = stopped_at.unwrap_or(u64::MAX);
+    expect(
+        t <= 450_000 + 250_000 + 150_000 + 100_000,
+        "wheels stopped in time",
+        t as f32 / 1000.0,
+    )
+}
+
+/// The least-squares line behind calibration.
+pub fn least_squares_fit() -> Outcome {
+    let mut f = LineFit::default();
+    for i in 1..8 {
+        let v = i as f32 * 0.07;
+        let noise = if i % 2 == 0 { 1e-3 } else { -1e-3 };
+        f.add(v, 1.82 * v + 0.06 + noise);
+    }
+    let (a, b) = f.solve().ok_or(Failure {
+        what: "fit has a solution",
+        value: 0.0,
+    })?;
+    expect((a - 1.82).abs() / 1.82 < 0.02, "slope within 2 %", a)?;
+    expect((b - 0.06).abs() / 0.06 < 0.02, "intercept within 2 %", b)
+}
+
+/// A stored parameter record reads back, a damaged one reads as nothing.
+pub fn param_record() -> Outcome {
+    let mut p = Params::default();
+    p.feedforward[0].fwd_slope = 1.75;
+    let mut buf = [0xFF; RECORD_MAX];
+    let n = encode_record(&p, &mut buf);
+    expect(
+        decode_record(&buf) == Some(p),
+        "record reads back",
+        n as f32,
+    )?;
+    buf[n / 2] ^= 0x01;
+    expect(decode_record(&buf).is_none(), "damage detected", 0.0)
+}
