@@ -41,8 +41,11 @@ fn expect(ok: bool, what: &'static str, value: f32) -> Outcome {
     }
 }
 
+/// A named check.
+pub type Check = (&'static str, fn() -> Outcome);
+
 /// Every check, by name.
-pub const ALL: &[(&str, fn() -> Outcome)] = &[
+pub const ALL: &[Check] = &[
     ("protocol_round_trip", protocol_round_trip),
     ("quadrature_bounce", quadrature_bounce),
     ("pid_step_response", pid_step_response),
@@ -73,12 +76,11 @@ pub fn protocol_round_trip() -> Outcome {
     let mut got = 0u32;
     let mut ok = true;
     for chunk in [&[0x13, 0x37, 0x00][..], &buf[..n], &buf[..n]] {
-        dec.feed(chunk, |f| match f {
-            Ok(f) => {
+        dec.feed(chunk, |f| {
+            if let Ok(f) = f {
                 got += 1;
                 ok &= f.msg == msg;
             }
-            Err(_) => {}
         });
     }
     expect(ok && got == 2, "two frames back, equal", got as f32)?;

@@ -1,0 +1,44 @@
+//! Parameters in the last 4 KiB sector of flash, as the core's self-checking record
+//! (`botlab_firmware::params::encode_record`): a blank or torn sector reads as nothing
+//! stored, so the defaults apply.
+
+use botlab_firmware::params::{decode_record, encode_record, ParamStore, RECORD_MAX};
+use botlab_protocol::Params;
+
+/// Offset of the parameter sector from the start of flash (2 MiB part, last sector);
+/// memory.x keeps the program out of it.
+pub const OFFSET: u32 = 2048 * 1024 - 4096;
+const XIP_BASE: usize = 0x1000_0000;
+/// Flash is programmed in 256-byte pages.
+const PAGE: usize = 256;
+const _: () = assert!(RECORD_MAX <= PAGE, "a parameter record fits one flash page");
+
+/// The flash sector as a [`ParamStore`].
+pub struct FlashStore;
+
+impl ParamStore for FlashStore {
+    type Error = core::convert::Infallible;
+
+    fn load(&mut self) -> Option<Params> {
+        // SAFETY: the sector is inside the memory-mapped flash and nothing writes it while
+        // this reads (writes happen only in `save`, on this core, with interrupts off).
+        let bytes = unsafe {
+            core::slice::from_raw_parts((XIP_BASE + OFFSET as usize) as *const u8, RECORD_MAX)
+        };
+        decode_record(bytes)
+    }
+
+    fn save(&mut self, params: &Params) -> Result<(), Self::Error> {
+        let mut record = [0xFF; RECORD_MAX];
+        let n = encode_record(params, &mut record);
+        let mut page = [0xFF; PAGE];
+        page[..n].copy_from_slice(&record[..n]);
+        // SAFETY: interrupts are off for the whole erase and program, the second core is
+        // not started and no DMA reads flash; rp2040-flash runs the ROM routines from RAM
+        // and restores XIP with a copy of boot2.
+        critical_section::with(|_| unsafe {
+            rp2040_flash::flash::flash_range_erase_and_program(OFFSET, &page, true);
+        });
+        Ok(())
+    }
+}
