@@ -2,5 +2,6 @@
 #![forbid(unsafe_code)]
 
 pub mod bench;
-pub mod map;
+/// Occupancy grids and their files (the `botlab-map` crate).
+pub use botlab_map as map;
 pub mod planning;

@@ -1,7 +1,9 @@
-//! Occupancy grids and their file formats.
+#![doc = include_str!("../README.md")]
+#![forbid(unsafe_code)]
 
 mod format;
 mod grid;
+pub mod pgm;
 
 pub use format::{parse_botlab_map, write_botlab_map, MapParseError};
 pub use grid::{cell_index, Cell, OccupancyGrid};
