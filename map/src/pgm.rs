@@ -100,14 +100,12 @@ pub fn parse_map_yaml(text: &str, file: &str) -> Result<MapYaml, MapParseError> 
             }
             "occupied_thresh" => occ = num(value)?,
             "free_thresh" => free = num(value)?,
-            "mode" => {
-                if value != "trinary" {
-                    return Err(err(
-                        file,
-                        line,
-                        format!("mode: only trinary is supported, found `{value}`"),
-                    ));
-                }
+            "mode" if value != "trinary" => {
+                return Err(err(
+                    file,
+                    line,
+                    format!("mode: only trinary is supported, found `{value}`"),
+                ));
             }
             _ => {} // other keys (e.g. comments of tools) do not change the grid
         }
