@@ -1,7 +1,13 @@
 #![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
 
+pub mod lidar;
+pub mod mcu;
 pub mod rng;
+pub mod robot;
+pub mod sim;
 pub mod world;
 
 pub use botlab_protocol as protocol;
+pub use sim::{Sim, SimConfig};
+pub use world::{Pose, World, WorldConfig};

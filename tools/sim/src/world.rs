@@ -351,7 +351,10 @@ fn arena() -> World {
     let mut fill = |x0: f64, y0: f64, x1: f64, y1: f64| {
         for cy in 0..n {
             for cx in 0..n {
-                let (x, y) = (-2.6 + (cx as f64 + 0.5) * res, -2.6 + (cy as f64 + 0.5) * res);
+                let (x, y) = (
+                    -2.6 + (cx as f64 + 0.5) * res,
+                    -2.6 + (cy as f64 + 0.5) * res,
+                );
                 if x >= x0 && x <= x1 && y >= y0 && y <= y1 {
                     grid.cells[cy * n + cx] = WALL;
                 }
@@ -370,7 +373,10 @@ fn arena() -> World {
     // A round pillar of 0.25 m radius at (1.6, 0.0).
     for cy in 0..n {
         for cx in 0..n {
-            let (x, y) = (-2.6 + (cx as f64 + 0.5) * res, -2.6 + (cy as f64 + 0.5) * res);
+            let (x, y) = (
+                -2.6 + (cx as f64 + 0.5) * res,
+                -2.6 + (cy as f64 + 0.5) * res,
+            );
             if (x - 1.6).hypot(y) <= 0.25 {
                 grid.cells[cy * n + cx] = WALL;
             }
@@ -391,7 +397,10 @@ mod tests {
             // Every direction hits a wall within the world's size: the world is closed.
             for k in 0..360 {
                 let a = f64::from(k).to_radians();
-                assert!(w.raycast(0.0, 0.0, a, 20.0).is_some(), "{name}: ray {k} escapes");
+                assert!(
+                    w.raycast(0.0, 0.0, a, 20.0).is_some(),
+                    "{name}: ray {k} escapes"
+                );
             }
             let reach = w.reachable_cells(0.1).iter().filter(|&&r| r).count();
             assert!(reach > 1000, "{name}: {reach} reachable cells");
@@ -404,9 +413,7 @@ mod tests {
         let reach = w.reachable_cells(0.1);
         for y in 0..5 {
             for x in 0..5 {
-                let c = w
-                    .grid
-                    .world_to_cell(f64::from(x) * 0.7, f64::from(y) * 0.7);
+                let c = w.grid.world_to_cell(f64::from(x) * 0.7, f64::from(y) * 0.7);
                 assert!(reach[w.grid.index(c).unwrap()], "corridor ({x}, {y})");
             }
         }
@@ -440,7 +447,10 @@ mod tests {
                 "under CI the data tests must not skip: {} missing",
                 path.display()
             );
-            eprintln!("SKIPPED: no BotLab data at {} (set BOTLAB_DATA)", path.display());
+            eprintln!(
+                "SKIPPED: no BotLab data at {} (set BOTLAB_DATA)",
+                path.display()
+            );
             return;
         }
         let path = path.to_string_lossy().into_owned();
@@ -448,7 +458,10 @@ mod tests {
         assert!(!w.collides(0.0, 0.0, 0.1));
         for k in 0..72 {
             let a = f64::from(k * 5).to_radians();
-            assert!(w.raycast(0.0, 0.0, a, 15.0).is_some(), "ray {k} escapes the arena");
+            assert!(
+                w.raycast(0.0, 0.0, a, 15.0).is_some(),
+                "ray {k} escapes the arena"
+            );
         }
         let e = World::open("nope.txt", WorldConfig::default()).unwrap_err();
         assert!(e.to_string().contains("unknown world"), "{e}");
