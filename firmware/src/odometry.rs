@@ -18,7 +18,13 @@ pub struct Odometry {
     /// The last step's (distance m, turn rad, time s).
     last: (f32, f32, f32),
     gyro_used: u32,
+    /// Turn per step by the wheels and by the gyro, low-passed (see `update`).
+    turn_lp: (f32, f32),
 }
+
+/// Weight of a new step in the low-passed turns: about 20 steps (40 ms at 500 Hz) of
+/// memory, enough to average encoder quantisation at low speed.
+const TURN_LP: f32 = 0.05;
 
 /// Updates between recomputing cos and sin of the heading from the angle, so rounding in
 /// the incremental rotation never accumulates.
@@ -47,6 +53,7 @@ impl Odometry {
             since_resync: 0,
             last: (0.0, 0.0, 1.0),
             gyro_used: 0,
+            turn_lp: (0.0, 0.0),
         }
     }
 
@@ -90,10 +97,15 @@ impl Odometry {
         let ds = 0.5 * (dl_m + dr_m);
         let mut dtheta = (dr_m - dl_m) / self.wheel_base_m;
         if let Some(g) = gyro_z_rad_s.filter(|g| g.is_finite()) {
-            // |g - dtheta / dt| > threshold, without the division.
+            // Decide on low-passed turns, not on this step's: at a high control rate a slow
+            // turn moves the encoders one tick every few dozen steps, and comparing single
+            // steps would call every tick a slip and drop it.
             let g_turn = g * dt_s;
+            let (w, gy) = &mut self.turn_lp;
+            *w += TURN_LP * (dtheta - *w);
+            *gy += TURN_LP * (g_turn - *gy);
             if self.gyro_threshold_rad_s > 0.0
-                && libm::fabsf(g_turn - dtheta) > self.gyro_threshold_rad_s * dt_s
+                && libm::fabsf(*gy - *w) > self.gyro_threshold_rad_s * dt_s
             {
                 dtheta = g_turn;
                 self.gyro_used += 1;
@@ -188,8 +200,9 @@ mod tests {
         for _ in 0..100 {
             o.update(0.0, 0.002, Some(0.0), 0.01);
         }
-        assert!(o.pose().theta_rad.abs() < 1e-6);
-        assert_eq!(o.gyro_used(), 100);
+        // The low-pass needs a step before it sees the slip.
+        assert!(o.pose().theta_rad.abs() < 0.013, "{}", o.pose().theta_rad);
+        assert_eq!(o.gyro_used(), 99);
         // Agreeing sensors: the wheels are kept.
         let mut o = Odometry::new(0.156, 0.1);
         o.update(0.0, 0.00156, Some(1.0), 0.01);
@@ -222,6 +235,32 @@ mod tests {
         // A sharp turn in one step takes the direct path.
         o.update(-0.05, 0.05, None, 0.002);
         assert!((wrap(o.pose().theta_rad - p.theta_rad) - 0.1 / b).abs() < 1e-4);
+    }
+
+    #[test]
+    fn a_slow_turn_with_quantised_ticks_keeps_its_angle() {
+        // 0.078 rad/s in place at 500 Hz: each wheel ticks once every ~45 ms (0.27 mm per
+        // tick), the gyro reads the true rate. The odometry must keep the ticks' turn.
+        let (b, m_per_tick) = (0.156f32, 2.0 * PI * 0.042 / 979.62);
+        let mut o = Odometry::new(b, 0.1);
+        let v = 0.006f32;
+        let (mut l, mut r) = (0i32, 0i32);
+        for k in 1..=5000 {
+            let t = k as f32 * 0.002;
+            let (nl, nr) = (
+                libm::floorf(-v * t / m_per_tick) as i32,
+                libm::floorf(v * t / m_per_tick) as i32,
+            );
+            let (dl, dr) = ((nl - l) as f32 * m_per_tick, (nr - r) as f32 * m_per_tick);
+            (l, r) = (nl, nr);
+            o.update(dl, dr, Some(2.0 * v / b), 0.002);
+        }
+        let truth = 2.0 * v / b * 10.0;
+        assert!(
+            (o.pose().theta_rad - truth).abs() < 0.01,
+            "{} vs {truth}",
+            o.pose().theta_rad
+        );
     }
 
     #[test]

@@ -2,6 +2,8 @@
 #![forbid(unsafe_code)]
 
 pub mod bench;
+pub mod clock;
+pub mod link;
 /// Occupancy grids and their files (the `botlab-map` crate).
 pub use botlab_map as map;
 pub mod planning;

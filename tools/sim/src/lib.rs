@@ -5,9 +5,11 @@ pub mod lidar;
 pub mod mcu;
 pub mod rng;
 pub mod robot;
+pub mod serve;
 pub mod sim;
 pub mod world;
 
 pub use botlab_protocol as protocol;
+pub use serve::{Faults, ServeOptions, SimClock, SimServer, Transport};
 pub use sim::{Sim, SimConfig};
 pub use world::{Pose, World, WorldConfig};

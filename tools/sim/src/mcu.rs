@@ -66,6 +66,7 @@ pub struct MockMcu {
     pub executed: Vec<Executed>,
     /// Resets so far.
     pub resets: u32,
+    tripped_at_us: Option<u64>,
 }
 
 impl MockMcu {
@@ -83,6 +84,7 @@ impl MockMcu {
             options,
             executed: Vec::new(),
             resets: 0,
+            tripped_at_us: None,
         };
         // The board introduces itself at boot; a host already listening learns of the reset.
         let hello = m.hello();
@@ -112,6 +114,16 @@ impl MockMcu {
     /// The boot id.
     pub fn boot_id(&self) -> u32 {
         self.boot_id
+    }
+
+    /// When the command watchdog last tripped (while it stays tripped), MCU time, us.
+    pub fn watchdog_tripped_at_us(&self) -> Option<u64> {
+        self.tripped_at_us
+    }
+
+    /// What the MCU's frame decoder counted since boot.
+    pub fn decoder_stats(&self) -> botlab_protocol::DecoderStats {
+        *self.decoder.stats()
     }
 
     /// The controller, to read its state.
@@ -158,6 +170,15 @@ impl MockMcu {
             accel_m_s2: [0.0, 0.0, 9.81],
         };
         self.controller.step(now_us, counts, Some(imu), 7400);
+        let tripped = self
+            .controller
+            .status()
+            .contains(botlab_protocol::Status::WATCHDOG_TRIPPED);
+        match (tripped, self.tripped_at_us) {
+            (true, None) => self.tripped_at_us = Some(now_us),
+            (false, Some(_)) => self.tripped_at_us = None,
+            _ => {}
+        }
         if let Some(t) = self.controller.telemetry(now_us) {
             if self.controller.connected() {
                 self.send(&McuMsg::Telemetry(t));
