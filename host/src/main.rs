@@ -21,10 +21,20 @@ enum Command {
     PlanTest(cmd::plan::PlanTestArgs),
     /// Plan one path on a map.
     Plan(cmd::plan::PlanArgs),
-    /// Measure speed: `protocol`, `astar`.
+    /// Measure speed: `protocol`, `astar`, `sim`.
     Bench {
         #[command(subcommand)]
         what: cmd::bench::BenchCmd,
+    },
+    /// The simulated robot: `serve` it behind a pseudo-terminal.
+    Sim {
+        #[command(subcommand)]
+        what: cmd::sim::SimCmd,
+    },
+    /// Talk to a motor controller: `stats`, `drive`.
+    Link {
+        #[command(subcommand)]
+        what: cmd::link::LinkCmd,
     },
 }
 
@@ -44,5 +54,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Bench { what } => cmd::bench::run(what),
         Command::PlanTest(a) => cmd::plan::plan_test(a),
         Command::Plan(a) => cmd::plan::plan(a),
+        Command::Sim { what } => cmd::sim::run(what),
+        Command::Link { what } => cmd::link::run(what),
     }
 }

@@ -26,12 +26,23 @@ fn room() -> World {
     World::from_grid("room", g, WorldConfig::default())
 }
 
+/// The tests pace the simulator to the wall clock; one at a time keeps CI's two cores from
+/// starving a simulation of the CPU it is paced against.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 struct Rig {
-    server: SimServer,
+    // Dropped last: the simulator and link stop before the next test starts.
     link: Link,
+    server: SimServer,
+    _turn: std::sync::MutexGuard<'static, ()>,
 }
 
 fn rig(config: SimConfig, options: ServeOptions) -> Rig {
+    let turn = one_at_a_time();
     let server = SimServer::start(Sim::new(room(), config), options).expect("start the simulator");
     let path = server.path().expect("a pseudo-terminal");
     let link = Link::start(
@@ -39,7 +50,11 @@ fn rig(config: SimConfig, options: ServeOptions) -> Rig {
         LinkConfig::default(),
         Arc::new(server.clock()),
     );
-    Rig { server, link }
+    Rig {
+        link,
+        server,
+        _turn: turn,
+    }
 }
 
 fn quiet() -> SimConfig {
@@ -354,6 +369,53 @@ fn an_mcu_reset_is_noticed_and_the_parameters_sent_again() {
     // And it obeys.
     r.hold(twist(0.2, 0.0), 800);
     assert!(r.server.with_sim(|s| s.robot.wheel_speed_m_s[0]) > 0.15);
+}
+
+#[test]
+fn the_in_process_pipe_carries_the_same_link() {
+    let _turn = one_at_a_time();
+    let server = SimServer::start(
+        Sim::new(room(), quiet()),
+        ServeOptions {
+            speed: 10.0,
+            transport: Transport::Pipe,
+            ..ServeOptions::default()
+        },
+    )
+    .unwrap();
+    let pipe = server.pipe().unwrap();
+    let mut first = Some(pipe);
+    let link = Link::start(
+        Box::new(botlab::link::PipeOpener(move || first.take())),
+        LinkConfig::default(),
+        Arc::new(server.clock()),
+    );
+    link.wait_connected(Duration::from_secs(2)).unwrap();
+    let end = server.clock().now_us() + 1_000_000;
+    while server.clock().now_us() < end {
+        link.send(twist(0.25, 0.0));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let v = server.with_sim(|s| s.robot.wheel_speed_m_s[0]);
+    assert!((v - 0.25).abs() < 0.02, "{v}");
+}
+
+#[test]
+fn a_missing_device_is_named_with_the_reason() {
+    let link = Link::start(
+        Box::new(SerialOpener::new("/dev/botlab-no-such-tty")),
+        LinkConfig::default(),
+        Arc::new(botlab::clock::WallClock::new()),
+    );
+    let e = link
+        .wait_connected(Duration::from_millis(200))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/dev/botlab-no-such-tty") && e.contains("cannot open it"),
+        "{e}"
+    );
+    assert!(link.stats().open_failures >= 1);
 }
 
 #[test]

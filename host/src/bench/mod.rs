@@ -3,6 +3,7 @@
 
 pub mod astar;
 pub mod protocol;
+pub mod sim;
 
 use std::time::Instant;
 

@@ -111,6 +111,17 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Simulated seconds per wall second, with the lidar on and off.
+    Sim {
+        #[command(flatten)]
+        world: super::sim::WorldArgs,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Encode + decode time and wire size of a Telemetry frame.
     Protocol {
         /// Print one JSON object instead of a table.
@@ -125,6 +136,30 @@ pub enum BenchCmd {
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
         BenchCmd::Astar { dir, repeats, json } => astar(dir, repeats, json),
+        BenchCmd::Sim {
+            world,
+            seconds,
+            json,
+        } => {
+            let w = world.load(botlab_sim::robot::RobotConfig::default().body_radius_m)?;
+            let r = bench::sim::run(&w, seconds, world.seed);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                for s in &r.runs {
+                    println!(
+                        "{}: lidar {:<3}  {:.0} s simulated in {:.3} s: {:.0}x real time ({} scans)",
+                        r.world,
+                        if s.lidar { "on" } else { "off" },
+                        s.sim_s,
+                        s.wall_s,
+                        s.speedup,
+                        s.scans
+                    );
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         BenchCmd::Protocol { json, samples } => {
             let r = bench::protocol::run(samples.max(1));
             if json {

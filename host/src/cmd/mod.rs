@@ -1,7 +1,9 @@
 //! One module per subcommand: parse arguments, call the library, print.
 
 pub mod bench;
+pub mod link;
 pub mod plan;
+pub mod sim;
 
 /// The data directory: `$BOTLAB_DATA`, else `../shared/data`.
 pub fn data_dir() -> std::path::PathBuf {

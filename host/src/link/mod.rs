@@ -145,7 +145,7 @@ pub enum LinkError {
     #[error("{0}")]
     Refused(String),
     /// No MCU answered in time.
-    #[error("no MCU answered on {port} within {waited_ms} ms (state: {state})")]
+    #[error("no MCU answered on {port} within {waited_ms} ms ({state})")]
     Timeout {
         /// The port.
         port: String,
@@ -165,6 +165,7 @@ struct Shared {
     desired_params: Option<Params>,
     mcu_params: Option<Params>,
     last_nack: Option<Nack>,
+    last_open_error: Option<String>,
     queue: VecDeque<HostMsg>,
 }
 
@@ -199,6 +200,7 @@ impl Link {
                 desired_params: None,
                 mcu_params: None,
                 last_nack: None,
+                last_open_error: None,
                 queue: VecDeque::new(),
             }),
             stop: AtomicBool::new(false),
@@ -290,11 +292,16 @@ impl Link {
                 LinkState::Connected { .. } => return Ok(()),
                 LinkState::Refused(m) => return Err(LinkError::Refused(m)),
                 s if start.elapsed() >= timeout => {
+                    let state = match (s, self.inner.lock().last_open_error.clone()) {
+                        (LinkState::Connecting, Some(e)) => format!("cannot open it: {e}"),
+                        (LinkState::Handshaking, _) => "open, but no Hello came back".into(),
+                        (s, _) => format!("{s:?}"),
+                    };
                     return Err(LinkError::Timeout {
                         port: self.port_name.clone(),
                         waited_ms: timeout.as_millis() as u64,
-                        state: format!("{s:?}"),
-                    })
+                        state,
+                    });
                 }
                 _ => std::thread::sleep(Duration::from_millis(2)),
             }
@@ -371,8 +378,12 @@ impl Worker {
                         }
                         self.hello();
                     }
-                    Err(_) => {
-                        self.inner.lock().stats.open_failures += 1;
+                    Err(e) => {
+                        {
+                            let mut s = self.inner.lock();
+                            s.stats.open_failures += 1;
+                            s.last_open_error = Some(e.to_string());
+                        }
                         std::thread::sleep(Duration::from_millis(backoff));
                         backoff = (backoff * 2).min(self.config.reconnect_max_ms);
                         continue;

@@ -1,0 +1,162 @@
+//! `botlab link ...`: talk to a motor controller (a robot's or the simulator's).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+
+use botlab::clock::WallClock;
+use botlab::link::{Link, LinkConfig, LinkState, SerialOpener};
+use botlab_protocol::{HostMsg, Twist};
+
+#[derive(Subcommand)]
+pub enum LinkCmd {
+    /// Connect, listen for a while and print the link's statistics.
+    Stats(StatsArgs),
+    /// Drive with a constant twist for a while, then stop.
+    Drive(DriveArgs),
+}
+
+#[derive(Args)]
+pub struct PortArgs {
+    /// The MCU's serial device.
+    #[arg(long, default_value = "/dev/ttyACM0")]
+    port: PathBuf,
+    /// Baud rate (a UART; USB CDC ignores it).
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+}
+
+#[derive(Args)]
+pub struct StatsArgs {
+    #[command(flatten)]
+    port: PortArgs,
+    /// Seconds to listen.
+    #[arg(long, default_value_t = 3.0)]
+    seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct DriveArgs {
+    #[command(flatten)]
+    port: PortArgs,
+    /// Forward speed, m/s.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    v: f32,
+    /// Turn rate, rad/s.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    omega: f32,
+    /// Seconds to drive.
+    #[arg(long, default_value_t = 1.0)]
+    seconds: f64,
+}
+
+pub fn run(cmd: LinkCmd) -> Result<ExitCode> {
+    match cmd {
+        LinkCmd::Stats(a) => stats(a),
+        LinkCmd::Drive(a) => drive(a),
+    }
+}
+
+fn connect(p: &PortArgs) -> Result<Link> {
+    let opener = SerialOpener {
+        path: p.port.clone(),
+        baud: p.baud,
+    };
+    let link = Link::start(
+        Box::new(opener),
+        LinkConfig::default(),
+        Arc::new(WallClock::new()),
+    );
+    link.wait_connected(Duration::from_secs(3))
+        .with_context(|| format!("connecting to {}", p.port.display()))?;
+    Ok(link)
+}
+
+fn stats(a: StatsArgs) -> Result<ExitCode> {
+    let link = connect(&a.port)?;
+    std::thread::sleep(Duration::from_secs_f64(a.seconds));
+    let st = link.stats();
+    let state = link.state();
+    let tel = link.telemetry();
+    if a.json {
+        let t = tel.map(|t| {
+            serde_json::json!({
+                "mcu_time_us": t.telemetry.mcu_time_us,
+                "pose": [t.telemetry.pose.x_m, t.telemetry.pose.y_m, t.telemetry.pose.theta_rad],
+                "wheel_speed_mm_s": t.telemetry.wheel_speed_mm_s,
+                "battery_mv": t.telemetry.battery_mv,
+                "status": t.telemetry.status.0,
+            })
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "port": a.port.port.display().to_string(),
+                "state": format!("{state:?}"),
+                "stats": st,
+                "telemetry": t,
+            }))?
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let LinkState::Connected {
+        boot_id,
+        firmware,
+        board,
+    } = &state
+    {
+        println!(
+            "{}: {board} firmware {firmware}, boot {boot_id:08x}",
+            a.port.port.display()
+        );
+    }
+    println!(
+        "frames in {} ({} telemetry, {} acks, {} nacks), out {}; lost {}; CRC errors {}, COBS errors {}, malformed {}, resyncs {}",
+        st.frames_rx, st.telemetry, st.acks, st.nacks, st.frames_tx, st.lost, st.crc_errors, st.cobs_errors, st.malformed, st.resyncs
+    );
+    println!(
+        "round trip: mean {:.2} ms, max {:.2} ms over {}; reconnects {}, MCU resets {}",
+        st.rtt_us_mean / 1000.0,
+        st.rtt_us_max as f64 / 1000.0,
+        st.rtt_samples,
+        st.connects.saturating_sub(1),
+        st.mcu_resets
+    );
+    if let Some(t) = tel {
+        let p = t.telemetry.pose;
+        println!(
+            "odometry ({:+.3}, {:+.3}, {:+.3}), wheels {:?} mm/s, status {:#06x}",
+            p.x_m, p.y_m, p.theta_rad, t.telemetry.wheel_speed_mm_s, t.telemetry.status.0
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn drive(a: DriveArgs) -> Result<ExitCode> {
+    let link = connect(&a.port)?;
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < a.seconds {
+        link.send(HostMsg::Twist(Twist {
+            v_m_s: a.v,
+            omega_rad_s: a.omega,
+        }));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    link.send(HostMsg::Stop);
+    std::thread::sleep(Duration::from_millis(50));
+    if let Some(t) = link.telemetry() {
+        let p = t.telemetry.pose;
+        println!(
+            "odometry ({:+.3}, {:+.3}, {:+.3})",
+            p.x_m, p.y_m, p.theta_rad
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,163 @@
+//! `botlab sim ...`: the simulated robot.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+
+use botlab_sim::{
+    Faults, Pose, ServeOptions, Sim, SimConfig, SimServer, Transport, World, WorldConfig,
+};
+
+/// Which world and where the robot starts.
+#[derive(Args, Debug, Clone)]
+pub struct WorldArgs {
+    /// A shipped world (`maze`, `arena`), a BotLab `.map` or a map_server `.yaml`.
+    #[arg(long, default_value = "maze")]
+    pub world: String,
+    /// Start pose `X,Y,THETA` (m, m, rad).
+    #[arg(long, value_parser = parse_pose, default_value = "0,0,0", allow_hyphen_values = true)]
+    pub start: Pose,
+    /// Treat unknown cells as free instead of as walls.
+    #[arg(long)]
+    pub unknown_free: bool,
+    /// Seed of every random number in the run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+fn parse_pose(s: &str) -> Result<Pose, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{p}` is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, theta] => Ok(Pose::new(x, y, theta)),
+        _ => Err(format!("expected X,Y,THETA, found {} numbers", v.len())),
+    }
+}
+
+impl WorldArgs {
+    /// Loads the world with its start pose.
+    pub fn load(&self, body_radius_m: f64) -> Result<World> {
+        let cfg = WorldConfig {
+            unknown_solid: !self.unknown_free,
+        };
+        let world =
+            World::open(&self.world, cfg).with_context(|| format!("world {}", self.world))?;
+        Ok(world.with_start(self.start, body_radius_m)?)
+    }
+}
+
+#[derive(Subcommand)]
+pub enum SimCmd {
+    /// Run the simulated robot behind a pseudo-terminal and print its path.
+    Serve(ServeArgs),
+}
+
+#[derive(Args)]
+pub struct ServeArgs {
+    #[command(flatten)]
+    world: WorldArgs,
+    /// Simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// A stable symlink to the pseudo-terminal (follows it across replugs).
+    #[arg(long, default_value = "/tmp/botlab-sim-tty")]
+    link: PathBuf,
+    /// Probability that a byte is lost, each direction.
+    #[arg(long, default_value_t = 0.0)]
+    drop: f64,
+    /// Probability that a byte is corrupted, each direction.
+    #[arg(long, default_value_t = 0.0)]
+    corrupt: f64,
+    /// Latency added to every byte, ms of simulation time.
+    #[arg(long, default_value_t = 0)]
+    delay_ms: u64,
+    /// Stop after this many wall seconds (default: run until killed).
+    #[arg(long)]
+    seconds: Option<f64>,
+}
+
+pub fn run(cmd: SimCmd) -> Result<ExitCode> {
+    match cmd {
+        SimCmd::Serve(a) => serve(a),
+    }
+}
+
+fn serve(a: ServeArgs) -> Result<ExitCode> {
+    let config = SimConfig {
+        seed: a.world.seed,
+        ..SimConfig::default()
+    };
+    let world = a.world.load(config.robot.body_radius_m)?;
+    let name = world.name.clone();
+    let faults = Faults {
+        drop_rate: a.drop,
+        corrupt_rate: a.corrupt,
+        delay_us: a.delay_ms * 1000,
+    };
+    let server = SimServer::start(
+        Sim::new(world, config),
+        ServeOptions {
+            speed: a.speed,
+            to_mcu: faults,
+            to_host: faults,
+            transport: Transport::Pty {
+                link: Some(a.link.clone()),
+            },
+        },
+    )
+    .context("starting the simulator's pseudo-terminal")?;
+    let device = server
+        .device()
+        .map(|d| d.display().to_string())
+        .unwrap_or_default();
+    println!(
+        "botlab sim: the robot in {name} is on {} ({device}); try `botlab link stats --port {}`",
+        a.link.display(),
+        a.link.display()
+    );
+    let tty = std::io::stdout().is_terminal();
+    let start = Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(250));
+        if let Some(s) = a.seconds {
+            if start.elapsed().as_secs_f64() >= s {
+                break;
+            }
+        }
+        if tty {
+            let (t, p, c) = server.with_sim(|s| (s.time_us(), s.truth(), s.robot.collisions));
+            print!(
+                "\r  sim {:8.2} s  pose ({:+.3}, {:+.3}, {:+.3})  collisions {c}   ",
+                t as f64 * 1e-6,
+                p.x,
+                p.y,
+                p.theta
+            );
+            use std::io::Write;
+            let _ = std::io::stdout().flush();
+        }
+    }
+    let (to_mcu, to_host) = server.fault_stats();
+    let t = server.with_sim(|s| s.time_us());
+    println!(
+        "\nbotlab sim: {:.1} s simulated; bytes to the MCU {} ({} dropped, {} corrupted), to the host {} ({} dropped, {} corrupted)",
+        t as f64 * 1e-6,
+        to_mcu.bytes,
+        to_mcu.dropped,
+        to_mcu.corrupted,
+        to_host.bytes,
+        to_host.dropped,
+        to_host.corrupted
+    );
+    Ok(ExitCode::SUCCESS)
+}
