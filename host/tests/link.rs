@@ -369,6 +369,23 @@ fn an_mcu_reset_is_noticed_and_the_parameters_sent_again() {
     // And it obeys.
     r.hold(twist(0.2, 0.0), 800);
     assert!(r.server.with_sim(|s| s.robot.wheel_speed_m_s[0]) > 0.15);
+
+    // A plain reset (flash kept): noticed too, and the robot obeys again.
+    r.server.reset_mcu();
+    assert!(r.wait_for(Duration::from_secs(3), |s| s.mcu.resets == 1));
+    let t0 = Instant::now();
+    while r.link.stats().mcu_resets < 2 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(3),
+            "{:?}",
+            r.link.stats()
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    r.link.wait_connected(Duration::from_secs(1)).unwrap();
+    r.hold(twist(0.25, 0.0), 800);
+    assert!(r.server.with_sim(|s| s.robot.wheel_speed_m_s[0]) > 0.2);
+    assert_eq!(r.server.with_sim(|s| *s.mcu.controller().params()), p);
 }
 
 #[test]
