@@ -256,8 +256,8 @@ pub fn odometry_arc() -> Outcome {
     )
 }
 
-/// A motor that only remembers its duty.
-struct CellMotor<'a>(&'a Cell<f32>);
+/// A motor that only remembers its duty (for checks and step-cost measurements).
+pub struct CellMotor<'a>(pub &'a Cell<f32>);
 
 impl Motor for CellMotor<'_> {
     fn set(&mut self, duty: f32) {

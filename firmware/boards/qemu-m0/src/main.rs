@@ -13,8 +13,7 @@ use core::cell::Cell;
 use core::ptr::{read_volatile, write_volatile};
 
 use botlab_firmware::controller::{Controller, ImuSample};
-use botlab_firmware::motor::{Motor, MotorConfig};
-use botlab_firmware::selftest;
+use botlab_firmware::selftest::{self, CellMotor};
 use botlab_protocol::{
     encode, HostHello, HostMsg, McuMsg, Params, Twist, MCU_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
 };
@@ -68,21 +67,6 @@ fn known_loop(turns: u32) {
     unsafe {
         core::arch::asm!("2:", "subs {0}, #1", "bne 2b", inout(reg) turns => _, options(nomem, nostack));
     }
-}
-
-struct CellMotor<'a>(&'a Cell<f32>);
-
-impl Motor for CellMotor<'_> {
-    fn set(&mut self, duty: f32) {
-        self.0.set(duty);
-    }
-    fn coast(&mut self) {
-        self.0.set(0.0);
-    }
-    fn brake(&mut self) {
-        self.0.set(0.0);
-    }
-    fn configure(&mut self, _: MotorConfig) {}
 }
 
 /// Mean instructions per control step over `steps` steps of a robot driving an arc, with
