@@ -7,3 +7,4 @@ pub mod link;
 /// Occupancy grids and their files (the `botlab-map` crate).
 pub use botlab_map as map;
 pub mod planning;
+pub mod slam;

@@ -1,0 +1,118 @@
+//! The odometry action model: an initial rotation, a translation and a final rotation, each
+//! perturbed (report eq. 6-12, after sample_motion_model_odometry, Probabilistic Robotics
+//! p. 136), with the min() limits of eq. 9 and 11 so that driving backwards does not turn
+//! into two half-turns and explode the cloud.
+
+use crate::slam::pose::{wrap, Pose};
+use crate::slam::rng::Rng;
+
+/// Noise parameters (report TABLE II).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActionConfig {
+    /// Rotation noise from rotation.
+    pub k1: f64,
+    /// Rotation noise from translation, rad/m.
+    pub k2: f64,
+    /// Translation noise from translation.
+    pub k3: f64,
+    /// Translation noise from rotation, m/rad.
+    pub k4: f64,
+    /// Below this translation (m) and rotation (rad) the robot has not moved: no diffusion.
+    pub min_motion: (f64, f64),
+}
+
+impl Default for ActionConfig {
+    fn default() -> Self {
+        Self {
+            k1: 0.3,
+            k2: 0.3,
+            k3: 0.2,
+            k4: 0.05,
+            min_motion: (1e-4, 1e-4),
+        }
+    }
+}
+
+/// One odometry step decomposed: (alpha, delta_s, delta_theta), with alpha the turn towards
+/// the direction of travel. A step that goes backwards is decomposed with the travel
+/// reversed, so alpha stays small (the limitation of the report's section III-A2a).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Initial rotation, rad.
+    pub alpha: f64,
+    /// Signed translation, m (negative backwards).
+    pub ds: f64,
+    /// Total rotation, rad.
+    pub dtheta: f64,
+}
+
+impl Motion {
+    /// The motion between two odometry poses.
+    pub fn between(prev: &Pose, now: &Pose) -> Self {
+        let (dx, dy) = (now.x - prev.x, now.y - prev.y);
+        let mut ds = dx.hypot(dy);
+        let dtheta = wrap(now.theta - prev.theta);
+        let mut alpha = if ds > 1e-9 {
+            wrap(dy.atan2(dx) - prev.theta)
+        } else {
+            0.0
+        };
+        if alpha.abs() > std::f64::consts::FRAC_PI_2 {
+            alpha = wrap(alpha - std::f64::consts::PI);
+            ds = -ds;
+        }
+        Self { alpha, ds, dtheta }
+    }
+
+    /// Whether it is below the threshold of motion.
+    pub fn is_still(&self, cfg: &ActionConfig) -> bool {
+        self.ds.abs() < cfg.min_motion.0 && self.dtheta.abs() < cfg.min_motion.1
+    }
+}
+
+/// Applies `m` to `p` with noise (eq. 9-12).
+pub fn sample(p: &Pose, m: &Motion, cfg: &ActionConfig, rng: &mut Rng) -> Pose {
+    let ds = m.ds.abs();
+    let rot2 = wrap(m.dtheta - m.alpha);
+    // Eq. 9-11, read as standard deviations (with TABLE II's values, variances would
+    // spread 0.12 rad per 5 cm driven). The min() caps rotation noise at twice the turn,
+    // with a floor so that straight driving keeps a little heading noise.
+    let floor = 2.0 * m.dtheta.abs().max(0.005);
+    let sd1 = (cfg.k1 * m.alpha.abs() + cfg.k2 * ds).min(floor);
+    let sd2 = cfg.k3 * ds + cfg.k4 * m.dtheta.abs();
+    let sd3 = (cfg.k1 * rot2.abs() + cfg.k2 * ds).min(floor);
+    let e1 = rng.normal(sd1);
+    let e2 = rng.normal(sd2);
+    let e3 = rng.normal(sd3);
+    let heading = p.theta + m.alpha + e1;
+    let s = m.ds + e2 * m.ds.signum();
+    Pose::new(
+        p.x + s * heading.cos(),
+        p.y + s * heading.sin(),
+        wrap(p.theta + m.dtheta + e1 + e3),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backwards_stays_small_and_noise_scales() {
+        let m = Motion::between(&Pose::new(0.0, 0.0, 0.0), &Pose::new(-0.1, 0.0, 0.0));
+        assert!(m.alpha.abs() < 1e-12 && (m.ds + 0.1).abs() < 1e-12);
+        let cfg = ActionConfig::default();
+        let mut rng = Rng::new(3);
+        let n = 4000;
+        let pts: Vec<Pose> = (0..n).map(|_| sample(&Pose::default(), &m, &cfg, &mut rng)).collect();
+        let mean_x = pts.iter().map(|p| p.x).sum::<f64>() / n as f64;
+        assert!((mean_x + 0.1).abs() < 0.01, "{mean_x}");
+        // Driving straight back: the heading spread stays within the 2 |dtheta| floor.
+        let spread = pts.iter().map(|p| p.theta.abs()).fold(0.0, f64::max);
+        assert!(spread < 0.2, "heading exploded: {spread}");
+        // No motion, no diffusion is the filter's rule; here, a pure turn moves no one.
+        let turn = Motion::between(&Pose::default(), &Pose::new(0.0, 0.0, 0.5));
+        let p = sample(&Pose::default(), &turn, &cfg, &mut rng);
+        assert!(p.x.hypot(p.y) < 0.05);
+    }
+}

@@ -1,0 +1,12 @@
+//! SLAM: occupancy-grid mapping and Monte Carlo localisation (the BotLab report's section
+//! II-B), with lidar odometry and global localisation.
+
+pub mod mapping;
+pub mod mcl;
+pub mod pose;
+pub mod rng;
+pub mod scan;
+
+pub use mapping::{Mapper, MappingConfig};
+pub use pose::{Pose, Stamped};
+pub use scan::{Beam, LaserScan};

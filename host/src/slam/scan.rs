@@ -1,0 +1,144 @@
+//! Laser scans as SLAM sees them: beams in the robot's frame with their own times, whatever
+//! the source (a BotLab log's clockwise RPLidar, a CARMEN log's SICK, the simulator).
+
+use super::pose::Pose;
+
+/// One beam.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Beam {
+    /// When it was measured, us.
+    pub t_us: i64,
+    /// Direction in the robot's frame, counter-clockwise from forward, rad.
+    pub angle_rad: f32,
+    /// Range, m; 0 or less means no return.
+    pub range_m: f32,
+}
+
+/// One scan.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LaserScan {
+    /// The scan's own timestamp (its trajectory line), us.
+    pub t_us: i64,
+    /// Beams in firing order.
+    pub beams: Vec<Beam>,
+    /// The sensor's pose in the robot's frame (its angle is already in `angle_rad`; this is
+    /// its position).
+    pub sensor: Pose,
+    /// Longest range that is a hit; longer readings are "nothing within range".
+    pub max_range_m: f32,
+}
+
+impl LaserScan {
+    /// Time of the first and last beam, us.
+    pub fn span_us(&self) -> (i64, i64) {
+        match (self.beams.first(), self.beams.last()) {
+            (Some(a), Some(b)) => (a.t_us.min(b.t_us), a.t_us.max(b.t_us)),
+            _ => (self.t_us, self.t_us),
+        }
+    }
+}
+
+/// A beam placed in the world: where it starts, where it ends, and whether the end is a hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedBeam {
+    /// Sensor position, m.
+    pub from: (f64, f64),
+    /// Endpoint, m.
+    pub to: (f64, f64),
+    /// The endpoint is an obstacle (a return within range), not just the end of free space.
+    pub hit: bool,
+}
+
+/// Places every usable beam with the robot pose at its own time: the pose moves linearly
+/// from `start` (at the first beam) to `end` (at the last). Beams shorter than `min_range_m`
+/// are dropped; beams with no return or beyond max range mark free space up to
+/// `free_range_m` (when non-zero) without a hit.
+pub fn place_beams(
+    scan: &LaserScan,
+    start: &Pose,
+    end: &Pose,
+    min_range_m: f32,
+    free_range_m: f32,
+) -> Vec<PlacedBeam> {
+    let (t0, t1) = scan.span_us();
+    let span = (t1 - t0).max(1) as f64;
+    let mut out = Vec::with_capacity(scan.beams.len());
+    for b in &scan.beams {
+        let (r, hit) = if b.range_m > 0.0 && b.range_m <= scan.max_range_m {
+            if b.range_m < min_range_m {
+                continue;
+            }
+            (b.range_m, true)
+        } else if free_range_m > 0.0 {
+            (free_range_m, false)
+        } else {
+            continue;
+        };
+        let f = ((b.t_us - t0) as f64 / span).clamp(0.0, 1.0);
+        let robot = start.lerp(end, f);
+        let sensor = robot.compose(&scan.sensor);
+        let a = sensor.theta + f64::from(b.angle_rad);
+        out.push(PlacedBeam {
+            from: (sensor.x, sensor.y),
+            to: (
+                sensor.x + f64::from(r) * a.cos(),
+                sensor.y + f64::from(r) * a.sin(),
+            ),
+            hit,
+        });
+    }
+    out
+}
+
+/// The scan's beams as endpoints in the robot frame at the scan's end, corrected for the
+/// motion `odometry_start -> odometry_end` during the scan (deskewed once, so the filter
+/// scores every particle with plain rotations). Only hits (returns within range and above
+/// `min_range_m`) are kept.
+pub fn deskewed_endpoints(
+    scan: &LaserScan,
+    odometry_start: &Pose,
+    odometry_end: &Pose,
+    min_range_m: f32,
+) -> Vec<(f32, f32)> {
+    let to_end = odometry_end.inverse();
+    place_beams(scan, odometry_start, odometry_end, min_range_m, 0.0)
+        .iter()
+        .map(|b| {
+            let p = to_end.compose(&Pose::new(b.to.0, b.to.1, 0.0));
+            (p.x as f32, p.y as f32)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scan() -> LaserScan {
+        LaserScan {
+            t_us: 100,
+            beams: vec![
+                Beam { t_us: 0, angle_rad: 0.0, range_m: 1.0 },
+                Beam { t_us: 50, angle_rad: 1.5707964, range_m: 0.0 },
+                Beam { t_us: 100, angle_rad: 0.0, range_m: 1.0 },
+                Beam { t_us: 100, angle_rad: 0.0, range_m: 0.05 },
+            ],
+            sensor: Pose::default(),
+            max_range_m: 10.0,
+        }
+    }
+
+    #[test]
+    fn beams_follow_the_moving_pose() {
+        let s = scan();
+        let placed = place_beams(&s, &Pose::new(0.0, 0.0, 0.0), &Pose::new(0.5, 0.0, 0.0), 0.1, 2.0);
+        assert_eq!(placed.len(), 3, "the too-short beam is dropped");
+        assert!((placed[0].to.0 - 1.0).abs() < 1e-9);
+        assert!((placed[2].to.0 - 1.5).abs() < 1e-9, "last beam from the end pose");
+        assert!(!placed[1].hit && (placed[1].to.1 - 2.0).abs() < 1e-6, "no return: free to 2 m");
+        // Deskewed into the end frame: the first beam's wall is 0.5 m ahead of the end pose.
+        let e = deskewed_endpoints(&s, &Pose::default(), &Pose::new(0.5, 0.0, 0.0), 0.1);
+        assert_eq!(e.len(), 2);
+        assert!((e[0].0 - 0.5).abs() < 1e-6 && (e[1].0 - 1.0).abs() < 1e-6);
+    }
+}
