@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod clock;
 pub mod link;
+pub mod logs;
 /// Occupancy grids and their files (the `botlab-map` crate).
 pub use botlab_map as map;
 pub mod planning;

@@ -1,0 +1,138 @@
+//! Logs in and out: readers for the real data (BotLab LCM logs, CARMEN logs) into one event
+//! stream, the TUM trajectory format, and MCAP recordings.
+//!
+//! A reader never panics on its input: a truncated or corrupt log is read up to the damage
+//! and a warning says where.
+
+pub mod carmen;
+pub mod lcm;
+pub mod mcap;
+pub mod tum;
+
+use std::path::Path;
+
+use crate::slam::{LaserScan, Stamped};
+
+/// One thing that happened in a log.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// The robot's odometry pose.
+    Odometry(Stamped),
+    /// A scan.
+    Scan(LaserScan),
+    /// A reference pose (a log's SLAM_POSE, a simulator's truth).
+    Reference(Stamped),
+}
+
+impl Event {
+    /// Its time, us.
+    pub fn t_us(&self) -> i64 {
+        match self {
+            Event::Odometry(s) | Event::Reference(s) => s.t_us,
+            Event::Scan(s) => s.t_us,
+        }
+    }
+}
+
+/// A log read into memory.
+#[derive(Debug, Clone, Default)]
+pub struct Log {
+    /// Events in time order.
+    pub events: Vec<Event>,
+    /// What could not be read, with where.
+    pub warnings: Vec<String>,
+}
+
+impl Log {
+    /// Scans in the log.
+    pub fn scans(&self) -> impl Iterator<Item = &LaserScan> {
+        self.events.iter().filter_map(|e| match e {
+            Event::Scan(s) => Some(s),
+            _ => None,
+        })
+    }
+
+    /// The reference trajectory.
+    pub fn reference(&self) -> Vec<Stamped> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Reference(s) => Some(*s),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The odometry trajectory.
+    pub fn odometry(&self) -> Vec<Stamped> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Odometry(s) => Some(*s),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn sort(&mut self) {
+        self.events.sort_by_key(Event::t_us);
+    }
+}
+
+/// Why a log could not be read at all.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be opened or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not a format this reader knows.
+    #[error("{0}: not a BotLab LCM log (.log), a CARMEN log (.clf, .clf.gz) or an MCAP recording (.mcap)")]
+    UnknownFormat(String),
+    /// Nothing usable in it.
+    #[error("{path}: {what}")]
+    Empty {
+        /// The file.
+        path: String,
+        /// What is missing.
+        what: String,
+    },
+}
+
+fn read_bytes(path: &Path) -> Result<Vec<u8>, LogError> {
+    std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Reads a log by its extension: `.log` (LCM), `.clf` / `.clf.gz` / `.gz` (CARMEN).
+pub fn read(path: &Path, lcm: &lcm::LcmConfig) -> Result<Log, LogError> {
+    let name = path.display().to_string();
+    let lower = name.to_lowercase();
+    let mut log = if lower.ends_with(".log") {
+        lcm::read(&read_bytes(path)?, &name, lcm)
+    } else if lower.ends_with(".mcap") {
+        mcap::read(&read_bytes(path)?, &name)
+    } else if lower.ends_with(".clf") || lower.ends_with(".gz") {
+        let bytes = read_bytes(path)?;
+        let (text, warning) = carmen::decompress(&bytes, &name);
+        let mut log = carmen::read(&text, &name, &carmen::CarmenConfig::default());
+        log.warnings.extend(warning);
+        log
+    } else {
+        return Err(LogError::UnknownFormat(name));
+    };
+    log.sort();
+    if log.scans().next().is_none() {
+        return Err(LogError::Empty {
+            path: name,
+            what: "no laser scans".into(),
+        });
+    }
+    Ok(log)
+}
