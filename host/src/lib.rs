@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod clock;
+pub mod eval;
 pub mod link;
 pub mod logs;
 /// Occupancy grids and their files (the `botlab-map` crate).

@@ -26,6 +26,10 @@ enum Command {
         #[command(subcommand)]
         what: cmd::bench::BenchCmd,
     },
+    /// SLAM over a log: trajectory.tum, map.map/.pgm/.yaml/.png, run.mcap.
+    Slam(cmd::slam::SlamArgs),
+    /// Evaluate a trajectory against relations or a truth trajectory.
+    Eval(cmd::eval::EvalArgs),
     /// The simulated robot: `serve` it behind a pseudo-terminal.
     Sim {
         #[command(subcommand)]
@@ -55,6 +59,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::PlanTest(a) => cmd::plan::plan_test(a),
         Command::Plan(a) => cmd::plan::plan(a),
         Command::Sim { what } => cmd::sim::run(what),
+        Command::Slam(a) => cmd::slam::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
         Command::Link { what } => cmd::link::run(what),
     }
 }

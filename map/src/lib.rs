@@ -4,6 +4,7 @@
 mod format;
 mod grid;
 pub mod pgm;
+pub mod png;
 
 pub use format::{parse_botlab_map, write_botlab_map, MapParseError};
 pub use grid::{cell_index, Cell, OccupancyGrid};

@@ -32,7 +32,10 @@ pub fn decompress(bytes: &[u8], name: &str) -> (String, Option<String>) {
         let mut out = Vec::new();
         let mut dec = flate2::read::MultiGzDecoder::new(bytes);
         let warning = dec.read_to_end(&mut out).err().map(|e| {
-            format!("{name}: gzip stream damaged after {} bytes of text ({e}); read up to there", out.len())
+            format!(
+                "{name}: gzip stream damaged after {} bytes of text ({e}); read up to there",
+                out.len()
+            )
         });
         (String::from_utf8_lossy(&out).into_owned(), warning)
     } else {
@@ -68,7 +71,8 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
         if let Err(what) = parsed {
             bad += 1;
             if bad <= 5 {
-                log.warnings.push(format!("{name}:{line_no}: {tag}: {what}; line skipped"));
+                log.warnings
+                    .push(format!("{name}:{line_no}: {tag}: {what}; line skipped"));
             }
         }
     }
@@ -79,8 +83,11 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
 }
 
 fn num<T: std::str::FromStr>(f: &[&str], i: usize, what: &str) -> Result<T, String> {
-    let s = f.get(i).ok_or_else(|| format!("missing {what} (field {})", i + 2))?;
-    s.parse().map_err(|_| format!("{what}: `{s}` is not a number"))
+    let s = f
+        .get(i)
+        .ok_or_else(|| format!("missing {what} (field {})", i + 2))?;
+    s.parse()
+        .map_err(|_| format!("{what}: `{s}` is not a number"))
 }
 
 fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String> {
@@ -88,7 +95,9 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String
     if n == 0 || n > 10_000 {
         return Err(format!("beam count {n} out of range"));
     }
-    let ranges: Vec<f32> = (0..n).map(|k| num(f, 1 + k, "range")).collect::<Result<_, _>>()?;
+    let ranges: Vec<f32> = (0..n)
+        .map(|k| num(f, 1 + k, "range"))
+        .collect::<Result<_, _>>()?;
     let x: f64 = num(f, n + 1, "x")?;
     let y: f64 = num(f, n + 2, "y")?;
     let theta: f64 = num(f, n + 3, "theta")?;
@@ -101,7 +110,11 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String
         .map(|(k, &r)| Beam {
             t_us,
             angle_rad: -std::f32::consts::FRAC_PI_2 + k as f32 * step,
-            range_m: if r >= cfg.max_range_m || !r.is_finite() { 0.0 } else { r },
+            range_m: if r >= cfg.max_range_m || !r.is_finite() {
+                0.0
+            } else {
+                r
+            },
         })
         .collect();
     Ok((
@@ -111,7 +124,10 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String
             sensor: Pose::default(),
             max_range_m: cfg.max_range_m,
         },
-        Stamped { t_us, pose: Pose::new(x, y, theta) },
+        Stamped {
+            t_us,
+            pose: Pose::new(x, y, theta),
+        },
     ))
 }
 
@@ -126,10 +142,16 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
     if n > 10_000 {
         return Err(format!("beam count {n} out of range"));
     }
-    let ranges: Vec<f32> = (0..n).map(|k| num(f, 8 + k, "range")).collect::<Result<_, _>>()?;
+    let ranges: Vec<f32> = (0..n)
+        .map(|k| num(f, 8 + k, "range"))
+        .collect::<Result<_, _>>()?;
     let m: usize = num(f, 8 + n, "remission count")?;
     let base = 9 + n + m;
-    let robot = Pose::new(num(f, base + 3, "robot_x")?, num(f, base + 4, "robot_y")?, num(f, base + 5, "robot_theta")?);
+    let robot = Pose::new(
+        num(f, base + 3, "robot_x")?,
+        num(f, base + 4, "robot_y")?,
+        num(f, base + 5, "robot_theta")?,
+    );
     let ts: f64 = num(f, base + 11, "ipc_timestamp")?;
     let t_us = seconds_to_us(ts);
     let beams = ranges
@@ -142,7 +164,12 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
         })
         .collect();
     Ok((
-        LaserScan { t_us, beams, sensor: Pose::default(), max_range_m: max },
+        LaserScan {
+            t_us,
+            beams,
+            sensor: Pose::default(),
+            max_range_m: max,
+        },
         Stamped { t_us, pose: robot },
     ))
 }
@@ -150,7 +177,10 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
 fn odom(f: &[&str]) -> Result<Stamped, String> {
     let pose = Pose::new(num(f, 0, "x")?, num(f, 1, "y")?, num(f, 2, "theta")?);
     let ts: f64 = num(f, 6, "ipc_timestamp")?;
-    Ok(Stamped { t_us: seconds_to_us(ts), pose })
+    Ok(Stamped {
+        t_us: seconds_to_us(ts),
+        pose,
+    })
 }
 
 #[cfg(test)]
@@ -163,11 +193,16 @@ mod tests {
                     ODOM 0.1 0.2 0.3 0 0 0 12.4 host 12.4\nFLASER 3 1.0 x 2.0\n";
         let log = read(text, "t.clf", &CarmenConfig::default());
         assert_eq!(log.events.len(), 3);
-        let Event::Scan(s) = &log.events[1] else { panic!() };
+        let Event::Scan(s) = &log.events[1] else {
+            panic!()
+        };
         assert_eq!(s.t_us, 12_500_000);
         assert_eq!(s.beams[2].range_m, 0.0, "beyond max range: no return");
         assert!((s.beams[0].angle_rad + std::f32::consts::FRAC_PI_2).abs() < 1e-6);
-        assert_eq!(log.warnings, vec!["t.clf:4: FLASER: range: `x` is not a number; line skipped"]);
+        assert_eq!(
+            log.warnings,
+            vec!["t.clf:4: FLASER: range: `x` is not a number; line skipped"]
+        );
     }
 
     #[test]

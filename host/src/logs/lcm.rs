@@ -56,13 +56,15 @@ impl<'a> Reader<'a> {
         Some(s)
     }
     fn u32(&mut self) -> Option<u32> {
-        self.take(4).map(|s| u32::from_be_bytes(s.try_into().unwrap_or_default()))
+        self.take(4)
+            .map(|s| u32::from_be_bytes(s.try_into().unwrap_or_default()))
     }
     fn i32(&mut self) -> Option<i32> {
         self.u32().map(|v| v as i32)
     }
     fn i64(&mut self) -> Option<i64> {
-        self.take(8).map(|s| i64::from_be_bytes(s.try_into().unwrap_or_default()))
+        self.take(8)
+            .map(|s| i64::from_be_bytes(s.try_into().unwrap_or_default()))
     }
     fn u64(&mut self) -> Option<u64> {
         self.i64().map(|v| v as u64)
@@ -99,11 +101,20 @@ fn laser(data: &[u8], cfg: &LcmConfig) -> Option<LaserScan> {
                 t_us: times[k],
                 // Clockwise in the log: the world angle is theta - thetas[k].
                 angle_rad: -thetas[k],
-                range_m: if range > cfg.min_range_m && range.is_finite() { range } else { 0.0 },
+                range_m: if range > cfg.min_range_m && range.is_finite() {
+                    range
+                } else {
+                    0.0
+                },
             }
         })
         .collect();
-    Some(LaserScan { t_us: utime, beams, sensor: Pose::default(), max_range_m: cfg.max_range_m })
+    Some(LaserScan {
+        t_us: utime,
+        beams,
+        sensor: Pose::default(),
+        max_range_m: cfg.max_range_m,
+    })
 }
 
 fn pose(data: &[u8]) -> Option<Stamped> {
@@ -113,7 +124,10 @@ fn pose(data: &[u8]) -> Option<Stamped> {
     }
     let t_us = r.i64()?;
     let (x, y, th) = (r.f32()?, r.f32()?, r.f32()?);
-    Some(Stamped { t_us, pose: Pose::new(f64::from(x), f64::from(y), f64::from(th)) })
+    Some(Stamped {
+        t_us,
+        pose: Pose::new(f64::from(x), f64::from(y), f64::from(th)),
+    })
 }
 
 /// Encoder totals, from either robot's message.
@@ -153,11 +167,15 @@ pub fn read(bytes: &[u8], name: &str, cfg: &LcmConfig) -> Log {
             Some((sync, cl, dl))
         })();
         let Some((sync, cl, dl)) = header else {
-            log.warnings.push(format!("{name}: truncated event header at byte {at} (event {event}); read up to there"));
+            log.warnings.push(format!(
+                "{name}: truncated event header at byte {at} (event {event}); read up to there"
+            ));
             break;
         };
         if sync != SYNC {
-            log.warnings.push(format!("{name}: bad sync word {sync:#010x} at byte {at} (event {event}); read up to there"));
+            log.warnings.push(format!(
+                "{name}: bad sync word {sync:#010x} at byte {at} (event {event}); read up to there"
+            ));
             break;
         }
         let (Some(channel), Some(data)) = (r.take(cl), r.take(dl)) else {
@@ -181,7 +199,9 @@ pub fn read(bytes: &[u8], name: &str, cfg: &LcmConfig) -> Log {
         event += 1;
     }
     for (ch, n) in skipped {
-        log.warnings.push(format!("{name}: {n} {ch} messages could not be decoded (wrong fingerprint or short)"));
+        log.warnings.push(format!(
+            "{name}: {n} {ch} messages could not be decoded (wrong fingerprint or short)"
+        ));
     }
     if !have_odometry {
         integrate(&ticks, cfg, &mut log);
@@ -200,7 +220,11 @@ fn integrate(ticks: &[(i64, i64, i64)], cfg: &LcmConfig, log: &mut Log) {
             let ds = 0.5 * (dl + dr);
             let dth = (dr - dl) / cfg.wheel_base_m;
             let mid = pose.theta + 0.5 * dth;
-            pose = Pose::new(pose.x + ds * mid.cos(), pose.y + ds * mid.sin(), crate::slam::pose::wrap(pose.theta + dth));
+            pose = Pose::new(
+                pose.x + ds * mid.cos(),
+                pose.y + ds * mid.sin(),
+                crate::slam::pose::wrap(pose.theta + dth),
+            );
         }
         prev = Some((l, r));
         log.events.push(Event::Odometry(Stamped { t_us: t, pose }));
@@ -243,7 +267,11 @@ mod tests {
         assert_eq!(odo.len(), 2);
         assert!((odo[1].pose.x - 0.100528).abs() < 1e-9);
         assert_eq!(log.warnings.len(), 1);
-        assert!(log.warnings[0].starts_with("t.log: truncated event header at byte"), "{:?}", log.warnings);
+        assert!(
+            log.warnings[0].starts_with("t.log: truncated event header at byte"),
+            "{:?}",
+            log.warnings
+        );
         // Every cut is read without a panic.
         for cut in 0..bytes.len() {
             let _ = read(&bytes[..cut], "t.log", &LcmConfig::default());

@@ -175,8 +175,18 @@ impl Writer {
 fn json_pose(v: &Value) -> Option<(i64, Pose)> {
     let t = v["timestamp"]["sec"].as_i64()? * 1_000_000 + v["timestamp"]["nsec"].as_i64()? / 1000;
     let p = &v["pose"];
-    let (qz, qw) = (p["orientation"]["z"].as_f64()?, p["orientation"]["w"].as_f64()?);
-    Some((t, Pose::new(p["position"]["x"].as_f64()?, p["position"]["y"].as_f64()?, 2.0 * qz.atan2(qw))))
+    let (qz, qw) = (
+        p["orientation"]["z"].as_f64()?,
+        p["orientation"]["w"].as_f64()?,
+    );
+    Some((
+        t,
+        Pose::new(
+            p["position"]["x"].as_f64()?,
+            p["position"]["y"].as_f64()?,
+            2.0 * qz.atan2(qw),
+        ),
+    ))
 }
 
 fn json_scan(v: &Value) -> Option<LaserScan> {
@@ -210,7 +220,8 @@ fn json_scan(v: &Value) -> Option<LaserScan> {
 pub fn read(bytes: &[u8], name: &str) -> Log {
     let mut log = Log::default();
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
-        log.warnings.push(format!("{name}: not an MCAP file (bad magic)"));
+        log.warnings
+            .push(format!("{name}: not an MCAP file (bad magic)"));
         return log;
     }
     let mut pos = 8usize;
@@ -219,8 +230,14 @@ pub fn read(bytes: &[u8], name: &str) -> Log {
         let op = bytes[pos];
         let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap_or_default());
         let start = pos + 9;
-        let Some(end) = usize::try_from(len).ok().and_then(|l| start.checked_add(l)).filter(|&e| e <= bytes.len()) else {
-            log.warnings.push(format!("{name}: record at byte {pos} is truncated; read up to there"));
+        let Some(end) = usize::try_from(len)
+            .ok()
+            .and_then(|l| start.checked_add(l))
+            .filter(|&e| e <= bytes.len())
+        else {
+            log.warnings.push(format!(
+                "{name}: record at byte {pos} is truncated; read up to there"
+            ));
             break;
         };
         let body = &bytes[start..end];
@@ -235,12 +252,15 @@ pub fn read(bytes: &[u8], name: &str) -> Log {
             OP_MESSAGE if body.len() >= 22 => {
                 let id = u16::from_le_bytes([body[0], body[1]]);
                 let v: Option<Value> = serde_json::from_slice(&body[22..]).ok();
-                let ev = match (topics.get(&id).map(String::as_str), v) {
-                    (Some("/scan"), Some(v)) => json_scan(&v).map(Event::Scan),
-                    (Some("/odom"), Some(v)) => json_pose(&v).map(|(t_us, pose)| Event::Odometry(Stamped { t_us, pose })),
-                    (Some("/reference"), Some(v)) => json_pose(&v).map(|(t_us, pose)| Event::Reference(Stamped { t_us, pose })),
-                    _ => None,
-                };
+                let ev =
+                    match (topics.get(&id).map(String::as_str), v) {
+                        (Some("/scan"), Some(v)) => json_scan(&v).map(Event::Scan),
+                        (Some("/odom"), Some(v)) => json_pose(&v)
+                            .map(|(t_us, pose)| Event::Odometry(Stamped { t_us, pose })),
+                        (Some("/reference"), Some(v)) => json_pose(&v)
+                            .map(|(t_us, pose)| Event::Reference(Stamped { t_us, pose })),
+                        _ => None,
+                    };
                 log.events.extend(ev);
             }
             OP_FOOTER => break,
@@ -260,14 +280,25 @@ mod tests {
         let scan = LaserScan {
             t_us: 1_500_000,
             beams: vec![
-                Beam { t_us: 1_400_000, angle_rad: -1.0, range_m: 2.0 },
-                Beam { t_us: 1_500_000, angle_rad: 1.0, range_m: 0.0 },
+                Beam {
+                    t_us: 1_400_000,
+                    angle_rad: -1.0,
+                    range_m: 2.0,
+                },
+                Beam {
+                    t_us: 1_500_000,
+                    angle_rad: 1.0,
+                    range_m: 0.0,
+                },
             ],
             sensor: Pose::default(),
             max_range_m: 12.0,
         };
         let mut w = Writer::new();
-        w.event(&Event::Odometry(Stamped { t_us: 1_000_000, pose: Pose::new(1.0, 2.0, 0.5) }));
+        w.event(&Event::Odometry(Stamped {
+            t_us: 1_000_000,
+            pose: Pose::new(1.0, 2.0, 0.5),
+        }));
         w.event(&Event::Scan(scan.clone()));
         let bytes = w.finish();
         assert_eq!(&bytes[bytes.len() - 8..], MAGIC);
@@ -275,7 +306,9 @@ mod tests {
         assert!(log.warnings.is_empty(), "{:?}", log.warnings);
         assert_eq!(log.events.len(), 2);
         assert_eq!(log.events[1], Event::Scan(scan));
-        let Event::Odometry(o) = log.events[0] else { panic!() };
+        let Event::Odometry(o) = log.events[0] else {
+            panic!()
+        };
         assert!((o.pose.theta - 0.5).abs() < 1e-12);
         let cut = read(&bytes[..bytes.len() - 60], "r.mcap");
         assert_eq!(cut.events.len(), 1);

@@ -31,16 +31,26 @@ pub fn read(text: &str, file: &str) -> Result<Vec<Stamped>, String> {
         }
         let f: Vec<&str> = l.split_ascii_whitespace().collect();
         if f.len() != 8 {
-            return Err(format!("{file}:{}: expected 8 numbers (t x y z qx qy qz qw), found {}", i + 1, f.len()));
+            return Err(format!(
+                "{file}:{}: expected 8 numbers (t x y z qx qy qz qw), found {}",
+                i + 1,
+                f.len()
+            ));
         }
         let mut v = [0f64; 8];
         for (k, s) in f.iter().enumerate() {
-            v[k] = s.parse().map_err(|_| format!("{file}:{}: field {}: `{s}` is not a number", i + 1, k + 1))?;
+            v[k] = s
+                .parse()
+                .map_err(|_| format!("{file}:{}: field {}: `{s}` is not a number", i + 1, k + 1))?;
         }
-        let t_us = parse_us(f[0]).ok_or_else(|| format!("{file}:{}: bad time `{}`", i + 1, f[0]))?;
+        let t_us =
+            parse_us(f[0]).ok_or_else(|| format!("{file}:{}: bad time `{}`", i + 1, f[0]))?;
         let [_, x, y, _, qx, qy, qz, qw] = v;
         let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
-        out.push(Stamped { t_us, pose: Pose::new(x, y, yaw) });
+        out.push(Stamped {
+            t_us,
+            pose: Pose::new(x, y, yaw),
+        });
     }
     Ok(out)
 }
@@ -68,12 +78,21 @@ mod tests {
 
     #[test]
     fn round_trip_keeps_microseconds_and_heading() {
-        let traj = vec![Stamped { t_us: 976_052_857_337_284, pose: Pose::new(1.5, -2.0, 3.0) }];
+        let traj = vec![Stamped {
+            t_us: 976_052_857_337_284,
+            pose: Pose::new(1.5, -2.0, 3.0),
+        }];
         let text = write(&traj);
-        assert!(text.starts_with("976052857.337284 1.500000 -2.000000 0 0 0 "), "{text}");
+        assert!(
+            text.starts_with("976052857.337284 1.500000 -2.000000 0 0 0 "),
+            "{text}"
+        );
         let back = read(&text, "t.tum").unwrap();
         assert_eq!(back[0].t_us, traj[0].t_us);
         assert!((back[0].pose.theta - 3.0).abs() < 1e-8);
-        assert_eq!(read("1 2 3\n", "t.tum").unwrap_err(), "t.tum:1: expected 8 numbers (t x y z qx qy qz qw), found 3");
+        assert_eq!(
+            read("1 2 3\n", "t.tum").unwrap_err(),
+            "t.tum:1: expected 8 numbers (t x y z qx qy qz qw), found 3"
+        );
     }
 }

@@ -119,7 +119,7 @@ impl Mapper {
             if x1 >= 0 && y1 >= 0 && x1 < w && y1 < h {
                 let v = &mut cells[(y1 * w + x1) as usize];
                 if b.hit {
-                    *v = v.saturating_add(hit).min(127);
+                    *v = v.saturating_add(hit);
                 } else {
                     *v = v.saturating_sub(miss).max(-127);
                 }
@@ -140,7 +140,13 @@ impl Mapper {
         }
         let m = self.config.grow_margin_m;
         // Whole cells, so old cells keep their boundaries.
-        let add = |need: f64| if need > 0.0 { ((need + m) / r).ceil() as usize } else { 0 };
+        let add = |need: f64| {
+            if need > 0.0 {
+                ((need + m) / r).ceil() as usize
+            } else {
+                0
+            }
+        };
         let left = add(g.origin_x_m - lo.0);
         let bottom = add(g.origin_y_m - lo.1);
         let right = add(hi.0 - gx1 + r);
@@ -172,10 +178,19 @@ mod tests {
         let beams = (0..21)
             .map(|k| {
                 let a = -0.3 + 0.03 * k as f32;
-                Beam { t_us: k, angle_rad: a, range_m: 1.025 / a.cos() }
+                Beam {
+                    t_us: k,
+                    angle_rad: a,
+                    range_m: 1.025 / a.cos(),
+                }
             })
             .collect();
-        LaserScan { t_us: 20, beams, sensor: Pose::default(), max_range_m: 10.0 }
+        LaserScan {
+            t_us: 20,
+            beams,
+            sensor: Pose::default(),
+            max_range_m: 10.0,
+        }
     }
 
     #[test]
@@ -185,19 +200,42 @@ mod tests {
             m.update(&wall_scan(), &Pose::default(), &Pose::default());
         }
         let g = &m.grid;
-        assert_eq!(g.get(g.world_to_cell(1.025, 0.025)), 127, "wall saturates at 127");
-        assert_eq!(g.get(g.world_to_cell(0.525, 0.025)), -127, "free saturates at -127");
-        assert_eq!(g.get(g.world_to_cell(1.5, 0.0)), 0, "behind the wall: unknown");
-        assert_eq!(g.get(g.world_to_cell(0.0, 1.0)), 0, "outside the fan: unknown");
+        assert_eq!(
+            g.get(g.world_to_cell(1.025, 0.025)),
+            127,
+            "wall saturates at 127"
+        );
+        assert_eq!(
+            g.get(g.world_to_cell(0.525, 0.025)),
+            -127,
+            "free saturates at -127"
+        );
+        assert_eq!(
+            g.get(g.world_to_cell(1.5, 0.0)),
+            0,
+            "behind the wall: unknown"
+        );
+        assert_eq!(
+            g.get(g.world_to_cell(0.0, 1.0)),
+            0,
+            "outside the fan: unknown"
+        );
     }
 
     #[test]
     fn the_grid_grows_and_keeps_what_it_had() {
-        let cfg = MappingConfig { initial_size_m: 2.0, ..MappingConfig::default() };
+        let cfg = MappingConfig {
+            initial_size_m: 2.0,
+            ..MappingConfig::default()
+        };
         let mut m = Mapper::new(cfg, (0.0, 0.0));
         m.update(&wall_scan(), &Pose::default(), &Pose::default());
         let before = m.grid.get(m.grid.world_to_cell(0.525, 0.025));
-        m.update(&wall_scan(), &Pose::new(3.0, -2.0, 0.0), &Pose::new(3.0, -2.0, 0.0));
+        m.update(
+            &wall_scan(),
+            &Pose::new(3.0, -2.0, 0.0),
+            &Pose::new(3.0, -2.0, 0.0),
+        );
         assert!(m.grid.width > 40 && m.grid.height > 40);
         assert_eq!(m.grid.get(m.grid.world_to_cell(0.525, 0.025)), before);
         assert_eq!(before, -1);

@@ -6,7 +6,10 @@ pub mod mcl;
 pub mod pose;
 pub mod rng;
 pub mod scan;
+pub mod scan_match;
+pub mod system;
 
 pub use mapping::{Mapper, MappingConfig};
 pub use pose::{Pose, Stamped};
 pub use scan::{Beam, LaserScan};
+pub use system::{Mode, Slam, SlamConfig, SlamStats};

@@ -44,7 +44,11 @@ impl Pose {
     /// The inverse motion.
     pub fn inverse(&self) -> Pose {
         let (s, c) = self.theta.sin_cos();
-        Pose::new(-c * self.x - s * self.y, s * self.x - c * self.y, -self.theta)
+        Pose::new(
+            -c * self.x - s * self.y,
+            s * self.x - c * self.y,
+            -self.theta,
+        )
     }
 
     /// The motion from `self` to `other`, in `self`'s frame.
@@ -81,9 +85,10 @@ pub struct Stamped {
 pub fn pose_at(traj: &[Stamped], t_us: i64) -> Option<Pose> {
     let i = traj.partition_point(|s| s.t_us <= t_us);
     match (i.checked_sub(1).map(|k| traj[k]), traj.get(i)) {
-        (Some(a), Some(b)) if b.t_us > a.t_us => {
-            Some(a.pose.lerp(&b.pose, (t_us - a.t_us) as f64 / (b.t_us - a.t_us) as f64))
-        }
+        (Some(a), Some(b)) if b.t_us > a.t_us => Some(
+            a.pose
+                .lerp(&b.pose, (t_us - a.t_us) as f64 / (b.t_us - a.t_us) as f64),
+        ),
         (Some(a), _) => Some(a.pose),
         (None, Some(b)) => Some(b.pose),
         (None, None) => None,
@@ -110,8 +115,14 @@ mod tests {
     #[test]
     fn interpolation_along_a_trajectory() {
         let traj = [
-            Stamped { t_us: 0, pose: Pose::new(0.0, 0.0, 3.0) },
-            Stamped { t_us: 100, pose: Pose::new(1.0, 0.0, -3.0) },
+            Stamped {
+                t_us: 0,
+                pose: Pose::new(0.0, 0.0, 3.0),
+            },
+            Stamped {
+                t_us: 100,
+                pose: Pose::new(1.0, 0.0, -3.0),
+            },
         ];
         let p = pose_at(&traj, 50).unwrap();
         assert!((p.x - 0.5).abs() < 1e-12);

@@ -118,10 +118,26 @@ mod tests {
         LaserScan {
             t_us: 100,
             beams: vec![
-                Beam { t_us: 0, angle_rad: 0.0, range_m: 1.0 },
-                Beam { t_us: 50, angle_rad: 1.5707964, range_m: 0.0 },
-                Beam { t_us: 100, angle_rad: 0.0, range_m: 1.0 },
-                Beam { t_us: 100, angle_rad: 0.0, range_m: 0.05 },
+                Beam {
+                    t_us: 0,
+                    angle_rad: 0.0,
+                    range_m: 1.0,
+                },
+                Beam {
+                    t_us: 50,
+                    angle_rad: 1.5707964,
+                    range_m: 0.0,
+                },
+                Beam {
+                    t_us: 100,
+                    angle_rad: 0.0,
+                    range_m: 1.0,
+                },
+                Beam {
+                    t_us: 100,
+                    angle_rad: 0.0,
+                    range_m: 0.05,
+                },
             ],
             sensor: Pose::default(),
             max_range_m: 10.0,
@@ -131,11 +147,23 @@ mod tests {
     #[test]
     fn beams_follow_the_moving_pose() {
         let s = scan();
-        let placed = place_beams(&s, &Pose::new(0.0, 0.0, 0.0), &Pose::new(0.5, 0.0, 0.0), 0.1, 2.0);
+        let placed = place_beams(
+            &s,
+            &Pose::new(0.0, 0.0, 0.0),
+            &Pose::new(0.5, 0.0, 0.0),
+            0.1,
+            2.0,
+        );
         assert_eq!(placed.len(), 3, "the too-short beam is dropped");
         assert!((placed[0].to.0 - 1.0).abs() < 1e-9);
-        assert!((placed[2].to.0 - 1.5).abs() < 1e-9, "last beam from the end pose");
-        assert!(!placed[1].hit && (placed[1].to.1 - 2.0).abs() < 1e-6, "no return: free to 2 m");
+        assert!(
+            (placed[2].to.0 - 1.5).abs() < 1e-9,
+            "last beam from the end pose"
+        );
+        assert!(
+            !placed[1].hit && (placed[1].to.1 - 2.0).abs() < 1e-6,
+            "no return: free to 2 m"
+        );
         // Deskewed into the end frame: the first beam's wall is 0.5 m ahead of the end pose.
         let e = deskewed_endpoints(&s, &Pose::default(), &Pose::new(0.5, 0.0, 0.0), 0.1);
         assert_eq!(e.len(), 2);

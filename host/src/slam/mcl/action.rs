@@ -104,7 +104,9 @@ mod tests {
         let cfg = ActionConfig::default();
         let mut rng = Rng::new(3);
         let n = 4000;
-        let pts: Vec<Pose> = (0..n).map(|_| sample(&Pose::default(), &m, &cfg, &mut rng)).collect();
+        let pts: Vec<Pose> = (0..n)
+            .map(|_| sample(&Pose::default(), &m, &cfg, &mut rng))
+            .collect();
         let mean_x = pts.iter().map(|p| p.x).sum::<f64>() / n as f64;
         assert!((mean_x + 0.1).abs() < 0.01, "{mean_x}");
         // Driving straight back: the heading spread stays within the 2 |dtheta| floor.

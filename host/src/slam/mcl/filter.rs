@@ -179,7 +179,10 @@ mod tests {
                 let mut r = 0.0;
                 while r < 8.0 {
                     r += 0.01;
-                    let (x, y) = (pose.x + r * (pose.theta + a).cos(), pose.y + r * (pose.theta + a).sin());
+                    let (x, y) = (
+                        pose.x + r * (pose.theta + a).cos(),
+                        pose.y + r * (pose.theta + a).sin(),
+                    );
                     if g.get(g.world_to_cell(x, y)) > 0 {
                         return Some(((r * a.cos()) as f32, (r * a.sin()) as f32));
                     }
@@ -196,10 +199,22 @@ mod tests {
         let truth = Pose::new(0.3, 0.2, 0.4);
         let scan = PreparedScan::new(&scan_from(&g, &truth), (0.0, 0.0), &map, 1);
         let mut rng = Rng::new(9);
-        let cfg = FilterConfig { particles: 500, initial_sigma: (0.15, 0.15), ..FilterConfig::default() };
+        let cfg = FilterConfig {
+            particles: 500,
+            initial_sigma: (0.15, 0.15),
+            ..FilterConfig::default()
+        };
         let mut f = ParticleFilter::new(cfg, Pose::new(0.4, 0.1, 0.3), &mut rng);
-        let still = Motion { alpha: 0.0, ds: 0.0, dtheta: 0.0 };
-        let jiggle = Motion { alpha: 0.0, ds: 0.01, dtheta: 0.01 };
+        let still = Motion {
+            alpha: 0.0,
+            ds: 0.0,
+            dtheta: 0.0,
+        };
+        let jiggle = Motion {
+            alpha: 0.0,
+            ds: 0.01,
+            dtheta: 0.01,
+        };
         for k in 0..15 {
             f.predict(if k % 2 == 0 { &jiggle } else { &still }, &mut rng);
             f.correct(&map, &scan, &mut rng);

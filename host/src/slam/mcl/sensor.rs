@@ -75,7 +75,10 @@ pub struct ScoreMap {
 /// Chamfer (3-4) distance to the nearest obstacle, in cells (approximately).
 fn distance_cells(occ: &[u8], w: usize, h: usize) -> Vec<f32> {
     let big = 1e9f32;
-    let mut d: Vec<f32> = occ.iter().map(|&o| if o != 0 { 0.0 } else { big }).collect();
+    let mut d: Vec<f32> = occ
+        .iter()
+        .map(|&o| if o != 0 { 0.0 } else { big })
+        .collect();
     let (a, b) = (1.0f32, std::f32::consts::SQRT_2);
     for y in 0..h {
         for x in 0..w {
@@ -129,13 +132,19 @@ impl ScoreMap {
                 .collect(),
             SensorKind::LikelihoodField => {
                 let d = distance_cells(&occupied, grid.width, grid.height);
+                // The score as a function of distance, tabulated in tenths of a cell out to
+                // where it is flat (5 sigma), so the table costs no exp or ln per cell.
                 let r = grid.resolution_m as f32;
                 let k = 1.0 / (2.0 * cfg.sigma_m * cfg.sigma_m);
-                d.iter()
-                    .map(|&c| {
-                        let m = c * r;
+                let far = ((5.0 * cfg.sigma_m / r) * 10.0).ceil() as usize + 1;
+                let lut: Vec<f32> = (0..=far)
+                    .map(|i| {
+                        let m = i as f32 * 0.1 * r;
                         ((-m * m * k).exp() + cfg.z_rand).ln()
                     })
+                    .collect();
+                d.iter()
+                    .map(|&c| lut[((c * 10.0).round() as usize).min(far)])
                     .collect()
             }
         };
@@ -180,7 +189,12 @@ pub struct PreparedScan {
 impl PreparedScan {
     /// Prepares deskewed endpoints (robot frame at the scan's end, sensor at `sensor`),
     /// keeping every `stride`-th.
-    pub fn new(endpoints: &[(f32, f32)], sensor: (f32, f32), map: &ScoreMap, stride: usize) -> Self {
+    pub fn new(
+        endpoints: &[(f32, f32)],
+        sensor: (f32, f32),
+        map: &ScoreMap,
+        stride: usize,
+    ) -> Self {
         let mut s = Self::default();
         for &(x, y) in endpoints.iter().step_by(stride.max(1)) {
             let (dx, dy) = (x - sensor.0, y - sensor.1);
@@ -253,7 +267,10 @@ mod tests {
             })
             .collect();
         for kind in [SensorKind::Endpoint, SensorKind::LikelihoodField] {
-            let cfg = SensorConfig { kind, ..SensorConfig::default() };
+            let cfg = SensorConfig {
+                kind,
+                ..SensorConfig::default()
+            };
             let map = ScoreMap::new(&wall_map(), &cfg);
             let scan = PreparedScan::new(&endpoints, (0.0, 0.0), &map, 1);
             let at = |x: f64| score(&map, &scan, &Pose::new(x, 0.0, 0.0)).unwrap();

@@ -1,0 +1,98 @@
+//! `botlab eval`: a trajectory against benchmark relations or a truth trajectory.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use botlab::eval::{relations, truth};
+use botlab::logs::tum;
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// The trajectory (TUM).
+    #[arg(long)]
+    traj: PathBuf,
+    /// Kuemmerle et al. relations (`t1 t2 x y z roll pitch yaw`).
+    #[arg(long, conflicts_with = "truth")]
+    relations: Option<PathBuf>,
+    /// A truth trajectory (TUM).
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// Interval of the relative pose error, s.
+    #[arg(long, default_value_t = 1.0)]
+    rpe_interval: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn read(p: &PathBuf) -> Result<String> {
+    std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))
+}
+
+pub fn run(a: EvalArgs) -> Result<ExitCode> {
+    let traj =
+        tum::read(&read(&a.traj)?, &a.traj.display().to_string()).map_err(anyhow::Error::msg)?;
+    if traj.is_empty() {
+        bail!("{}: no poses", a.traj.display());
+    }
+    if let Some(rp) = &a.relations {
+        let rel =
+            relations::read(&read(rp)?, &rp.display().to_string()).map_err(anyhow::Error::msg)?;
+        let r = relations::evaluate(&traj, &rel, 0);
+        if r.relations_used == 0 {
+            bail!(
+                "none of the {} relations of {} match a pose time of {}",
+                rel.len(),
+                rp.display(),
+                a.traj.display()
+            );
+        }
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!(
+                "translational error {:.3} +- {:.3} m, rotational error {:.3} +- {:.3} rad over {} relations ({} missing)",
+                r.translational_error_m.mean, r.translational_error_m.std, r.rotational_error_rad.mean, r.rotational_error_rad.std, r.relations_used, r.relations_missing
+            );
+        }
+    } else if let Some(tp) = &a.truth {
+        let t = tum::read(&read(tp)?, &tp.display().to_string()).map_err(anyhow::Error::msg)?;
+        let r = truth::evaluate(&traj, &t, a.rpe_interval);
+        if r.poses == 0 {
+            bail!(
+                "no pose of {} falls within the time span of {}",
+                a.traj.display(),
+                tp.display()
+            );
+        }
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!("ATE {:.4} m over {} poses", r.ate_m, r.poses);
+            println!(
+                "distance error (m): mean {:.4} sigma {:.4} min {:.4} max {:.4}",
+                r.distance_error_m.mean,
+                r.distance_error_m.std,
+                r.distance_error_m.min,
+                r.distance_error_m.max
+            );
+            println!(
+                "angle error (rad):  mean {:.4} sigma {:.4} min {:.4} max {:.4}",
+                r.angle_error_rad.mean,
+                r.angle_error_rad.std,
+                r.angle_error_rad.min,
+                r.angle_error_rad.max
+            );
+            println!(
+                "RPE over {} s: {:.4} m, {:.4} rad",
+                r.rpe_interval_s, r.rpe_translation_m.mean, r.rpe_rotation_rad.mean
+            );
+        }
+    } else {
+        bail!("give --relations FILE or --truth FILE");
+    }
+    Ok(ExitCode::SUCCESS)
+}

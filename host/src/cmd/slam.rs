@@ -1,0 +1,212 @@
+//! `botlab slam`: SLAM over a log, writing the trajectory and the map.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+
+use botlab::eval::truth;
+use botlab::logs::{self, lcm::LcmConfig, mcap, tum, Event};
+use botlab::map::pgm::write_pgm_yaml;
+use botlab::map::png::Image;
+use botlab::map::{parse_botlab_map, write_botlab_map};
+use botlab::slam::mcl::SensorKind;
+use botlab::slam::{Mode, Slam, SlamConfig};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Sensor {
+    /// The report's endpoint model (s_hit, s_miss, s_behind).
+    Endpoint,
+    /// AMCL's Gaussian likelihood field.
+    Field,
+}
+
+#[derive(Args)]
+pub struct SlamArgs {
+    /// The log: BotLab LCM (.log), CARMEN (.clf, .clf.gz) or a botlab MCAP recording.
+    #[arg(long)]
+    log: PathBuf,
+    /// A map to localise in (`localize`) or to continue (`full`), BotLab .map.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// What to run.
+    #[arg(long, value_enum, default_value = "full")]
+    mode: Mode,
+    /// Particles.
+    #[arg(long, default_value_t = 1000)]
+    particles: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Sensor model (`field` localises better on the CARMEN logs, where `endpoint` loses
+    /// track; both meet the target on the BotLab log).
+    #[arg(long, value_enum, default_value = "field")]
+    sensor: Sensor,
+    /// Score every k-th beam.
+    #[arg(long, default_value_t = 1)]
+    beam_stride: usize,
+    /// Mapping: log-odds added at a hit.
+    #[arg(long, default_value_t = 3)]
+    hit: i8,
+    /// Mapping: log-odds taken along a beam.
+    #[arg(long, default_value_t = 1)]
+    miss: i8,
+    /// Weight sharpness: weight = exp(sharpness * mean beam log-likelihood).
+    #[arg(long, default_value_t = 20.0)]
+    sharpness: f64,
+    /// Lidar odometry when the best particle's mean beam log-likelihood is below this
+    /// (default: 2.0 with the endpoint model, -1.0 with the likelihood field).
+    #[arg(long, allow_hyphen_values = true)]
+    match_below: Option<f32>,
+    /// Never use lidar odometry on a low score.
+    #[arg(long)]
+    no_match: bool,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+pub fn run(a: SlamArgs) -> Result<ExitCode> {
+    let log = logs::read(&a.log, &LcmConfig::default())?;
+    for w in &log.warnings {
+        eprintln!("botlab: warning: {w}");
+    }
+    let map = match &a.map {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+            Some(parse_botlab_map(&text, &p.display().to_string())?)
+        }
+        None => None,
+    };
+    if a.mode == Mode::Localize && map.is_none() {
+        bail!("--mode localize needs --map");
+    }
+    let mut config = SlamConfig {
+        mode: a.mode,
+        seed: a.seed,
+        ..SlamConfig::default()
+    };
+    config.filter.particles = a.particles.max(1);
+    config.filter.sharpness = a.sharpness;
+    config.sensor.kind = match a.sensor {
+        Sensor::Endpoint => SensorKind::Endpoint,
+        Sensor::Field => SensorKind::LikelihoodField,
+    };
+    config.sensor.beam_stride = a.beam_stride.max(1);
+    let default_trigger = match config.sensor.kind {
+        SensorKind::Endpoint => 2.0,
+        SensorKind::LikelihoodField => -1.0,
+    };
+    config.match_below_score = (!a.no_match).then(|| a.match_below.unwrap_or(default_trigger));
+    config.mapping.hit = a.hit;
+    config.mapping.miss = a.miss;
+    if config.sensor.kind == SensorKind::LikelihoodField {
+        config.rebuild_every = 5;
+    }
+    let mut slam = Slam::new(config, map, None);
+    let progress =
+        !a.quiet && !a.json && std::io::stderr().is_terminal() && std::env::var_os("CI").is_none();
+    let total = log.events.len();
+    let start = Instant::now();
+    let mut rec = mcap::Writer::new();
+    for (i, e) in log.events.iter().enumerate() {
+        slam.process(e);
+        rec.event(e);
+        if let Event::Scan(_) = e {
+            if let Some(p) = slam.trajectory.last() {
+                rec.pose(3, p);
+            }
+        }
+        if progress && i % 200 == 0 {
+            let f = i as f64 / total.max(1) as f64;
+            let bar = (f * 30.0) as usize;
+            eprint!(
+                "\r[{}{}] {:5.1} %",
+                "#".repeat(bar),
+                " ".repeat(30 - bar),
+                f * 100.0
+            );
+        }
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    if progress {
+        eprintln!("\r[{}] 100.0 %", "#".repeat(30));
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    write(
+        &a.out.join("trajectory.tum"),
+        tum::write(&slam.trajectory).as_bytes(),
+    )?;
+    write(&a.out.join("run.mcap"), &rec.finish())?;
+    if let Some(g) = slam.map() {
+        write(&a.out.join("map.map"), write_botlab_map(g).as_bytes())?;
+        let (pgm, yaml) = write_pgm_yaml(g, "map.pgm");
+        write(&a.out.join("map.pgm"), &pgm)?;
+        write(&a.out.join("map.yaml"), yaml.as_bytes())?;
+        let mut img = Image::of_grid(g);
+        let reference: Vec<(f64, f64)> = log
+            .reference()
+            .iter()
+            .map(|s| (s.pose.x, s.pose.y))
+            .collect();
+        img.path(&reference, [40, 160, 40]);
+        let path: Vec<(f64, f64)> = slam
+            .trajectory
+            .iter()
+            .map(|s| (s.pose.x, s.pose.y))
+            .collect();
+        img.path(&path, [220, 30, 30]);
+        write(&a.out.join("map.png"), &img.to_png())?;
+    }
+    let span_s = match (log.events.first(), log.events.last()) {
+        (Some(f), Some(l)) => (l.t_us() - f.t_us()) as f64 * 1e-6,
+        _ => 0.0,
+    };
+    let reference = log.reference();
+    let vs_reference =
+        (!reference.is_empty()).then(|| truth::evaluate(&slam.trajectory, &reference, 1.0));
+    let summary = serde_json::json!({
+        "log": a.log.display().to_string(),
+        "mode": format!("{:?}", a.mode).to_lowercase(),
+        "particles": a.particles,
+        "seed": a.seed,
+        "stats": slam.stats,
+        "log_seconds": span_s,
+        "wall_seconds": wall_s,
+        "realtime_factor": span_s / wall_s.max(1e-9),
+        "vs_reference": vs_reference,
+        "out": a.out.display().to_string(),
+    });
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!(
+            "{} scans in {:.2} s ({:.0}x real time); lidar odometry {} times; wrote {}",
+            slam.stats.scans,
+            wall_s,
+            span_s / wall_s.max(1e-9),
+            slam.stats.lidar_odometry,
+            a.out.display()
+        );
+        if let Some(r) = vs_reference {
+            println!(
+                "vs the log's reference: distance {:.3} +- {:.3} m (max {:.3}), angle {:.3} +- {:.3} rad, ATE {:.3} m",
+                r.distance_error_m.mean, r.distance_error_m.std, r.distance_error_m.max, r.angle_error_rad.mean, r.angle_error_rad.std, r.ate_m
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

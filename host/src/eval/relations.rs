@@ -1,0 +1,139 @@
+//! The relations metric (Kuemmerle et al., "On measuring the accuracy of SLAM algorithms",
+//! Autonomous Robots 27, 2009): for each true relative motion between two scan times,
+//! compare the trajectory's own relative motion; report the mean and standard deviation of
+//! the translational error and of the absolute rotational error.
+
+use std::collections::HashMap;
+
+use crate::logs::tum::parse_us;
+use crate::slam::pose::wrap;
+use crate::slam::{Pose, Stamped};
+
+use super::{summary, MeanStd};
+
+/// One true relative motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Relation {
+    /// From the pose at this time, us.
+    pub t1_us: i64,
+    /// To the pose at this time, us.
+    pub t2_us: i64,
+    /// The motion in the frame of the first pose.
+    pub motion: Pose,
+}
+
+/// Parses a `.relations` file (`t1 t2 x y z roll pitch yaw` per line); `file` names it in
+/// errors.
+pub fn read(text: &str, file: &str) -> Result<Vec<Relation>, String> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let f: Vec<&str> = l.split_ascii_whitespace().collect();
+        if f.len() != 8 {
+            return Err(format!(
+                "{file}:{}: expected 8 numbers (t1 t2 x y z roll pitch yaw), found {}",
+                i + 1,
+                f.len()
+            ));
+        }
+        let num = |k: usize| -> Result<f64, String> {
+            f[k].parse().map_err(|_| {
+                format!(
+                    "{file}:{}: field {}: `{}` is not a number",
+                    i + 1,
+                    k + 1,
+                    f[k]
+                )
+            })
+        };
+        let t = |k: usize| {
+            parse_us(f[k])
+                .ok_or_else(|| format!("{file}:{}: field {}: bad time `{}`", i + 1, k + 1, f[k]))
+        };
+        out.push(Relation {
+            t1_us: t(0)?,
+            t2_us: t(1)?,
+            motion: Pose::new(num(2)?, num(3)?, num(7)?),
+        });
+    }
+    Ok(out)
+}
+
+/// The metric's result.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RelationsResult {
+    /// Translational error, m.
+    pub translational_error_m: MeanStd,
+    /// Absolute rotational error, rad.
+    pub rotational_error_rad: MeanStd,
+    /// Relations whose two times are both in the trajectory.
+    pub relations_used: usize,
+    /// Relations with a time missing from the trajectory.
+    pub relations_missing: usize,
+}
+
+/// Evaluates `traj` against `relations`. A relation's times must be poses of the trajectory
+/// (to the microsecond, or within `tolerance_us`).
+pub fn evaluate(traj: &[Stamped], relations: &[Relation], tolerance_us: i64) -> RelationsResult {
+    let exact: HashMap<i64, Pose> = traj.iter().map(|s| (s.t_us, s.pose)).collect();
+    let find = |t: i64| -> Option<Pose> {
+        if let Some(p) = exact.get(&t) {
+            return Some(*p);
+        }
+        let i = traj.partition_point(|s| s.t_us < t);
+        [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| traj.get(k))
+            .filter(|s| (s.t_us - t).abs() <= tolerance_us)
+            .min_by_key(|s| (s.t_us - t).abs())
+            .map(|s| s.pose)
+    };
+    let (mut te, mut re, mut missing) = (Vec::new(), Vec::new(), 0);
+    for r in relations {
+        let (Some(a), Some(b)) = (find(r.t1_us), find(r.t2_us)) else {
+            missing += 1;
+            continue;
+        };
+        let est = a.between(&b);
+        let e = r.motion.between(&est);
+        te.push(e.x.hypot(e.y));
+        re.push(wrap(e.theta).abs());
+    }
+    RelationsResult {
+        translational_error_m: summary(&te).into(),
+        rotational_error_rad: summary(&re).into(),
+        relations_used: te.len(),
+        relations_missing: missing,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_perfect_and_a_biased_trajectory() {
+        let traj: Vec<Stamped> = (0..10)
+            .map(|k| Stamped {
+                t_us: k * 1000,
+                pose: Pose::new(k as f64 * 0.1, 0.0, 0.0),
+            })
+            .collect();
+        let rel = read(
+            "0.000000 0.005000 0.5 0 0 0 0 0\n0.001 0.002 0.1 0 0 0 0 0.1\n0.5 0.6 1 0 0 0 0 0\n",
+            "r",
+        )
+        .unwrap();
+        let r = evaluate(&traj, &rel, 0);
+        assert_eq!((r.relations_used, r.relations_missing), (2, 1));
+        assert!(r.translational_error_m.mean < 1e-9);
+        assert!((r.rotational_error_rad.mean - 0.05).abs() < 1e-9);
+        assert!(read("1 2 3", "r")
+            .unwrap_err()
+            .starts_with("r:1: expected 8 numbers"));
+    }
+}
