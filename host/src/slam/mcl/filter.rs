@@ -111,7 +111,11 @@ impl ParticleFilter {
     pub fn correct(&mut self, map: &ScoreMap, scan: &PreparedScan, rng: &mut Rng) -> Option<f32> {
         let k = self.config.sharpness;
         let mut best = f32::NEG_INFINITY;
-        for (i, p) in self.particles.iter().enumerate() {
+        // Score in heading order, so each heading bin's rotated scan is computed once.
+        let mut order: Vec<usize> = (0..self.particles.len()).collect();
+        order.sort_unstable_by(|&a, &b| self.particles[a].theta.total_cmp(&self.particles[b].theta));
+        for &i in &order {
+            let p = &self.particles[i];
             let s = score(map, scan, p);
             self.scores[i] = s.unwrap_or(f32::NEG_INFINITY);
             self.log_w[i] = s.map_or(f64::NEG_INFINITY, |s| k * f64::from(s));

@@ -61,15 +61,20 @@ impl Default for SensorConfig {
 pub struct ScoreMap {
     width: i32,
     height: i32,
+    /// Row stride of the tables: the width rounded up to a power of two, as a shift.
+    shift: u32,
     origin: (f32, f32),
     inv_res: f32,
     res: f32,
-    /// Endpoint model: score per cell when the beam ends there.
-    end: Vec<f32>,
+    /// Score per cell when a beam ends there, quantised to a byte (`q_lo + q_step * q`), so
+    /// the table of a 10 m map fits the first-level cache and scores add as integers.
+    end: Vec<u8>,
+    q_lo: f32,
+    q_step: f32,
     /// Endpoint model: 1 where a cell is an obstacle.
     occupied: Vec<u8>,
     kind: SensorKind,
-    behind: f32,
+    behind: u8,
 }
 
 /// Chamfer (3-4) distance to the nearest obstacle, in cells (approximately).
@@ -125,7 +130,7 @@ impl ScoreMap {
     /// The table for `grid` (a cell with log-odds above 0 is an obstacle).
     pub fn new(grid: &OccupancyGrid, cfg: &SensorConfig) -> Self {
         let occupied: Vec<u8> = grid.cells.iter().map(|&v| u8::from(v > 0)).collect();
-        let end = match cfg.kind {
+        let end: Vec<f32> = match cfg.kind {
             SensorKind::Endpoint => occupied
                 .iter()
                 .map(|&o| if o != 0 { cfg.s_hit } else { cfg.s_miss })
@@ -148,71 +153,117 @@ impl ScoreMap {
                     .collect()
             }
         };
+        let (lo, hi) = end
+            .iter()
+            .chain(std::iter::once(&cfg.s_behind).filter(|_| cfg.kind == SensorKind::Endpoint))
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let (lo, hi) = if lo.is_finite() { (lo, hi.max(lo + 1e-6)) } else { (0.0, 1.0) };
+        let step = (hi - lo) / 255.0;
+        let q = |v: f32| ((v - lo) / step).round().clamp(0.0, 255.0) as u8;
+        let shift = grid.width.max(1).next_power_of_two().trailing_zeros();
+        let pad = |v: &[u8]| {
+            let mut out = vec![0u8; grid.height << shift];
+            for (row, src) in v.chunks(grid.width.max(1)).enumerate() {
+                out[row << shift..(row << shift) + src.len()].copy_from_slice(src);
+            }
+            out
+        };
+        let end_q: Vec<u8> = end.iter().map(|&v| q(v)).collect();
+        let occupied = pad(&occupied);
         Self {
             width: grid.width as i32,
             height: grid.height as i32,
+            shift,
             origin: (grid.origin_x_m as f32, grid.origin_y_m as f32),
             inv_res: (1.0 / grid.resolution_m) as f32,
             res: grid.resolution_m as f32,
-            end,
+            end: pad(&end_q),
+            q_lo: lo,
+            q_step: step,
             occupied,
             kind: cfg.kind,
-            behind: cfg.s_behind,
+            behind: q(cfg.s_behind),
         }
-    }
-
-    #[inline]
-    fn index(&self, x: f32, y: f32) -> Option<usize> {
-        let fx = (x - self.origin.0) * self.inv_res;
-        let fy = (y - self.origin.1) * self.inv_res;
-        if fx < 0.0 || fy < 0.0 {
-            return None;
-        }
-        let (cx, cy) = (fx as i32, fy as i32);
-        if cx >= self.width || cy >= self.height {
-            return None;
-        }
-        Some((cy * self.width + cx) as usize)
     }
 }
 
-/// A scan prepared for scoring: endpoints in the robot frame and, for the "behind" test, one
-/// cell back along each beam.
+/// A scan prepared for scoring: endpoints in the robot frame in cell units (so scoring a
+/// particle is a rotation and a table read per beam) and, for the "behind" test, the point
+/// one cell back along each beam.
 #[derive(Debug, Clone, Default)]
 pub struct PreparedScan {
-    /// Endpoints, robot frame, m.
-    pub end: Vec<(f32, f32)>,
-    /// One cell back towards the sensor from each endpoint, robot frame, m.
-    pub back: Vec<(f32, f32)>,
+    /// Endpoints, robot frame, cells.
+    ex: Vec<f32>,
+    ey: Vec<f32>,
+    /// One cell back towards the sensor from each endpoint, robot frame, cells.
+    bx: Vec<f32>,
+    by: Vec<f32>,
+    /// Endpoints rotated to a heading bin, in 1/128 cell, cached per bin (particles
+    /// cluster in a few bins, so most particles reuse a rotation).
+    rotated: std::cell::RefCell<Vec<(u32, Vec<(i32, i32)>)>>,
+    /// The longest beam, cells (any rotation stays within it).
+    reach: f32,
+}
+
+/// Heading bins per turn for the rotated-endpoint cache: at most 0.09 degrees off, 2 cm at
+/// 12 m.
+const HEADING_BINS: f64 = 2048.0;
+/// Slots of the cache (direct-mapped by bin).
+const CACHE_SLOTS: usize = 64;
+
+/// Fixed point of the likelihood field's inner loop: 1/128 cell.
+const BEAM_Q: f32 = 128.0;
+
+impl PreparedScan {
+    /// Runs `f` on the endpoints rotated to the heading bin of `theta`.
+    fn with_rotated<R>(&self, theta: f64, f: impl FnOnce(&[(i32, i32)]) -> R) -> R {
+        let turns = theta.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
+        let bin = ((turns * HEADING_BINS).round() as u32) % HEADING_BINS as u32;
+        let mut cache = self.rotated.borrow_mut();
+        if cache.is_empty() {
+            cache.resize(CACHE_SLOTS, (u32::MAX, Vec::new()));
+        }
+        let slot = &mut cache[bin as usize % CACHE_SLOTS];
+        if slot.0 != bin {
+            let a = f64::from(bin) / HEADING_BINS * std::f64::consts::TAU;
+            let (s, c) = (a.sin() as f32, a.cos() as f32);
+            slot.1.clear();
+            slot.1.extend(self.ex.iter().zip(&self.ey).map(|(&x, &y)| {
+                (((c * x - s * y) * BEAM_Q) as i32, ((s * x + c * y) * BEAM_Q) as i32)
+            }));
+            slot.0 = bin;
+        }
+        f(&slot.1)
+    }
 }
 
 impl PreparedScan {
-    /// Prepares deskewed endpoints (robot frame at the scan's end, sensor at `sensor`),
-    /// keeping every `stride`-th.
-    pub fn new(
-        endpoints: &[(f32, f32)],
-        sensor: (f32, f32),
-        map: &ScoreMap,
-        stride: usize,
-    ) -> Self {
+    /// Prepares deskewed endpoints (robot frame at the scan's end, m, sensor at `sensor`)
+    /// for `map`, keeping every `stride`-th.
+    pub fn new(endpoints: &[(f32, f32)], sensor: (f32, f32), map: &ScoreMap, stride: usize) -> Self {
         let mut s = Self::default();
+        let k = map.inv_res;
         for &(x, y) in endpoints.iter().step_by(stride.max(1)) {
             let (dx, dy) = (x - sensor.0, y - sensor.1);
             let n = (dx * dx + dy * dy).sqrt().max(1e-6);
-            s.end.push((x, y));
-            s.back.push((x - dx / n * map.res, y - dy / n * map.res));
+            s.ex.push(x * k);
+            s.ey.push(y * k);
+            s.reach = s.reach.max((x * x + y * y).sqrt() * k + 1.0);
+            s.bx.push((x - dx / n * map.res) * k);
+            s.by.push((y - dy / n * map.res) * k);
+
         }
         s
     }
 
     /// Number of beams.
     pub fn len(&self) -> usize {
-        self.end.len()
+        self.ex.len()
     }
 
     /// True with no beams.
     pub fn is_empty(&self) -> bool {
-        self.end.is_empty()
+        self.ex.is_empty()
     }
 }
 
@@ -220,29 +271,68 @@ impl PreparedScan {
 /// no beam lands in the map.
 pub fn score(map: &ScoreMap, scan: &PreparedScan, pose: &Pose) -> Option<f32> {
     let (s, c) = (pose.theta.sin() as f32, pose.theta.cos() as f32);
-    let (px, py) = (pose.x as f32, pose.y as f32);
-    let mut sum = 0.0f32;
+    // The particle in cell units; a beam's cell is then a rotation and two truncations.
+    let gx = (pose.x as f32 - map.origin.0) * map.inv_res;
+    let gy = (pose.y as f32 - map.origin.1) * map.inv_res;
+    let (w, h) = (map.width as u32, map.height as u32);
+    let cell = |x: f32, y: f32| -> Option<usize> {
+        // `as` saturates, and a negative coordinate becomes a huge u32: one compare each.
+        // (Points within one cell left of or below the grid land in its first column or
+        // row, which is where a grid's unknown border is.)
+        let (cx, cy) = (x as i32 as u32, y as i32 as u32);
+        (cx < w && cy < h).then(|| ((cy << map.shift) | cx) as usize)
+    };
+    let mut sum = 0u32;
     let mut n = 0u32;
-    let endpoint = map.kind == SensorKind::Endpoint;
-    for (k, &(bx, by)) in scan.end.iter().enumerate() {
-        let ex = px + c * bx - s * by;
-        let ey = py + s * bx + c * by;
-        let Some(i) = map.index(ex, ey) else {
-            continue;
-        };
-        let mut v = map.end[i];
-        if endpoint && map.occupied[i] == 0 {
-            let (qx, qy) = scan.back[k];
-            if let Some(j) = map.index(px + c * qx - s * qy, py + s * qx + c * qy) {
-                if map.occupied[j] != 0 {
-                    v = map.behind;
+    if map.kind == SensorKind::Endpoint {
+        for k in 0..scan.ex.len() {
+            let (bx, by) = (scan.ex[k], scan.ey[k]);
+            let Some(i) = cell(gx + c * bx - s * by, gy + s * bx + c * by) else {
+                continue;
+            };
+            let mut v = map.end[i];
+            if map.occupied[i] == 0 {
+                let (qx, qy) = (scan.bx[k], scan.by[k]);
+                if let Some(j) = cell(gx + c * qx - s * qy, gy + s * qx + c * qy) {
+                    if map.occupied[j] != 0 {
+                        v = map.behind;
+                    }
                 }
             }
+            sum += u32::from(v);
+            n += 1;
         }
-        sum += v;
-        n += 1;
+    } else {
+        // Branch-free, in fixed point, with the endpoints pre-rotated to the particle's
+        // heading bin: an add, two clamps and a read per beam. An endpoint off the grid
+        // scores as the nearest border cell (far from any obstacle, as AMCL scores it), so
+        // every beam counts.
+        let (wm, hm) = (map.width - 1, map.height - 1);
+        let (gxq, gyq) = ((gx * BEAM_Q) as i32, (gy * BEAM_Q) as i32);
+        let table = &map.end[..];
+        let shift = map.shift;
+        // Whole scan inside the grid from here (the usual case): no clamping.
+        let r = scan.reach;
+        let inside = gx - r >= 0.0 && gy - r >= 0.0 && gx + r < wm as f32 && gy + r < hm as f32;
+        sum = scan.with_rotated(pose.theta, |rot| {
+            let mut acc = 0u32;
+            if inside {
+                for &(bx, by) in rot {
+                    let (cx, cy) = ((gxq + bx) >> 7, (gyq + by) >> 7);
+                    acc += u32::from(table.get(((cy << shift) | cx) as usize).copied().unwrap_or(0));
+                }
+            } else {
+                for &(bx, by) in rot {
+                    let cx = ((gxq + bx) >> 7).max(0).min(wm);
+                    let cy = ((gyq + by) >> 7).max(0).min(hm);
+                    acc += u32::from(table.get(((cy << shift) | cx) as usize).copied().unwrap_or(0));
+                }
+            }
+            acc
+        });
+        n = scan.ex.len() as u32;
     }
-    (n > 0).then(|| sum / n as f32)
+    (n > 0).then(|| map.q_lo + map.q_step * (sum as f32 / n as f32))
 }
 
 #[cfg(test)]
