@@ -5,7 +5,9 @@
 use std::time::Instant;
 
 use crate::logs::{Event, Log};
-use crate::slam::mcl::{FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind};
+use crate::slam::mcl::{
+    FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
+};
 use crate::slam::pose::pose_at;
 use crate::slam::rng::Rng;
 use crate::slam::scan::deskewed_endpoints;
@@ -49,7 +51,10 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
         return None;
     }
     // The map from the reference poses, timing each scan's update.
-    let mut mapper = Mapper::new(MappingConfig::default(), (reference[0].pose.x, reference[0].pose.y));
+    let mut mapper = Mapper::new(
+        MappingConfig::default(),
+        (reference[0].pose.x, reference[0].pose.y),
+    );
     let mut mapping_s = 0.0;
     let mut mapped = 0;
     for s in &scans {
@@ -74,12 +79,19 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
     let motion = Motion::between(&Pose::default(), &Pose::new(0.02, 0.0, 0.01));
     let mut rows = Vec::new();
     for kind in [SensorKind::LikelihoodField, SensorKind::Endpoint] {
-        let sensor = SensorConfig { kind, ..SensorConfig::default() };
+        let sensor = SensorConfig {
+            kind,
+            ..SensorConfig::default()
+        };
         let map = ScoreMap::new(&mapper.grid, &sensor);
         let prepared = PreparedScan::new(&endpoints, (0.0, 0.0), &map, 1);
         for &n in counts {
             let mut rng = Rng::new(7);
-            let cfg = FilterConfig { particles: n, initial_sigma: (0.05, 0.05), ..FilterConfig::default() };
+            let cfg = FilterConfig {
+                particles: n,
+                initial_sigma: (0.05, 0.05),
+                ..FilterConfig::default()
+            };
             let mut f = ParticleFilter::new(cfg, at, &mut rng);
             let times: Vec<f64> = (0..repeats.max(1))
                 .map(|_| {
@@ -109,7 +121,10 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
 
 /// Scans in a log, for a caller's messages.
 pub fn scan_count(log: &Log) -> usize {
-    log.events.iter().filter(|e| matches!(e, Event::Scan(_))).count()
+    log.events
+        .iter()
+        .filter(|e| matches!(e, Event::Scan(_)))
+        .count()
 }
 
 #[cfg(test)]
@@ -118,27 +133,60 @@ mod probe {
     #[ignore]
     fn where_the_time_goes() {
         use super::*;
-        let log = crate::logs::read(std::path::Path::new("/work/shared/data/botlab/logs/maebot_f18_convex.log"), &Default::default()).unwrap();
+        let log = crate::logs::read(
+            std::path::Path::new("/work/shared/data/botlab/logs/maebot_f18_convex.log"),
+            &Default::default(),
+        )
+        .unwrap();
         let reference = log.reference();
         let scans: Vec<_> = log.scans().collect();
         let mut mapper = Mapper::new(MappingConfig::default(), (0.0, 0.0));
-        for s in &scans { let (t0,t1)=s.span_us(); if let (Some(a),Some(b))=(pose_at(&reference,t0),pose_at(&reference,t1)) { mapper.update(s,&a,&b); } }
-        let scan = scans[scans.len()/2];
+        for s in &scans {
+            let (t0, t1) = s.span_us();
+            if let (Some(a), Some(b)) = (pose_at(&reference, t0), pose_at(&reference, t1)) {
+                mapper.update(s, &a, &b);
+            }
+        }
+        let scan = scans[scans.len() / 2];
         let e = deskewed_endpoints(scan, &Pose::default(), &Pose::default(), 0.15);
-        let map = ScoreMap::new(&mapper.grid, &SensorConfig{kind: SensorKind::LikelihoodField, ..Default::default()});
-        let p = PreparedScan::new(&e, (0.0,0.0), &map, 1);
+        let map = ScoreMap::new(
+            &mapper.grid,
+            &SensorConfig {
+                kind: SensorKind::LikelihoodField,
+                ..Default::default()
+            },
+        );
+        let p = PreparedScan::new(&e, (0.0, 0.0), &map, 1);
         let at = pose_at(&reference, scan.t_us).unwrap();
         let mut rng = Rng::new(1);
-        let mut poses: Vec<Pose> = (0..1000).map(|_| Pose::new(at.x+rng.normal(0.05), at.y+rng.normal(0.05), at.theta+rng.normal(0.05))).collect();
+        let mut poses: Vec<Pose> = (0..1000)
+            .map(|_| {
+                Pose::new(
+                    at.x + rng.normal(0.05),
+                    at.y + rng.normal(0.05),
+                    at.theta + rng.normal(0.05),
+                )
+            })
+            .collect();
         poses.sort_by(|a, b| a.theta.total_cmp(&b.theta));
         let t = Instant::now();
         let mut acc = 0.0;
-        for _ in 0..200 { for q in &poses { acc += crate::slam::mcl::sensor::score(&map, &p, q).unwrap(); } }
-        eprintln!("score only: {:.3} ms per 1000 x {} beams ({acc})", t.elapsed().as_secs_f64()*1e3/200.0, p.len());
+        for _ in 0..200 {
+            for q in &poses {
+                acc += crate::slam::mcl::sensor::score(&map, &p, q).unwrap();
+            }
+        }
+        eprintln!(
+            "score only: {:.3} ms per 1000 x {} beams ({acc})",
+            t.elapsed().as_secs_f64() * 1e3 / 200.0,
+            p.len()
+        );
         let mut f = ParticleFilter::new(FilterConfig::default(), at, &mut rng);
         let m = Motion::between(&Pose::default(), &Pose::new(0.02, 0.0, 0.01));
         let t = Instant::now();
-        for _ in 0..20 { f.predict(&m, &mut rng); }
-        eprintln!("predict: {:.3} ms", t.elapsed().as_secs_f64()*1e3/20.0);
+        for _ in 0..20 {
+            f.predict(&m, &mut rng);
+        }
+        eprintln!("predict: {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / 20.0);
     }
 }

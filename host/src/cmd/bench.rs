@@ -149,19 +149,31 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
         BenchCmd::Astar { dir, repeats, json } => astar(dir, repeats, json),
         BenchCmd::Mcl { log, repeats, json } => {
-            let path = log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log"));
+            let path =
+                log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log"));
             let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
             let Some(r) = bench::mcl::run(&l, &[100, 300, 500, 1000, 5000], repeats) else {
-                anyhow::bail!("{}: needs scans and a reference pose (SLAM_POSE)", path.display());
+                anyhow::bail!(
+                    "{}: needs scans and a reference pose (SLAM_POSE)",
+                    path.display()
+                );
             };
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
                 println!("MCL update (action + sensor + estimate + resample), median of {repeats}, one core:");
                 for row in &r.mcl {
-                    println!("  {:<8} {:>5} particles x {} beams: {:8.3} ms", row.sensor, row.particles, row.beams, row.update_ms);
+                    println!(
+                        "  {:<8} {:>5} particles x {} beams: {:8.3} ms",
+                        row.sensor, row.particles, row.beams, row.update_ms
+                    );
                 }
-                println!("mapping: {:.1} us per scan ({} scans of {})", r.mapping_us_per_scan, r.scans_mapped, path.display());
+                println!(
+                    "mapping: {:.1} us per scan ({} scans of {})",
+                    r.mapping_us_per_scan,
+                    r.scans_mapped,
+                    path.display()
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -67,6 +67,13 @@ pub struct SlamArgs {
     /// Never use lidar odometry on a low score.
     #[arg(long)]
     no_match: bool,
+    /// Lost (start global localisation) when the best particle's score stays below this
+    /// (default: -0.7 with the likelihood field, 1.6 with the endpoint model).
+    #[arg(long, allow_hyphen_values = true)]
+    lost_below: Option<f32>,
+    /// Never start global localisation.
+    #[arg(long)]
+    no_global: bool,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -111,6 +118,11 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         SensorKind::LikelihoodField => -1.0,
     };
     config.match_below_score = (!a.no_match).then(|| a.match_below.unwrap_or(default_trigger));
+    let default_lost = match config.sensor.kind {
+        SensorKind::Endpoint => 1.6,
+        SensorKind::LikelihoodField => -0.7,
+    };
+    config.global.lost_below = (!a.no_global).then(|| a.lost_below.unwrap_or(default_lost));
     config.mapping.hit = a.hit;
     config.mapping.miss = a.miss;
     if config.sensor.kind == SensorKind::LikelihoodField {
@@ -194,11 +206,13 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!(
-            "{} scans in {:.2} s ({:.0}x real time); lidar odometry {} times; wrote {}",
+            "{} scans in {:.2} s ({:.0}x real time); lidar odometry {} times; lost {} times, relocalised {}; wrote {}",
             slam.stats.scans,
             wall_s,
             span_s / wall_s.max(1e-9),
             slam.stats.lidar_odometry,
+            slam.stats.lost,
+            slam.stats.relocalized,
             a.out.display()
         );
         if let Some(r) = vs_reference {

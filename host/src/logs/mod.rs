@@ -7,6 +7,7 @@
 pub mod carmen;
 pub mod lcm;
 pub mod mcap;
+pub mod sim;
 pub mod tum;
 
 use std::path::Path;

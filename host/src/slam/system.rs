@@ -31,6 +31,58 @@ pub enum Mode {
     Odometry,
 }
 
+/// Global localisation (report section II-B2f): when the filter is lost, spread particles
+/// over the map's free space, shrink the cloud as it converges (KLD-sampling, Fox 2003, as
+/// in AMCL), and resume mapping once a single cluster remains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GlobalConfig {
+    /// Lost: the best particle scores below this for `lost_after` updates in a row; `None`
+    /// never declares the robot lost.
+    pub lost_below: Option<f32>,
+    /// Updates in a row.
+    pub lost_after: usize,
+    /// Particles spread at the start (the most KLD-sampling may use).
+    pub max_particles: usize,
+    /// The fewest particles while converging.
+    pub min_particles: usize,
+    /// KLD-sampling: bound on the error of the sampled distribution.
+    pub kld_epsilon: f64,
+    /// KLD-sampling: upper standard-normal quantile (2.33 for 99 %).
+    pub kld_z: f64,
+    /// KLD-sampling histogram bins: x/y size (m) and heading size (rad).
+    pub bin: (f64, f64),
+    /// Converged: this fraction of particles within `converge_radius_m` of the estimate.
+    pub converge_fraction: f64,
+    /// Converged: radius, m.
+    pub converge_radius_m: f64,
+}
+
+impl Default for GlobalConfig {
+    fn default() -> Self {
+        Self {
+            lost_below: None,
+            lost_after: 3,
+            max_particles: 20_000,
+            min_particles: 500,
+            kld_epsilon: 0.05,
+            kld_z: 2.33,
+            bin: (0.25, 0.25),
+            converge_fraction: 0.9,
+            converge_radius_m: 0.25,
+        }
+    }
+}
+
+/// Particles KLD-sampling asks for with `k` occupied bins.
+fn kld_particles(k: usize, epsilon: f64, z: f64) -> usize {
+    if k <= 1 {
+        return 1;
+    }
+    let k1 = (k - 1) as f64;
+    let a = 2.0 / (9.0 * k1);
+    (k1 / (2.0 * epsilon) * (1.0 - a + a.sqrt() * z).powi(3)).ceil() as usize
+}
+
 /// Everything SLAM is tuned by.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlamConfig {
@@ -55,6 +107,8 @@ pub struct SlamConfig {
     /// The filter and the map are updated only after this much motion since the last update
     /// (m, rad); in between, the pose follows the odometry (AMCL's `update_min_d/a`).
     pub update_min: (f64, f64),
+    /// Global localisation.
+    pub global: GlobalConfig,
     /// The seed.
     pub seed: u64,
 }
@@ -71,6 +125,7 @@ impl Default for SlamConfig {
             max_speed_m_s: 2.0,
             rebuild_every: 1,
             update_min: (0.02, 0.02),
+            global: GlobalConfig::default(),
             seed: 1,
         }
     }
@@ -87,6 +142,10 @@ pub struct SlamStats {
     pub lidar_odometry: usize,
     /// Scans that came before enough motion for an update (the pose followed the odometry).
     pub still: usize,
+    /// Times the filter was declared lost and global localisation started.
+    pub lost: usize,
+    /// Times global localisation converged.
+    pub relocalized: usize,
 }
 
 /// The SLAM system.
@@ -104,10 +163,14 @@ pub struct Slam {
     start: Option<Pose>,
     odom_origin: Option<Pose>,
     since_rebuild: usize,
+    lost_for: usize,
+    global: bool,
     /// One pose per processed scan, at the scan's own time.
     pub trajectory: Vec<Stamped>,
     /// What happened.
     pub stats: SlamStats,
+    /// The best particle's score at each filter update: (scan time, score).
+    pub scores: Vec<(i64, f32)>,
 }
 
 impl Slam {
@@ -129,14 +192,22 @@ impl Slam {
             start,
             odom_origin: None,
             since_rebuild: 0,
+            lost_for: 0,
+            global: false,
             trajectory: Vec::new(),
             stats: SlamStats::default(),
+            scores: Vec::new(),
         }
     }
 
     /// The map (in `map` and `full` modes, the one built).
     pub fn map(&self) -> Option<&OccupancyGrid> {
         self.mapper.as_ref().map(|m| &m.grid)
+    }
+
+    /// Whether global localisation is running (mapping paused).
+    pub fn is_relocalizing(&self) -> bool {
+        self.global
     }
 
     /// The particles, for display.
@@ -267,11 +338,103 @@ impl Slam {
             }
         }
         let pose = filter.estimate();
-        if mode == Mode::Full {
+        if let Some(b) = best {
+            self.scores.push((scan.t_us, b));
+        }
+        self.watch(best);
+        if mode == Mode::Full && !self.global {
             let d = o1.between(&o0);
             self.map_scan(scan, &pose.compose(&d), &pose);
         }
         self.push(scan.t_us, pose);
+    }
+
+    /// Declares the filter lost, runs KLD-sampling while relocalising, ends it on
+    /// convergence.
+    fn watch(&mut self, best: Option<f32>) {
+        let g = self.config.global;
+        let Some(threshold) = g.lost_below else {
+            return;
+        };
+        if !self.global {
+            if best.is_some_and(|b| b < threshold) {
+                self.lost_for += 1;
+            } else {
+                self.lost_for = 0;
+            }
+            if self.lost_for >= g.lost_after {
+                self.start_global();
+            }
+            return;
+        }
+        let Some(filter) = self.filter.as_mut() else {
+            return;
+        };
+        let est = filter.estimate();
+        let n = filter.particles.len();
+        let near = filter
+            .particles
+            .iter()
+            .filter(|p| p.distance(&est) <= g.converge_radius_m)
+            .count();
+        if near as f64 >= g.converge_fraction * n as f64
+            && n <= 2 * g.min_particles.max(self.config.filter.particles)
+        {
+            filter.config.particles = self.config.filter.particles;
+            self.global = false;
+            self.lost_for = 0;
+            self.stats.relocalized += 1;
+            return;
+        }
+        // KLD-sampling: as many particles as the occupied histogram bins ask for.
+        let mut bins = std::collections::HashSet::new();
+        for p in &filter.particles {
+            bins.insert((
+                (p.x / g.bin.0).floor() as i64,
+                (p.y / g.bin.0).floor() as i64,
+                (p.theta / g.bin.1).floor() as i64,
+            ));
+        }
+        filter.config.particles = kld_particles(bins.len(), g.kld_epsilon, g.kld_z)
+            .clamp(g.min_particles, g.max_particles);
+    }
+
+    /// Spreads particles uniformly over the free cells of the map.
+    fn start_global(&mut self) {
+        let Some(grid) = self.mapper.as_ref().map(|m| &m.grid) else {
+            return;
+        };
+        let free: Vec<(i32, i32)> = (0..grid.height as i32)
+            .flat_map(|y| (0..grid.width as i32).map(move |x| (x, y)))
+            .filter(|&c| grid.get(c) < 0)
+            .collect();
+        if free.is_empty() {
+            return;
+        }
+        let g = self.config.global;
+        let r = grid.resolution_m;
+        let rng = &mut self.rng;
+        let particles: Vec<Pose> = (0..g.max_particles)
+            .map(|_| {
+                let (cx, cy) = free[(rng.next_u64() % free.len() as u64) as usize];
+                let (x, y) = grid.cell_center((cx, cy));
+                Pose::new(
+                    x + (rng.uniform() - 0.5) * r,
+                    y + (rng.uniform() - 0.5) * r,
+                    (rng.uniform() * 2.0 - 1.0) * std::f64::consts::PI,
+                )
+            })
+            .collect();
+        let mut cfg = self.config.filter;
+        cfg.particles = g.max_particles;
+        let est = self
+            .filter
+            .as_ref()
+            .map(|f| f.estimate())
+            .unwrap_or_default();
+        self.filter = Some(ParticleFilter::from_particles(cfg, particles, est));
+        self.global = true;
+        self.stats.lost += 1;
     }
 
     fn map_scan(&mut self, scan: &LaserScan, start: &Pose, end: &Pose) {

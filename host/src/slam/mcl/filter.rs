@@ -113,7 +113,8 @@ impl ParticleFilter {
         let mut best = f32::NEG_INFINITY;
         // Score in heading order, so each heading bin's rotated scan is computed once.
         let mut order: Vec<usize> = (0..self.particles.len()).collect();
-        order.sort_unstable_by(|&a, &b| self.particles[a].theta.total_cmp(&self.particles[b].theta));
+        order
+            .sort_unstable_by(|&a, &b| self.particles[a].theta.total_cmp(&self.particles[b].theta));
         for &i in &order {
             let p = &self.particles[i];
             let s = score(map, scan, p);

@@ -156,8 +156,14 @@ impl ScoreMap {
         let (lo, hi) = end
             .iter()
             .chain(std::iter::once(&cfg.s_behind).filter(|_| cfg.kind == SensorKind::Endpoint))
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let (lo, hi) = if lo.is_finite() { (lo, hi.max(lo + 1e-6)) } else { (0.0, 1.0) };
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let (lo, hi) = if lo.is_finite() {
+            (lo, hi.max(lo + 1e-6))
+        } else {
+            (0.0, 1.0)
+        };
         let step = (hi - lo) / 255.0;
         let q = |v: f32| ((v - lo) / step).round().clamp(0.0, 255.0) as u8;
         let shift = grid.width.max(1).next_power_of_two().trailing_zeros();
@@ -229,7 +235,10 @@ impl PreparedScan {
             let (s, c) = (a.sin() as f32, a.cos() as f32);
             slot.1.clear();
             slot.1.extend(self.ex.iter().zip(&self.ey).map(|(&x, &y)| {
-                (((c * x - s * y) * BEAM_Q) as i32, ((s * x + c * y) * BEAM_Q) as i32)
+                (
+                    ((c * x - s * y) * BEAM_Q) as i32,
+                    ((s * x + c * y) * BEAM_Q) as i32,
+                )
             }));
             slot.0 = bin;
         }
@@ -240,7 +249,12 @@ impl PreparedScan {
 impl PreparedScan {
     /// Prepares deskewed endpoints (robot frame at the scan's end, m, sensor at `sensor`)
     /// for `map`, keeping every `stride`-th.
-    pub fn new(endpoints: &[(f32, f32)], sensor: (f32, f32), map: &ScoreMap, stride: usize) -> Self {
+    pub fn new(
+        endpoints: &[(f32, f32)],
+        sensor: (f32, f32),
+        map: &ScoreMap,
+        stride: usize,
+    ) -> Self {
         let mut s = Self::default();
         let k = map.inv_res;
         for &(x, y) in endpoints.iter().step_by(stride.max(1)) {
@@ -251,7 +265,6 @@ impl PreparedScan {
             s.reach = s.reach.max((x * x + y * y).sqrt() * k + 1.0);
             s.bx.push((x - dx / n * map.res) * k);
             s.by.push((y - dy / n * map.res) * k);
-
         }
         s
     }
@@ -319,13 +332,23 @@ pub fn score(map: &ScoreMap, scan: &PreparedScan, pose: &Pose) -> Option<f32> {
             if inside {
                 for &(bx, by) in rot {
                     let (cx, cy) = ((gxq + bx) >> 7, (gyq + by) >> 7);
-                    acc += u32::from(table.get(((cy << shift) | cx) as usize).copied().unwrap_or(0));
+                    acc += u32::from(
+                        table
+                            .get(((cy << shift) | cx) as usize)
+                            .copied()
+                            .unwrap_or(0),
+                    );
                 }
             } else {
                 for &(bx, by) in rot {
                     let cx = ((gxq + bx) >> 7).max(0).min(wm);
                     let cy = ((gyq + by) >> 7).max(0).min(hm);
-                    acc += u32::from(table.get(((cy << shift) | cx) as usize).copied().unwrap_or(0));
+                    acc += u32::from(
+                        table
+                            .get(((cy << shift) | cx) as usize)
+                            .copied()
+                            .unwrap_or(0),
+                    );
                 }
             }
             acc

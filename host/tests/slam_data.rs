@@ -1,0 +1,111 @@
+//! SLAM on the real logs under `BOTLAB_DATA` (the BotLab LCM log, the CARMEN Intel log).
+//! Under CI these must not skip.
+
+use std::path::PathBuf;
+
+use botlab::eval::{relations, truth};
+use botlab::logs::{self, lcm::LcmConfig, tum, Event};
+use botlab::slam::mcl::SensorKind;
+use botlab::slam::{Mode, Slam, SlamConfig};
+
+fn data_dir() -> Option<PathBuf> {
+    let dir: PathBuf = std::env::var_os("BOTLAB_DATA")
+        .map(Into::into)
+        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data").into());
+    if dir.join("botlab/logs").is_dir() && dir.join("carmen").is_dir() {
+        Some(dir)
+    } else if std::env::var_os("CI").is_some() {
+        panic!(
+            "BOTLAB_DATA ({}) has no logs, and under CI the data tests must not skip",
+            dir.display()
+        );
+    } else {
+        eprintln!(
+            "SKIPPED: no BotLab data at {} (set BOTLAB_DATA)",
+            dir.display()
+        );
+        None
+    }
+}
+
+fn config(particles: usize, seed: u64) -> SlamConfig {
+    let mut c = SlamConfig {
+        mode: Mode::Full,
+        seed,
+        ..SlamConfig::default()
+    };
+    c.sensor.kind = SensorKind::LikelihoodField;
+    c.match_below_score = Some(-1.0);
+    c.global.lost_below = Some(-0.7);
+    c.rebuild_every = 5;
+    c.filter.particles = particles;
+    c
+}
+
+fn run(events: &[Event], cfg: SlamConfig) -> Slam {
+    let mut s = Slam::new(cfg, None, None);
+    for e in events {
+        s.process(e);
+    }
+    s
+}
+
+#[test]
+fn full_slam_tracks_the_courses_slam_pose_on_the_botlab_log_and_repeats_exactly() {
+    let Some(dir) = data_dir() else { return };
+    let log = logs::read(
+        &dir.join("botlab/logs/maebot_f18_convex.log"),
+        &LcmConfig::default(),
+    )
+    .unwrap();
+    assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+    let a = run(&log.events, config(300, 4));
+    let r = truth::evaluate(&a.trajectory, &log.reference(), 1.0);
+    println!(
+        "BotLab log, full SLAM: distance {:.4} +- {:.4} m, ATE {:.4} m over {} poses",
+        r.distance_error_m.mean, r.distance_error_m.std, r.ate_m, r.poses
+    );
+    assert!(r.poses > 400);
+    assert!(r.distance_error_m.mean < 0.05, "{r:?}");
+    // Determinism: the same log, seed and configuration give the same trajectory, byte
+    // for byte.
+    let b = run(&log.events, config(300, 4));
+    assert_eq!(tum::write(&a.trajectory), tum::write(&b.trajectory));
+    let c = run(&log.events, config(300, 5));
+    assert_ne!(
+        tum::write(&a.trajectory),
+        tum::write(&c.trajectory),
+        "the seed matters"
+    );
+}
+
+#[test]
+fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
+    let Some(dir) = data_dir() else { return };
+    let log = logs::read(&dir.join("carmen/intel.clf.gz"), &LcmConfig::default()).unwrap();
+    // The first 2500 scans (about 9 minutes of the robot's run), and the relations that
+    // fall within them.
+    let scans: Vec<i64> = log.scans().map(|s| s.t_us).collect();
+    let end = scans[2499];
+    let events: Vec<Event> = log
+        .events
+        .iter()
+        .filter(|e| e.t_us() <= end)
+        .cloned()
+        .collect();
+    let slam = run(&events, config(300, 1));
+    let text = std::fs::read_to_string(dir.join("carmen/intel.relations")).unwrap();
+    let rel: Vec<_> = relations::read(&text, "intel.relations")
+        .unwrap()
+        .into_iter()
+        .filter(|r| r.t2_us <= end && r.t1_us <= end)
+        .collect();
+    let r = relations::evaluate(&slam.trajectory, &rel, 0);
+    println!(
+        "Intel, first 2500 scans: translational {:.4} +- {:.4} m over {} relations",
+        r.translational_error_m.mean, r.translational_error_m.std, r.relations_used
+    );
+    assert!(r.relations_used > 300, "{r:?}");
+    assert_eq!(r.relations_missing, 0);
+    assert!(r.translational_error_m.mean < 0.22, "{r:?}");
+}
