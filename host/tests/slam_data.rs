@@ -36,7 +36,6 @@ fn config(particles: usize, seed: u64) -> SlamConfig {
     };
     c.sensor.kind = SensorKind::LikelihoodField;
     c.match_below_score = Some(-1.0);
-    c.global.lost_below = Some(-0.7);
     c.rebuild_every = 5;
     c.filter.particles = particles;
     c

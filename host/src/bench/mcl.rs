@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use crate::logs::{Event, Log};
+use crate::logs::Log;
 use crate::slam::mcl::{
     FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
 };
@@ -117,76 +117,4 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
         mapping_us_per_scan: mapping_s * 1e6 / mapped.max(1) as f64,
         scans_mapped: mapped,
     })
-}
-
-/// Scans in a log, for a caller's messages.
-pub fn scan_count(log: &Log) -> usize {
-    log.events
-        .iter()
-        .filter(|e| matches!(e, Event::Scan(_)))
-        .count()
-}
-
-#[cfg(test)]
-mod probe {
-    #[test]
-    #[ignore]
-    fn where_the_time_goes() {
-        use super::*;
-        let log = crate::logs::read(
-            std::path::Path::new("/work/shared/data/botlab/logs/maebot_f18_convex.log"),
-            &Default::default(),
-        )
-        .unwrap();
-        let reference = log.reference();
-        let scans: Vec<_> = log.scans().collect();
-        let mut mapper = Mapper::new(MappingConfig::default(), (0.0, 0.0));
-        for s in &scans {
-            let (t0, t1) = s.span_us();
-            if let (Some(a), Some(b)) = (pose_at(&reference, t0), pose_at(&reference, t1)) {
-                mapper.update(s, &a, &b);
-            }
-        }
-        let scan = scans[scans.len() / 2];
-        let e = deskewed_endpoints(scan, &Pose::default(), &Pose::default(), 0.15);
-        let map = ScoreMap::new(
-            &mapper.grid,
-            &SensorConfig {
-                kind: SensorKind::LikelihoodField,
-                ..Default::default()
-            },
-        );
-        let p = PreparedScan::new(&e, (0.0, 0.0), &map, 1);
-        let at = pose_at(&reference, scan.t_us).unwrap();
-        let mut rng = Rng::new(1);
-        let mut poses: Vec<Pose> = (0..1000)
-            .map(|_| {
-                Pose::new(
-                    at.x + rng.normal(0.05),
-                    at.y + rng.normal(0.05),
-                    at.theta + rng.normal(0.05),
-                )
-            })
-            .collect();
-        poses.sort_by(|a, b| a.theta.total_cmp(&b.theta));
-        let t = Instant::now();
-        let mut acc = 0.0;
-        for _ in 0..200 {
-            for q in &poses {
-                acc += crate::slam::mcl::sensor::score(&map, &p, q).unwrap();
-            }
-        }
-        eprintln!(
-            "score only: {:.3} ms per 1000 x {} beams ({acc})",
-            t.elapsed().as_secs_f64() * 1e3 / 200.0,
-            p.len()
-        );
-        let mut f = ParticleFilter::new(FilterConfig::default(), at, &mut rng);
-        let m = Motion::between(&Pose::default(), &Pose::new(0.02, 0.0, 0.01));
-        let t = Instant::now();
-        for _ in 0..20 {
-            f.predict(&m, &mut rng);
-        }
-        eprintln!("predict: {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / 20.0);
-    }
 }

@@ -60,6 +60,71 @@ impl WorldArgs {
 pub enum SimCmd {
     /// Run the simulated robot behind a pseudo-terminal and print its path.
     Serve(ServeArgs),
+    /// Record a wandering robot's scans, odometry and true pose as MCAP (a log with ground
+    /// truth for `botlab slam` and `botlab eval`).
+    Record(RecordArgs),
+}
+
+#[derive(Args)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    world: WorldArgs,
+    /// Simulated seconds.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Teleport the robot at `T,X,Y,THETA` (s, m, m, rad): the kidnapped robot.
+    #[arg(long, allow_hyphen_values = true)]
+    kidnap: Option<String>,
+    /// The MCAP file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the true trajectory as TUM here.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+}
+
+fn record(a: RecordArgs) -> Result<ExitCode> {
+    let config = SimConfig {
+        seed: a.world.seed,
+        ..SimConfig::default()
+    };
+    let world = a.world.load(config.robot.body_radius_m)?;
+    let kidnap = match &a.kidnap {
+        Some(s) => {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(|p| p.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--kidnap {s}: expected T,X,Y,THETA"))?;
+            let [t, x, y, th] = v[..] else {
+                anyhow::bail!("--kidnap {s}: expected 4 numbers, found {}", v.len());
+            };
+            Some((t, Pose::new(x, y, th)))
+        }
+        None => None,
+    };
+    let rc = botlab::logs::sim::RecordConfig {
+        seconds: a.seconds,
+        kidnap,
+        ..Default::default()
+    };
+    let log = botlab::logs::sim::record(world, config, &rc);
+    let mut w = botlab::logs::mcap::Writer::new();
+    for e in &log.events {
+        w.event(e);
+    }
+    std::fs::write(&a.out, w.finish()).with_context(|| format!("writing {}", a.out.display()))?;
+    if let Some(t) = &a.truth {
+        std::fs::write(t, botlab::logs::tum::write(&log.reference()))
+            .with_context(|| format!("writing {}", t.display()))?;
+    }
+    println!(
+        "recorded {} scans over {:.0} s to {}",
+        log.scans().count(),
+        a.seconds,
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(Args)]
@@ -89,6 +154,7 @@ pub struct ServeArgs {
 pub fn run(cmd: SimCmd) -> Result<ExitCode> {
     match cmd {
         SimCmd::Serve(a) => serve(a),
+        SimCmd::Record(a) => record(a),
     }
 }
 

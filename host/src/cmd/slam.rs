@@ -67,13 +67,16 @@ pub struct SlamArgs {
     /// Never use lidar odometry on a low score.
     #[arg(long)]
     no_match: bool,
-    /// Lost (start global localisation) when the best particle's score stays below this
-    /// (default: -0.7 with the likelihood field, 1.6 with the endpoint model).
+    /// Global localisation for a kidnapped robot: when the best particle's score stays
+    /// below `--lost-below`, spread particles over the map and relocalise. Off by default:
+    /// in large maps with long corridors (the CARMEN logs) a low score is often just an
+    /// unmapped view, and relocalising there does more harm than good.
+    #[arg(long)]
+    global: bool,
+    /// The lost threshold (default: -0.7 with the likelihood field, 1.6 with the endpoint
+    /// model).
     #[arg(long, allow_hyphen_values = true)]
     lost_below: Option<f32>,
-    /// Never start global localisation.
-    #[arg(long)]
-    no_global: bool,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -122,7 +125,7 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         SensorKind::Endpoint => 1.6,
         SensorKind::LikelihoodField => -0.7,
     };
-    config.global.lost_below = (!a.no_global).then(|| a.lost_below.unwrap_or(default_lost));
+    config.global.lost_below = a.global.then(|| a.lost_below.unwrap_or(default_lost));
     config.mapping.hit = a.hit;
     config.mapping.miss = a.miss;
     if config.sensor.kind == SensorKind::LikelihoodField {

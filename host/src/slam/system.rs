@@ -256,6 +256,13 @@ impl Slam {
             self.stats.skipped += 1;
             return;
         }
+        // The trajectory starts in the reference's frame when the log has one: at its pose
+        // at the first scan (not at its first sample, which may be earlier).
+        if self.odom_origin.is_none() {
+            if let Some(p) = pose_at(&self.reference, t1) {
+                self.start = Some(p);
+            }
+        }
         let start = self.start.unwrap_or_default();
         let origin = *self.odom_origin.get_or_insert(o1);
         if mode == Mode::Odometry {

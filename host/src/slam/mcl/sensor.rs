@@ -149,7 +149,9 @@ impl ScoreMap {
                     })
                     .collect();
                 d.iter()
-                    .map(|&c| lut[((c * 10.0).round() as usize).min(far)])
+                    // Distance to the obstacle cell's edge, not its centre: a beam ends on
+                    // a wall's face, half a cell from the centre of the wall's cell.
+                    .map(|&c| lut[(((c - 0.5).max(0.0) * 10.0).round() as usize).min(far)])
                     .collect()
             }
         };
@@ -206,10 +208,13 @@ pub struct PreparedScan {
     by: Vec<f32>,
     /// Endpoints rotated to a heading bin, in 1/128 cell, cached per bin (particles
     /// cluster in a few bins, so most particles reuse a rotation).
-    rotated: std::cell::RefCell<Vec<(u32, Vec<(i32, i32)>)>>,
+    rotated: std::cell::RefCell<Vec<RotatedBin>>,
     /// The longest beam, cells (any rotation stays within it).
     reach: f32,
 }
+
+/// A heading bin and the endpoints rotated to it (1/128 cell).
+type RotatedBin = (u32, Vec<(i32, i32)>);
 
 /// Heading bins per turn for the rotated-endpoint cache: at most 0.09 degrees off, 2 cm at
 /// 12 m.
