@@ -149,9 +149,11 @@ impl ScoreMap {
                     })
                     .collect();
                 d.iter()
-                    // Distance to the obstacle cell's edge, not its centre: a beam ends on
-                    // a wall's face, half a cell from the centre of the wall's cell.
-                    .map(|&c| lut[(((c - 0.5).max(0.0) * 10.0).round() as usize).min(far)])
+                    // Distance between cell centres. (Measuring to the wall cell's face,
+                    // `c - 0.5`, removes a centimetre of bias in the simulator's clean
+                    // maps but costs on the CARMEN logs' thick walls: Intel 0.044 -> 0.058
+                    // m, ACES 0.121 -> 0.230 m.)
+                    .map(|&c| lut[((c * 10.0).round() as usize).min(far)])
                     .collect()
             }
         };
