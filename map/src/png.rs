@@ -95,6 +95,26 @@ impl Image {
         }
     }
 
+    /// The image with every pixel made a `k` x `k` block (for small maps).
+    pub fn scaled(&self, k: usize) -> Image {
+        let k = k.max(1);
+        let (w, h) = (self.width * k, self.height * k);
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for row in 0..h {
+            for col in 0..w {
+                let i = ((row / k) * self.width + col / k) * 3;
+                rgb.extend_from_slice(&self.rgb[i..i + 3]);
+            }
+        }
+        Image {
+            width: w,
+            height: h,
+            rgb,
+            origin: self.origin,
+            resolution_m: self.resolution_m / k as f64,
+        }
+    }
+
     /// The PNG file's bytes (8-bit RGB, zlib-compressed).
     pub fn to_png(&self) -> Vec<u8> {
         fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {

@@ -60,9 +60,128 @@ impl WorldArgs {
 pub enum SimCmd {
     /// Run the simulated robot behind a pseudo-terminal and print its path.
     Serve(ServeArgs),
+    /// Explore an unknown world with the whole stack, map it and return home; scored.
+    Explore(MissionArgs),
+    /// Drive four laps of a 1 m square and end on the start; scored.
+    DriveSquare(MissionArgs),
     /// Record a wandering robot's scans, odometry and true pose as MCAP (a log with ground
     /// truth for `botlab slam` and `botlab eval`).
     Record(RecordArgs),
+}
+
+#[derive(Args)]
+pub struct MissionArgs {
+    #[command(flatten)]
+    world: WorldArgs,
+    /// Output folder (map, picture, recording, summary.json).
+    #[arg(long, default_value = "out/sim")]
+    out: PathBuf,
+    /// Print summary.json's object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Give up after this much simulated time, s.
+    #[arg(long, default_value_t = 1200.0)]
+    max_sim_s: f64,
+    /// SLAM particles.
+    #[arg(long, default_value_t = 300)]
+    particles: usize,
+    /// Skip the MCAP recording.
+    #[arg(long)]
+    no_record: bool,
+}
+
+fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
+    use botlab::map::pgm::write_pgm_yaml;
+    use botlab::map::png::Image;
+    use botlab::map::write_botlab_map;
+    let world = a
+        .world
+        .load(botlab_sim::robot::RobotConfig::default().body_radius_m)?;
+    let cfg = botlab::runtime::MissionConfig {
+        seed: a.world.seed,
+        max_sim_s: a.max_sim_s,
+        particles: a.particles.max(1),
+        record: !a.no_record,
+    };
+    let tty = !a.json && std::io::stderr().is_terminal() && std::env::var_os("CI").is_none();
+    let out = botlab::runtime::run(world, task, &cfg, |t, state, cov| {
+        if tty {
+            eprint!(
+                "\r  {state:<14} coverage {:5.1} %  sim {t:7.1} s   ",
+                cov * 100.0
+            );
+        }
+    });
+    if tty {
+        eprintln!();
+    }
+    let write = |name: &str, bytes: &[u8]| -> Result<()> {
+        let p = a.out.join(name);
+        std::fs::write(&p, bytes).with_context(|| format!("writing {}", p.display()))
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    if let Some(g) = &out.map {
+        write("map.map", write_botlab_map(g).as_bytes())?;
+        let (pgm, yaml) = write_pgm_yaml(g, "map.pgm");
+        write("map.pgm", &pgm)?;
+        write("map.yaml", yaml.as_bytes())?;
+        // Small maps drawn bigger, so a 4 m maze is not 80 pixels wide.
+        let k = (800 / g.width.max(g.height).max(1)).clamp(1, 8);
+        let mut img = Image::of_grid(g).scaled(k);
+        for f in &out.frontiers {
+            for &c in &f.cells {
+                let (x, y) = g.cell_center(c);
+                img.plot(x, y, [40, 90, 230]);
+            }
+        }
+        let truth: Vec<(f64, f64)> = out.truth.iter().map(|s| (s.pose.x, s.pose.y)).collect();
+        img.path(&truth, [60, 170, 60]);
+        let path: Vec<(f64, f64)> = out
+            .trajectory
+            .iter()
+            .map(|s| (s.pose.x, s.pose.y))
+            .collect();
+        img.path(&path, [220, 30, 30]);
+        img.disc(out.home.x, out.home.y, 0.06, [250, 170, 0]);
+        write("map.png", &img.to_png())?;
+    }
+    if let Some(m) = &out.mcap {
+        write("run.mcap", m)?;
+    }
+    let summary = serde_json::to_value(&out.report)?;
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let r = &out.report;
+        println!(
+            "{} in {}: {} ({}); coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
+            r.task,
+            r.world,
+            if r.completed { "completed" } else { "NOT completed" },
+            r.state,
+            r.coverage * 100.0,
+            r.map_accuracy * 100.0,
+            r.home_error_m,
+            r.home_heading_error_deg,
+            r.collisions,
+            r.distance_m,
+            r.sim_time_s,
+            r.wall_time_s
+        );
+        println!(
+            "wrote {} (map.png: map, trajectory, frontiers, home)",
+            a.out.display()
+        );
+    }
+    Ok(if out.report.completed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 #[derive(Args)]
@@ -155,6 +274,8 @@ pub fn run(cmd: SimCmd) -> Result<ExitCode> {
     match cmd {
         SimCmd::Serve(a) => serve(a),
         SimCmd::Record(a) => record(a),
+        SimCmd::Explore(a) => mission(a, botlab::runtime::Task::Explore),
+        SimCmd::DriveSquare(a) => mission(a, botlab::runtime::Task::DriveSquare),
     }
 }
 

@@ -44,6 +44,29 @@ fn pose(p: botlab_sim::Pose) -> Pose {
     Pose::new(p.x, p.y, p.theta)
 }
 
+/// A simulated scan as SLAM reads it: beam angles in the robot's frame (through the
+/// mount), time-stamped at its last beam.
+pub fn scan_from_sim(
+    s: &botlab_sim::lidar::Scan,
+    lidar: &botlab_sim::lidar::LidarConfig,
+) -> LaserScan {
+    let beams = s
+        .beams
+        .iter()
+        .map(|b| Beam {
+            t_us: b.t_us as i64,
+            angle_rad: wrap(lidar.mount.theta + f64::from(b.angle_rad)) as f32,
+            range_m: b.range_m,
+        })
+        .collect();
+    LaserScan {
+        t_us: s.beams.last().map_or(0, |b| b.t_us as i64),
+        beams,
+        sensor: Pose::new(lidar.mount.x, lidar.mount.y, 0.0),
+        max_range_m: lidar.max_range_m as f32,
+    }
+}
+
 /// Runs the simulator in `world` and records its log.
 pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
     let lidar = config.lidar.unwrap_or_default();
@@ -134,22 +157,7 @@ pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
             }
         });
         for s in sim.take_scans() {
-            let beams = s
-                .beams
-                .iter()
-                .map(|b| Beam {
-                    t_us: b.t_us as i64,
-                    angle_rad: wrap(lidar.mount.theta + f64::from(b.angle_rad)) as f32,
-                    range_m: b.range_m,
-                })
-                .collect();
-            let t_us = s.beams.last().map_or(0, |b| b.t_us as i64);
-            log.events.push(Event::Scan(LaserScan {
-                t_us,
-                beams,
-                sensor: Pose::new(lidar.mount.x, lidar.mount.y, 0.0),
-                max_range_m: lidar.max_range_m as f32,
-            }));
+            log.events.push(Event::Scan(scan_from_sim(&s, &lidar)));
         }
     }
     log.sort();

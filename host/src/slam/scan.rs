@@ -49,6 +49,12 @@ pub struct PlacedBeam {
     pub hit: bool,
 }
 
+/// How far past the measured point a hit is placed, m: a return marks a surface, and the
+/// occupied cell is the one just behind it. Without it a return exactly on a cell boundary
+/// (a wall face seen from the cell's far side) lands in the free cell before the wall, and
+/// walls facing -x and -y come out a cell too near: a 3 cm bias in the simulator.
+pub const SURFACE_DEPTH_M: f32 = 0.01;
+
 /// Places every usable beam with the robot pose at its own time: the pose moves linearly
 /// from `start` (at the first beam) to `end` (at the last). Beams shorter than `min_range_m`
 /// are dropped; beams with no return or beyond max range mark free space up to
@@ -68,7 +74,7 @@ pub fn place_beams(
             if b.range_m < min_range_m {
                 continue;
             }
-            (b.range_m, true)
+            (b.range_m + SURFACE_DEPTH_M, true)
         } else if free_range_m > 0.0 {
             (free_range_m, false)
         } else {
@@ -155,9 +161,10 @@ mod tests {
             2.0,
         );
         assert_eq!(placed.len(), 3, "the too-short beam is dropped");
-        assert!((placed[0].to.0 - 1.0).abs() < 1e-9);
+        let depth = f64::from(SURFACE_DEPTH_M);
+        assert!((placed[0].to.0 - 1.0 - depth).abs() < 1e-6);
         assert!(
-            (placed[2].to.0 - 1.5).abs() < 1e-9,
+            (placed[2].to.0 - 1.5 - depth).abs() < 1e-6,
             "last beam from the end pose"
         );
         assert!(
@@ -167,6 +174,9 @@ mod tests {
         // Deskewed into the end frame: the first beam's wall is 0.5 m ahead of the end pose.
         let e = deskewed_endpoints(&s, &Pose::default(), &Pose::new(0.5, 0.0, 0.0), 0.1);
         assert_eq!(e.len(), 2);
-        assert!((e[0].0 - 0.5).abs() < 1e-6 && (e[1].0 - 1.0).abs() < 1e-6);
+        assert!(
+            (e[0].0 - 0.5 - SURFACE_DEPTH_M).abs() < 1e-6
+                && (e[1].0 - 1.0 - SURFACE_DEPTH_M).abs() < 1e-6
+        );
     }
 }

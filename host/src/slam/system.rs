@@ -165,6 +165,8 @@ pub struct Slam {
     since_rebuild: usize,
     lost_for: usize,
     global: bool,
+    /// The pose the first scan was mapped at (the filter starts there).
+    first_pose: Option<Pose>,
     /// One pose per processed scan, at the scan's own time.
     pub trajectory: Vec<Stamped>,
     /// What happened.
@@ -194,6 +196,7 @@ impl Slam {
             since_rebuild: 0,
             lost_for: 0,
             global: false,
+            first_pose: None,
             trajectory: Vec::new(),
             stats: SlamStats::default(),
             scores: Vec::new(),
@@ -256,15 +259,16 @@ impl Slam {
             self.stats.skipped += 1;
             return;
         }
-        // The trajectory starts in the reference's frame when the log has one: at its pose
-        // at the first scan (not at its first sample, which may be earlier).
+        // `start` is the pose at the first odometry sample (from the reference, when the log
+        // has one): the robot may already have moved by the first scan.
+        let first_odom = self.odometry[0];
         if self.odom_origin.is_none() {
-            if let Some(p) = pose_at(&self.reference, t1) {
+            if let Some(p) = pose_at(&self.reference, first_odom.t_us) {
                 self.start = Some(p);
             }
         }
         let start = self.start.unwrap_or_default();
-        let origin = *self.odom_origin.get_or_insert(o1);
+        let origin = *self.odom_origin.get_or_insert(first_odom.pose);
         if mode == Mode::Odometry {
             let pose = start.compose(&origin.between(&o1));
             self.push(scan.t_us, pose);
@@ -300,9 +304,12 @@ impl Slam {
             return;
         }
         let rng = &mut self.rng;
+        let init = self
+            .first_pose
+            .unwrap_or_else(|| start.compose(&origin.between(&prev_odom)));
         let filter = self
             .filter
-            .get_or_insert_with(|| ParticleFilter::new(cfg.filter, start, rng));
+            .get_or_insert_with(|| ParticleFilter::new(cfg.filter, init, rng));
         let Some(map) = self.score_map.as_ref() else {
             return;
         };

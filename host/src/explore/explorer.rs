@@ -1,0 +1,334 @@
+//! The exploration state machine: initializing, exploring, returning home, completed,
+//! failed. It plans on the SLAM map (unknown space avoided) and drives through the
+//! waypoint follower.
+
+use std::collections::VecDeque;
+
+use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
+use crate::map::{Cell, OccupancyGrid};
+use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
+use crate::planning::{path, AStar2d, CostConfig};
+use crate::slam::Pose;
+
+use super::frontier::{self, Frontier, FrontierConfig};
+
+/// Where the explorer is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum ExploreState {
+    /// Waiting for the first map.
+    Initializing,
+    /// Driving to frontiers.
+    Exploring,
+    /// No frontier left: driving to the start.
+    ReturningHome,
+    /// Explored and home.
+    Completed,
+    /// Cannot go on (no way home).
+    Failed,
+}
+
+/// Exploration parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExploreConfig {
+    /// Clearance kept from walls and unknown space when planning, m (the robot's radius plus
+    /// a margin).
+    pub clearance_m: f64,
+    /// The clearance tried when nothing is reachable with `clearance_m` (narrow corridors:
+    /// the course's A* maze is 0.35 m wide).
+    pub tight_clearance_m: f64,
+    /// Frontier detection.
+    pub frontier: FrontierConfig,
+    /// A frontier goal is given up after this many failed plans or fruitless arrivals.
+    pub max_tries: u32,
+    /// Time to wait for the map before exploring, s.
+    pub init_time_s: f64,
+    /// Home is reached within this, m.
+    pub home_tolerance_m: f64,
+    /// The follower.
+    pub follower: FollowerConfig,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self {
+            clearance_m: 0.15,
+            tight_clearance_m: 0.11,
+            frontier: FrontierConfig::default(),
+            max_tries: 3,
+            init_time_s: 1.0,
+            home_tolerance_m: 0.03,
+            follower: FollowerConfig {
+                waypoint_tolerance_m: 0.04,
+                goal_tolerance_m: 0.01,
+                distance_gain: 1.0,
+                ..FollowerConfig::default()
+            },
+        }
+    }
+}
+
+/// The explorer.
+pub struct Explorer {
+    /// Parameters.
+    pub config: ExploreConfig,
+    state: ExploreState,
+    home: Pose,
+    follower: Follower,
+    planner: AStar2d,
+    tries: Vec<(Cell, u32)>,
+    goal: Option<Cell>,
+    frontiers: Vec<Frontier>,
+    started_s: Option<f64>,
+    home_failures: u32,
+    /// (time s, state) at every change.
+    pub history: Vec<(f64, ExploreState)>,
+}
+
+fn near(a: Cell, b: Cell, r: i32) -> bool {
+    (a.0 - b.0).abs() <= r && (a.1 - b.1).abs() <= r
+}
+
+/// The nearest safe cell to `c` within `r` cells (breadth-first).
+fn nearest_safe(safe: &ObstacleDistanceGrid, c: Cell, r: i32) -> Option<Cell> {
+    if safe.is_safe(c) {
+        return Some(c);
+    }
+    let mut seen = std::collections::HashSet::from([c]);
+    let mut q = VecDeque::from([c]);
+    while let Some(p) = q.pop_front() {
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let n = (p.0 + dx, p.1 + dy);
+            if !near(n, c, r) || !seen.insert(n) || safe.index(n).is_none() {
+                continue;
+            }
+            if safe.is_safe(n) {
+                return Some(n);
+            }
+            q.push_back(n);
+        }
+    }
+    None
+}
+
+impl Explorer {
+    /// An explorer whose home is `home`.
+    pub fn new(config: ExploreConfig, home: Pose) -> Self {
+        Self {
+            config,
+            state: ExploreState::Initializing,
+            home,
+            follower: Follower::new(config.follower),
+            planner: AStar2d::new(CostConfig::default()),
+            tries: Vec::new(),
+            goal: None,
+            frontiers: Vec::new(),
+            started_s: None,
+            home_failures: 0,
+            history: vec![(0.0, ExploreState::Initializing)],
+        }
+    }
+
+    /// The state.
+    pub fn state(&self) -> ExploreState {
+        self.state
+    }
+
+    /// The frontiers found at the last update.
+    pub fn frontiers(&self) -> &[Frontier] {
+        &self.frontiers
+    }
+
+    /// The path being driven.
+    pub fn path(&self) -> &[(f64, f64)] {
+        self.follower.path()
+    }
+
+    fn set_state(&mut self, t: f64, s: ExploreState) {
+        if self.state != s {
+            self.state = s;
+            self.history.push((t, s));
+            self.follower.clear();
+            self.goal = None;
+        }
+    }
+
+    fn tried(&mut self, c: Cell) {
+        match self.tries.iter_mut().find(|(g, _)| near(*g, c, 3)) {
+            Some((_, n)) => *n += 1,
+            None => self.tries.push((c, 1)),
+        }
+    }
+
+    fn given_up(&self, c: Cell) -> bool {
+        self.tries
+            .iter()
+            .any(|&(g, n)| n >= self.config.max_tries && near(g, c, 3))
+    }
+
+    fn plan(
+        &mut self,
+        grid: &OccupancyGrid,
+        safe: &ObstacleDistanceGrid,
+        from: Cell,
+        to: Cell,
+    ) -> Option<Vec<(f64, f64)>> {
+        self.planner.prepare(safe);
+        let p = self.planner.plan(safe, from, to).ok()?;
+        let cells = path::shorten(safe, &p.cells);
+        Some(cells.iter().skip(1).map(|&c| grid.cell_center(c)).collect())
+    }
+
+    /// Re-plans on the latest map; call every second or so.
+    pub fn update(&mut self, t_s: f64, pose: &Pose, grid: &OccupancyGrid) {
+        let started = *self.started_s.get_or_insert(t_s);
+        if self.state == ExploreState::Initializing {
+            if t_s - started < self.config.init_time_s {
+                return;
+            }
+            self.set_state(t_s, ExploreState::Exploring);
+        }
+        if matches!(self.state, ExploreState::Completed | ExploreState::Failed) {
+            return;
+        }
+        // Plan with the normal clearance; where that reaches nothing, with the tight one.
+        let grids = [self.config.clearance_m, self.config.tight_clearance_m].map(|c| {
+            ObstacleDistanceGrid::new(
+                grid,
+                DistanceConfig {
+                    robot_radius_m: c,
+                    unknown: UnknownCells::Obstacle,
+                },
+            )
+        });
+        let here = grid.world_to_cell(pose.x, pose.y);
+        let mut pick = None;
+        for (k, safe) in grids.iter().enumerate() {
+            if let Some(start) = nearest_safe(safe, here, 6) {
+                let found = if self.state == ExploreState::Exploring {
+                    frontier::find(grid, safe, start, &self.config.frontier)
+                        .into_iter()
+                        .filter(|f| !self.given_up(f.goal))
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                if !found.is_empty()
+                    || k + 1 == grids.len()
+                    || self.state != ExploreState::Exploring
+                {
+                    pick = Some((k, safe, start, found));
+                    break;
+                }
+            }
+        }
+        let Some((tight, safe, start, found)) = pick else {
+            return;
+        };
+        // In tight space, slow down: the margin left is a couple of centimetres.
+        self.follower.config.max_speed_m_s = if tight > 0 {
+            0.12
+        } else {
+            self.config.follower.max_speed_m_s
+        };
+        let remaining: Vec<Cell> = std::iter::once(here)
+            .chain(
+                self.follower
+                    .path()
+                    .iter()
+                    .map(|&(x, y)| grid.world_to_cell(x, y)),
+            )
+            .collect();
+        let path_ok = !self.follower.path().is_empty() && path::is_valid(safe, &remaining[1..]);
+        match self.state {
+            ExploreState::Exploring => {
+                self.frontiers = found;
+                if self.frontiers.is_empty() {
+                    self.set_state(t_s, ExploreState::ReturningHome);
+                    return self.update(t_s, pose, grid);
+                }
+                let arrived = self.follower.state() == FollowerState::Done;
+                if arrived {
+                    if let Some(g) = self.goal {
+                        // Here, and the frontier is still there: count it against the goal.
+                        self.tried(g);
+                    }
+                }
+                let goal_alive = self
+                    .goal
+                    .is_some_and(|g| self.frontiers.iter().any(|f| near(f.goal, g, 4)));
+                let driving = self.follower.state() == FollowerState::Following;
+                if driving && path_ok && goal_alive {
+                    return;
+                }
+                let candidates: Vec<Cell> = self.frontiers.iter().map(|f| f.goal).collect();
+                for g in candidates {
+                    match self.plan(grid, safe, start, g) {
+                        Some(p) if !p.is_empty() => {
+                            self.follower.set_path(p, PathType::Forward, None);
+                            self.goal = Some(g);
+                            return;
+                        }
+                        _ => self.tried(g),
+                    }
+                }
+                self.follower.clear();
+            }
+            ExploreState::ReturningHome => {
+                let d = pose.distance(&self.home);
+                if self.follower.state() == FollowerState::Done
+                    && d <= self.config.home_tolerance_m + 0.02
+                {
+                    self.set_state(t_s, ExploreState::Completed);
+                    return;
+                }
+                if self.follower.state() == FollowerState::Following && path_ok {
+                    return;
+                }
+                let home = grid.world_to_cell(self.home.x, self.home.y);
+                let mut planned = None;
+                for (k, g) in grids.iter().enumerate() {
+                    let (Some(from), Some(to)) =
+                        (nearest_safe(g, here, 6), nearest_safe(g, home, 6))
+                    else {
+                        continue;
+                    };
+                    if let Some(p) = self.plan(grid, g, from, to) {
+                        planned = Some((k, p));
+                        break;
+                    }
+                }
+                match planned {
+                    Some((k, mut p)) => {
+                        // End exactly on the home point.
+                        p.push((self.home.x, self.home.y));
+                        self.follower.config.max_speed_m_s = if k > 0 {
+                            0.12
+                        } else {
+                            self.config.follower.max_speed_m_s
+                        };
+                        self.follower.set_path(p, PathType::Forward, None);
+                    }
+                    None if d <= 0.3 => {
+                        self.follower.set_path(
+                            vec![(self.home.x, self.home.y)],
+                            PathType::Forward,
+                            None,
+                        );
+                    }
+                    None => {
+                        self.home_failures += 1;
+                        if self.home_failures > 5 {
+                            self.set_state(t_s, ExploreState::Failed);
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The command (v, omega) for the robot at `pose`, `dt` s after the last.
+    pub fn command(&mut self, pose: &Pose, dt: f64) -> (f64, f64) {
+        self.follower.step(pose, dt)
+    }
+}

@@ -1,0 +1,63 @@
+//! The competition tasks end to end in simulation (the whole stack: simulated robot and
+//! lidar, the firmware core behind the real protocol, SLAM, planning, control,
+//! exploration). A small world and a few seeds here; the 10-seed check is the command in
+//! the README.
+
+use botlab::runtime::{run, MissionConfig, Task};
+use botlab_sim::World;
+
+#[test]
+fn explores_the_shipped_maze_and_comes_home() {
+    for seed in [1, 3] {
+        let world = World::builtin("maze").unwrap();
+        let out = run(
+            world,
+            Task::Explore,
+            &MissionConfig {
+                seed,
+                record: false,
+                ..MissionConfig::default()
+            },
+            |_, _, _| {},
+        );
+        let r = &out.report;
+        println!("maze seed {seed}: {r:?}");
+        assert!(r.completed, "{r:?}");
+        assert!(r.coverage >= 0.95, "{r:?}");
+        assert_eq!(r.collisions, 0, "{r:?}");
+        assert!(r.home_error_m <= 0.05, "{r:?}");
+        assert!(
+            out.history.iter().any(|(_, s)| s == "ReturningHome"),
+            "{:?}",
+            out.history
+        );
+    }
+}
+
+#[test]
+fn drives_the_square_within_the_events_tolerance() {
+    for seed in [1, 2] {
+        let world = World::builtin("arena").unwrap();
+        let out = run(
+            world,
+            Task::DriveSquare,
+            &MissionConfig {
+                seed,
+                record: false,
+                ..MissionConfig::default()
+            },
+            |_, _, _| {},
+        );
+        let r = &out.report;
+        println!(
+            "square seed {seed}: home error {:.3} m, {:.1} deg",
+            r.home_error_m, r.home_heading_error_deg
+        );
+        assert!(
+            r.completed && r.home_error_m <= 0.03 && r.home_heading_error_deg <= 15.0,
+            "{r:?}"
+        );
+        assert_eq!(r.collisions, 0);
+        assert!(r.distance_m > 16.0, "four laps and the extra edge: {r:?}");
+    }
+}
