@@ -74,7 +74,7 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
         pose_at(&odometry, t0).unwrap_or_default(),
         pose_at(&odometry, t1).unwrap_or_default(),
     );
-    let endpoints = deskewed_endpoints(scan, &o0, &o1, 0.15);
+    let endpoints = deskewed_endpoints(scan, &o0, &o1, 0.15, 0.0);
     let at = pose_at(&reference, scan.t_us).unwrap_or_default();
     let motion = Motion::between(&Pose::default(), &Pose::new(0.02, 0.0, 0.01));
     let mut rows = Vec::new();

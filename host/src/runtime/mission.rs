@@ -146,6 +146,7 @@ pub fn run(
     slam_cfg.match_below_score = Some(-1.0);
     slam_cfg.filter.particles = cfg.particles;
     slam_cfg.rebuild_every = 2;
+    slam_cfg.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
     let mut slam = Slam::new(slam_cfg, None, Some(home));
     let mut rec = cfg.record.then(mcap::Writer::new);
     let mut dec = McuDecoder::new();

@@ -25,6 +25,9 @@ pub struct MappingConfig {
     pub initial_size_m: f64,
     /// Extra room added on each side when a beam leaves the grid, m.
     pub grow_margin_m: f64,
+    /// Hits are placed this far past the measured point, m (see
+    /// [`SIM_SURFACE_DEPTH_M`](super::scan::SIM_SURFACE_DEPTH_M)); the sensor model uses it too.
+    pub surface_depth_m: f32,
 }
 
 impl Default for MappingConfig {
@@ -39,6 +42,7 @@ impl Default for MappingConfig {
             resolution_m: 0.05,
             initial_size_m: 10.0,
             grow_margin_m: 2.0,
+            surface_depth_m: 0.0,
         }
     }
 }
@@ -71,7 +75,14 @@ impl Mapper {
     /// Integrates a scan taken while the robot moved from `start` to `end`.
     pub fn update(&mut self, scan: &LaserScan, start: &Pose, end: &Pose) {
         let c = self.config;
-        let beams = place_beams(scan, start, end, c.min_range_m, c.free_range_m);
+        let beams = place_beams(
+            scan,
+            start,
+            end,
+            c.min_range_m,
+            c.free_range_m,
+            c.surface_depth_m,
+        );
         if beams.is_empty() {
             return;
         }

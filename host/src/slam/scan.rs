@@ -49,11 +49,13 @@ pub struct PlacedBeam {
     pub hit: bool,
 }
 
-/// How far past the measured point a hit is placed, m: a return marks a surface, and the
-/// occupied cell is the one just behind it. Without it a return exactly on a cell boundary
-/// (a wall face seen from the cell's far side) lands in the free cell before the wall, and
-/// walls facing -x and -y come out a cell too near: a 3 cm bias in the simulator.
-pub const SURFACE_DEPTH_M: f32 = 0.01;
+/// The depth the simulator's worlds want (`MappingConfig::surface_depth_m`), m: a return
+/// marks a surface and the occupied cell is the one just behind it. The simulator's ray
+/// casts end exactly on cell boundaries, where a wall facing -x or -y would otherwise be
+/// mapped a cell too near (a 3 cm bias). Real lidars' noise spreads returns over both
+/// cells, and there the push costs (BotLab log 0.021 -> 0.032 m, ACES 0.121 -> 0.187 m), so
+/// the default is 0.
+pub const SIM_SURFACE_DEPTH_M: f32 = 0.01;
 
 /// Places every usable beam with the robot pose at its own time: the pose moves linearly
 /// from `start` (at the first beam) to `end` (at the last). Beams shorter than `min_range_m`
@@ -65,6 +67,7 @@ pub fn place_beams(
     end: &Pose,
     min_range_m: f32,
     free_range_m: f32,
+    surface_depth_m: f32,
 ) -> Vec<PlacedBeam> {
     let (t0, t1) = scan.span_us();
     let span = (t1 - t0).max(1) as f64;
@@ -74,7 +77,7 @@ pub fn place_beams(
             if b.range_m < min_range_m {
                 continue;
             }
-            (b.range_m + SURFACE_DEPTH_M, true)
+            (b.range_m + surface_depth_m, true)
         } else if free_range_m > 0.0 {
             (free_range_m, false)
         } else {
@@ -99,21 +102,29 @@ pub fn place_beams(
 /// The scan's beams as endpoints in the robot frame at the scan's end, corrected for the
 /// motion `odometry_start -> odometry_end` during the scan (deskewed once, so the filter
 /// scores every particle with plain rotations). Only hits (returns within range and above
-/// `min_range_m`) are kept.
+/// `min_range_m`) are kept, pushed `surface_depth_m` past the surface.
 pub fn deskewed_endpoints(
     scan: &LaserScan,
     odometry_start: &Pose,
     odometry_end: &Pose,
     min_range_m: f32,
+    surface_depth_m: f32,
 ) -> Vec<(f32, f32)> {
     let to_end = odometry_end.inverse();
-    place_beams(scan, odometry_start, odometry_end, min_range_m, 0.0)
-        .iter()
-        .map(|b| {
-            let p = to_end.compose(&Pose::new(b.to.0, b.to.1, 0.0));
-            (p.x as f32, p.y as f32)
-        })
-        .collect()
+    place_beams(
+        scan,
+        odometry_start,
+        odometry_end,
+        min_range_m,
+        0.0,
+        surface_depth_m,
+    )
+    .iter()
+    .map(|b| {
+        let p = to_end.compose(&Pose::new(b.to.0, b.to.1, 0.0));
+        (p.x as f32, p.y as f32)
+    })
+    .collect()
 }
 
 #[cfg(test)]
@@ -159,9 +170,10 @@ mod tests {
             &Pose::new(0.5, 0.0, 0.0),
             0.1,
             2.0,
+            SIM_SURFACE_DEPTH_M,
         );
         assert_eq!(placed.len(), 3, "the too-short beam is dropped");
-        let depth = f64::from(SURFACE_DEPTH_M);
+        let depth = f64::from(SIM_SURFACE_DEPTH_M);
         assert!((placed[0].to.0 - 1.0 - depth).abs() < 1e-6);
         assert!(
             (placed[2].to.0 - 1.5 - depth).abs() < 1e-6,
@@ -172,11 +184,17 @@ mod tests {
             "no return: free to 2 m"
         );
         // Deskewed into the end frame: the first beam's wall is 0.5 m ahead of the end pose.
-        let e = deskewed_endpoints(&s, &Pose::default(), &Pose::new(0.5, 0.0, 0.0), 0.1);
+        let e = deskewed_endpoints(
+            &s,
+            &Pose::default(),
+            &Pose::new(0.5, 0.0, 0.0),
+            0.1,
+            SIM_SURFACE_DEPTH_M,
+        );
         assert_eq!(e.len(), 2);
         assert!(
-            (e[0].0 - 0.5 - SURFACE_DEPTH_M).abs() < 1e-6
-                && (e[1].0 - 1.0 - SURFACE_DEPTH_M).abs() < 1e-6
+            (e[0].0 - 0.5 - SIM_SURFACE_DEPTH_M).abs() < 1e-6
+                && (e[1].0 - 1.0 - SIM_SURFACE_DEPTH_M).abs() < 1e-6
         );
     }
 }

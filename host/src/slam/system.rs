@@ -287,7 +287,13 @@ impl Slam {
             }
         }
         self.last_odom = Some((t1, o1));
-        let endpoints = deskewed_endpoints(scan, &o0, &o1, cfg.mapping.min_range_m);
+        let endpoints = deskewed_endpoints(
+            scan,
+            &o0,
+            &o1,
+            cfg.mapping.min_range_m,
+            cfg.mapping.surface_depth_m,
+        );
         // The first scan in full SLAM only starts the map.
         if self.score_map.is_none() {
             if mode == Mode::Full {
