@@ -51,13 +51,14 @@ pub struct ExploreConfig {
 impl Default for ExploreConfig {
     fn default() -> Self {
         Self {
-            clearance_m: 0.15,
+            clearance_m: 0.2,
             tight_clearance_m: 0.11,
             frontier: FrontierConfig::default(),
             max_tries: 3,
             init_time_s: 1.0,
             home_tolerance_m: 0.03,
             follower: FollowerConfig {
+                max_speed_m_s: 0.25,
                 waypoint_tolerance_m: 0.04,
                 goal_tolerance_m: 0.01,
                 distance_gain: 1.0,
@@ -175,7 +176,10 @@ impl Explorer {
         self.planner.prepare(safe);
         let p = self.planner.plan(safe, from, to).ok()?;
         let cells = path::shorten(safe, &p.cells);
-        Some(cells.iter().skip(1).map(|&c| grid.cell_center(c)).collect())
+        // Keep the start cell: the robot may stand off it (planning starts from the nearest
+        // safe cell), and the straight line from where it stands to the next waypoint was
+        // never checked.
+        Some(cells.iter().map(|&c| grid.cell_center(c)).collect())
     }
 
     /// Re-plans on the latest map; call every second or so.

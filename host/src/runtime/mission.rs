@@ -143,7 +143,7 @@ pub fn run(
         ..SlamConfig::default()
     };
     slam_cfg.sensor.kind = SensorKind::LikelihoodField;
-    slam_cfg.match_below_score = Some(-1.0);
+    slam_cfg.match_below_score = None;
     slam_cfg.filter.particles = cfg.particles;
     slam_cfg.rebuild_every = 2;
     slam_cfg.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
