@@ -34,7 +34,7 @@ pub struct ExploreConfig {
     /// a margin).
     pub clearance_m: f64,
     /// The clearance tried when nothing is reachable with `clearance_m` (narrow corridors:
-    /// the course's A* maze is 0.35 m wide).
+    /// the course's A* maze is 0.35 m wide, so only its centre line is safe at 0.145).
     pub tight_clearance_m: f64,
     /// Frontier detection.
     pub frontier: FrontierConfig,
@@ -52,7 +52,7 @@ impl Default for ExploreConfig {
     fn default() -> Self {
         Self {
             clearance_m: 0.2,
-            tight_clearance_m: 0.11,
+            tight_clearance_m: 0.145,
             frontier: FrontierConfig::default(),
             max_tries: 3,
             init_time_s: 1.0,
