@@ -58,6 +58,10 @@ pub struct Controller<L, R> {
     last_duty: [f32; 2],
     /// Wheel travel per encoder tick, m, from the parameters.
     m_per_tick: f32,
+    /// Odometry runs at 100 Hz on what the control steps accumulate (ticks, gyro turn,
+    /// time): the pose is needed at the telemetry rate, and on an FPU-less M0 its
+    /// trigonometry is most of a step's cost.
+    odo_acc: OdometryWindow,
     calibration: Option<Calibration>,
     calibration_config: CalibrationConfig,
     last_calibration: Option<Result<(), CalibrationError>>,
@@ -112,6 +116,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             battery_mv: 0,
             last_duty: [0.0; 2],
             m_per_tick: m_per_tick(&params),
+            odo_acc: OdometryWindow::default(),
             calibration: None,
             calibration_config: CalibrationConfig::default(),
             last_calibration: None,
@@ -268,6 +273,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                     return nack(NackReason::InvalidCommand);
                 }
                 self.odom.reset(pose);
+                self.odo_acc = OdometryWindow::default();
                 ack
             }
             HostMsg::StartCalibration => {
@@ -331,9 +337,23 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         }
         self.imu = imu;
         self.battery_mv = battery_mv;
-        let d = [0, 1].map(|i| counts[i].wrapping_sub(prev[i]) as f32 * m_per_tick);
-        self.odom
-            .update(d[0], d[1], imu.map(|s| s.gyro_z_rad_s), dt);
+        let w = &mut self.odo_acc;
+        for i in 0..2 {
+            w.ticks[i] = w.ticks[i].wrapping_add(counts[i].wrapping_sub(prev[i]));
+        }
+        match imu {
+            Some(s) if w.gyro_ok => w.gyro_turn += s.gyro_z_rad_s * dt,
+            _ => w.gyro_ok = false,
+        }
+        w.dt += dt;
+        w.steps += 1;
+        if u32::from(w.steps) * 100 >= u32::from(p.control_rate_hz) {
+            let (t, g) = (w.ticks, w.gyro_ok.then(|| w.gyro_turn / w.dt));
+            let span = w.dt;
+            *w = OdometryWindow::default();
+            self.odom
+                .update(t[0] as f32 * m_per_tick, t[1] as f32 * m_per_tick, g, span);
+        }
 
         let tripped = self.watchdog.check(now_us);
         if let Some(cal) = &mut self.calibration {
@@ -441,6 +461,28 @@ impl<L, R> Controller<L, R> {
             inverted: self.params.motor_inverted[i],
             max_duty: self.params.max_duty,
         })
+    }
+}
+
+/// What the control steps accumulate between odometry updates.
+#[derive(Debug, Clone, Copy)]
+struct OdometryWindow {
+    ticks: [i32; 2],
+    gyro_turn: f32,
+    gyro_ok: bool,
+    dt: f32,
+    steps: u16,
+}
+
+impl Default for OdometryWindow {
+    fn default() -> Self {
+        Self {
+            ticks: [0; 2],
+            gyro_turn: 0.0,
+            gyro_ok: true,
+            dt: 0.0,
+            steps: 0,
+        }
     }
 }
 
