@@ -8,8 +8,8 @@
 use core::cell::Cell;
 
 use botlab_protocol::{
-    encode, HostDecoder, HostHello, HostMsg, McuDecoder, McuMsg, Params, Pose2, Status, Twist,
-    HOST_FRAME_MAX, MCU_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+    encode, HostDecoder, HostMsg, McuDecoder, McuMsg, Params, Pose2, Status, Twist, HOST_FRAME_MAX,
+    MCU_FRAME_MAX,
 };
 
 use crate::calibration::LineFit;
@@ -288,10 +288,7 @@ fn host_frame(seq: u16, msg: &HostMsg, c: &mut Controller<CellMotor, CellMotor>,
 pub fn watchdog_stops_wheels() -> Outcome {
     let (l, r) = (Cell::new(0.0), Cell::new(0.0));
     let mut c = Controller::new(CellMotor(&l), CellMotor(&r), None, 1, "selftest");
-    let hello = HostMsg::Hello(HostHello {
-        protocol_version: PROTOCOL_VERSION,
-        schema_hash: SCHEMA_HASH,
-    });
+    let hello = HostMsg::Hello(botlab_protocol::handshake::host_hello());
     host_frame(1, &hello, &mut c, 0);
     expect(c.connected(), "connected after Hello", 0.0)?;
     let twist = HostMsg::Twist(Twist {

@@ -6,8 +6,7 @@ use botlab_firmware::controller::{Controller, ImuSample};
 use botlab_firmware::motor::{Motor, MotorConfig};
 use botlab_firmware::params::{decode_record, encode_record, ParamStore, RECORD_MAX};
 use botlab_protocol::{
-    encode, HostDecoder, HostHello, HostMsg, McuMsg, NackReason, Params, Status, Twist,
-    HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+    encode, HostDecoder, HostMsg, McuMsg, NackReason, Params, Status, Twist, HOST_FRAME_MAX,
 };
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -111,10 +110,7 @@ impl Robot {
             seq: 0,
             decoder: HostDecoder::new(),
         };
-        r.send(HostMsg::Hello(HostHello {
-            protocol_version: PROTOCOL_VERSION,
-            schema_hash: SCHEMA_HASH,
-        }));
+        r.send(HostMsg::Hello(botlab_protocol::handshake::host_hello()));
         r
     }
 

@@ -104,10 +104,7 @@ impl Rig {
 }
 
 fn hello() -> HostMsg {
-    HostMsg::Hello(HostHello {
-        protocol_version: PROTOCOL_VERSION,
-        schema_hash: SCHEMA_HASH,
-    })
+    HostMsg::Hello(botlab_protocol::handshake::host_hello())
 }
 
 #[test]

@@ -2,7 +2,7 @@
 
 use core::fmt;
 
-use crate::{PROTOCOL_VERSION, SCHEMA_HASH};
+use crate::{HostHello, PROTOCOL_VERSION, SCHEMA_HASH};
 
 /// The peer speaks another protocol than this build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,6 +27,14 @@ impl fmt::Display for VersionMismatch {
 }
 
 impl core::error::Error for VersionMismatch {}
+
+/// The host's `Hello` as this build sends it.
+pub fn host_hello() -> HostHello {
+    HostHello {
+        protocol_version: PROTOCOL_VERSION,
+        schema_hash: SCHEMA_HASH,
+    }
+}
 
 /// Checks a peer's `Hello` fields against this build.
 pub fn check(peer_version: u16, peer_schema: u64) -> Result<(), VersionMismatch> {

@@ -3,9 +3,7 @@
 
 use std::time::Instant;
 
-use botlab_protocol::{
-    encode, HostHello, HostMsg, Twist, HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
-};
+use botlab_protocol::{handshake, HostMsg, Twist};
 use botlab_sim::{Sim, SimConfig, World};
 
 /// One measurement.
@@ -32,12 +30,6 @@ pub struct SimBench {
     pub runs: Vec<SimSpeed>,
 }
 
-fn frame(seq: u16, msg: &HostMsg) -> Vec<u8> {
-    let mut b = [0u8; HOST_FRAME_MAX];
-    let n = encode(seq, msg, &mut b).unwrap_or(0);
-    b[..n].to_vec()
-}
-
 /// Runs `sim_s` simulated seconds in `world` with the lidar on and off.
 pub fn run(world: &World, sim_s: f64, seed: u64) -> SimBench {
     let runs = [true, false]
@@ -51,24 +43,16 @@ pub fn run(world: &World, sim_s: f64, seed: u64) -> SimBench {
                 config.lidar = None;
             }
             let mut sim = Sim::new(world.clone(), config);
-            sim.receive(&frame(
-                1,
-                &HostMsg::Hello(HostHello {
-                    protocol_version: PROTOCOL_VERSION,
-                    schema_hash: SCHEMA_HASH,
-                }),
-            ));
+            sim.command(&HostMsg::Hello(handshake::host_hello()));
             let drive = HostMsg::Twist(Twist {
                 v_m_s: 0.15,
                 omega_rad_s: 0.6,
             });
             let end = (sim_s * 1e6) as u64;
             let mut scans = 0;
-            let mut seq = 1u16;
             let start = Instant::now();
             while sim.time_us() < end {
-                seq = seq.wrapping_add(1);
-                sim.receive(&frame(seq, &drive));
+                sim.command(&drive);
                 let t = sim.time_us() + 100_000;
                 sim.run_until(t);
                 let _ = sim.take_tx();

@@ -22,8 +22,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use botlab_protocol::{
-    encode, handshake, DecoderStats, HostHello, HostMsg, McuDecoder, McuHello, McuMsg, Nack,
-    NackReason, Params, Telemetry, HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+    encode, handshake, DecoderStats, HostMsg, McuDecoder, McuHello, McuMsg, Nack, NackReason,
+    Params, Telemetry, HOST_FRAME_MAX,
 };
 
 use crate::clock::Clock;
@@ -455,10 +455,7 @@ impl Worker {
 
     fn hello(&mut self) {
         self.last_hello_us = self.clock.now_us();
-        self.write(&HostMsg::Hello(HostHello {
-            protocol_version: PROTOCOL_VERSION,
-            schema_hash: SCHEMA_HASH,
-        }));
+        self.write(&HostMsg::Hello(handshake::host_hello()));
     }
 
     fn receive(&mut self, bytes: &[u8]) {

@@ -2,10 +2,7 @@
 //! (forward, turning away from walls it is about to meet), its odometry is the mock MCU's
 //! telemetry, its scans the simulated lidar's, and a kidnapping can teleport it.
 
-use botlab_protocol::{
-    encode, HostHello, HostMsg, McuDecoder, McuMsg, Twist, HOST_FRAME_MAX, PROTOCOL_VERSION,
-    SCHEMA_HASH,
-};
+use botlab_protocol::{handshake, HostMsg, McuDecoder, McuMsg, Telemetry, Twist};
 use botlab_sim::{Sim, SimConfig, World};
 
 use crate::slam::pose::wrap;
@@ -34,14 +31,20 @@ impl Default for RecordConfig {
     }
 }
 
-fn frame(seq: u16, msg: &HostMsg) -> Vec<u8> {
-    let mut b = [0u8; HOST_FRAME_MAX];
-    let n = encode(seq, msg, &mut b).unwrap_or(0);
-    b[..n].to_vec()
-}
-
 fn pose(p: botlab_sim::Pose) -> Pose {
     Pose::new(p.x, p.y, p.theta)
+}
+
+/// A telemetry frame's odometry, stamped with the MCU's time.
+pub fn odometry_of(t: &Telemetry) -> Stamped {
+    Stamped {
+        t_us: t.mcu_time_us as i64,
+        pose: Pose::new(
+            f64::from(t.pose.x_m),
+            f64::from(t.pose.y_m),
+            f64::from(t.pose.theta_rad),
+        ),
+    }
 }
 
 /// A simulated scan as SLAM reads it: beam angles in the robot's frame (through the
@@ -73,14 +76,7 @@ pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
     let mut sim = Sim::new(world, config);
     let mut log = Log::default();
     let mut dec = McuDecoder::new();
-    let mut seq = 1u16;
-    sim.receive(&frame(
-        seq,
-        &HostMsg::Hello(HostHello {
-            protocol_version: PROTOCOL_VERSION,
-            schema_hash: SCHEMA_HASH,
-        }),
-    ));
+    sim.command(&HostMsg::Hello(handshake::host_hello()));
     let end_us = (rc.seconds * 1e6) as u64;
     let mut turning: Option<f32> = None;
     let mut kidnapped = false;
@@ -126,8 +122,7 @@ pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
                     }
                 }
             };
-            seq = seq.wrapping_add(1);
-            sim.receive(&frame(seq, &HostMsg::Twist(twist)));
+            sim.command(&HostMsg::Twist(twist));
         }
         if let (Some((at, to)), false) = (rc.kidnap, kidnapped) {
             if t as f64 * 1e-6 >= at {
@@ -145,14 +140,7 @@ pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
         dec.feed(&sim.take_tx(), |f| {
             if let Ok(f) = f {
                 if let McuMsg::Telemetry(tel) = f.msg {
-                    log.events.push(Event::Odometry(Stamped {
-                        t_us: tel.mcu_time_us as i64,
-                        pose: Pose::new(
-                            f64::from(tel.pose.x_m),
-                            f64::from(tel.pose.y_m),
-                            f64::from(tel.pose.theta_rad),
-                        ),
-                    }));
+                    log.events.push(Event::Odometry(odometry_of(&tel)));
                 }
             }
         });

@@ -3,15 +3,13 @@
 
 use std::time::Instant;
 
-use botlab_protocol::{
-    encode, HostHello, HostMsg, McuDecoder, McuMsg, Twist, HOST_FRAME_MAX, PROTOCOL_VERSION,
-    SCHEMA_HASH,
-};
+use botlab_protocol::{handshake, HostMsg, McuDecoder, McuMsg, Twist};
 use botlab_sim::{Sim, SimConfig, World};
 
 use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
 use crate::explore::{ExploreConfig, ExploreState, Explorer, Frontier};
-use crate::logs::{mcap, sim::scan_from_sim, Event};
+use crate::logs::sim::{odometry_of, scan_from_sim};
+use crate::logs::{mcap, Event};
 use crate::map::OccupancyGrid;
 use crate::slam::mcl::SensorKind;
 use crate::slam::pose::{pose_at, wrap};
@@ -105,12 +103,6 @@ pub struct Outcome {
     pub history: Vec<(f64, String)>,
 }
 
-fn frame(seq: u16, msg: &HostMsg) -> Vec<u8> {
-    let mut b = [0u8; HOST_FRAME_MAX];
-    let n = encode(seq, msg, &mut b).unwrap_or(0);
-    b[..n].to_vec()
-}
-
 /// What drives the robot: the explorer, or the square's waypoints.
 enum Pilot {
     Explore(Box<Explorer>),
@@ -150,14 +142,7 @@ pub fn run(
     let mut slam = Slam::new(slam_cfg, None, Some(home));
     let mut rec = cfg.record.then(mcap::Writer::new);
     let mut dec = McuDecoder::new();
-    let mut seq = 1u16;
-    sim.receive(&frame(
-        seq,
-        &HostMsg::Hello(HostHello {
-            protocol_version: PROTOCOL_VERSION,
-            schema_hash: SCHEMA_HASH,
-        }),
-    ));
+    sim.command(&HostMsg::Hello(handshake::host_hello()));
     let mut pilot = match task {
         Task::Explore => Pilot::Explore(Box::new(Explorer::new(ExploreConfig::default(), home))),
         Task::DriveSquare => {
@@ -214,14 +199,7 @@ pub fn run(
         });
         for m in frames {
             if let McuMsg::Telemetry(tel) = m {
-                let s = Stamped {
-                    t_us: tel.mcu_time_us as i64,
-                    pose: Pose::new(
-                        f64::from(tel.pose.x_m),
-                        f64::from(tel.pose.y_m),
-                        f64::from(tel.pose.theta_rad),
-                    ),
-                };
+                let s = odometry_of(&tel);
                 odometry.push(s);
                 let e = Event::Odometry(s);
                 slam.process(&e);
@@ -302,7 +280,6 @@ pub fn run(
                 follower.step(&pose, 0.05)
             }
         };
-        seq = seq.wrapping_add(1);
         let twist = if done_at.is_some() {
             HostMsg::Stop
         } else {
@@ -311,7 +288,7 @@ pub fn run(
                 omega_rad_s: w as f32,
             })
         };
-        sim.receive(&frame(seq, &twist));
+        sim.command(&twist);
         if now % 1_000_000 == 0 {
             let cov = coverage(&world, &reachable, slam.map());
             progress(t_s, &state, cov);

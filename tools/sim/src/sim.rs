@@ -53,6 +53,8 @@ pub struct Sim {
     next_control_us: u64,
     config: SimConfig,
     rng: Rng,
+    /// Sequence number of the last frame [`command`](Self::command) sent.
+    host_seq: u16,
 }
 
 impl Sim {
@@ -70,6 +72,7 @@ impl Sim {
             next_control_us: 0,
             config,
             rng,
+            host_seq: 0,
         }
     }
 
@@ -120,6 +123,17 @@ impl Sim {
         self.mcu.receive(bytes, t);
     }
 
+    /// A host command, sent to the MCU as a frame through the real framing (with the next
+    /// sequence number), for callers that drive the simulation in process.
+    pub fn command(&mut self, msg: &botlab_protocol::HostMsg) {
+        let mut buf = [0u8; botlab_protocol::HOST_FRAME_MAX];
+        self.host_seq = self.host_seq.wrapping_add(1);
+        // Every host message fits HOST_FRAME_MAX (checked at compile time by the protocol).
+        if let Ok(n) = botlab_protocol::encode(self.host_seq, msg, &mut buf) {
+            self.receive(&buf[..n]);
+        }
+    }
+
     /// Bytes from the MCU to the host.
     pub fn take_tx(&mut self) -> Vec<u8> {
         self.mcu.take_tx()
@@ -141,16 +155,7 @@ impl Sim {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use botlab_protocol::{
-        encode, HostHello, HostMsg, McuDecoder, McuMsg, Twist, HOST_FRAME_MAX, PROTOCOL_VERSION,
-        SCHEMA_HASH,
-    };
-
-    fn frame(seq: u16, msg: &HostMsg) -> Vec<u8> {
-        let mut b = [0u8; HOST_FRAME_MAX];
-        let n = encode(seq, msg, &mut b).unwrap();
-        b[..n].to_vec()
-    }
+    use botlab_protocol::{handshake, HostMsg, McuDecoder, McuMsg, Twist};
 
     #[test]
     fn a_twist_over_bytes_drives_the_robot_and_the_same_seed_repeats() {
@@ -162,13 +167,7 @@ mod tests {
                     ..SimConfig::default()
                 },
             );
-            s.receive(&frame(
-                1,
-                &HostMsg::Hello(HostHello {
-                    protocol_version: PROTOCOL_VERSION,
-                    schema_hash: SCHEMA_HASH,
-                }),
-            ));
+            s.command(&HostMsg::Hello(handshake::host_hello()));
             let twist = HostMsg::Twist(Twist {
                 v_m_s: 0.2,
                 omega_rad_s: 0.0,
@@ -176,7 +175,7 @@ mod tests {
             let mut dec = McuDecoder::new();
             let mut telemetry = 0;
             for k in 0..20u16 {
-                s.receive(&frame(2 + k, &twist));
+                s.command(&twist);
                 s.run_until(u64::from(k + 1) * 100_000);
                 dec.feed(&s.take_tx(), |f| {
                     if matches!(f, Ok(f) if matches!(f.msg, McuMsg::Telemetry(_))) {

@@ -14,9 +14,7 @@ use core::ptr::{read_volatile, write_volatile};
 
 use botlab_firmware::controller::{Controller, ImuSample};
 use botlab_firmware::selftest::{self, CellMotor};
-use botlab_protocol::{
-    encode, HostHello, HostMsg, McuMsg, Params, Twist, MCU_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
-};
+use botlab_protocol::{encode, HostMsg, McuMsg, Params, Twist, MCU_FRAME_MAX};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 
@@ -78,10 +76,7 @@ fn step_cost(steps: u32, with_telemetry: bool) -> f32 {
     let mut c = Controller::new(CellMotor(&l), CellMotor(&r), Some(params), 1, "qemu-m0");
     c.handle(
         1,
-        &HostMsg::Hello(HostHello {
-            protocol_version: PROTOCOL_VERSION,
-            schema_hash: SCHEMA_HASH,
-        }),
+        &HostMsg::Hello(botlab_protocol::handshake::host_hello()),
         0,
     );
     c.handle(
