@@ -5,7 +5,7 @@
 
 use std::collections::HashMap;
 
-use crate::logs::tum::parse_us;
+use crate::logs::tum::{parse_us, rows};
 use crate::slam::pose::wrap;
 use crate::slam::{Pose, Stamped};
 
@@ -26,37 +26,25 @@ pub struct Relation {
 /// errors.
 pub fn read(text: &str, file: &str) -> Result<Vec<Relation>, String> {
     let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let l = line.trim();
-        if l.is_empty() || l.starts_with('#') {
-            continue;
-        }
-        let f: Vec<&str> = l.split_ascii_whitespace().collect();
-        if f.len() != 8 {
-            return Err(format!(
-                "{file}:{}: expected 8 numbers (t1 t2 x y z roll pitch yaw), found {}",
-                i + 1,
-                f.len()
-            ));
-        }
-        let num = |k: usize| -> Result<f64, String> {
-            f[k].parse().map_err(|_| {
+    for row in rows(text, file, "t1 t2 x y z roll pitch yaw")? {
+        let t = |k: usize| {
+            parse_us(row.fields[k]).ok_or_else(|| {
                 format!(
-                    "{file}:{}: field {}: `{}` is not a number",
-                    i + 1,
+                    "{file}:{}: field {}: bad time `{}`",
+                    row.line,
                     k + 1,
-                    f[k]
+                    row.fields[k]
                 )
             })
-        };
-        let t = |k: usize| {
-            parse_us(f[k])
-                .ok_or_else(|| format!("{file}:{}: field {}: bad time `{}`", i + 1, k + 1, f[k]))
         };
         out.push(Relation {
             t1_us: t(0)?,
             t2_us: t(1)?,
-            motion: Pose::new(num(2)?, num(3)?, num(7)?),
+            motion: Pose::new(
+                row.number(file, 2)?,
+                row.number(file, 3)?,
+                row.number(file, 7)?,
+            ),
         });
     }
     Ok(out)

@@ -21,8 +21,31 @@ pub fn write(traj: &[Stamped]) -> String {
     s
 }
 
-/// Parses a TUM file's text; `file` names it in errors. The heading is the rotation's yaw.
-pub fn read(text: &str, file: &str) -> Result<Vec<Stamped>, String> {
+/// One line of a text table of eight columns (TUM trajectories, benchmark relations).
+pub(crate) struct Row<'a> {
+    /// 1-based line number.
+    pub line: usize,
+    /// The fields.
+    pub fields: [&'a str; 8],
+}
+
+impl Row<'_> {
+    /// Field `k` (0-based) as a number; the error names the file, line and field.
+    pub fn number(&self, file: &str, k: usize) -> Result<f64, String> {
+        let s = self.fields[k];
+        s.parse().map_err(|_| {
+            format!(
+                "{file}:{}: field {}: `{s}` is not a number",
+                self.line,
+                k + 1
+            )
+        })
+    }
+}
+
+/// The rows of `text`, blank lines and `#` comments skipped; a line without exactly eight
+/// fields is an error naming `columns`.
+pub(crate) fn rows<'a>(text: &'a str, file: &str, columns: &str) -> Result<Vec<Row<'a>>, String> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let l = line.trim();
@@ -30,21 +53,31 @@ pub fn read(text: &str, file: &str) -> Result<Vec<Stamped>, String> {
             continue;
         }
         let f: Vec<&str> = l.split_ascii_whitespace().collect();
-        if f.len() != 8 {
-            return Err(format!(
-                "{file}:{}: expected 8 numbers (t x y z qx qy qz qw), found {}",
+        let fields: [&str; 8] = f.as_slice().try_into().map_err(|_| {
+            format!(
+                "{file}:{}: expected 8 numbers ({columns}), found {}",
                 i + 1,
                 f.len()
-            ));
-        }
+            )
+        })?;
+        out.push(Row {
+            line: i + 1,
+            fields,
+        });
+    }
+    Ok(out)
+}
+
+/// Parses a TUM file's text; `file` names it in errors. The heading is the rotation's yaw.
+pub fn read(text: &str, file: &str) -> Result<Vec<Stamped>, String> {
+    let mut out = Vec::new();
+    for row in rows(text, file, "t x y z qx qy qz qw")? {
         let mut v = [0f64; 8];
-        for (k, s) in f.iter().enumerate() {
-            v[k] = s
-                .parse()
-                .map_err(|_| format!("{file}:{}: field {}: `{s}` is not a number", i + 1, k + 1))?;
+        for (k, x) in v.iter_mut().enumerate() {
+            *x = row.number(file, k)?;
         }
-        let t_us =
-            parse_us(f[0]).ok_or_else(|| format!("{file}:{}: bad time `{}`", i + 1, f[0]))?;
+        let t_us = parse_us(row.fields[0])
+            .ok_or_else(|| format!("{file}:{}: bad time `{}`", row.line, row.fields[0]))?;
         let [_, x, y, _, qx, qy, qz, qw] = v;
         let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
         out.push(Stamped {
