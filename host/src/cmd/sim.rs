@@ -91,9 +91,7 @@ pub struct MissionArgs {
 }
 
 fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
-    use botlab::map::pgm::write_pgm_yaml;
     use botlab::map::png::Image;
-    use botlab::map::write_botlab_map;
     let world = a
         .world
         .load(botlab_sim::robot::RobotConfig::default().body_radius_m)?;
@@ -115,16 +113,10 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
     if tty {
         eprintln!();
     }
-    let write = |name: &str, bytes: &[u8]| -> Result<()> {
-        let p = a.out.join(name);
-        std::fs::write(&p, bytes).with_context(|| format!("writing {}", p.display()))
-    };
+    let write = |name: &str, bytes: &[u8]| super::write_file(&a.out, name, bytes);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     if let Some(g) = &out.map {
-        write("map.map", write_botlab_map(g).as_bytes())?;
-        let (pgm, yaml) = write_pgm_yaml(g, "map.pgm");
-        write("map.pgm", &pgm)?;
-        write("map.yaml", yaml.as_bytes())?;
+        super::write_map(&a.out, g)?;
         // Small maps drawn bigger, so a 4 m maze is not 80 pixels wide.
         let k = (800 / g.width.max(g.height).max(1)).clamp(1, 8);
         let mut img = Image::of_grid(g).scaled(k);

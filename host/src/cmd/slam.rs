@@ -1,7 +1,7 @@
 //! `botlab slam`: SLAM over a log, writing the trajectory and the map.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -10,9 +10,8 @@ use clap::{Args, ValueEnum};
 
 use botlab::eval::truth;
 use botlab::logs::{self, lcm::LcmConfig, mcap, tum, Event};
-use botlab::map::pgm::write_pgm_yaml;
+use botlab::map::parse_botlab_map;
 use botlab::map::png::Image;
-use botlab::map::{parse_botlab_map, write_botlab_map};
 use botlab::slam::mcl::SensorKind;
 use botlab::slam::{Mode, Slam, SlamConfig};
 
@@ -83,10 +82,6 @@ pub struct SlamArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
-}
-
-fn write(path: &Path, bytes: &[u8]) -> Result<()> {
-    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 pub fn run(a: SlamArgs) -> Result<ExitCode> {
@@ -161,16 +156,14 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         eprintln!("\r[{}] 100.0 %", "#".repeat(30));
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    write(
-        &a.out.join("trajectory.tum"),
+    super::write_file(
+        &a.out,
+        "trajectory.tum",
         tum::write(&slam.trajectory).as_bytes(),
     )?;
-    write(&a.out.join("run.mcap"), &rec.finish())?;
+    super::write_file(&a.out, "run.mcap", &rec.finish())?;
     if let Some(g) = slam.map() {
-        write(&a.out.join("map.map"), write_botlab_map(g).as_bytes())?;
-        let (pgm, yaml) = write_pgm_yaml(g, "map.pgm");
-        write(&a.out.join("map.pgm"), &pgm)?;
-        write(&a.out.join("map.yaml"), yaml.as_bytes())?;
+        super::write_map(&a.out, g)?;
         let mut img = Image::of_grid(g);
         let reference: Vec<(f64, f64)> = log
             .reference()
@@ -184,7 +177,7 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
             .map(|s| (s.pose.x, s.pose.y))
             .collect();
         img.path(&path, [220, 30, 30]);
-        write(&a.out.join("map.png"), &img.to_png())?;
+        super::write_file(&a.out, "map.png", &img.to_png())?;
     }
     let span_s = match (log.events.first(), log.events.last()) {
         (Some(f), Some(l)) => (l.t_us() - f.t_us()) as f64 * 1e-6,
