@@ -32,11 +32,8 @@ fn config(particles: usize, seed: u64) -> SlamConfig {
     let mut c = SlamConfig {
         mode: Mode::Full,
         seed,
-        ..SlamConfig::default()
+        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
     };
-    c.sensor.kind = SensorKind::LikelihoodField;
-    c.match_below_score = Some(-1.0);
-    c.rebuild_every = 5;
     c.filter.particles = particles;
     c
 }

@@ -30,11 +30,8 @@ fn run(
     let mut cfg = SlamConfig {
         mode,
         seed,
-        ..SlamConfig::default()
+        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
     };
-    cfg.sensor.kind = SensorKind::LikelihoodField;
-    cfg.match_below_score = Some(-1.0);
-    cfg.rebuild_every = 5;
     cfg.filter.particles = particles;
     let mut slam = Slam::new(cfg, map, None);
     for e in &log.events {
@@ -99,12 +96,11 @@ fn the_kidnapped_robot_recovers_within_10_s_of_motion() {
     let mut cfg = SlamConfig {
         mode: Mode::Localize,
         seed: 2,
-        ..SlamConfig::default()
+        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
     };
-    cfg.sensor.kind = SensorKind::LikelihoodField;
     cfg.match_below_score = None;
     cfg.filter.particles = 500;
-    cfg.global.lost_below = Some(-0.7);
+    cfg.global.lost_below = Some(SlamConfig::lost_below_for(SensorKind::LikelihoodField));
     let mut slam = Slam::new(cfg, Some(world.grid.clone()), None);
     for e in &log.events {
         slam.process(e);

@@ -99,33 +99,28 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     if a.mode == Mode::Localize && map.is_none() {
         bail!("--mode localize needs --map");
     }
-    let mut config = SlamConfig {
-        mode: a.mode,
-        seed: a.seed,
-        ..SlamConfig::default()
-    };
-    config.filter.particles = a.particles.max(1);
-    config.filter.sharpness = a.sharpness;
-    config.sensor.kind = match a.sensor {
+    let kind = match a.sensor {
         Sensor::Endpoint => SensorKind::Endpoint,
         Sensor::Field => SensorKind::LikelihoodField,
     };
+    let mut config = SlamConfig {
+        mode: a.mode,
+        seed: a.seed,
+        ..SlamConfig::for_sensor(kind)
+    };
+    config.filter.particles = a.particles.max(1);
+    config.filter.sharpness = a.sharpness;
     config.sensor.beam_stride = a.beam_stride.max(1);
-    let default_trigger = match config.sensor.kind {
-        SensorKind::Endpoint => 2.0,
-        SensorKind::LikelihoodField => -1.0,
-    };
-    config.match_below_score = (!a.no_match).then(|| a.match_below.unwrap_or(default_trigger));
-    let default_lost = match config.sensor.kind {
-        SensorKind::Endpoint => 1.6,
-        SensorKind::LikelihoodField => -0.7,
-    };
-    config.global.lost_below = a.global.then(|| a.lost_below.unwrap_or(default_lost));
+    if a.no_match {
+        config.match_below_score = None;
+    } else if a.match_below.is_some() {
+        config.match_below_score = a.match_below;
+    }
+    config.global.lost_below = a
+        .global
+        .then(|| a.lost_below.unwrap_or(SlamConfig::lost_below_for(kind)));
     config.mapping.hit = a.hit;
     config.mapping.miss = a.miss;
-    if config.sensor.kind == SensorKind::LikelihoodField {
-        config.rebuild_every = 5;
-    }
     let mut slam = Slam::new(config, map, None);
     let progress =
         !a.quiet && !a.json && std::io::stderr().is_terminal() && std::env::var_os("CI").is_none();

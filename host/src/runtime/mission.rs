@@ -132,9 +132,8 @@ pub fn run(
     let mut slam_cfg = SlamConfig {
         mode: Mode::Full,
         seed: cfg.seed,
-        ..SlamConfig::default()
+        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
     };
-    slam_cfg.sensor.kind = SensorKind::LikelihoodField;
     slam_cfg.match_below_score = None;
     slam_cfg.filter.particles = cfg.particles;
     slam_cfg.rebuild_every = 2;

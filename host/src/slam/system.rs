@@ -12,7 +12,9 @@ use botlab_map::OccupancyGrid;
 use crate::logs::Event;
 
 use super::mapping::{Mapper, MappingConfig};
-use super::mcl::{FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig};
+use super::mcl::{
+    FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
+};
 use super::pose::{pose_at, Pose, Stamped};
 use super::rng::Rng;
 use super::scan::{deskewed_endpoints, LaserScan};
@@ -127,6 +129,34 @@ impl Default for SlamConfig {
             update_min: (0.02, 0.02),
             global: GlobalConfig::default(),
             seed: 1,
+        }
+    }
+}
+
+impl SlamConfig {
+    /// The defaults tuned for a sensor model: its lidar-odometry trigger (a perfect fit
+    /// scores `s_hit` = 3 with the endpoint model, about 0 with the likelihood field) and how
+    /// often the map's score table is rebuilt (the field's distance transform is the costly
+    /// one).
+    pub fn for_sensor(kind: SensorKind) -> Self {
+        let mut c = Self::default();
+        c.sensor.kind = kind;
+        match kind {
+            SensorKind::Endpoint => c.match_below_score = Some(2.0),
+            SensorKind::LikelihoodField => {
+                c.match_below_score = Some(-1.0);
+                c.rebuild_every = 5;
+            }
+        }
+        c
+    }
+
+    /// The score below which a filter using `kind` counts as lost, for
+    /// [`GlobalConfig::lost_below`].
+    pub fn lost_below_for(kind: SensorKind) -> f32 {
+        match kind {
+            SensorKind::Endpoint => 1.6,
+            SensorKind::LikelihoodField => -0.7,
         }
     }
 }
