@@ -194,19 +194,25 @@ impl Explorer {
         if matches!(self.state, ExploreState::Completed | ExploreState::Failed) {
             return;
         }
-        // Plan with the normal clearance; where that reaches nothing, with the tight one.
-        let grids = [self.config.clearance_m, self.config.tight_clearance_m].map(|c| {
-            ObstacleDistanceGrid::new(
-                grid,
-                DistanceConfig {
-                    robot_radius_m: c,
-                    unknown: UnknownCells::Obstacle,
-                },
-            )
-        });
+        // Plan with the normal clearance; where that reaches nothing, with the tight one,
+        // whose distance grid is only built then.
+        let clearances = [self.config.clearance_m, self.config.tight_clearance_m];
+        let grids: [std::cell::OnceCell<ObstacleDistanceGrid>; 2] = Default::default();
+        let safe_grid = |k: usize| {
+            grids[k].get_or_init(|| {
+                ObstacleDistanceGrid::new(
+                    grid,
+                    DistanceConfig {
+                        robot_radius_m: clearances[k],
+                        unknown: UnknownCells::Obstacle,
+                    },
+                )
+            })
+        };
         let here = grid.world_to_cell(pose.x, pose.y);
         let mut pick = None;
-        for (k, safe) in grids.iter().enumerate() {
+        for k in 0..clearances.len() {
+            let safe = safe_grid(k);
             if let Some(start) = nearest_safe(safe, here, 6) {
                 let found = if self.state == ExploreState::Exploring {
                     frontier::find(grid, safe, start, &self.config.frontier)
@@ -217,7 +223,7 @@ impl Explorer {
                     Vec::new()
                 };
                 if !found.is_empty()
-                    || k + 1 == grids.len()
+                    || k + 1 == clearances.len()
                     || self.state != ExploreState::Exploring
                 {
                     pick = Some((k, safe, start, found));
@@ -290,7 +296,8 @@ impl Explorer {
                 }
                 let home = grid.world_to_cell(self.home.x, self.home.y);
                 let mut planned = None;
-                for (k, g) in grids.iter().enumerate() {
+                for k in 0..clearances.len() {
+                    let g = safe_grid(k);
                     let (Some(from), Some(to)) =
                         (nearest_safe(g, here, 6), nearest_safe(g, home, 6))
                     else {
