@@ -1,6 +1,8 @@
 //! Planner correctness: optimality against Dijkstra, weighted bounds, pinned golden numbers, and
 //! the course's A* suite on the real BotLab maps.
 
+mod common;
+
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -155,29 +157,11 @@ fn golden_numbers_on_a_synthetic_map() {
 const GOLDEN: [(usize, usize, i64); 3] =
     [(101, 2965, 64497), (101, 3846, 92858), (101, 22188, 155690)];
 
-fn data_dir() -> Option<std::path::PathBuf> {
-    let dir: std::path::PathBuf = std::env::var_os("BOTLAB_DATA")
-        .map(Into::into)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data").into());
-    if dir.join("botlab/astar").is_dir() {
-        Some(dir)
-    } else if std::env::var_os("CI").is_some() {
-        panic!(
-            "BOTLAB_DATA ({}) has no botlab/astar, and under CI the data tests must not skip",
-            dir.display()
-        );
-    } else {
-        eprintln!(
-            "SKIPPED: no BotLab data at {} (set BOTLAB_DATA)",
-            dir.display()
-        );
-        None
-    }
-}
-
 #[test]
 fn the_course_suite_passes_for_every_planner() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = common::data_dir(&["botlab/astar"]) else {
+        return;
+    };
     let astar = dir.join("botlab/astar");
     let cases = ["empty", "filled", "narrow", "wide", "maze", "convex"];
     for name in cases {
@@ -222,7 +206,9 @@ fn the_course_suite_passes_for_every_planner() {
 
 #[test]
 fn narrow_third_query_is_blocked_by_the_exact_radius_rule() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = common::data_dir(&["botlab/astar"]) else {
+        return;
+    };
     let f = dir.join("botlab/astar/narrow.map");
     let grid = parse_botlab_map(&std::fs::read_to_string(&f).unwrap(), "narrow.map").unwrap();
     let d = ObstacleDistanceGrid::new(&grid, DistanceConfig::default());

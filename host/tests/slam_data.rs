@@ -1,32 +1,13 @@
 //! SLAM on the real logs under `BOTLAB_DATA` (the BotLab LCM log, the CARMEN Intel log).
 //! Under CI these must not skip.
 
-use std::path::PathBuf;
+mod common;
 
 use botlab::eval::{relations, truth};
 use botlab::logs::{self, lcm::LcmConfig, tum, Event};
 use botlab::slam::mcl::SensorKind;
 use botlab::slam::{Mode, Slam, SlamConfig};
-
-fn data_dir() -> Option<PathBuf> {
-    let dir: PathBuf = std::env::var_os("BOTLAB_DATA")
-        .map(Into::into)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data").into());
-    if dir.join("botlab/logs").is_dir() && dir.join("carmen").is_dir() {
-        Some(dir)
-    } else if std::env::var_os("CI").is_some() {
-        panic!(
-            "BOTLAB_DATA ({}) has no logs, and under CI the data tests must not skip",
-            dir.display()
-        );
-    } else {
-        eprintln!(
-            "SKIPPED: no BotLab data at {} (set BOTLAB_DATA)",
-            dir.display()
-        );
-        None
-    }
-}
+use common::data_dir;
 
 fn config(particles: usize, seed: u64) -> SlamConfig {
     let mut c = SlamConfig {
@@ -48,7 +29,9 @@ fn run(events: &[Event], cfg: SlamConfig) -> Slam {
 
 #[test]
 fn full_slam_tracks_the_courses_slam_pose_on_the_botlab_log_and_repeats_exactly() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
+        return;
+    };
     let log = logs::read(
         &dir.join("botlab/logs/maebot_f18_convex.log"),
         &LcmConfig::default(),
@@ -77,7 +60,9 @@ fn full_slam_tracks_the_courses_slam_pose_on_the_botlab_log_and_repeats_exactly(
 
 #[test]
 fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
+        return;
+    };
     let log = logs::read(&dir.join("carmen/intel.clf.gz"), &LcmConfig::default()).unwrap();
     // The first 2500 scans (about 9 minutes of the robot's run), and the relations that
     // fall within them.
