@@ -31,7 +31,8 @@ impl Default for RecordConfig {
     }
 }
 
-fn pose(p: botlab_sim::Pose) -> Pose {
+/// A simulator pose as SLAM's.
+pub fn from_sim(p: botlab_sim::Pose) -> Pose {
     Pose::new(p.x, p.y, p.theta)
 }
 
@@ -134,7 +135,7 @@ pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
         if sim.time_us() % 10_000 == 0 {
             log.events.push(Event::Reference(Stamped {
                 t_us: sim.time_us() as i64,
-                pose: pose(sim.truth()),
+                pose: from_sim(sim.truth()),
             }));
         }
         dec.feed(&sim.take_tx(), |f| {

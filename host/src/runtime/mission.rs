@@ -8,7 +8,7 @@ use botlab_sim::{Sim, SimConfig, World};
 
 use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
 use crate::explore::{ExploreConfig, ExploreState, Explorer, Frontier};
-use crate::logs::sim::{odometry_of, scan_from_sim};
+use crate::logs::sim::{from_sim, odometry_of, scan_from_sim};
 use crate::logs::{mcap, Event};
 use crate::map::OccupancyGrid;
 use crate::slam::mcl::SensorKind;
@@ -126,7 +126,7 @@ pub fn run(
         ..SimConfig::default()
     };
     let lidar = sim_cfg.lidar.unwrap_or_default();
-    let home = Pose::new(world.start.x, world.start.y, world.start.theta);
+    let home = from_sim(world.start);
     let reachable = world.reachable_cells(sim_cfg.robot.body_radius_m);
     let mut sim = Sim::new(world.clone(), sim_cfg);
     let mut slam_cfg = SlamConfig {
@@ -226,7 +226,7 @@ pub fn run(
             let tp = sim.truth();
             let s = Stamped {
                 t_us: now as i64,
-                pose: Pose::new(tp.x, tp.y, tp.theta),
+                pose: from_sim(tp),
             };
             truth.push(s);
             if let Some(r) = rec.as_mut() {
