@@ -71,7 +71,7 @@ pub struct ScoreMap {
     end: Vec<u8>,
     q_lo: f32,
     q_step: f32,
-    /// Endpoint model: 1 where a cell is an obstacle.
+    /// Endpoint model: 1 where a cell is an obstacle (empty for the likelihood field).
     occupied: Vec<u8>,
     kind: SensorKind,
     behind: u8,
@@ -179,7 +179,11 @@ impl ScoreMap {
             out
         };
         let end_q: Vec<u8> = end.iter().map(|&v| q(v)).collect();
-        let occupied = pad(&occupied);
+        // Only the endpoint model reads it; the field would copy a whole map for nothing.
+        let occupied = match cfg.kind {
+            SensorKind::Endpoint => pad(&occupied),
+            SensorKind::LikelihoodField => Vec::new(),
+        };
         Self {
             width: grid.width as i32,
             height: grid.height as i32,
@@ -265,13 +269,16 @@ impl PreparedScan {
         let mut s = Self::default();
         let k = map.inv_res;
         for &(x, y) in endpoints.iter().step_by(stride.max(1)) {
-            let (dx, dy) = (x - sensor.0, y - sensor.1);
-            let n = (dx * dx + dy * dy).sqrt().max(1e-6);
             s.ex.push(x * k);
             s.ey.push(y * k);
             s.reach = s.reach.max((x * x + y * y).sqrt() * k + 1.0);
-            s.bx.push((x - dx / n * map.res) * k);
-            s.by.push((y - dy / n * map.res) * k);
+            // The "behind" point: only the endpoint model reads it.
+            if map.kind == SensorKind::Endpoint {
+                let (dx, dy) = (x - sensor.0, y - sensor.1);
+                let n = (dx * dx + dy * dy).sqrt().max(1e-6);
+                s.bx.push((x - dx / n * map.res) * k);
+                s.by.push((y - dy / n * map.res) * k);
+            }
         }
         s
     }
