@@ -10,11 +10,11 @@ use botlab_protocol::{
 };
 
 use crate::calibration::{Calibration, CalibrationConfig, CalibrationError};
-use crate::motor::{Motor, MotorConfig};
+use crate::motor::{Duty, Motor, MotorConfig};
 use crate::odometry::Odometry;
 use crate::params::{validate, ParamStore};
 use crate::pid::{PidLimits, SpeedPid};
-use crate::speed::SpeedEstimator;
+use crate::speed::{nm_per_tick, um_s, SpeedEstimator};
 use crate::watchdog::Watchdog;
 
 /// One IMU reading.
@@ -28,10 +28,10 @@ pub struct ImuSample {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mode {
-    /// Wheel speed targets, m/s.
-    Speed([f32; 2]),
+    /// Wheel speed targets, µm/s.
+    Speed([i32; 2]),
     /// Raw duties.
-    OpenLoop([f32; 2]),
+    OpenLoop([Duty; 2]),
 }
 
 /// The controller over a left and a right motor.
@@ -50,13 +50,14 @@ pub struct Controller<L, R> {
     board: &'static str,
     last_counts: Option<[i32; 2]>,
     telemetry_counts: [i32; 2],
-    wheel_speed: [f32; 2],
+    /// Measured wheel speeds, µm/s.
+    wheel_speed: [i32; 2],
     last_step_us: Option<u64>,
     next_telemetry_us: u64,
     imu: Option<ImuSample>,
     battery_mv: u16,
-    last_duty: [f32; 2],
-    /// Wheel travel per encoder tick, m, from the parameters.
+    last_duty: [Duty; 2],
+    /// Wheel travel per encoder tick, m, from the parameters (for odometry).
     m_per_tick: f32,
     /// Odometry runs at 100 Hz on what the control steps accumulate (ticks, gyro turn,
     /// time): the pose is needed at the telemetry rate, and on an FPU-less M0 its
@@ -76,6 +77,14 @@ fn limits(p: &Params) -> PidLimits {
     }
 }
 
+/// The control period the parameters ask for, µs.
+fn period_us(p: &Params) -> u32 {
+    1_000_000 / u32::from(p.control_rate_hz.max(1))
+}
+
+/// The window of the wheel-speed estimate, µs.
+const SPEED_WINDOW_US: u32 = 10_000;
+
 impl<L: Motor, R: Motor> Controller<L, R> {
     /// A controller with `params` (e.g. loaded from a store; `None` or an invalid set means
     /// the defaults, and the status says `UNCALIBRATED`), a random `boot_id` and the board's
@@ -93,12 +102,19 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             params,
             left,
             right,
-            pid: [0, 1]
-                .map(|i| SpeedPid::new(params.pid[i], params.feedforward[i], limits(&params))),
-            speed: [SpeedEstimator::new(10_000), SpeedEstimator::new(10_000)],
+            pid: [0, 1].map(|i| {
+                SpeedPid::new(
+                    params.pid[i],
+                    params.feedforward[i],
+                    limits(&params),
+                    period_us(&params),
+                )
+            }),
+            speed: [(); 2]
+                .map(|_| SpeedEstimator::new(SPEED_WINDOW_US, nm_per_tick(m_per_tick(&params)))),
             odom: Odometry::new(params.wheel_base_m, params.gyro_threshold_rad_s),
             watchdog: Watchdog::new(params.cmd_timeout_ms),
-            mode: Mode::Speed([0.0; 2]),
+            mode: Mode::Speed([0; 2]),
             connected: false,
             status: Status(if stored.is_some() {
                 0
@@ -109,12 +125,12 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             board,
             last_counts: None,
             telemetry_counts: [0; 2],
-            wheel_speed: [0.0; 2],
+            wheel_speed: [0; 2],
             last_step_us: None,
             next_telemetry_us: 0,
             imu: None,
             battery_mv: 0,
-            last_duty: [0.0; 2],
+            last_duty: [Duty::ZERO; 2],
             m_per_tick: m_per_tick(&params),
             odo_acc: OdometryWindow::default(),
             calibration: None,
@@ -230,7 +246,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                     return nack(NackReason::InvalidCommand);
                 }
                 let half = 0.5 * self.params.wheel_base_m * t.omega_rad_s;
-                self.mode = Mode::Speed([t.v_m_s - half, t.v_m_s + half]);
+                self.mode = Mode::Speed([um_s(t.v_m_s - half), um_s(t.v_m_s + half)]);
                 self.watchdog.feed(now_us);
                 ack
             }
@@ -238,7 +254,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 if !finite(w.left_m_s, w.right_m_s) {
                     return nack(NackReason::InvalidCommand);
                 }
-                self.mode = Mode::Speed([w.left_m_s, w.right_m_s]);
+                self.mode = Mode::Speed([um_s(w.left_m_s), um_s(w.right_m_s)]);
                 self.watchdog.feed(now_us);
                 ack
             }
@@ -246,12 +262,12 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 if !finite(p.left, p.right) || p.left.abs() > 1.0 || p.right.abs() > 1.0 {
                     return nack(NackReason::InvalidCommand);
                 }
-                self.mode = Mode::OpenLoop([p.left, p.right]);
+                self.mode = Mode::OpenLoop([Duty::from_f32(p.left), Duty::from_f32(p.right)]);
                 self.watchdog.feed(now_us);
                 ack
             }
             HostMsg::Stop => {
-                self.mode = Mode::Speed([0.0; 2]);
+                self.mode = Mode::Speed([0; 2]);
                 self.watchdog.feed(now_us);
                 ack
             }
@@ -288,10 +304,10 @@ impl<L: Motor, R: Motor> Controller<L, R> {
 
     fn apply_params(&mut self, p: Params) {
         self.params = p;
+        let nm = nm_per_tick(m_per_tick(&p));
         for i in 0..2 {
-            self.pid[i].gains = p.pid[i];
-            self.pid[i].ff = p.feedforward[i];
-            self.pid[i].limits = limits(&p);
+            self.pid[i].configure(p.pid[i], p.feedforward[i], limits(&p), period_us(&p));
+            self.speed[i].set_nm_per_tick(nm);
         }
         self.odom.wheel_base_m = p.wheel_base_m;
         self.odom.gyro_threshold_rad_s = p.gyro_threshold_rad_s;
@@ -317,9 +333,8 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 raw_counts[i]
             }
         });
-        let m_per_tick = self.m_per_tick;
-        let dt = self.last_step_us.map_or(0.0, |t| {
-            now_us.saturating_sub(t).min(u64::from(u32::MAX)) as u32 as f32 * 1e-6
+        let dt_us = self.last_step_us.map_or(0, |t| {
+            now_us.saturating_sub(t).min(u64::from(u32::MAX)) as u32
         });
         self.last_step_us = Some(now_us);
         let prev = self.last_counts.unwrap_or(counts);
@@ -333,7 +348,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             .zip(&mut self.speed)
             .zip(&counts)
         {
-            *v = est.update(now_us, c) * m_per_tick;
+            *v = est.update(now_us, c);
         }
         self.imu = imu;
         self.battery_mv = battery_mv;
@@ -342,17 +357,18 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             w.ticks[i] = w.ticks[i].wrapping_add(counts[i].wrapping_sub(prev[i]));
         }
         match imu {
-            Some(s) if w.gyro_ok => w.gyro_turn += s.gyro_z_rad_s * dt,
+            Some(s) if w.gyro_ok => w.gyro_sum += s.gyro_z_rad_s,
             _ => w.gyro_ok = false,
         }
-        w.dt += dt;
+        w.dt_us = w.dt_us.saturating_add(dt_us);
         w.steps += 1;
         if u32::from(w.steps) * 100 >= u32::from(p.control_rate_hz) {
-            let (t, g) = (w.ticks, w.gyro_ok.then(|| w.gyro_turn / w.dt));
-            let span = w.dt;
+            // The mean yaw rate of the window's samples (the steps are evenly spaced).
+            let g = w.gyro_ok.then(|| w.gyro_sum / f32::from(w.steps));
+            let (t, span) = (w.ticks, w.dt_us as f32 * 1e-6);
             *w = OdometryWindow::default();
-            self.odom
-                .update(t[0] as f32 * m_per_tick, t[1] as f32 * m_per_tick, g, span);
+            let m = self.m_per_tick;
+            self.odom.update(t[0] as f32 * m, t[1] as f32 * m, g, span);
         }
 
         let tripped = self.watchdog.check(now_us);
@@ -360,7 +376,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             if tripped {
                 cal.abort();
             }
-            let duty = cal.step(now_us, raw_counts, imu.map(|s| s.gyro_z_rad_s));
+            let duty = cal
+                .step(now_us, raw_counts, imu.map(|s| s.gyro_z_rad_s))
+                .map(Duty::from_f32);
             if let Some(outcome) = cal.outcome() {
                 self.calibration = None;
                 self.last_calibration = Some(outcome.map(|r| {
@@ -368,7 +386,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                     self.unsaved = true;
                     self.status.set(Status::UNCALIBRATED, false);
                 }));
-                self.mode = Mode::Speed([0.0; 2]);
+                self.mode = Mode::Speed([0; 2]);
                 self.pid.iter_mut().for_each(SpeedPid::reset);
             } else {
                 self.left.set(duty[0]);
@@ -385,23 +403,23 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.status.set(Status::CALIBRATING, false);
         if tripped {
             // Ramp to rest through the speed loop (its acceleration limit bounds the time).
-            self.mode = Mode::Speed([0.0; 2]);
+            self.mode = Mode::Speed([0; 2]);
         }
         let duty = match self.mode {
             Mode::OpenLoop(duty) => duty,
             Mode::Speed(target) => {
-                [0, 1].map(|i| self.pid[i].update(target[i], self.wheel_speed[i], dt))
+                [0, 1].map(|i| self.pid[i].update(target[i], self.wheel_speed[i]))
             }
         };
         // Commanded to rest and the ramp is down: brake (closing the loop around zero would
         // only dither on the last encoder tick).
-        let at_rest = matches!(self.mode, Mode::Speed(t) if t == [0.0; 2])
-            && self.pid.iter().all(|p| p.ramped_setpoint() == 0.0);
+        let at_rest = matches!(self.mode, Mode::Speed(t) if t == [0; 2])
+            && self.pid.iter().all(|p| p.ramped_setpoint() == 0);
         if at_rest {
             self.pid.iter_mut().for_each(SpeedPid::reset);
             self.left.brake();
             self.right.brake();
-            self.last_duty = [0.0; 2];
+            self.last_duty = [Duty::ZERO; 2];
         } else {
             // Polarity and the duty limit are the drivers' own (see `motor_configs`).
             self.left.set(duty[0]);
@@ -436,7 +454,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             mcu_time_us: now_us,
             ticks: counts,
             delta_ticks: delta,
-            wheel_speed_mm_s: self.wheel_speed.map(|s| clamp_i16(s * 1000.0)),
+            wheel_speed_mm_s: self
+                .wheel_speed
+                .map(|s| (s / 1000).clamp(i16::MIN.into(), i16::MAX.into()) as i16),
             pose: self.odom.pose(),
             v_mm_s: clamp_i16(v * 1000.0),
             omega_mrad_s: clamp_i16(w * 1000.0),
@@ -451,7 +471,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
 impl<L, R> Controller<L, R> {
     /// The duties last sent to the motors (left, right); 0 while braked.
     pub fn duties(&self) -> [f32; 2] {
-        self.last_duty
+        self.last_duty.map(Duty::to_f32)
     }
 
     /// The motor configurations the parameters ask for (left, right); the controller applies
@@ -468,9 +488,10 @@ impl<L, R> Controller<L, R> {
 #[derive(Debug, Clone, Copy)]
 struct OdometryWindow {
     ticks: [i32; 2],
-    gyro_turn: f32,
+    /// Sum of the yaw rates sampled, rad/s.
+    gyro_sum: f32,
     gyro_ok: bool,
-    dt: f32,
+    dt_us: u32,
     steps: u16,
 }
 
@@ -478,9 +499,9 @@ impl Default for OdometryWindow {
     fn default() -> Self {
         Self {
             ticks: [0; 2],
-            gyro_turn: 0.0,
+            gyro_sum: 0.0,
             gyro_ok: true,
-            dt: 0.0,
+            dt_us: 0,
             steps: 0,
         }
     }

@@ -3,10 +3,60 @@
 use embedded_hal::digital::OutputPin;
 use embedded_hal::pwm::SetDutyCycle;
 
+/// A signed duty cycle in Q15: 1.0 is 2^15, so the range is -1..=1 less one step, and the
+/// sign is the direction. Integers, because the speed loop on an FPU-less M0 is integer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Duty(i16);
+
+impl Duty {
+    /// At rest.
+    pub const ZERO: Duty = Duty(0);
+    /// Full forward.
+    pub const FULL: Duty = Duty(i16::MAX);
+
+    /// From a raw Q15 value (`i16::MIN` is taken as `-FULL`, so negation is safe).
+    pub const fn from_q15(raw: i16) -> Self {
+        Duty(if raw == i16::MIN { -i16::MAX } else { raw })
+    }
+
+    /// The raw Q15 value.
+    pub const fn q15(self) -> i16 {
+        self.0
+    }
+
+    /// From a fraction in -1..=1, rounded; beyond is clamped, NaN is zero.
+    pub fn from_f32(d: f32) -> Self {
+        let x = (d * 32768.0).clamp(-32767.0, 32767.0);
+        // `as` maps NaN to 0.
+        Duty((x + if x < 0.0 { -0.5 } else { 0.5 }) as i16)
+    }
+
+    /// As a fraction in -1..1.
+    pub fn to_f32(self) -> f32 {
+        f32::from(self.0) * (1.0 / 32768.0)
+    }
+
+    /// From Q32 (the speed loop's fixed point), rounded and clamped.
+    pub(crate) fn from_q32(x: i64) -> Self {
+        let x = x.clamp(-(1 << 32), 1 << 32);
+        Duty((((x + (1 << 16)) >> 17) as i32).clamp(-32767, 32767) as i16)
+    }
+
+    /// The same magnitude in the other direction.
+    pub const fn neg(self) -> Self {
+        Duty(-self.0)
+    }
+
+    /// Clamped to -limit..=limit (for a non-negative `limit`).
+    pub fn clamp_abs(self, limit: Duty) -> Self {
+        Duty(self.0.clamp(-limit.0.abs(), limit.0.abs()))
+    }
+}
+
 /// What the controller needs of a motor.
 pub trait Motor {
-    /// Drives at `duty` in -1..=1 (sign is direction), after polarity and the duty limit.
-    fn set(&mut self, duty: f32);
+    /// Drives at `duty` (sign is direction), after polarity and the duty limit.
+    fn set(&mut self, duty: Duty);
     /// Lets the motor spin freely (outputs off).
     fn coast(&mut self);
     /// Shorts the windings: the motor stops quickly.
@@ -33,21 +83,38 @@ impl Default for MotorConfig {
     }
 }
 
-fn limited(cfg: &MotorConfig, duty: f32) -> f32 {
-    let d = if duty.is_finite() { duty } else { 0.0 };
-    let d = d.clamp(-cfg.max_duty, cfg.max_duty);
-    if cfg.inverted {
-        -d
-    } else {
-        d
+/// A [`MotorConfig`] as the drivers apply it on every `set`: the limit already a [`Duty`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Applied {
+    config: MotorConfig,
+    max: Duty,
+}
+
+impl From<MotorConfig> for Applied {
+    fn from(config: MotorConfig) -> Self {
+        Self {
+            config,
+            max: Duty::from_f32(config.max_duty.clamp(0.0, 1.0)),
+        }
     }
 }
 
-fn apply_duty<P: SetDutyCycle>(pwm: &mut P, mag: f32) {
+impl Applied {
+    fn limited(&self, duty: Duty) -> Duty {
+        let d = duty.clamp_abs(self.max);
+        if self.config.inverted {
+            d.neg()
+        } else {
+            d
+        }
+    }
+}
+
+fn apply_duty<P: SetDutyCycle>(pwm: &mut P, mag: Duty) {
     let max = pwm.max_duty_cycle();
-    let v = (mag.clamp(0.0, 1.0) * f32::from(max) + 0.5) as u16;
+    let v = (u32::from(mag.q15().unsigned_abs()) * u32::from(max) + (1 << 14)) >> 15;
     // Errors of on-chip PWM are infallible; a driver that can fail leaves the last duty.
-    let _ = pwm.set_duty_cycle(v.min(max));
+    let _ = pwm.set_duty_cycle((v as u16).min(max));
 }
 
 /// A TB6612FNG-style channel: PWM plus two direction inputs. IN1/IN2 = 1/0 forward, 0/1
@@ -56,8 +123,7 @@ pub struct DualInputMotor<P, A, B> {
     pwm: P,
     in1: A,
     in2: B,
-    /// Polarity and limits.
-    pub config: MotorConfig,
+    config: Applied,
 }
 
 impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> DualInputMotor<P, A, B> {
@@ -67,7 +133,7 @@ impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> DualInputMotor<P, A, B> {
             pwm,
             in1,
             in2,
-            config,
+            config: config.into(),
         };
         m.coast();
         m
@@ -81,18 +147,18 @@ impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> DualInputMotor<P, A, B> {
 
 impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> Motor for DualInputMotor<P, A, B> {
     fn configure(&mut self, config: MotorConfig) {
-        self.config = config;
+        self.config = config.into();
     }
 
-    fn set(&mut self, duty: f32) {
-        let d = limited(&self.config, duty);
-        if d == 0.0 {
+    fn set(&mut self, duty: Duty) {
+        let d = self.config.limited(duty);
+        if d == Duty::ZERO {
             self.brake();
             return;
         }
-        let _ = self.in1.set_state((d > 0.0).into());
-        let _ = self.in2.set_state((d < 0.0).into());
-        apply_duty(&mut self.pwm, d.abs());
+        let _ = self.in1.set_state((d > Duty::ZERO).into());
+        let _ = self.in2.set_state((d < Duty::ZERO).into());
+        apply_duty(&mut self.pwm, d);
     }
 
     fn coast(&mut self) {
@@ -113,14 +179,17 @@ impl<P: SetDutyCycle, A: OutputPin, B: OutputPin> Motor for DualInputMotor<P, A,
 pub struct PwmDirMotor<P, D> {
     pwm: P,
     dir: D,
-    /// Polarity and limits.
-    pub config: MotorConfig,
+    config: Applied,
 }
 
 impl<P: SetDutyCycle, D: OutputPin> PwmDirMotor<P, D> {
     /// Takes the pins; the motor starts stopped.
     pub fn new(pwm: P, dir: D, config: MotorConfig) -> Self {
-        let mut m = Self { pwm, dir, config };
+        let mut m = Self {
+            pwm,
+            dir,
+            config: config.into(),
+        };
         m.brake();
         m
     }
@@ -133,13 +202,13 @@ impl<P: SetDutyCycle, D: OutputPin> PwmDirMotor<P, D> {
 
 impl<P: SetDutyCycle, D: OutputPin> Motor for PwmDirMotor<P, D> {
     fn configure(&mut self, config: MotorConfig) {
-        self.config = config;
+        self.config = config.into();
     }
 
-    fn set(&mut self, duty: f32) {
-        let d = limited(&self.config, duty);
-        let _ = self.dir.set_state((d < 0.0).into());
-        apply_duty(&mut self.pwm, d.abs());
+    fn set(&mut self, duty: Duty) {
+        let d = self.config.limited(duty);
+        let _ = self.dir.set_state((d < Duty::ZERO).into());
+        apply_duty(&mut self.pwm, d);
     }
 
     fn coast(&mut self) {
@@ -185,17 +254,28 @@ mod tests {
             T::set(State::High),
         ]);
         let mut m = DualInputMotor::new(pwm, in1, in2, MotorConfig::default());
-        m.set(0.5);
-        m.config = MotorConfig {
+        m.set(Duty::from_f32(0.5));
+        m.configure(MotorConfig {
             inverted: true,
             max_duty: 0.8,
-        };
-        m.set(-2.0);
-        m.set(0.0);
+        });
+        m.set(Duty::from_f32(-2.0));
+        m.set(Duty::ZERO);
         let (mut pwm, mut a, mut b) = m.destroy();
         pwm.done();
         a.done();
         b.done();
+    }
+
+    #[test]
+    fn duty_conversions_round_clamp_and_refuse_nan() {
+        assert_eq!(Duty::from_f32(0.5).q15(), 16384);
+        assert_eq!(Duty::from_f32(-2.0), Duty::FULL.neg());
+        assert_eq!(Duty::from_f32(f32::NAN), Duty::ZERO);
+        assert_eq!(Duty::from_q15(i16::MIN), Duty::FULL.neg());
+        assert_eq!(Duty::from_q32(1 << 31).q15(), 16384);
+        assert_eq!(Duty::from_q32(-(1 << 40)), Duty::FULL.neg());
+        assert!((Duty::from_f32(-0.25).to_f32() + 0.25).abs() < 1e-4);
     }
 
     #[test]
@@ -212,8 +292,8 @@ mod tests {
         ]);
         let dir = Pin::new(&[T::set(State::High), T::set(State::Low)]);
         let mut m = PwmDirMotor::new(pwm, dir, MotorConfig::default());
-        m.set(-0.25);
-        m.set(f32::NAN);
+        m.set(Duty::from_f32(-0.25));
+        m.set(Duty::from_f32(f32::NAN));
         let (mut pwm, mut dir) = m.destroy();
         pwm.done();
         dir.done();

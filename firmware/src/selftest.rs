@@ -15,11 +15,11 @@ use botlab_protocol::{
 use crate::calibration::LineFit;
 use crate::controller::{Controller, ImuSample};
 use crate::encoder::{CountSource, Quadrature};
-use crate::motor::{Motor, MotorConfig};
+use crate::motor::{Duty, Motor, MotorConfig};
 use crate::odometry::Odometry;
 use crate::params::{decode_record, encode_record, RECORD_MAX};
 use crate::pid::{PidLimits, SpeedPid};
-use crate::speed::SpeedEstimator;
+use crate::speed::{nm_per_tick, um_s, SpeedEstimator};
 
 /// A broken expectation: which, and the measured value where there is one.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -207,8 +207,9 @@ pub fn pid_step_response() -> Outcome {
             max_duty: 1.0,
             max_accel_m_s2: 0.0,
         },
+        2000,
     );
-    let mut est = SpeedEstimator::new(10_000);
+    let mut est = SpeedEstimator::new(10_000, nm_per_tick(1.0 / ticks_per_m));
     let mut plant = Plant {
         v: 0.0,
         travel_m: 0.0,
@@ -216,8 +217,8 @@ pub fn pid_step_response() -> Outcome {
     let (mut peak, mut last_out) = (0.0f32, 0usize);
     for i in 0..500usize {
         let ticks = libm::floorf(plant.travel_m * ticks_per_m) as i32;
-        let meas = est.update(i as u64 * 2000, ticks) / ticks_per_m;
-        let duty = pid.update(0.3, meas, 0.002);
+        let meas = est.update(i as u64 * 2000, ticks);
+        let duty = pid.update(um_s(0.3), meas).to_f32();
         for _ in 0..20 {
             plant.step(duty, 1e-4);
         }
@@ -257,17 +258,17 @@ pub fn odometry_arc() -> Outcome {
 }
 
 /// A motor that only remembers its duty (for checks and step-cost measurements).
-pub struct CellMotor<'a>(pub &'a Cell<f32>);
+pub struct CellMotor<'a>(pub &'a Cell<Duty>);
 
 impl Motor for CellMotor<'_> {
-    fn set(&mut self, duty: f32) {
+    fn set(&mut self, duty: Duty) {
         self.0.set(duty);
     }
     fn coast(&mut self) {
-        self.0.set(0.0);
+        self.0.set(Duty::ZERO);
     }
     fn brake(&mut self) {
-        self.0.set(0.0);
+        self.0.set(Duty::ZERO);
     }
     fn configure(&mut self, _: MotorConfig) {}
 }
@@ -286,7 +287,7 @@ fn host_frame(seq: u16, msg: &HostMsg, c: &mut Controller<CellMotor, CellMotor>,
 
 /// Frames in, a twist drives, silence stops the wheels within the timeout plus the ramp.
 pub fn watchdog_stops_wheels() -> Outcome {
-    let (l, r) = (Cell::new(0.0), Cell::new(0.0));
+    let (l, r) = (Cell::new(Duty::ZERO), Cell::new(Duty::ZERO));
     let mut c = Controller::new(CellMotor(&l), CellMotor(&r), None, 1, "selftest");
     let hello = HostMsg::Hello(botlab_protocol::handshake::host_hello());
     host_frame(1, &hello, &mut c, 0);
@@ -308,7 +309,7 @@ pub fn watchdog_stops_wheels() -> Outcome {
         let imu = ImuSample::default();
         c.step(t, counts, Some(imu), 7400);
         let _ = c.telemetry(t);
-        for (w, d) in [l.get(), r.get()].into_iter().enumerate() {
+        for (w, d) in [l.get(), r.get()].map(Duty::to_f32).into_iter().enumerate() {
             for _ in 0..20 {
                 v[w] += (0.6 * d - v[w]) / 0.05 * 1e-4;
                 travel[w] += v[w] * 1e-4;

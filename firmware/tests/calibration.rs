@@ -3,7 +3,7 @@
 
 use botlab_firmware::calibration::CalibrationError;
 use botlab_firmware::controller::{Controller, ImuSample};
-use botlab_firmware::motor::{Motor, MotorConfig};
+use botlab_firmware::motor::{Duty, Motor, MotorConfig};
 use botlab_firmware::params::{decode_record, encode_record, ParamStore, RECORD_MAX};
 use botlab_protocol::{
     encode, HostDecoder, HostMsg, McuMsg, NackReason, Params, Status, Twist, HOST_FRAME_MAX,
@@ -52,9 +52,9 @@ impl Wheel {
 struct Driver(Rc<RefCell<(f32, MotorConfig)>>);
 
 impl Motor for Driver {
-    fn set(&mut self, duty: f32) {
+    fn set(&mut self, duty: Duty) {
         let mut s = self.0.borrow_mut();
-        let d = duty.clamp(-s.1.max_duty, s.1.max_duty);
+        let d = duty.to_f32().clamp(-s.1.max_duty, s.1.max_duty);
         s.0 = if s.1.inverted { -d } else { d };
     }
     fn coast(&mut self) {

@@ -2,7 +2,7 @@
 //! duty deadband, encoder quantisation and the windowed speed estimate, at 500 Hz.
 
 use botlab_firmware::pid::{PidLimits, SpeedPid};
-use botlab_firmware::speed::SpeedEstimator;
+use botlab_firmware::speed::{nm_per_tick, um_s, SpeedEstimator};
 use botlab_protocol::{FeedForward, PidGains};
 
 /// A wheel driven by a DC motor through a gearbox, in surface speed.
@@ -79,11 +79,12 @@ impl Loop {
                 max_duty: 1.0,
                 max_accel_m_s2: 0.0,
             },
+            2000,
         );
         Self {
             plant: Plant::new(),
             pid,
-            est: SpeedEstimator::new(10_000),
+            est: SpeedEstimator::new(10_000, nm_per_tick((1.0 / TICKS_PER_M) as f32)),
             t_us: 0,
         }
     }
@@ -94,8 +95,8 @@ impl Loop {
         for _ in 0..steps {
             // Plant at 10 kHz between control steps.
             let ticks = (self.plant.travel_m * TICKS_PER_M).floor() as i32;
-            let meas = self.est.update(self.t_us, ticks) as f64 / TICKS_PER_M;
-            let duty = self.pid.update(target, meas as f32, 0.002);
+            let meas = self.est.update(self.t_us, ticks);
+            let duty = self.pid.update(um_s(target), meas).to_f32();
             for _ in 0..20 {
                 self.plant.step(f64::from(duty), 0.0001);
             }

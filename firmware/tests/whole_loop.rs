@@ -2,7 +2,7 @@
 //! against two simulated wheels.
 
 use botlab_firmware::controller::Controller;
-use botlab_firmware::motor::{Motor, MotorConfig};
+use botlab_firmware::motor::{Duty, Motor, MotorConfig};
 use botlab_protocol::{
     encode, HostDecoder, HostHello, HostMsg, McuMsg, NackReason, ParamField, Params, Status, Twist,
     HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
@@ -18,8 +18,8 @@ struct SimWheel {
 }
 
 impl Motor for SimWheel {
-    fn set(&mut self, duty: f32) {
-        self.duty = duty.clamp(-1.0, 1.0);
+    fn set(&mut self, duty: Duty) {
+        self.duty = duty.to_f32();
         self.braked = false;
     }
     fn coast(&mut self) {

@@ -3,7 +3,7 @@
 //! does.
 
 use botlab_firmware::controller::{Controller, ImuSample};
-use botlab_firmware::motor::{Motor, MotorConfig};
+use botlab_firmware::motor::{Duty, Motor, MotorConfig};
 use botlab_firmware::params::{decode_record, encode_record, ParamStore, RECORD_MAX};
 use botlab_protocol::{encode, HostDecoder, HostMsg, McuMsg, Params, MCU_FRAME_MAX};
 
@@ -12,7 +12,7 @@ use botlab_protocol::{encode, HostDecoder, HostMsg, McuMsg, Params, MCU_FRAME_MA
 pub struct SimMotor;
 
 impl Motor for SimMotor {
-    fn set(&mut self, _: f32) {}
+    fn set(&mut self, _: Duty) {}
     fn coast(&mut self) {}
     fn brake(&mut self) {}
     fn configure(&mut self, _: MotorConfig) {}

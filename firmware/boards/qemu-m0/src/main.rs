@@ -13,6 +13,7 @@ use core::cell::Cell;
 use core::ptr::{read_volatile, write_volatile};
 
 use botlab_firmware::controller::{Controller, ImuSample};
+use botlab_firmware::motor::Duty;
 use botlab_firmware::selftest::{self, CellMotor};
 use botlab_protocol::{encode, HostMsg, McuMsg, Params, Twist, MCU_FRAME_MAX};
 use cortex_m_rt::entry;
@@ -70,7 +71,7 @@ fn known_loop(turns: u32) {
 /// Mean instructions per control step over `steps` steps of a robot driving an arc, with
 /// or without building and encoding a telemetry frame in every step.
 fn step_cost(steps: u32, with_telemetry: bool) -> f32 {
-    let (l, r) = (Cell::new(0.0f32), Cell::new(0.0f32));
+    let (l, r) = (Cell::new(Duty::ZERO), Cell::new(Duty::ZERO));
     let mut params = Params::default();
     params.telemetry_rate_hz = params.control_rate_hz;
     let mut c = Controller::new(CellMotor(&l), CellMotor(&r), Some(params), 1, "qemu-m0");
@@ -122,7 +123,7 @@ fn breakdown() {
     use botlab_firmware::speed::SpeedEstimator;
     let p = Params::default();
     let n = 500u32;
-    let mut est = SpeedEstimator::new(10_000);
+    let mut est = SpeedEstimator::new(10_000, 269_383);
     let mut odom = Odometry::new(p.wheel_base_m, p.gyro_threshold_rad_s);
     let mut pid = SpeedPid::new(
         p.pid[0],
@@ -131,6 +132,7 @@ fn breakdown() {
             max_duty: 1.0,
             max_accel_m_s2: 2.0,
         },
+        2000,
     );
     let (mut e, mut o, mut q, mut trig) = (0.0, 0.0, 0.0, 0.0);
     let mut x = 0.1f32;
@@ -141,7 +143,7 @@ fn breakdown() {
         });
         o += instructions(|| odom.update(0.0008, 0.0011, Some(0.8), 0.002));
         q += instructions(|| {
-            core::hint::black_box(pid.update(0.3, 0.29, 0.002));
+            core::hint::black_box(pid.update(300_000, 290_000));
         });
         x = core::hint::black_box(x + 0.001);
         trig += instructions(|| {
