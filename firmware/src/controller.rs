@@ -57,8 +57,6 @@ pub struct Controller<L, R> {
     imu: Option<ImuSample>,
     battery_mv: u16,
     last_duty: [Duty; 2],
-    /// Wheel travel per encoder tick, m, from the parameters (for odometry).
-    m_per_tick: f32,
     /// Odometry runs at 100 Hz on what the control steps accumulate (ticks, gyro turn,
     /// time): the pose is needed at the telemetry rate, and on an FPU-less M0 its
     /// trigonometry is most of a step's cost.
@@ -112,7 +110,11 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             }),
             speed: [(); 2]
                 .map(|_| SpeedEstimator::new(SPEED_WINDOW_US, nm_per_tick(m_per_tick(&params)))),
-            odom: Odometry::new(params.wheel_base_m, params.gyro_threshold_rad_s),
+            odom: Odometry::new(
+                params.wheel_base_m,
+                m_per_tick(&params),
+                params.gyro_threshold_rad_s,
+            ),
             watchdog: Watchdog::new(params.cmd_timeout_ms),
             mode: Mode::Speed([0; 2]),
             connected: false,
@@ -131,7 +133,6 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             imu: None,
             battery_mv: 0,
             last_duty: [Duty::ZERO; 2],
-            m_per_tick: m_per_tick(&params),
             odo_acc: OdometryWindow::default(),
             calibration: None,
             calibration_config: CalibrationConfig::default(),
@@ -309,10 +310,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             self.pid[i].configure(p.pid[i], p.feedforward[i], limits(&p), period_us(&p));
             self.speed[i].set_nm_per_tick(nm);
         }
-        self.odom.wheel_base_m = p.wheel_base_m;
-        self.odom.gyro_threshold_rad_s = p.gyro_threshold_rad_s;
+        self.odom
+            .configure(p.wheel_base_m, m_per_tick(&p), p.gyro_threshold_rad_s);
         self.watchdog.set_timeout_ms(p.cmd_timeout_ms);
-        self.m_per_tick = m_per_tick(&p);
         self.configure_motors();
     }
 
@@ -365,10 +365,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         if u32::from(w.steps) * 100 >= u32::from(p.control_rate_hz) {
             // The mean yaw rate of the window's samples (the steps are evenly spaced).
             let g = w.gyro_ok.then(|| w.gyro_sum / f32::from(w.steps));
-            let (t, span) = (w.ticks, w.dt_us as f32 * 1e-6);
+            let (t, span) = (w.ticks, w.dt_us);
             *w = OdometryWindow::default();
-            let m = self.m_per_tick;
-            self.odom.update(t[0] as f32 * m, t[1] as f32 * m, g, span);
+            self.odom.update(t, g, span);
         }
 
         let tripped = self.watchdog.check(now_us);
@@ -512,9 +511,6 @@ fn m_per_tick(p: &Params) -> f32 {
 }
 
 fn clamp_i16(v: f32) -> i16 {
-    if v.is_nan() {
-        0
-    } else {
-        v.clamp(f32::from(i16::MIN), f32::from(i16::MAX)) as i16
-    }
+    // `as` saturates and maps NaN to 0; the integer clamp is cheaper than a float one.
+    (v as i32).clamp(i16::MIN.into(), i16::MAX.into()) as i16
 }

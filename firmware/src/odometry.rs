@@ -1,138 +1,229 @@
-//! Differential-drive odometry with optional gyro fusion ("gyrodometry").
+//! Differential-drive odometry with optional gyro fusion ("gyrodometry"), in fixed point.
+//!
+//! The position is in nanometres (`i64`), the heading a binary angle (`i32`, 2^31 = pi, so
+//! it wraps by itself and never drifts from what was summed), and cos and sin come from a
+//! quarter-wave table: on a Cortex-M0 without an FPU an update costs a few hundred
+//! instructions, where `f32` trigonometry cost thousands.
 
 use botlab_protocol::Pose2;
 
-/// Integrates wheel travel into a pose.
-#[derive(Debug, Clone)]
-pub struct Odometry {
-    /// Distance between the wheels, m.
-    pub wheel_base_m: f32,
-    /// When wheel and gyro yaw rates differ by more than this, the gyro's yaw is used (rad/s);
-    /// 0 disables fusion.
-    pub gyro_threshold_rad_s: f32,
-    pose: Pose2,
-    /// cos and sin of the heading, carried along by small rotations (see `update`).
-    heading: (f32, f32),
-    /// Updates since `heading` was last computed from the angle.
-    since_resync: u8,
-    /// The last step's (distance m, turn rad, time s).
-    last: (f32, f32, f32),
-    gyro_used: u32,
-    /// Turn per step by the wheels and by the gyro, low-passed (see `update`).
-    turn_lp: (f32, f32),
+/// Binary-angle units per radian: 2^31 / pi.
+const BAM_PER_RAD: f64 = 2_147_483_648.0 / core::f64::consts::PI;
+
+/// Time constant of the low-passed turns, µs: 40 ms of memory, enough to average encoder
+/// quantisation at low speed whatever the update rate.
+const TURN_LP_US: u64 = 40_000;
+
+/// Wheel ticks per update beyond which a reading is taken as garbage and clamped (a million
+/// ticks in one update is hundreds of metres), so that no product below can overflow.
+const MAX_TICKS: i32 = 1 << 20;
+
+/// Entries of the quarter-wave sine table, less one.
+const QUARTER: usize = 256;
+
+/// sin(k pi / 512) in Q30 for k in 0..=256, computed by the compiler.
+static SIN_Q30: [i32; QUARTER + 1] = sin_table();
+
+const fn sin_table() -> [i32; QUARTER + 1] {
+    let mut t = [0i32; QUARTER + 1];
+    let mut k = 0;
+    while k <= QUARTER {
+        let x = k as f64 * core::f64::consts::FRAC_PI_2 / QUARTER as f64;
+        // Taylor series; below 2^-60 after 14 terms for x <= pi/2.
+        let (mut term, mut sum, mut n) = (x, x, 1.0);
+        while n < 15.0 {
+            term = -term * x * x / ((2.0 * n) * (2.0 * n + 1.0));
+            sum += term;
+            n += 1.0;
+        }
+        t[k] = (sum * 1_073_741_824.0 + 0.5) as i32;
+        k += 1;
+    }
+    t
 }
 
-/// Time constant of the low-passed turns, s: 40 ms of memory, enough to average encoder
-/// quantisation at low speed whatever the update rate.
-const TURN_LP_S: f32 = 0.04;
+/// sin of `p` in 0..=2^30 (2^30 = pi/2), Q30, interpolated linearly between table entries:
+/// error below 5e-6.
+fn quarter_sin(p: u32) -> i32 {
+    let idx = (p >> 22) as usize;
+    if idx >= QUARTER {
+        return SIN_Q30[QUARTER];
+    }
+    let frac = i64::from((p >> 6) & 0xFFFF);
+    let (a, b) = (SIN_Q30[idx], SIN_Q30[idx + 1]);
+    a + ((i64::from(b - a) * frac) >> 16) as i32
+}
 
-/// Updates between recomputing cos and sin of the heading from the angle, so rounding in
-/// the incremental rotation never accumulates.
-const RESYNC_EVERY: u8 = 128;
+/// (cos, sin) of a binary angle, Q30.
+fn cos_sin(a: i32) -> (i32, i32) {
+    let u = a as u32;
+    let p = u & ((1 << 30) - 1);
+    let (s, c) = (quarter_sin(p), quarter_sin((1 << 30) - p));
+    match u >> 30 {
+        0 => (c, s),
+        1 => (-s, c),
+        2 => (-c, -s),
+        _ => (s, -c),
+    }
+}
 
-/// Turns per step above which cos and sin are computed directly instead of by series.
-const SERIES_LIMIT_RAD: f32 = 0.05;
+/// What an update's period implies, kept while the period repeats (it mostly does), so
+/// that its division is not redone; a new period costs one integer division.
+#[derive(Debug, Clone, Copy, Default)]
+struct PerPeriod {
+    dt_us: u32,
+    /// Low-pass weight dt / (tau + dt), Q16.
+    alpha_q16: i64,
+    /// Binary-angle turn per update of 1 rad/s.
+    bam_per_rad_s: f32,
+    /// The fusion threshold as a turn per update (0: fusion off).
+    threshold_bam: i64,
+}
 
-/// cos and sin of a small angle by their Taylor series to the 3rd order: error below
-/// a^4 / 24, 3e-8 for a half-step of 0.025 rad (12 rad/s at 1 kHz), below f32's resolution
-/// of the heading; five multiplies where libm's sinf and cosf cost thousands of
-/// instructions each on a Cortex-M0 without an FPU.
-fn small_cos_sin(a: f32) -> (f32, f32) {
-    let a2 = a * a;
-    (1.0 - 0.5 * a2, a - a * a2 * (1.0 / 6.0))
+/// Integrates wheel ticks into a pose.
+#[derive(Debug, Clone)]
+pub struct Odometry {
+    wheel_base_m: f32,
+    m_per_tick: f32,
+    gyro_threshold_rad_s: f32,
+    nm_per_tick: i64,
+    /// Binary-angle turn per tick of (right - left), Q16.
+    turn_per_tick_q16: i64,
+    /// The fusion threshold as a binary-angle turn per µs, Q16.
+    threshold_q16: i64,
+    x_nm: i64,
+    y_nm: i64,
+    theta: i32,
+    /// The last update's (distance nm, turn, time µs).
+    last: (i64, i32, u32),
+    gyro_used: u32,
+    /// Turn per update by the wheels and by the gyro, low-passed (see `update`).
+    turn_lp: (i64, i64),
+    per: PerPeriod,
 }
 
 impl Odometry {
-    /// Odometry at the origin.
-    pub fn new(wheel_base_m: f32, gyro_threshold_rad_s: f32) -> Self {
-        Self {
-            wheel_base_m,
-            gyro_threshold_rad_s,
-            pose: Pose2::default(),
-            heading: (1.0, 0.0),
-            since_resync: 0,
-            last: (0.0, 0.0, 1.0),
+    /// Odometry at the origin, for wheels `wheel_base_m` apart travelling `m_per_tick` per
+    /// encoder tick; `gyro_threshold_rad_s` is when to trust the gyro over the wheels (0:
+    /// never).
+    pub fn new(wheel_base_m: f32, m_per_tick: f32, gyro_threshold_rad_s: f32) -> Self {
+        let mut o = Self {
+            wheel_base_m: 1.0,
+            m_per_tick: 1.0,
+            gyro_threshold_rad_s: 0.0,
+            nm_per_tick: 0,
+            turn_per_tick_q16: 0,
+            threshold_q16: 0,
+            x_nm: 0,
+            y_nm: 0,
+            theta: 0,
+            last: (0, 0, 1),
             gyro_used: 0,
-            turn_lp: (0.0, 0.0),
-        }
+            turn_lp: (0, 0),
+            per: PerPeriod::default(),
+        };
+        o.configure(wheel_base_m, m_per_tick, gyro_threshold_rad_s);
+        o
+    }
+
+    /// New geometry or fusion threshold (from validated parameters); the pose is kept.
+    pub fn configure(&mut self, wheel_base_m: f32, m_per_tick: f32, gyro_threshold_rad_s: f32) {
+        self.wheel_base_m = wheel_base_m;
+        self.m_per_tick = m_per_tick;
+        self.gyro_threshold_rad_s = gyro_threshold_rad_s;
+        let mpt = f64::from(m_per_tick);
+        self.nm_per_tick = (mpt * 1e9 + 0.5) as i64;
+        self.turn_per_tick_q16 = (mpt / f64::from(wheel_base_m) * BAM_PER_RAD * 65536.0) as i64;
+        self.threshold_q16 =
+            (f64::from(gyro_threshold_rad_s) * BAM_PER_RAD * 1e-6 * 65536.0) as i64;
+        self.per = PerPeriod::default();
     }
 
     /// Current pose.
     pub fn pose(&self) -> Pose2 {
-        self.pose
+        Pose2 {
+            x_m: self.x_nm as f32 * 1e-9,
+            y_m: self.y_nm as f32 * 1e-9,
+            theta_rad: self.theta as f32 * (1.0 / BAM_PER_RAD) as f32,
+        }
     }
 
     /// Last body velocity (v m/s, omega rad/s).
     pub fn velocity(&self) -> (f32, f32) {
         let (ds, dtheta, dt) = self.last;
-        (ds / dt, dtheta / dt)
+        let per_s = 1e6 / dt.max(1) as f32;
+        (
+            ds as f32 * 1e-9 * per_s,
+            dtheta as f32 * (1.0 / BAM_PER_RAD as f32) * per_s,
+        )
     }
 
-    /// Steps in which the gyro overrode the wheels.
+    /// Updates in which the gyro overrode the wheels.
     pub fn gyro_used(&self) -> u32 {
         self.gyro_used
     }
 
-    /// Sets the pose.
+    /// Sets the pose (non-finite fields are taken as 0).
     pub fn reset(&mut self, pose: Pose2) {
-        self.pose = pose;
-        self.pose.theta_rad = wrap(pose.theta_rad);
-        self.resync();
+        let fin = |v: f32| if v.is_finite() { f64::from(v) } else { 0.0 };
+        self.x_nm = (fin(pose.x_m) * 1e9) as i64;
+        self.y_nm = (fin(pose.y_m) * 1e9) as i64;
+        self.theta = (f64::from(wrap(fin(pose.theta_rad) as f32)) * BAM_PER_RAD) as i32;
     }
 
-    fn resync(&mut self) {
-        self.heading = (
-            libm::cosf(self.pose.theta_rad),
-            libm::sinf(self.pose.theta_rad),
-        );
-        self.since_resync = 0;
+    fn per_period(&mut self, dt_us: u32) -> PerPeriod {
+        if self.per.dt_us != dt_us {
+            let dt = u64::from(dt_us);
+            let alpha = match (u32::try_from(dt << 16), u32::try_from(TURN_LP_US + dt)) {
+                (Ok(n), Ok(d)) => u64::from(n / d),
+                _ => (dt << 16) / (TURN_LP_US + dt),
+            };
+            self.per = PerPeriod {
+                dt_us,
+                alpha_q16: alpha as i64,
+                bam_per_rad_s: dt_us as f32 * (BAM_PER_RAD * 1e-6) as f32,
+                threshold_bam: (self.threshold_q16 * dt as i64) >> 16,
+            };
+        }
+        self.per
     }
 
-    /// Advances by wheel travels `dl_m`, `dr_m` over `dt_s`, with the gyro's yaw rate if there is
-    /// an IMU. Uses the midpoint heading (exact for arcs to second order).
-    pub fn update(&mut self, dl_m: f32, dr_m: f32, gyro_z_rad_s: Option<f32>, dt_s: f32) {
-        if dt_s.is_nan() || dt_s <= 0.0 || !dl_m.is_finite() || !dr_m.is_finite() {
+    /// Advances by the ticks of each wheel `[left, right]` over `dt_us`, with the gyro's
+    /// mean yaw rate over that time if there is an IMU. Uses the midpoint heading (exact
+    /// for arcs to second order).
+    pub fn update(&mut self, ticks: [i32; 2], gyro_z_rad_s: Option<f32>, dt_us: u32) {
+        if dt_us == 0 {
             return;
         }
-        let ds = 0.5 * (dl_m + dr_m);
-        let mut dtheta = (dr_m - dl_m) / self.wheel_base_m;
+        let [l, r] = ticks.map(|t| i64::from(t.clamp(-MAX_TICKS, MAX_TICKS)));
+        let ds = ((l + r) * self.nm_per_tick) >> 1;
+        let mut dtheta = (((r - l) * self.turn_per_tick_q16) >> 16) as i32;
         if let Some(g) = gyro_z_rad_s.filter(|g| g.is_finite()) {
-            // Decide on low-passed turns, not on this step's: at a high control rate a slow
-            // turn moves the encoders one tick every few dozen steps, and comparing single
-            // steps would call every tick a slip and drop it.
-            let g_turn = g * dt_s;
+            // Decide on low-passed turns, not on this update's: at a high rate a slow turn
+            // moves the encoders one tick every few dozen updates, and comparing single
+            // updates would call every tick a slip and drop it. The filter forgets per
+            // second, not per update: alpha = dt / (tau + dt).
+            let per = self.per_period(dt_us);
+            let lim = i32::MAX as f32;
+            let g_turn = (g * per.bam_per_rad_s).clamp(-lim, lim) as i32;
             let (w, gy) = &mut self.turn_lp;
-            // Turns per step are compared, so the filter must forget per second, not per
-            // step: alpha = dt / (tau + dt).
-            let alpha = dt_s / (TURN_LP_S + dt_s);
-            *w += alpha * (dtheta - *w);
-            *gy += alpha * (g_turn - *gy);
-            if self.gyro_threshold_rad_s > 0.0
-                && libm::fabsf(*gy - *w) > self.gyro_threshold_rad_s * dt_s
-            {
+            *w += ((i64::from(dtheta) - *w) * per.alpha_q16) >> 16;
+            *gy += ((i64::from(g_turn) - *gy) * per.alpha_q16) >> 16;
+            if per.threshold_bam > 0 && (*gy - *w).abs() > per.threshold_bam {
                 dtheta = g_turn;
                 self.gyro_used += 1;
             }
         }
-        self.pose.theta_rad = wrap(self.pose.theta_rad + dtheta);
-        if libm::fabsf(dtheta) > SERIES_LIMIT_RAD || self.since_resync >= RESYNC_EVERY {
-            let mid = self.pose.theta_rad - 0.5 * dtheta;
-            self.pose.x_m += ds * libm::cosf(mid);
-            self.pose.y_m += ds * libm::sinf(mid);
-            self.resync();
-        } else {
-            // Rotate (cos, sin) of the heading by half a step to the midpoint, move, and by
-            // the other half to the new heading.
-            let (hc, hs) = small_cos_sin(0.5 * dtheta);
-            let (c, s) = self.heading;
-            let (mc, ms) = (c * hc - s * hs, s * hc + c * hs);
-            self.pose.x_m += ds * mc;
-            self.pose.y_m += ds * ms;
-            self.heading = (mc * hc - ms * hs, ms * hc + mc * hs);
-            self.since_resync += 1;
-        }
+        let mid = self.theta.wrapping_add(dtheta / 2);
+        let (c, s) = cos_sin(mid);
+        // At most 2^41 nm per update by the tick clamp, times Q30: below 2^72 only in
+        // theory; clamp the distance to 2^32 nm (4 m per update) so the product fits.
+        let ds = ds.clamp(-(1 << 32), 1 << 32);
+        self.x_nm += (ds * i64::from(c)) >> 30;
+        self.y_nm += (ds * i64::from(s)) >> 30;
+        self.theta = self.theta.wrapping_add(dtheta);
         // Velocity is divided out when asked for (telemetry runs slower than the loop).
-        self.last = (ds, dtheta, dt_s);
+        self.last = (ds, dtheta, dt_us);
     }
 }
 
@@ -164,11 +255,56 @@ mod tests {
     use super::*;
     use core::f32::consts::PI;
 
+    /// One micrometre per tick, so that tests speak in travel.
+    const UM: f32 = 1e-6;
+
+    /// Feeds travels in metres per update as ticks, rounding the running sums (no drift).
+    struct Feed {
+        sum: [f64; 2],
+        sent: [i64; 2],
+    }
+
+    impl Feed {
+        fn new() -> Self {
+            Self {
+                sum: [0.0; 2],
+                sent: [0; 2],
+            }
+        }
+
+        fn ticks(&mut self, dl: f32, dr: f32) -> [i32; 2] {
+            let mut out = [0; 2];
+            for (i, d) in [dl, dr].into_iter().enumerate() {
+                self.sum[i] += f64::from(d) / f64::from(UM);
+                let total = self.sum[i].round() as i64;
+                out[i] = (total - self.sent[i]) as i32;
+                self.sent[i] = total;
+            }
+            out
+        }
+    }
+
+    #[test]
+    fn the_table_is_sine_and_cosine_everywhere() {
+        let mut worst = 0.0f64;
+        for k in -1000..1000 {
+            let a = k as f64 * 0.00314159 + 0.0001;
+            let (c, s) = cos_sin((a * BAM_PER_RAD) as i32);
+            let q = f64::from(1u32 << 30);
+            worst = worst
+                .max((f64::from(c) / q - libm::cos(a)).abs())
+                .max((f64::from(s) / q - libm::sin(a)).abs());
+        }
+        assert!(worst < 5e-6, "{worst}");
+        assert_eq!(cos_sin(0), (1 << 30, 0));
+        assert_eq!(cos_sin(i32::MIN), (-(1 << 30), 0));
+    }
+
     #[test]
     fn straight_line() {
-        let mut o = Odometry::new(0.156, 0.0);
+        let mut o = Odometry::new(0.156, UM, 0.0);
         for _ in 0..1000 {
-            o.update(0.001, 0.001, None, 0.002);
+            o.update([1000, 1000], None, 2000);
         }
         let p = o.pose();
         assert!((p.x_m - 1.0).abs() < 1e-4 && p.y_m.abs() < 1e-6 && p.theta_rad.abs() < 1e-6);
@@ -179,64 +315,69 @@ mod tests {
     fn arc_matches_closed_form() {
         // Radius 0.5 m quarter circle: left travels r - b/2, right r + b/2.
         let (b, r) = (0.156f32, 0.5f32);
-        let mut o = Odometry::new(b, 0.0);
+        let mut o = Odometry::new(b, UM, 0.0);
+        let mut feed = Feed::new();
         let n = 2000;
         let ang = PI / 2.0;
         for _ in 0..n {
-            o.update(
+            let t = feed.ticks(
                 (r - b / 2.0) * ang / n as f32,
                 (r + b / 2.0) * ang / n as f32,
-                None,
-                0.002,
             );
+            o.update(t, None, 2000);
         }
         let p = o.pose();
-        assert!((p.x_m - r).abs() < 1e-3, "{p:?}");
-        assert!((p.y_m - r).abs() < 1e-3, "{p:?}");
+        assert!((p.x_m - r).abs() < 1e-4, "{p:?}");
+        assert!((p.y_m - r).abs() < 1e-4, "{p:?}");
         assert!((p.theta_rad - ang).abs() < 1e-4);
     }
 
     #[test]
     fn gyro_overrides_slipping_wheels() {
-        let mut o = Odometry::new(0.156, 0.1);
+        let mut o = Odometry::new(0.156, UM, 0.1);
         // Wheels claim a spin (one slips), the gyro says straight.
         for _ in 0..100 {
-            o.update(0.0, 0.002, Some(0.0), 0.01);
+            o.update([0, 2000], Some(0.0), 10_000);
         }
         // The low-pass needs a step before it sees the slip.
         assert!(o.pose().theta_rad.abs() < 0.013, "{}", o.pose().theta_rad);
         assert!(o.gyro_used() >= 99, "{}", o.gyro_used());
         // Agreeing sensors: the wheels are kept.
-        let mut o = Odometry::new(0.156, 0.1);
-        o.update(0.0, 0.00156, Some(1.0), 0.01);
+        let mut o = Odometry::new(0.156, UM, 0.1);
+        o.update([0, 1560], Some(1.0), 10_000);
         assert_eq!(o.gyro_used(), 0);
         assert!((o.pose().theta_rad - 0.01).abs() < 1e-6);
     }
 
     #[test]
     fn ten_laps_of_a_circle_close_on_themselves() {
-        // Radius 0.5 m at 0.3 m/s, 500 Hz: the heading is carried by small rotations, with a
-        // resync every 128 steps; ten laps end where they started.
+        // Radius 0.5 m at 0.3 m/s, 500 Hz: ten laps end where they started, and the heading
+        // wraps through +-pi forty times without a seam.
         let (b, r) = (0.156f32, 0.5f32);
-        let mut o = Odometry::new(b, 0.0);
+        let mut o = Odometry::new(b, UM, 0.0);
         o.reset(Pose2 {
             x_m: 0.0,
             y_m: -r,
             theta_rad: 0.0,
         });
+        let mut feed = Feed::new();
         let dth = 0.3 / r * 0.002;
         let steps = (10.0 * 2.0 * PI / dth).round() as usize;
         let mut worst = 0.0f32;
         for _ in 0..steps {
-            o.update((r - b / 2.0) * dth, (r + b / 2.0) * dth, None, 0.002);
+            o.update(
+                feed.ticks((r - b / 2.0) * dth, (r + b / 2.0) * dth),
+                None,
+                2000,
+            );
             let p = o.pose();
             worst = worst.max((libm::hypotf(p.x_m, p.y_m) - r).abs());
         }
         let p = o.pose();
-        assert!(worst < 2e-3, "left the circle by {worst}");
-        assert!(libm::hypotf(p.x_m, p.y_m + r) < 0.01, "{p:?}");
-        // A sharp turn in one step takes the direct path.
-        o.update(-0.05, 0.05, None, 0.002);
+        assert!(worst < 1e-3, "left the circle by {worst}");
+        assert!(libm::hypotf(p.x_m, p.y_m + r) < 0.005, "{p:?}");
+        // A sharp turn in one update.
+        o.update([-50_000, 50_000], None, 2000);
         assert!((wrap(o.pose().theta_rad - p.theta_rad) - 0.1 / b).abs() < 1e-4);
     }
 
@@ -245,7 +386,7 @@ mod tests {
         // 0.078 rad/s in place at 500 Hz: each wheel ticks once every ~45 ms (0.27 mm per
         // tick), the gyro reads the true rate. The odometry must keep the ticks' turn.
         let (b, m_per_tick) = (0.156f32, 2.0 * PI * 0.042 / 979.62);
-        let mut o = Odometry::new(b, 0.1);
+        let mut o = Odometry::new(b, m_per_tick, 0.1);
         let v = 0.006f32;
         let (mut l, mut r) = (0i32, 0i32);
         for k in 1..=5000 {
@@ -254,9 +395,8 @@ mod tests {
                 libm::floorf(-v * t / m_per_tick) as i32,
                 libm::floorf(v * t / m_per_tick) as i32,
             );
-            let (dl, dr) = ((nl - l) as f32 * m_per_tick, (nr - r) as f32 * m_per_tick);
+            o.update([nl - l, nr - r], Some(2.0 * v / b), 2000);
             (l, r) = (nl, nr);
-            o.update(dl, dr, Some(2.0 * v / b), 0.002);
         }
         let truth = 2.0 * v / b * 10.0;
         assert!(
@@ -264,6 +404,23 @@ mod tests {
             "{} vs {truth}",
             o.pose().theta_rad
         );
+    }
+
+    #[test]
+    fn reset_and_garbage_stay_finite() {
+        let mut o = Odometry::new(0.156, UM, 0.1);
+        o.reset(Pose2 {
+            x_m: 1.5,
+            y_m: -2.0,
+            theta_rad: 3.0 * PI / 2.0,
+        });
+        let p = o.pose();
+        assert!((p.x_m - 1.5).abs() < 1e-6 && (p.y_m + 2.0).abs() < 1e-6);
+        assert!((p.theta_rad + PI / 2.0).abs() < 1e-6, "{p:?}");
+        o.update([i32::MIN, i32::MAX], Some(f32::INFINITY), 1);
+        o.update([i32::MAX, i32::MAX], Some(1e30), 10_000);
+        let p = o.pose();
+        assert!(p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite());
     }
 
     #[test]

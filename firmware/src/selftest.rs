@@ -239,13 +239,18 @@ pub fn pid_step_response() -> Outcome {
 /// A constant-curvature arc against the closed form.
 pub fn odometry_arc() -> Outcome {
     let (b, r) = (0.156f32, 0.5f32);
-    let mut o = Odometry::new(b, 0.1);
-    // Quarter circle of radius r, left turn, in 1000 steps.
+    // One micrometre per tick.
+    let mut o = Odometry::new(b, 1e-6, 0.1);
+    // Quarter circle of radius r, left turn, in 1000 steps, the ticks rounded from the
+    // running travel.
     let arc = core::f32::consts::FRAC_PI_2;
     let n = 1000;
-    for _ in 0..n {
-        let dth = arc / n as f32;
-        o.update((r - b / 2.0) * dth, (r + b / 2.0) * dth, None, 0.002);
+    let mut sent = [0i32; 2];
+    for k in 1..=n {
+        let th = arc * k as f32 / n as f32;
+        let total = [(r - b / 2.0) * th, (r + b / 2.0) * th].map(|m| libm::roundf(m * 1e6) as i32);
+        o.update([total[0] - sent[0], total[1] - sent[1]], None, 2000);
+        sent = total;
     }
     let p = o.pose();
     let err = libm::hypotf(p.x_m - r, p.y_m - r);

@@ -37,16 +37,22 @@ pub fn nm_per_tick(m_per_tick: f32) -> u32 {
 /// decays smoothly to zero instead of jumping between one tick per window and nothing.
 #[derive(Debug, Clone)]
 pub struct SpeedEstimator {
-    window: [(u64, i32); Self::N],
+    /// (time, count) samples. Times are the low 32 bits of the microsecond clock and are
+    /// only ever subtracted (wrapping), which is exact for spans below 71 minutes.
+    window: [(u32, i32); Self::N],
     head: usize,
     len: usize,
-    window_us: u64,
+    window_us: u32,
     nm_per_tick: u32,
-    last_tick: Option<(u64, i32)>,
+    last_tick: Option<(u32, i32)>,
+    /// Direction of the last tick; 0 once the wheel has been still for `stop_after_us`.
     last_dir: i8,
+    /// The last window span and its reciprocal (see `update`): the span repeats from step
+    /// to step, and a division costs more than the rest of the update on an M0.
+    recip: (u32, u32),
     /// With no tick for longer than this the speed is reported as zero, µs (two ticks per
     /// second).
-    stop_after_us: u64,
+    stop_after_us: u32,
 }
 
 impl SpeedEstimator {
@@ -59,10 +65,11 @@ impl SpeedEstimator {
             window: [(0, 0); Self::N],
             head: 0,
             len: 0,
-            window_us: u64::from(window_us.max(1)),
+            window_us: window_us.max(1),
             nm_per_tick: nm_per_tick.max(1),
             last_tick: None,
             last_dir: 0,
+            recip: (0, 0),
             stop_after_us: 500_000,
         }
     }
@@ -74,6 +81,7 @@ impl SpeedEstimator {
 
     /// Feeds the cumulative count at time `t_us` and returns the speed in µm/s.
     pub fn update(&mut self, t_us: u64, count: i32) -> i32 {
+        let t_us = t_us as u32;
         if let Some((_, c)) = self.last_tick {
             if c != count {
                 self.last_dir = if count.wrapping_sub(c) > 0 { 1 } else { -1 };
@@ -89,13 +97,12 @@ impl SpeedEstimator {
         let mut oldest = (t_us, count);
         for k in 1..self.len {
             let (t, c) = self.window[(self.head + Self::N - 1 - k) % Self::N];
-            if t_us.saturating_sub(t) > self.window_us {
+            if t_us.wrapping_sub(t) > self.window_us {
                 break;
             }
             oldest = (t, c);
         }
-        // Inside the window, so below 2^32 µs.
-        let dt = t_us.saturating_sub(oldest.0) as u32;
+        let dt = t_us.wrapping_sub(oldest.0);
         let dc = count.wrapping_sub(oldest.1);
         if dt == 0 {
             return 0;
@@ -105,7 +112,10 @@ impl SpeedEstimator {
             // one 32-bit division, no 64-bit one. Travel is clamped to 2^32 nm (4 m in one
             // window), so that the product stays below 2^62.
             let travel = (i64::from(dc) * i64::from(self.nm_per_tick)).clamp(-(1 << 32), 1 << 32);
-            let recip = (1000u32 << 20) / dt;
+            if self.recip.0 != dt {
+                self.recip = (dt, (1000u32 << 20) / dt);
+            }
+            let recip = self.recip.1;
             let v = (travel * i64::from(recip) + (1 << 19)) >> 20;
             return v.clamp(-i64::from(MAX_SPEED_UM_S), i64::from(MAX_SPEED_UM_S)) as i32;
         }
@@ -113,16 +123,21 @@ impl SpeedEstimator {
         let Some((tl, _)) = self.last_tick else {
             return 0;
         };
-        let since = t_us.saturating_sub(tl).max(1);
+        if self.last_dir == 0 {
+            return 0;
+        }
+        let since = t_us.wrapping_sub(tl).max(1);
         if since > self.stop_after_us {
+            // Still, until the next tick (and a clock that wraps cannot revive it).
+            self.last_dir = 0;
             return 0;
         }
         // One tick over `since` µs, in µm/s, by a 32-bit division whenever the travel
         // allows (below 4.3 mm per tick).
         let num = u64::from(self.nm_per_tick) * 1000;
         let bound = match u32::try_from(num) {
-            Ok(n) => u64::from(n / since as u32),
-            Err(_) => num / since,
+            Ok(n) => u64::from(n / since),
+            Err(_) => num / u64::from(since),
         };
         i32::from(self.last_dir) * bound.min(MAX_SPEED_UM_S as u64) as i32
     }

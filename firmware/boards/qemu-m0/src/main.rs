@@ -27,6 +27,8 @@ const MODE: usize = TIMER0 + 0x504;
 const BITMODE: usize = TIMER0 + 0x508;
 const PRESCALER: usize = TIMER0 + 0x510;
 const CC0: usize = TIMER0 + 0x540;
+/// Most instructions a control step may cost on average at 1 kHz (5 % of 125 MHz).
+const STEP_BUDGET: f32 = 5000.0;
 /// Instructions per timer tick: 1 ns per instruction, 16 MHz timer.
 const INSN_PER_TICK: f32 = 62.5;
 
@@ -68,12 +70,26 @@ fn known_loop(turns: u32) {
     }
 }
 
-/// Mean instructions per control step over `steps` steps of a robot driving an arc, with
-/// or without building and encoding a telemetry frame in every step.
-fn step_cost(steps: u32, with_telemetry: bool) -> f32 {
+/// Instructions per loop iteration (control step, plus the telemetry frame built and
+/// encoded when one is due) over a run of a robot driving an arc.
+struct StepCost {
+    mean: f32,
+    /// The dearest iteration: the one that also integrates odometry and sends telemetry.
+    max: f32,
+    /// The dearest iteration that sends no telemetry.
+    max_without_telemetry: f32,
+    /// Mean cost of building one telemetry sample, and of encoding it as a frame.
+    telemetry_build: f32,
+    telemetry_encode: f32,
+}
+
+fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
     let (l, r) = (Cell::new(Duty::ZERO), Cell::new(Duty::ZERO));
-    let mut params = Params::default();
-    params.telemetry_rate_hz = params.control_rate_hz;
+    let params = Params {
+        control_rate_hz,
+        ..Params::default()
+    };
+    let period = 1_000_000 / u64::from(control_rate_hz);
     let mut c = Controller::new(CellMotor(&l), CellMotor(&r), Some(params), 1, "qemu-m0");
     c.handle(
         1,
@@ -89,31 +105,60 @@ fn step_cost(steps: u32, with_telemetry: bool) -> f32 {
         0,
     );
     let mut frame = [0u8; MCU_FRAME_MAX];
-    let mut total = 0.0f32;
+    let (mut total, mut max, mut max_quiet) = (0.0f32, 0.0f32, 0.0f32);
     let mut counts = [0i32; 2];
+    // The wheels' travel per period at about the commanded speeds, in 1/1000 tick.
+    let per = [2_000u64, 2_700u64].map(|x| x * period / 1000);
     for i in 0..steps {
-        let t = u64::from(i) * 2000;
-        if i % 50 == 0 {
+        let t = u64::from(i) * period;
+        if t % 100_000 == 0 {
             c.handle(3, &HostMsg::Heartbeat, t);
         }
-        // Wheels turning at about the commanded speeds: 3 and 4 ticks per 2 ms.
-        counts[0] += 3 + (i % 3 == 0) as i32;
-        counts[1] += 4 + (i % 2 == 0) as i32;
+        for w in 0..2 {
+            counts[w] = (u64::from(i) * per[w] / 1000) as i32;
+        }
         let imu = Some(ImuSample {
             gyro_z_rad_s: 0.8,
             accel_m_s2: [0.1, 0.0, 9.8],
         });
-        total += instructions(|| {
+        let mut sent = false;
+        let n = instructions(|| {
             c.step(t, counts, imu, 7400);
-            if with_telemetry {
-                if let Some(tel) = c.telemetry(t) {
-                    let _ = encode(i as u16, &McuMsg::Telemetry(tel), &mut frame);
-                }
+            if let Some(tel) = c.telemetry(t) {
+                let _ = encode(i as u16, &McuMsg::Telemetry(tel), &mut frame);
+                sent = true;
             }
         });
+        if i == 0 {
+            // The first step also starts the clocks and the estimators.
+            continue;
+        }
+        total += n;
+        max = max.max(n);
+        if !sent {
+            max_quiet = max_quiet.max(n);
+        }
+    }
+    // Telemetry alone, made due by asking a second later each time.
+    let (mut build, mut enc) = (0.0f32, 0.0f32);
+    for k in 0..200u64 {
+        let t = u64::from(steps) * period + k * 1_000_000;
+        let mut tel = None;
+        build += instructions(|| tel = c.telemetry(t));
+        if let Some(tel) = tel {
+            enc += instructions(|| {
+                let _ = encode(k as u16, &McuMsg::Telemetry(tel), &mut frame);
+            });
+        }
     }
     core::hint::black_box(&frame);
-    total / steps as f32
+    StepCost {
+        mean: total / (steps - 1) as f32,
+        max,
+        max_without_telemetry: max_quiet,
+        telemetry_build: build / 200.0,
+        telemetry_encode: enc / 200.0,
+    }
 }
 
 /// Mean cost of the pieces of a step, to show where the instructions go.
@@ -124,7 +169,7 @@ fn breakdown() {
     let p = Params::default();
     let n = 500u32;
     let mut est = SpeedEstimator::new(10_000, 269_383);
-    let mut odom = Odometry::new(p.wheel_base_m, p.gyro_threshold_rad_s);
+    let mut odom = Odometry::new(p.wheel_base_m, 2.694e-4, p.gyro_threshold_rad_s);
     let mut pid = SpeedPid::new(
         p.pid[0],
         p.feedforward[0],
@@ -141,7 +186,10 @@ fn breakdown() {
         e += instructions(|| {
             core::hint::black_box(est.update(t, (i * 3) as i32));
         });
-        o += instructions(|| odom.update(0.0008, 0.0011, Some(0.8), 0.002));
+        o += instructions(|| {
+            odom.update([3, 4], Some(0.8), 2000);
+            core::hint::black_box(&odom);
+        });
         q += instructions(|| {
             core::hint::black_box(pid.update(300_000, 290_000));
         });
@@ -211,21 +259,30 @@ fn main() -> ! {
         known as u32
     );
     breakdown();
-    let step = step_cost(2000, false);
-    let step_tel = step_cost(2000, true);
-    hprintln!(
-        "control step (both PIDs, odometry): {} instructions; with telemetry built and encoded: {} instructions",
-        step as u32,
-        step_tel as u32
-    );
-    // A 1 kHz loop with telemetry at 100 Hz encodes a frame every tenth step.
-    let mean = step + (step_tel - step) / 10.0;
-    hprintln!(
-        "1 kHz loop with 100 Hz telemetry: {} instructions per step on average, {}.{} % of a 125 MHz RP2040 at one instruction per cycle",
-        mean as u32,
-        (mean / 1250.0) as u32,
-        ((mean / 125.0) as u32) % 10
-    );
+    for rate in [500u16, 1000] {
+        let s = step_cost(4000, rate);
+        hprintln!(
+            "{} Hz loop, 100 Hz telemetry: mean {} instructions per step ({}.{} % of a 125 MHz RP2040 at one instruction per cycle); dearest step {}, dearest without telemetry {}; telemetry build {}, encode {}",
+            rate,
+            s.mean as u32,
+            (s.mean * f32::from(rate) / 1.25e6) as u32,
+            ((s.mean * f32::from(rate) / 1.25e5) as u32) % 10,
+            s.max as u32,
+            s.max_without_telemetry as u32,
+            s.telemetry_build as u32,
+            s.telemetry_encode as u32
+        );
+        // The budget of issue 3: a 1 kHz loop under 5 % of the RP2040. Instruction counts
+        // are exact under -icount, so this is a regression check, not a timing test.
+        if rate == 1000 && s.mean > STEP_BUDGET {
+            failed += 1;
+            hprintln!(
+                "FAIL step budget: mean {} instructions per step at 1 kHz, over {}",
+                s.mean as u32,
+                STEP_BUDGET as u32
+            );
+        }
+    }
     if failed == 0 {
         debug::exit(debug::EXIT_SUCCESS);
     } else {
