@@ -52,10 +52,14 @@ pub struct PlacedBeam {
 /// The depth the simulator's worlds want (`MappingConfig::surface_depth_m`), m: a return
 /// marks a surface and the occupied cell is the one just behind it. The simulator's ray
 /// casts end exactly on cell boundaries, where a wall facing -x or -y would otherwise be
-/// mapped a cell too near (a 3 cm bias). Real lidars' noise spreads returns over both
-/// cells, and there the push costs (BotLab log 0.021 -> 0.032 m, ACES 0.121 -> 0.187 m), so
-/// the default is 0.
-pub const SIM_SURFACE_DEPTH_M: f32 = 0.01;
+/// mapped a cell too near (a 3 cm bias). Half a 5 cm cell puts a true return at the centre
+/// of its wall cell, so the likelihood field's plateau (flat over a cell) is centred on the
+/// true pose: with 1 cm, poses up to 4 cm into a wall scored as well as the truth, and the
+/// estimate leaned 2-3 cm towards the walls in view (exploring the BotLab A* maze: mean
+/// error 0.035 m with 0.01, 0.008 m with 0.025). Real lidars' noise spreads returns over
+/// both cells, and there the push costs (BotLab log 0.021 -> 0.032 m, ACES 0.121 -> 0.187
+/// m at 0.01), so the default is 0.
+pub const SIM_SURFACE_DEPTH_M: f32 = 0.025;
 
 /// Places every usable beam with the robot pose at its own time: the pose moves linearly
 /// from `start` (at the first beam) to `end` (at the last). Beams shorter than `min_range_m`
