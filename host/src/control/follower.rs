@@ -32,8 +32,11 @@ pub struct FollowerConfig {
     pub heading_gain: f64,
     /// Speed per metre to the final waypoint (slows the arrival), 1/s.
     pub distance_gain: f64,
-    /// Heading error below which the speed is not reduced, rad; it falls to zero at pi/2.
+    /// Heading error below which the speed is not reduced, rad.
     pub slow_above_rad: f64,
+    /// Heading error at which the speed has fallen (linearly) to zero, rad: pi/2 in the
+    /// report; less where there is no room to turn while moving.
+    pub stop_above_rad: f64,
     /// An intermediate waypoint is passed within this, m.
     pub waypoint_tolerance_m: f64,
     /// The last waypoint is reached within this, m.
@@ -52,6 +55,7 @@ impl Default for FollowerConfig {
             heading_gain: 3.0,
             distance_gain: 1.5,
             slow_above_rad: 0.25,
+            stop_above_rad: std::f64::consts::FRAC_PI_2,
             waypoint_tolerance_m: 0.08,
             goal_tolerance_m: 0.02,
             heading_tolerance_rad: 0.04,
@@ -192,9 +196,8 @@ impl Follower {
         let slow = if err.abs() <= c.slow_above_rad {
             1.0
         } else {
-            (1.0 - (err.abs() - c.slow_above_rad)
-                / (std::f64::consts::FRAC_PI_2 - c.slow_above_rad))
-                .max(0.0)
+            let span = (c.stop_above_rad - c.slow_above_rad).max(1e-6);
+            (1.0 - (err.abs() - c.slow_above_rad) / span).max(0.0)
         };
         let mut v = c.max_speed_m_s * slow;
         if last {
@@ -264,6 +267,32 @@ mod tests {
             "reversed straight back: {p:?}"
         );
         assert!(vs.iter().any(|&v| v < -0.1));
+    }
+
+    #[test]
+    fn turns_on_the_spot_beyond_stop_above() {
+        let mut f = Follower::new(FollowerConfig {
+            stop_above_rad: 0.6,
+            ..FollowerConfig::default()
+        });
+        f.set_path(vec![(0.0, 0.5)], PathType::Forward, None);
+        let mut p = Pose::default();
+        let dt = 0.05;
+        for _ in 0..200 {
+            let (v, w) = f.step(&p, dt);
+            let err = wrap((0.5 - p.y).atan2(-p.x) - p.theta).abs();
+            assert!(
+                err < 0.6 + 0.1 || v.abs() < 1e-9,
+                "moving at {v} with {err} rad to turn"
+            );
+            p = Pose::new(
+                p.x + v * dt * p.theta.cos(),
+                p.y + v * dt * p.theta.sin(),
+                wrap(p.theta + w * dt),
+            );
+        }
+        assert_eq!(f.state(), FollowerState::Done);
+        assert!(p.x.abs() < 0.02 && (p.y - 0.5).abs() < 0.03, "{p:?}");
     }
 
     #[test]
