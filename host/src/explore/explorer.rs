@@ -46,6 +46,9 @@ pub struct ExploreConfig {
     pub home_tolerance_m: f64,
     /// The follower.
     pub follower: FollowerConfig,
+    /// The follower on paths planned with `tight_clearance_m`: slow, through each corner
+    /// point, and turning on the spot, since a couple of centimetres is all the room there is.
+    pub tight_follower: FollowerConfig,
 }
 
 impl Default for ExploreConfig {
@@ -62,6 +65,15 @@ impl Default for ExploreConfig {
                 waypoint_tolerance_m: 0.04,
                 goal_tolerance_m: 0.01,
                 distance_gain: 1.0,
+                ..FollowerConfig::default()
+            },
+            tight_follower: FollowerConfig {
+                max_speed_m_s: 0.12,
+                waypoint_tolerance_m: 0.015,
+                goal_tolerance_m: 0.01,
+                distance_gain: 1.0,
+                slow_above_rad: 0.15,
+                stop_above_rad: 0.6,
                 ..FollowerConfig::default()
             },
         }
@@ -81,6 +93,8 @@ pub struct Explorer {
     frontiers: Vec<Frontier>,
     started_s: Option<f64>,
     home_failures: u32,
+    /// The clearance (index into normal, tight) the current path was planned with.
+    path_clearance: usize,
     /// (time s, state) at every change.
     pub history: Vec<(f64, ExploreState)>,
 }
@@ -125,6 +139,7 @@ impl Explorer {
             frontiers: Vec::new(),
             started_s: None,
             home_failures: 0,
+            path_clearance: 0,
             history: vec![(0.0, ExploreState::Initializing)],
         }
     }
@@ -210,10 +225,21 @@ impl Explorer {
             })
         };
         let here = grid.world_to_cell(pose.x, pose.y);
+        // A path being followed keeps the clearance it was planned with (it is checked and
+        // its goal looked for there), so that the robot does not turn back halfway through
+        // a narrow passage because the wider clearance sees a frontier again.
+        let first = if self.follower.state() == FollowerState::Following {
+            self.path_clearance.min(clearances.len() - 1)
+        } else {
+            0
+        };
         let mut pick = None;
-        for k in 0..clearances.len() {
+        for k in first..clearances.len() {
             let safe = safe_grid(k);
-            if let Some(start) = nearest_safe(safe, here, 6) {
+            // Start from a safe cell next to the robot; only the last resort may reach
+            // further (the line to it is unchecked).
+            let reach = if k + 1 == clearances.len() { 6 } else { 2 };
+            if let Some(start) = nearest_safe(safe, here, reach) {
                 let found = if self.state == ExploreState::Exploring {
                     frontier::find(grid, safe, start, &self.config.frontier)
                         .into_iter()
@@ -233,12 +259,6 @@ impl Explorer {
         }
         let Some((tight, safe, start, found)) = pick else {
             return;
-        };
-        // In tight space, slow down: the margin left is a couple of centimetres.
-        self.follower.config.max_speed_m_s = if tight > 0 {
-            0.12
-        } else {
-            self.config.follower.max_speed_m_s
         };
         let remaining: Vec<Cell> = std::iter::once(here)
             .chain(
@@ -274,7 +294,7 @@ impl Explorer {
                 for g in candidates {
                     match self.plan(grid, safe, start, g) {
                         Some(p) if !p.is_empty() => {
-                            self.follower.set_path(p, PathType::Forward, None);
+                            self.follow(p, tight);
                             self.goal = Some(g);
                             return;
                         }
@@ -296,10 +316,11 @@ impl Explorer {
                 }
                 let home = grid.world_to_cell(self.home.x, self.home.y);
                 let mut planned = None;
-                for k in 0..clearances.len() {
+                for k in first..clearances.len() {
                     let g = safe_grid(k);
+                    let reach = if k + 1 == clearances.len() { 6 } else { 2 };
                     let (Some(from), Some(to)) =
-                        (nearest_safe(g, here, 6), nearest_safe(g, home, 6))
+                        (nearest_safe(g, here, reach), nearest_safe(g, home, 6))
                     else {
                         continue;
                     };
@@ -312,19 +333,10 @@ impl Explorer {
                     Some((k, mut p)) => {
                         // End exactly on the home point.
                         p.push((self.home.x, self.home.y));
-                        self.follower.config.max_speed_m_s = if k > 0 {
-                            0.12
-                        } else {
-                            self.config.follower.max_speed_m_s
-                        };
-                        self.follower.set_path(p, PathType::Forward, None);
+                        self.follow(p, k);
                     }
                     None if d <= 0.3 => {
-                        self.follower.set_path(
-                            vec![(self.home.x, self.home.y)],
-                            PathType::Forward,
-                            None,
-                        );
+                        self.follow(vec![(self.home.x, self.home.y)], clearances.len() - 1);
                     }
                     None => {
                         self.home_failures += 1;
@@ -336,6 +348,18 @@ impl Explorer {
             }
             _ => {}
         }
+    }
+
+    /// Follows `path`, planned with clearance `k` (0 normal, 1 tight), with that clearance's
+    /// follower settings.
+    fn follow(&mut self, path: Vec<(f64, f64)>, k: usize) {
+        self.path_clearance = k;
+        self.follower.config = if k > 0 {
+            self.config.tight_follower
+        } else {
+            self.config.follower
+        };
+        self.follower.set_path(path, PathType::Forward, None);
     }
 
     /// The command (v, omega) for the robot at `pose`, `dt` s after the last.
