@@ -71,6 +71,8 @@ pub struct Report {
     pub home_heading_error_deg: f64,
     /// Collisions with walls.
     pub collisions: u32,
+    /// Where each collision happened: the true pose, and where the robot believed it was.
+    pub collisions_at: Vec<CollisionAt>,
     /// Simulated time, s.
     pub sim_time_s: f64,
     /// Wall time, s.
@@ -81,6 +83,17 @@ pub struct Report {
     pub localization_error_mean_m: f64,
     /// ... and largest, m.
     pub localization_error_max_m: f64,
+}
+
+/// One collision: when, where the robot truly was, and where it believed it was.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CollisionAt {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// The true pose (x m, y m, theta rad).
+    pub truth: [f64; 3],
+    /// The pose estimate the pilot drove by.
+    pub estimate: [f64; 3],
 }
 
 /// A run's results.
@@ -183,6 +196,7 @@ pub fn run(
     let max_us = (cfg.max_sim_s * 1e6) as u64;
     let mut done_at: Option<u64> = None;
     let mut state = String::from("Initializing");
+    let mut collisions_at = Vec::new();
     loop {
         let t = sim.time_us();
         if t >= max_us || done_at.is_some_and(|d| t >= d + 1_000_000) {
@@ -243,6 +257,14 @@ pub fn run(
         let odo_then = pose_at(&odometry, est.t_us).unwrap_or(odo_now.pose);
         let pose = est.pose.compose(&odo_then.between(&odo_now.pose));
         let t_s = now as f64 * 1e-6;
+        if sim.robot.collisions as usize > collisions_at.len() {
+            let tp = from_sim(sim.truth());
+            collisions_at.push(CollisionAt {
+                t_s,
+                truth: [tp.x, tp.y, tp.theta],
+                estimate: [pose.x, pose.y, pose.theta],
+            });
+        }
         let (v, w) = match &mut pilot {
             Pilot::Explore(x) => {
                 if now % 1_000_000 == 0 {
@@ -326,6 +348,7 @@ pub fn run(
         home_error_m: home_error,
         home_heading_error_deg: heading_err,
         collisions: sim.robot.collisions,
+        collisions_at,
         sim_time_s: sim.time_us() as f64 * 1e-6,
         wall_time_s: wall.elapsed().as_secs_f64(),
         distance_m: sim.robot.distance_m,
