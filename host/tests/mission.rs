@@ -3,8 +3,10 @@
 //! exploration). A small world and a few seeds here; the 10-seed check is the command in
 //! the README.
 
+mod common;
+
 use botlab::runtime::{run, MissionConfig, Task};
-use botlab_sim::World;
+use botlab_sim::{World, WorldConfig};
 
 #[test]
 fn explores_the_shipped_maze_and_comes_home() {
@@ -32,6 +34,33 @@ fn explores_the_shipped_maze_and_comes_home() {
             out.history
         );
     }
+}
+
+/// The course's A* maze: passages of 0.30 m for a robot 0.20 m across, and a start 4 cm
+/// from a wall's corner.
+#[test]
+fn explores_the_botlab_astar_maze_without_touching_a_wall() {
+    let Some(dir) = common::data_dir(&["botlab/astar"]) else {
+        return;
+    };
+    let path = dir.join("botlab/astar/maze.map");
+    let world = World::open(path.to_str().unwrap(), WorldConfig::default()).unwrap();
+    let out = run(
+        world,
+        Task::Explore,
+        &MissionConfig {
+            seed: 2,
+            record: false,
+            ..MissionConfig::default()
+        },
+        |_, _, _| {},
+    );
+    let r = &out.report;
+    println!("astar maze seed 2: {r:?}");
+    assert!(r.completed, "{r:?}");
+    assert!(r.coverage >= 0.95, "{r:?}");
+    assert_eq!(r.collisions, 0, "{:?}", r.collisions_at);
+    assert!(r.home_error_m <= 0.05, "{r:?}");
 }
 
 #[test]

@@ -182,7 +182,10 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             seconds,
             json,
         } => {
-            let w = world.load(botlab_sim::robot::RobotConfig::default().body_radius_m)?;
+            let w = world.load(
+                "maze",
+                botlab_sim::robot::RobotConfig::default().body_radius_m,
+            )?;
             let r = bench::sim::run(&w, seconds, world.seed);
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);

@@ -15,9 +15,10 @@ use botlab_sim::{
 /// Which world and where the robot starts.
 #[derive(Args, Debug, Clone)]
 pub struct WorldArgs {
-    /// A shipped world (`maze`, `arena`), a BotLab `.map` or a map_server `.yaml`.
-    #[arg(long, default_value = "maze")]
-    pub world: String,
+    /// A shipped world (`maze`, `arena`), a BotLab `.map` or a map_server `.yaml`
+    /// [default: `arena` for drive-square, where a 1 m square fits; `maze` otherwise].
+    #[arg(long)]
+    pub world: Option<String>,
     /// Start pose `X,Y,THETA` (m, m, rad).
     #[arg(long, value_parser = parse_pose, default_value = "0,0,0", allow_hyphen_values = true)]
     pub start: Pose,
@@ -45,13 +46,13 @@ fn parse_pose(s: &str) -> Result<Pose, String> {
 }
 
 impl WorldArgs {
-    /// Loads the world with its start pose.
-    pub fn load(&self, body_radius_m: f64) -> Result<World> {
+    /// Loads the world (`default` when none was given) with its start pose.
+    pub fn load(&self, default: &str, body_radius_m: f64) -> Result<World> {
         let cfg = WorldConfig {
             unknown_solid: !self.unknown_free,
         };
-        let world =
-            World::open(&self.world, cfg).with_context(|| format!("world {}", self.world))?;
+        let name = self.world.as_deref().unwrap_or(default);
+        let world = World::open(name, cfg).with_context(|| format!("world {name}"))?;
         Ok(world.with_start(self.start, body_radius_m)?)
     }
 }
@@ -92,9 +93,14 @@ pub struct MissionArgs {
 
 fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
     use botlab::map::png::Image;
-    let world = a
-        .world
-        .load(botlab_sim::robot::RobotConfig::default().body_radius_m)?;
+    let default = match task {
+        botlab::runtime::Task::DriveSquare => "arena",
+        botlab::runtime::Task::Explore => "maze",
+    };
+    let world = a.world.load(
+        default,
+        botlab_sim::robot::RobotConfig::default().body_radius_m,
+    )?;
     let cfg = botlab::runtime::MissionConfig {
         seed: a.world.seed,
         max_sim_s: a.max_sim_s,
@@ -199,7 +205,7 @@ fn record(a: RecordArgs) -> Result<ExitCode> {
         seed: a.world.seed,
         ..SimConfig::default()
     };
-    let world = a.world.load(config.robot.body_radius_m)?;
+    let world = a.world.load("maze", config.robot.body_radius_m)?;
     let kidnap = match &a.kidnap {
         Some(s) => {
             let v: Vec<f64> = s
@@ -276,7 +282,7 @@ fn serve(a: ServeArgs) -> Result<ExitCode> {
         seed: a.world.seed,
         ..SimConfig::default()
     };
-    let world = a.world.load(config.robot.body_radius_m)?;
+    let world = a.world.load("maze", config.robot.body_radius_m)?;
     let name = world.name.clone();
     let faults = Faults {
         drop_rate: a.drop,
