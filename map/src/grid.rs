@@ -95,6 +95,36 @@ impl OccupancyGrid {
             self.cells[i] = v;
         }
     }
+
+    /// The part of the grid around its known cells, with `margin` cells more on each side
+    /// (within the grid), in the same world frame; the whole grid when nothing is known.
+    pub fn cropped_to_known(&self, margin: usize) -> OccupancyGrid {
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for (i, &v) in self.cells.iter().enumerate() {
+            if v != 0 {
+                let (x, y) = (i % self.width, i / self.width);
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+            }
+        }
+        if x0 == usize::MAX {
+            return self.clone();
+        }
+        let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
+        let x1 = (x1 + margin).min(self.width - 1);
+        let y1 = (y1 + margin).min(self.height - 1);
+        let mut out = OccupancyGrid::new(
+            x1 - x0 + 1,
+            y1 - y0 + 1,
+            self.resolution_m,
+            self.origin_x_m + x0 as f64 * self.resolution_m,
+            self.origin_y_m + y0 as f64 * self.resolution_m,
+        );
+        for y in y0..=y1 {
+            let row = &self.cells[y * self.width + x0..=y * self.width + x1];
+            out.cells[(y - y0) * out.width..(y - y0 + 1) * out.width].copy_from_slice(row);
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -111,5 +141,35 @@ mod tests {
         assert!((x - 0.025).abs() < 1e-12 && (y - 0.025).abs() < 1e-12);
         assert!(!g.contains((300, 0)) && g.contains((299, 299)));
         assert_eq!(g.index((3, 2)), Some(603));
+    }
+
+    #[test]
+    fn cropping_keeps_the_known_cells_where_they_were() {
+        let mut g = OccupancyGrid::new(100, 80, 0.05, -2.5, -2.0);
+        g.set((40, 30), 50);
+        g.set((45, 33), -20);
+        let c = g.cropped_to_known(2);
+        assert_eq!((c.width, c.height), (10, 8));
+        // Every cell of the crop is the original's at the same place.
+        for y in 0..c.height as i32 {
+            for x in 0..c.width as i32 {
+                let (wx, wy) = c.cell_center((x, y));
+                assert_eq!(c.get((x, y)), g.get(g.world_to_cell(wx, wy)));
+            }
+        }
+        assert_eq!(c.get(c.world_to_cell(-0.475, -0.475)), 50);
+        assert_eq!(c.get(c.world_to_cell(-0.225, -0.325)), -20);
+        // At the grid's edge the margin stops there.
+        let mut e = OccupancyGrid::new(10, 10, 0.1, 0.0, 0.0);
+        e.set((0, 9), 1);
+        let c = e.cropped_to_known(3);
+        assert_eq!((c.width, c.height), (4, 4));
+        assert!(c.origin_x_m == 0.0 && (c.origin_y_m - 0.6).abs() < 1e-12);
+        assert_eq!(
+            OccupancyGrid::new(3, 3, 0.1, 0.0, 0.0)
+                .cropped_to_known(1)
+                .width,
+            3
+        );
     }
 }

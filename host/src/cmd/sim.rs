@@ -1,7 +1,7 @@
 //! `botlab sim ...`: the simulated robot.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -89,10 +89,54 @@ pub struct MissionArgs {
     /// Skip the MCAP recording.
     #[arg(long)]
     no_record: bool,
+    /// Run every seed of `FIRST-LAST` (in parallel, one per core), each into `OUT/seed-N`, and
+    /// print each run's score, the worst figures and how many met the task's targets.
+    #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
+    seeds: Option<(u64, u64)>,
+}
+
+fn parse_seeds(s: &str) -> Result<(u64, u64), String> {
+    let num = |p: &str| {
+        p.trim()
+            .parse::<u64>()
+            .map_err(|_| format!("`{p}` is not a seed"))
+    };
+    let (a, b) = match s.split_once('-') {
+        Some((a, b)) => (num(a)?, num(b)?),
+        None => (num(s)?, num(s)?),
+    };
+    if a > b {
+        return Err(format!("{a} is after {b}: expected FIRST-LAST"));
+    }
+    Ok((a, b))
+}
+
+/// The targets of issue 7: explored (or the square closed) and home within tolerance, no
+/// collisions, and for exploration 95 % coverage.
+fn meets_targets(r: &botlab::runtime::Report, task: botlab::runtime::Task) -> bool {
+    let cover = task == botlab::runtime::Task::DriveSquare || r.coverage >= 0.95;
+    r.completed && r.collisions == 0 && cover
+}
+
+fn score_line(r: &botlab::runtime::Report) -> String {
+    format!(
+        "{} in {}: {} ({}); coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
+        r.task,
+        r.world,
+        if r.completed { "completed" } else { "NOT completed" },
+        r.state,
+        r.coverage * 100.0,
+        r.map_accuracy * 100.0,
+        r.home_error_m,
+        r.home_heading_error_deg,
+        r.collisions,
+        r.distance_m,
+        r.sim_time_s,
+        r.wall_time_s
+    )
 }
 
 fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
-    use botlab::map::png::Image;
     let default = match task {
         botlab::runtime::Task::DriveSquare => "arena",
         botlab::runtime::Task::Explore => "maze",
@@ -107,6 +151,9 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
         particles: a.particles.max(1),
         record: !a.no_record,
     };
+    if let Some(seeds) = a.seeds {
+        return many_seeds(&a, world, task, cfg, seeds);
+    }
     let tty = !a.json && std::io::stderr().is_terminal() && std::env::var_os("CI").is_none();
     let out = botlab::runtime::run(world, task, &cfg, |t, state, cov| {
         if tty {
@@ -119,13 +166,131 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
     if tty {
         eprintln!();
     }
-    let write = |name: &str, bytes: &[u8]| super::write_file(&a.out, name, bytes);
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let summary = write_outcome(&a.out, &out)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("{}", score_line(&out.report));
+        println!(
+            "wrote {} (map.png: map, trajectory, frontiers, home)",
+            a.out.display()
+        );
+    }
+    Ok(if out.report.completed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}
+
+/// Runs seeds `first..=last` on all cores; exits 2 unless every run met the targets.
+fn many_seeds(
+    a: &MissionArgs,
+    world: botlab_sim::World,
+    task: botlab::runtime::Task,
+    cfg: botlab::runtime::MissionConfig,
+    (first, last): (u64, u64),
+) -> Result<ExitCode> {
+    let seeds: Vec<u64> = (first..=last).collect();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..cores.min(seeds.len()) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&seed) = seeds.get(i) else { break };
+                let cfg = botlab::runtime::MissionConfig { seed, ..cfg };
+                let out = botlab::runtime::run(world.clone(), task, &cfg, |_, _, _| {});
+                let dir = a.out.join(format!("seed-{seed}"));
+                let written = write_outcome(&dir, &out).map(|_| ());
+                if !a.json {
+                    println!("seed {seed:>3}: {}", score_line(&out.report));
+                }
+                results.lock().unwrap().push((out.report, written));
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap();
+    results.sort_by_key(|(r, _)| r.seed);
+    let mut reports = Vec::new();
+    for (r, written) in results {
+        written?;
+        reports.push(r);
+    }
+    let passed = reports.iter().filter(|r| meets_targets(r, task)).count();
+    let worst = |f: fn(&botlab::runtime::Report) -> f64, low: bool| {
+        reports
+            .iter()
+            .map(|r| (f(r), r.seed))
+            .fold(None, |acc: Option<(f64, u64)>, x| match acc {
+                Some(b) if (low && b.0 <= x.0) || (!low && b.0 >= x.0) => Some(b),
+                _ => Some(x),
+            })
+            .unwrap_or((0.0, 0))
+    };
+    let cov = worst(|r| r.coverage, true);
+    let home = worst(|r| r.home_error_m, false);
+    let heading = worst(|r| r.home_heading_error_deg, false);
+    let col = worst(|r| f64::from(r.collisions), false);
+    let wall = worst(|r| r.wall_time_s, false);
+    if a.json {
+        let v = serde_json::json!({
+            "runs": reports,
+            "passed": passed,
+            "worst": {
+                "coverage": {"value": cov.0, "seed": cov.1},
+                "home_error_m": {"value": home.0, "seed": home.1},
+                "home_heading_error_deg": {"value": heading.0, "seed": heading.1},
+                "collisions": {"value": col.0, "seed": col.1},
+                "wall_time_s": {"value": wall.0, "seed": wall.1},
+            },
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "worst: coverage {:.1} % (seed {}), home error {:.3} m (seed {}) / {:.1} deg (seed {}), collisions {} (seed {}), wall time {:.1} s (seed {})",
+            cov.0 * 100.0,
+            cov.1,
+            home.0,
+            home.1,
+            heading.0,
+            heading.1,
+            col.0,
+            col.1,
+            wall.0,
+            wall.1
+        );
+        println!(
+            "{passed}/{} runs met the targets (completed, no collisions{}); wrote {}/seed-N",
+            reports.len(),
+            if task == botlab::runtime::Task::Explore {
+                ", coverage >= 95 %"
+            } else {
+                ""
+            },
+            a.out.display()
+        );
+    }
+    Ok(if passed == reports.len() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}
+
+/// Writes a run's files into `dir` (map, picture, recording, summary.json); returns the
+/// summary.
+fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_json::Value> {
+    use botlab::map::png::Image;
+    let write = |name: &str, bytes: &[u8]| super::write_file(dir, name, bytes);
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     if let Some(g) = &out.map {
-        super::write_map(&a.out, g)?;
-        // Small maps drawn bigger, so a 4 m maze is not 80 pixels wide.
-        let k = (800 / g.width.max(g.height).max(1)).clamp(1, 8);
-        let mut img = Image::of_grid(g).scaled(k);
+        super::write_map(dir, g)?;
+        // The explored part only, drawn bigger, so a 3 m maze is not 60 pixels of a 10 m grid.
+        let view = g.cropped_to_known(10);
+        let k = (800 / view.width.max(view.height).max(1)).clamp(1, 8);
+        let mut img = Image::of_grid(&view).scaled(k);
         for f in &out.frontiers {
             for &c in &f.cells {
                 let (x, y) = g.cell_center(c);
@@ -151,35 +316,7 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
         "summary.json",
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        let r = &out.report;
-        println!(
-            "{} in {}: {} ({}); coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
-            r.task,
-            r.world,
-            if r.completed { "completed" } else { "NOT completed" },
-            r.state,
-            r.coverage * 100.0,
-            r.map_accuracy * 100.0,
-            r.home_error_m,
-            r.home_heading_error_deg,
-            r.collisions,
-            r.distance_m,
-            r.sim_time_s,
-            r.wall_time_s
-        );
-        println!(
-            "wrote {} (map.png: map, trajectory, frontiers, home)",
-            a.out.display()
-        );
-    }
-    Ok(if out.report.completed {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(2)
-    })
+    Ok(summary)
 }
 
 #[derive(Args)]
