@@ -248,10 +248,13 @@ fn many_seeds(
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
+        let coverage = if task == botlab::runtime::Task::Explore {
+            format!("coverage {:.1} % (seed {}), ", cov.0 * 100.0, cov.1)
+        } else {
+            String::new()
+        };
         println!(
-            "worst: coverage {:.1} % (seed {}), home error {:.3} m (seed {}) / {:.1} deg (seed {}), collisions {} (seed {}), wall time {:.1} s (seed {})",
-            cov.0 * 100.0,
-            cov.1,
+            "worst: {coverage}home error {:.3} m (seed {}) / {:.1} deg (seed {}), collisions {} (seed {}), wall time {:.1} s (seed {})",
             home.0,
             home.1,
             heading.0,
