@@ -95,6 +95,9 @@ pub struct Explorer {
     home_failures: u32,
     /// The clearance (index into normal, tight) the current path was planned with.
     path_clearance: usize,
+    /// The current path ends on a point the planner did not check (home itself, which may
+    /// stand closer to a wall than the clearance allows).
+    unchecked_last: bool,
     /// (time s, state) at every change.
     pub history: Vec<(f64, ExploreState)>,
 }
@@ -140,6 +143,7 @@ impl Explorer {
             started_s: None,
             home_failures: 0,
             path_clearance: 0,
+            unchecked_last: false,
             history: vec![(0.0, ExploreState::Initializing)],
         }
     }
@@ -268,7 +272,11 @@ impl Explorer {
                     .map(|&(x, y)| grid.world_to_cell(x, y)),
             )
             .collect();
-        let path_ok = !self.follower.path().is_empty() && path::is_valid(safe, &remaining[1..]);
+        // Home, appended unchecked to a path home, would fail the check every time and
+        // restart the approach every second.
+        let checked = remaining.len() - usize::from(self.unchecked_last);
+        let path_ok =
+            !self.follower.path().is_empty() && path::is_valid(safe, &remaining[1..checked.max(1)]);
         match self.state {
             ExploreState::Exploring => {
                 self.frontiers = found;
@@ -294,7 +302,7 @@ impl Explorer {
                 for g in candidates {
                     match self.plan(grid, safe, start, g) {
                         Some(p) if !p.is_empty() => {
-                            self.follow(p, tight);
+                            self.follow(p, tight, false);
                             self.goal = Some(g);
                             return;
                         }
@@ -333,10 +341,10 @@ impl Explorer {
                     Some((k, mut p)) => {
                         // End exactly on the home point.
                         p.push((self.home.x, self.home.y));
-                        self.follow(p, k);
+                        self.follow(p, k, true);
                     }
                     None if d <= 0.3 => {
-                        self.follow(vec![(self.home.x, self.home.y)], clearances.len() - 1);
+                        self.follow(vec![(self.home.x, self.home.y)], clearances.len() - 1, true);
                     }
                     None => {
                         self.home_failures += 1;
@@ -351,9 +359,10 @@ impl Explorer {
     }
 
     /// Follows `path`, planned with clearance `k` (0 normal, 1 tight), with that clearance's
-    /// follower settings.
-    fn follow(&mut self, path: Vec<(f64, f64)>, k: usize) {
+    /// follower settings; `unchecked_last` when its last point was not planned on the grid.
+    fn follow(&mut self, path: Vec<(f64, f64)>, k: usize, unchecked_last: bool) {
         self.path_clearance = k;
+        self.unchecked_last = unchecked_last;
         self.follower.config = if k > 0 {
             self.config.tight_follower
         } else {
@@ -365,5 +374,43 @@ impl Explorer {
     /// The command (v, omega) for the robot at `pose`, `dt` s after the last.
     pub fn command(&mut self, pose: &Pose, dt: f64) -> (f64, f64) {
         self.follower.step(pose, dt)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A known 3 m room (walls all round) with a wall 0.175 m left of home: home is closer
+    /// to it than the normal clearance allows.
+    fn room() -> OccupancyGrid {
+        let (w, h) = (60, 60);
+        let mut g = OccupancyGrid::new(w, h, 0.05, -1.5, -1.5);
+        for y in 0..h as i32 {
+            for x in 0..w as i32 {
+                let border = x == 0 || y == 0 || x == w as i32 - 1 || y == h as i32 - 1;
+                let wall = x == 26 && (20..40).contains(&y);
+                g.set((x, y), if border || wall { 127 } else { -128 });
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn the_last_metres_home_are_not_restarted_every_second() {
+        let home = Pose::default();
+        let mut x = Explorer::new(ExploreConfig::default(), home);
+        let g = room();
+        let far = Pose::new(0.8, 0.6, 0.0);
+        x.update(0.0, &far, &g);
+        x.update(1.0, &far, &g);
+        assert_eq!(x.state(), ExploreState::ReturningHome);
+        let path = x.path().to_vec();
+        assert_eq!(path.last(), Some(&(0.0, 0.0)), "ends on home: {path:?}");
+        // Nearly home: the approach goes on, it is not planned again from a safe cell.
+        let near = Pose::new(0.03, 0.01, std::f64::consts::PI);
+        x.update(2.0, &near, &g);
+        assert_eq!(x.path(), &path[..]);
+        assert_eq!(x.state(), ExploreState::ReturningHome);
     }
 }
