@@ -120,7 +120,7 @@ fn meets_targets(r: &botlab::runtime::Report, task: botlab::runtime::Task) -> bo
 
 fn score_line(r: &botlab::runtime::Report) -> String {
     format!(
-        "{} in {}: {} ({}); coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
+        "{} in {}: {} ({}); coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, localization error {:.3} m / {:.1} deg mean, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
         r.task,
         r.world,
         if r.completed { "completed" } else { "NOT completed" },
@@ -129,6 +129,8 @@ fn score_line(r: &botlab::runtime::Report) -> String {
         r.map_accuracy * 100.0,
         r.home_error_m,
         r.home_heading_error_deg,
+        r.localization_error_mean_m,
+        r.localization_heading_error_mean_deg,
         r.collisions,
         r.distance_m,
         r.sim_time_s,

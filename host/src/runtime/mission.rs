@@ -83,6 +83,10 @@ pub struct Report {
     pub localization_error_mean_m: f64,
     /// ... and largest, m.
     pub localization_error_max_m: f64,
+    /// SLAM heading against the truth at each scan: mean, degrees.
+    pub localization_heading_error_mean_deg: f64,
+    /// ... and largest, degrees.
+    pub localization_heading_error_max_deg: f64,
 }
 
 /// One collision: when, where the robot truly was, and where it believed it was.
@@ -193,6 +197,7 @@ pub fn run(
     let mut odometry: Vec<Stamped> = Vec::new();
     let mut truth: Vec<Stamped> = Vec::new();
     let mut loc_err: Vec<f64> = Vec::new();
+    let mut loc_heading_err: Vec<f64> = Vec::new();
     let max_us = (cfg.max_sim_s * 1e6) as u64;
     let mut done_at: Option<u64> = None;
     let mut state = String::from("Initializing");
@@ -222,7 +227,9 @@ pub fn run(
             }
         }
         for s in sim.take_scans() {
-            let e = Event::Scan(scan_from_sim(&s, &lidar));
+            let scan = scan_from_sim(&s, &lidar);
+            let t_scan = scan.t_us;
+            let e = Event::Scan(scan);
             slam.process(&e);
             if let Some(r) = rec.as_mut() {
                 r.event(&e);
@@ -230,10 +237,12 @@ pub fn run(
                     r.pose(3, p);
                 }
             }
-            if let (Some(p), true) = (slam.trajectory.last(), !truth.is_empty()) {
-                if let Some(tp) = pose_at(&truth, p.t_us) {
-                    loc_err.push(tp.distance(&p.pose));
-                }
+            // SLAM's pose is for the scan's last beam, where the scan also carries the
+            // truth (the 10 Hz truth series would be up to 100 ms old here).
+            if let Some(p) = slam.trajectory.last().filter(|p| p.t_us == t_scan) {
+                let tp = from_sim(s.truth_end);
+                loc_err.push(tp.distance(&p.pose));
+                loc_heading_err.push(wrap(p.pose.theta - tp.theta).abs().to_degrees());
             }
         }
         if now % 100_000 == 0 {
@@ -354,6 +363,9 @@ pub fn run(
         distance_m: sim.robot.distance_m,
         localization_error_mean_m: loc_err.iter().sum::<f64>() / loc_err.len().max(1) as f64,
         localization_error_max_m: loc_err.iter().cloned().fold(0.0, f64::max),
+        localization_heading_error_mean_deg: loc_heading_err.iter().sum::<f64>()
+            / loc_heading_err.len().max(1) as f64,
+        localization_heading_error_max_deg: loc_heading_err.iter().cloned().fold(0.0, f64::max),
     };
     Outcome {
         report,
