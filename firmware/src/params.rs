@@ -11,7 +11,7 @@
 //! upgrade that changes [`Params`] the old record is ignored (defaults apply, the status says
 //! `UNCALIBRATED`) rather than misread.
 
-use botlab_protocol::frame::CRC32;
+use botlab_protocol::crc32;
 use botlab_protocol::{ParamField, Params, SCHEMA_HASH};
 use postcard::experimental::max_size::MaxSize;
 
@@ -32,7 +32,7 @@ pub fn encode_record(params: &Params, out: &mut [u8; RECORD_MAX]) -> usize {
     };
     out[12..14].copy_from_slice(&(body_len as u16).to_le_bytes());
     let end = HEADER_LEN + body_len;
-    let crc = CRC32.checksum(&out[..end]);
+    let crc = crc32::checksum(&out[..end]);
     out[end..end + 4].copy_from_slice(&crc.to_le_bytes());
     end + 4
 }
@@ -52,7 +52,7 @@ pub fn decode_record(bytes: &[u8]) -> Option<Params> {
         return None;
     }
     let crc = u32::from_le_bytes([bytes[end], bytes[end + 1], bytes[end + 2], bytes[end + 3]]);
-    if CRC32.checksum(&bytes[..end]) != crc {
+    if crc32::checksum(&bytes[..end]) != crc {
         return None;
     }
     let params: Params = postcard::from_bytes(&bytes[HEADER_LEN..end]).ok()?;
@@ -160,7 +160,7 @@ mod tests {
         }
         let mut foreign = buf;
         foreign[4] ^= 1; // another schema; the CRC is then wrong too, fix it up
-        let crc = CRC32.checksum(&foreign[..n - 4]).to_le_bytes();
+        let crc = crc32::checksum(&foreign[..n - 4]).to_le_bytes();
         foreign[n - 4..n].copy_from_slice(&crc);
         assert_eq!(decode_record(&foreign), None, "record from another schema");
         let mut invalid = p;

@@ -3,16 +3,12 @@
 use postcard::experimental::max_size::MaxSize;
 use serde::{de::DeserializeOwned, Serialize};
 
-use crate::{cobs, Error, HostMsg, McuMsg};
+use crate::{cobs, crc32, Error, HostMsg, McuMsg};
 
 /// Bytes of the sequence number at the start of every frame.
 pub const SEQ_LEN: usize = 2;
-/// Bytes of the CRC-32 at the end of every frame.
+/// Bytes of the CRC-32 ([`crc32`]) at the end of every frame.
 pub const CRC_LEN: usize = 4;
-
-/// CRC-32/ISO-HDLC (the Ethernet, zlib and PNG CRC): poly 0x04C11DB7, reflected, init and
-/// xorout 0xFFFFFFFF; check value 0xCBF43926.
-pub const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// A message type that can travel in a frame: the two directions, [`McuMsg`] and [`HostMsg`].
 pub trait Message: Serialize + DeserializeOwned + MaxSize {
@@ -65,7 +61,7 @@ pub fn encode<M: Message>(seq: u16, msg: &M, out: &mut [u8]) -> Result<usize, Er
         .map_err(|_| Error::Serialize)?
         .len();
     let end = SEQ_LEN + body;
-    let crc = CRC32.checksum(&raw[..end]);
+    let crc = crc32::checksum(&raw[..end]);
     raw[end..end + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
     let n = cobs::encode(&raw[..end + CRC_LEN], out)?;
     *out.get_mut(n).ok_or(Error::BufferTooSmall)? = 0;
@@ -80,7 +76,7 @@ pub fn decode_in_place<M: Message>(buf: &mut [u8], len: usize) -> Result<Frame<M
     }
     let (body, crc) = buf[..n].split_at(n - CRC_LEN);
     let crc = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
-    if CRC32.checksum(body) != crc {
+    if crc32::checksum(body) != crc {
         return Err(Error::Crc);
     }
     let seq = u16::from_le_bytes([body[0], body[1]]);

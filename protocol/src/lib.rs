@@ -4,6 +4,7 @@
 #![forbid(unsafe_code)]
 
 pub mod cobs;
+pub mod crc32;
 mod decoder;
 mod error;
 pub mod frame;

@@ -40,7 +40,7 @@ fn valid_crc_over_garbage_is_malformed() {
         let len = 3 + r.below(60);
         let mut raw: Vec<u8> = (0..len).map(|_| r.u8()).collect();
         raw[2] = 0x06 + r.u8() % 250; // no McuMsg variant has a tag of 6 or more
-        let crc = frame::CRC32.checksum(&raw).to_le_bytes();
+        let crc = crc32::checksum(&raw).to_le_bytes();
         raw.extend_from_slice(&crc);
         let mut enc = vec![0u8; cobs::max_encoded_len(raw.len()) + 1];
         let n = cobs::encode(&raw, &mut enc).unwrap();

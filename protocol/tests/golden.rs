@@ -167,12 +167,8 @@ fn golden_bytes_decode_to_the_samples() {
 
 #[test]
 fn stop_frame_by_hand() {
-    // seq 1 (01 00), variant 4 (04), CRC-32 of [01 00 04] little-endian, COBS, terminator.
-    let crc = botlab_protocol::frame::CRC32
-        .checksum(&[0x01, 0x00, 0x04])
-        .to_le_bytes();
-    let mut expect = vec![0x02, 0x01, 0x06, 0x04];
-    expect.extend_from_slice(&crc);
-    expect.push(0x00);
+    // seq 1 (01 00), variant 4 (04), CRC-32 of [01 00 04] little-endian (zlib.crc32 gives
+    // 0xF9EE773C), COBS, terminator.
+    let expect = vec![0x02, 0x01, 0x06, 0x04, 0x3C, 0x77, 0xEE, 0xF9, 0x00];
     assert_eq!(samples::frame(1, &HostMsg::Stop), expect);
 }

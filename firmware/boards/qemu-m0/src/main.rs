@@ -234,6 +234,51 @@ fn breakdown() {
     );
 }
 
+/// Where a telemetry frame's encoding goes: postcard, the CRC over the body, COBS.
+fn encode_breakdown() {
+    use core::hint::black_box as bb;
+    let (mut body, mut raw, mut frame) = ([0u8; 64], [0u8; 64], [0u8; MCU_FRAME_MAX]);
+    let (mut ser, mut crc, mut stuff, mut len) = (0.0, 0.0, 0.0, 0);
+    let n = 100u32;
+    for i in 0..n {
+        let msg = McuMsg::Telemetry(botlab_protocol::Telemetry {
+            mcu_time_us: 1_000_000 + u64::from(i) * 10_000,
+            ticks: [12_345 + i as i32, -23_456 - i as i32],
+            delta_ticks: [20, -27],
+            wheel_speed_mm_s: [300, -320],
+            pose: botlab_protocol::Pose2 {
+                x_m: 1.25 + i as f32 * 0.001,
+                y_m: -0.5,
+                theta_rad: 0.7,
+            },
+            v_mm_s: 310,
+            omega_mrad_s: 800,
+            gyro_z_mrad_s: 801,
+            accel_mm_s2: [100, -20, 9_800],
+            battery_mv: 7_400,
+            status: botlab_protocol::Status(botlab_protocol::Status::MOTORS_ENABLED),
+        });
+        ser += instructions(|| {
+            len = postcard::to_slice(bb(&msg), &mut body).map_or(0, |b| b.len());
+        });
+        raw[..len].copy_from_slice(&body[..len]);
+        crc += instructions(|| {
+            bb(botlab_protocol::crc32::checksum(bb(&raw[..len])));
+        });
+        stuff += instructions(|| {
+            bb(botlab_protocol::cobs::encode(bb(&raw[..len]), &mut frame).ok());
+        });
+    }
+    let n = n as f32;
+    hprintln!(
+        "telemetry frame ({} bytes of postcard): postcard {}, CRC-32 {}, COBS {} instructions",
+        len,
+        (ser / n) as u32,
+        (crc / n) as u32,
+        (stuff / n) as u32
+    );
+}
+
 #[entry]
 fn main() -> ! {
     timer_start();
@@ -259,6 +304,7 @@ fn main() -> ! {
         known as u32
     );
     breakdown();
+    encode_breakdown();
     for rate in [500u16, 1000] {
         let s = step_cost(4000, rate);
         hprintln!(
