@@ -90,3 +90,30 @@ fn drives_the_square_within_the_events_tolerance() {
         assert!(r.distance_m > 16.0, "four laps and the extra edge: {r:?}");
     }
 }
+
+/// The course's empty map: one 15 m square room, seen whole from its centre, where a
+/// heading a right angle off fits as well as the truth. The first turn on the spot must not
+/// spread the particles that far (seed 6 once did, and the map grew a rotated copy).
+#[test]
+fn explores_the_botlab_empty_room_without_losing_the_heading() {
+    let Some(dir) = common::data_dir(&["botlab/astar"]) else {
+        return;
+    };
+    let path = dir.join("botlab/astar/empty.map");
+    let world = World::open(path.to_str().unwrap(), WorldConfig::default()).unwrap();
+    let out = run(
+        world,
+        Task::Explore,
+        &MissionConfig {
+            seed: 6,
+            record: false,
+            max_sim_s: 120.0,
+            ..MissionConfig::default()
+        },
+        |_, _, _| {},
+    );
+    let r = &out.report;
+    println!("empty room seed 6: {r:?}");
+    assert!(r.localization_heading_error_max_deg < 5.0, "{r:?}");
+    assert!(r.completed && r.home_error_m <= 0.05, "{r:?}");
+}

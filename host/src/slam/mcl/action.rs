@@ -33,6 +33,13 @@ impl Default for ActionConfig {
     }
 }
 
+/// Below this translation (m) a step's direction of travel is not a turn the noise should
+/// scale with (AMCL's threshold). A turn on the spot drifts a millimetre or two, whose bearing
+/// can be anything up to a right angle; its noise (`k1 * alpha`) spread the cloud by a third
+/// of a radian per step, and in a square room some particles reached the next right angle,
+/// which fits as well as the truth. The step itself still goes where the odometry says.
+pub const BEARING_MIN_M: f64 = 0.01;
+
 /// One odometry step decomposed: (alpha, delta_s, delta_theta), with alpha the turn towards
 /// the direction of travel. A step that goes backwards is decomposed with the travel
 /// reversed, so alpha stays small (the limitation of the report's section III-A2a).
@@ -73,12 +80,17 @@ impl Motion {
 /// Applies `m` to `p` with noise (eq. 9-12).
 pub fn sample(p: &Pose, m: &Motion, cfg: &ActionConfig, rng: &mut Rng) -> Pose {
     let ds = m.ds.abs();
-    let rot2 = wrap(m.dtheta - m.alpha);
+    // The turns the rotation noise scales with: for a short step, all of it is the turn.
+    let (rot1, rot2) = if ds < BEARING_MIN_M {
+        (0.0, m.dtheta)
+    } else {
+        (m.alpha, wrap(m.dtheta - m.alpha))
+    };
     // Eq. 9-11, read as standard deviations (with TABLE II's values, variances would
     // spread 0.12 rad per 5 cm driven). The min() caps rotation noise at twice the turn,
     // with a floor so that straight driving keeps a little heading noise.
     let floor = 2.0 * m.dtheta.abs().max(0.005);
-    let sd1 = (cfg.k1 * m.alpha.abs() + cfg.k2 * ds).min(floor);
+    let sd1 = (cfg.k1 * rot1.abs() + cfg.k2 * ds).min(floor);
     let sd2 = cfg.k3 * ds + cfg.k4 * m.dtheta.abs();
     let sd3 = (cfg.k1 * rot2.abs() + cfg.k2 * ds).min(floor);
     let e1 = rng.normal(sd1);
@@ -116,5 +128,38 @@ mod tests {
         let turn = Motion::between(&Pose::default(), &Pose::new(0.0, 0.0, 0.5));
         let p = sample(&Pose::default(), &turn, &cfg, &mut rng);
         assert!(p.x.hypot(p.y) < 0.05);
+    }
+
+    #[test]
+    fn a_turn_on_the_spot_spreads_the_heading_by_its_own_size() {
+        // A quarter-second of turning at 1.5 rad/s, drifting 2 mm sideways meanwhile.
+        let m = Motion::between(
+            &Pose::new(1.0, 2.0, 0.3),
+            &Pose::new(
+                1.0 - 0.002 * 0.3f64.sin(),
+                2.0 + 0.002 * 0.3f64.cos(),
+                0.675,
+            ),
+        );
+        let cfg = ActionConfig::default();
+        let mut rng = Rng::new(5);
+        let worst = (0..4000)
+            .map(|_| {
+                let p = sample(&Pose::new(1.0, 2.0, 0.3), &m, &cfg, &mut rng);
+                wrap(p.theta - 0.675).abs()
+            })
+            .fold(0.0, f64::max);
+        // k1 * 0.375 rad is 0.11 rad of standard deviation: 4000 draws stay within 5 sigma.
+        assert!(
+            worst < 0.6,
+            "heading spread {worst} rad from a 0.375 rad turn"
+        );
+        // A short step still goes where the odometry went: 5 mm of creeping backwards.
+        let creep = Motion::between(&Pose::default(), &Pose::new(-0.005, 0.0, 0.01));
+        let mean_x = (0..4000)
+            .map(|_| sample(&Pose::default(), &creep, &cfg, &mut rng).x)
+            .sum::<f64>()
+            / 4000.0;
+        assert!((mean_x + 0.005).abs() < 0.001, "{mean_x}");
     }
 }
