@@ -12,28 +12,26 @@ pub const fn max_encoded_len(len: usize) -> usize {
 ///
 /// Fails with [`Error::BufferTooSmall`] when `dst` is shorter than the encoding.
 pub fn encode(src: &[u8], dst: &mut [u8]) -> Result<usize, Error> {
-    let mut code_at = 0;
-    let mut out = 1;
-    let mut code: u8 = 1;
-    for &b in src {
-        if b == 0 {
-            *dst.get_mut(code_at).ok_or(Error::BufferTooSmall)? = code;
-            code_at = out;
-            out += 1;
-            code = 1;
-        } else {
-            *dst.get_mut(out).ok_or(Error::BufferTooSmall)? = b;
-            out += 1;
-            code += 1;
-            if code == 0xFF {
-                *dst.get_mut(code_at).ok_or(Error::BufferTooSmall)? = code;
-                code_at = out;
-                out += 1;
-                code = 1;
+    // Every run between zeros becomes blocks of at most 254 bytes, each behind its code
+    // byte: 0xFF for a full block (no zero follows it), else the block's length + 1 (a
+    // zero follows, except after the last block).
+    let mut out = 0;
+    for mut run in src.split(|&b| b == 0) {
+        loop {
+            let n = run.len().min(254);
+            let (block, rest) = run.split_at(n);
+            let dst = dst.get_mut(out..out + 1 + n).ok_or(Error::BufferTooSmall)?;
+            dst[0] = n as u8 + 1;
+            for (d, &b) in dst[1..].iter_mut().zip(block) {
+                *d = b;
+            }
+            out += 1 + n;
+            run = rest;
+            if n < 254 {
+                break;
             }
         }
     }
-    *dst.get_mut(code_at).ok_or(Error::BufferTooSmall)? = code;
     Ok(out)
 }
 
