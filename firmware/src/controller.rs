@@ -61,6 +61,8 @@ pub struct Controller<L, R> {
     /// time): the pose is needed at the telemetry rate, and on an FPU-less M0 its
     /// trigonometry is most of a step's cost.
     odo_acc: OdometryWindow,
+    /// The last step closed an odometry window.
+    odometry_updated: bool,
     calibration: Option<Calibration>,
     calibration_config: CalibrationConfig,
     last_calibration: Option<Result<(), CalibrationError>>,
@@ -134,6 +136,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             battery_mv: 0,
             last_duty: [Duty::ZERO; 2],
             odo_acc: OdometryWindow::default(),
+            odometry_updated: false,
             calibration: None,
             calibration_config: CalibrationConfig::default(),
             last_calibration: None,
@@ -362,7 +365,8 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         }
         w.dt_us = w.dt_us.saturating_add(dt_us);
         w.steps += 1;
-        if u32::from(w.steps) * 100 >= u32::from(p.control_rate_hz) {
+        self.odometry_updated = u32::from(w.steps) * 100 >= u32::from(p.control_rate_hz);
+        if self.odometry_updated {
             // The mean yaw rate of the window's samples (the steps are evenly spaced).
             let g = w.gyro_ok.then(|| w.gyro_sum / f32::from(w.steps));
             let (t, span) = (w.ticks, w.dt_us);
@@ -432,9 +436,20 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.status.set(Status::IMU_MISSING, imu.is_none());
     }
 
+    /// Whether the last step closed an odometry window (100 Hz).
+    pub fn odometry_updated(&self) -> bool {
+        self.odometry_updated
+    }
+
     /// The telemetry sample when one is due at `now_us` (every 1 / `telemetry_rate_hz`).
+    ///
+    /// A sample due in a step that also updated the odometry waits for the next step, when
+    /// telemetry is at most half the control rate: no step then does both, which keeps the
+    /// dearest step near the mean (the schedule, and so the rate, stays as it was).
     pub fn telemetry(&mut self, now_us: u64) -> Option<Telemetry> {
-        if now_us < self.next_telemetry_us {
+        let p = &self.params;
+        let spread = u32::from(p.telemetry_rate_hz) * 2 <= u32::from(p.control_rate_hz);
+        if now_us < self.next_telemetry_us || (spread && self.odometry_updated) {
             return None;
         }
         let period = 1_000_000 / u64::from(self.params.telemetry_rate_hz.max(1));
@@ -444,21 +459,18 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             self.next_telemetry_us + period
         };
         let counts = self.last_counts.unwrap_or([0; 2]);
-        let delta =
-            [0, 1].map(|i| clamp_i16(counts[i].wrapping_sub(self.telemetry_counts[i]) as f32));
+        let delta = [0, 1].map(|i| sat_i16(counts[i].wrapping_sub(self.telemetry_counts[i])));
         self.telemetry_counts = counts;
-        let (v, w) = self.odom.velocity();
+        let (v, w) = self.odom.velocity_milli();
         let imu = self.imu.unwrap_or_default();
         Some(Telemetry {
             mcu_time_us: now_us,
             ticks: counts,
             delta_ticks: delta,
-            wheel_speed_mm_s: self
-                .wheel_speed
-                .map(|s| (s / 1000).clamp(i16::MIN.into(), i16::MAX.into()) as i16),
+            wheel_speed_mm_s: self.wheel_speed.map(|s| sat_i16(s / 1000)),
             pose: self.odom.pose(),
-            v_mm_s: clamp_i16(v * 1000.0),
-            omega_mrad_s: clamp_i16(w * 1000.0),
+            v_mm_s: sat_i16(v),
+            omega_mrad_s: sat_i16(w),
             gyro_z_mrad_s: clamp_i16(imu.gyro_z_rad_s * 1000.0),
             accel_mm_s2: imu.accel_m_s2.map(|a| clamp_i16(a * 1000.0)),
             battery_mv: self.battery_mv,
@@ -508,6 +520,10 @@ impl Default for OdometryWindow {
 
 fn m_per_tick(p: &Params) -> f32 {
     2.0 * core::f32::consts::PI * p.wheel_radius_m / p.ticks_per_rev
+}
+
+fn sat_i16(v: i32) -> i16 {
+    v.clamp(i16::MIN.into(), i16::MAX.into()) as i16
 }
 
 fn clamp_i16(v: f32) -> i16 {

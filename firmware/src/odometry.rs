@@ -10,6 +10,9 @@ use botlab_protocol::Pose2;
 /// Binary-angle units per radian: 2^31 / pi.
 const BAM_PER_RAD: f64 = 2_147_483_648.0 / core::f64::consts::PI;
 
+/// 1e9 / BAM_PER_RAD in Q16: mrad/s from a binary-angle turn per µs.
+const MRAD_US_PER_BAM_Q16: u64 = (1e9 / BAM_PER_RAD * 65536.0 + 0.5) as u64;
+
 /// Time constant of the low-passed turns, µs: 40 ms of memory, enough to average encoder
 /// quantisation at low speed whatever the update rate.
 const TURN_LP_US: u64 = 40_000;
@@ -78,6 +81,10 @@ struct PerPeriod {
     bam_per_rad_s: f32,
     /// The fusion threshold as a turn per update (0: fusion off).
     threshold_bam: i64,
+    /// mm/s per nm of an update, Q31 (1 / dt_us).
+    mm_s_per_nm_q31: i64,
+    /// mrad/s per binary-angle unit of an update, Q31.
+    mrad_s_per_bam_q31: i64,
 }
 
 /// Integrates wheel ticks into a pose.
@@ -148,13 +155,16 @@ impl Odometry {
         }
     }
 
-    /// Last body velocity (v m/s, omega rad/s).
-    pub fn velocity(&self) -> (f32, f32) {
+    /// The last update's body velocity: forward mm/s and yaw mrad/s (in integers: it goes
+    /// into every telemetry sample).
+    pub fn velocity_milli(&mut self) -> (i32, i32) {
         let (ds, dtheta, dt) = self.last;
-        let per_s = 1e6 / dt.max(1) as f32;
+        let per = self.per_period(dt.max(1));
+        // |ds| < 2^31 nm and the factors at most 2^31 and 3.2e9 (dt >= 1 µs): the products fit.
+        let ds = ds.clamp(-(1 << 31) + 1, (1 << 31) - 1);
         (
-            ds as f32 * 1e-9 * per_s,
-            dtheta as f32 * (1.0 / BAM_PER_RAD as f32) * per_s,
+            ((ds * per.mm_s_per_nm_q31 + (1 << 30)) >> 31) as i32,
+            ((i64::from(dtheta) * per.mrad_s_per_bam_q31 + (1 << 30)) >> 31) as i32,
         )
     }
 
@@ -178,11 +188,15 @@ impl Odometry {
                 (Ok(n), Ok(d)) => u64::from(n / d),
                 _ => (dt << 16) / (TURN_LP_US + dt),
             };
+            let inv_dt_q31 = ((1u64 << 31) + dt / 2) / dt;
             self.per = PerPeriod {
                 dt_us,
                 alpha_q16: alpha as i64,
                 bam_per_rad_s: dt_us as f32 * (BAM_PER_RAD * 1e-6) as f32,
                 threshold_bam: (self.threshold_q16 * dt as i64) >> 16,
+                mm_s_per_nm_q31: inv_dt_q31 as i64,
+                // 1e9 mrad/s per (rad per µs), 1e9 / BAM_PER_RAD = 1.4629 (Q16), over dt.
+                mrad_s_per_bam_q31: ((inv_dt_q31 * MRAD_US_PER_BAM_Q16) >> 16) as i64,
             };
         }
         self.per
@@ -308,7 +322,7 @@ mod tests {
         }
         let p = o.pose();
         assert!((p.x_m - 1.0).abs() < 1e-4 && p.y_m.abs() < 1e-6 && p.theta_rad.abs() < 1e-6);
-        assert!((o.velocity().0 - 0.5).abs() < 1e-5);
+        assert_eq!(o.velocity_milli(), (500, 0));
     }
 
     #[test]
@@ -330,6 +344,12 @@ mod tests {
         assert!((p.x_m - r).abs() < 1e-4, "{p:?}");
         assert!((p.y_m - r).abs() < 1e-4, "{p:?}");
         assert!((p.theta_rad - ang).abs() < 1e-4);
+        // 0.3927 rad/s and 196.3 mm/s, to within a micrometre tick per update.
+        let (v, w) = o.velocity_milli();
+        assert!(
+            (v - 196).abs() <= 1 && (w - 393).abs() <= 5,
+            "{v} mm/s, {w} mrad/s"
+        );
     }
 
     #[test]

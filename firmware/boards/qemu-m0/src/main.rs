@@ -78,6 +78,8 @@ struct StepCost {
     max: f32,
     /// The dearest iteration that sends no telemetry.
     max_without_telemetry: f32,
+    /// The dearest iteration's step, telemetry sample and frame encoding.
+    dearest: [f32; 3],
     /// Mean cost of building one telemetry sample, and of encoding it as a frame.
     telemetry_build: f32,
     telemetry_encode: f32,
@@ -106,6 +108,7 @@ fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
     );
     let mut frame = [0u8; MCU_FRAME_MAX];
     let (mut total, mut max, mut max_quiet) = (0.0f32, 0.0f32, 0.0f32);
+    let (mut sent, mut build_sum, mut enc_sum, mut dearest) = (0.0f32, 0.0f32, 0.0f32, [0.0f32; 3]);
     let mut counts = [0i32; 2];
     // The wheels' travel per period at about the commanded speeds, in 1/1000 tick.
     let per = [2_000u64, 2_700u64].map(|x| x * period / 1000);
@@ -121,34 +124,30 @@ fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
             gyro_z_rad_s: 0.8,
             accel_m_s2: [0.1, 0.0, 9.8],
         });
-        let mut sent = false;
-        let n = instructions(|| {
-            c.step(t, counts, imu, 7400);
-            if let Some(tel) = c.telemetry(t) {
+        let step = instructions(|| c.step(t, counts, imu, 7400));
+        let mut tel = None;
+        let build = instructions(|| tel = c.telemetry(t));
+        let enc = tel.map_or(0.0, |tel| {
+            instructions(|| {
                 let _ = encode(i as u16, &McuMsg::Telemetry(tel), &mut frame);
-                sent = true;
-            }
+            })
         });
         if i == 0 {
             // The first step also starts the clocks and the estimators.
             continue;
         }
+        let n = step + build + enc;
         total += n;
-        max = max.max(n);
-        if !sent {
-            max_quiet = max_quiet.max(n);
+        if n > max {
+            max = n;
+            dearest = [step, build, enc];
         }
-    }
-    // Telemetry alone, made due by asking a second later each time.
-    let (mut build, mut enc) = (0.0f32, 0.0f32);
-    for k in 0..200u64 {
-        let t = u64::from(steps) * period + k * 1_000_000;
-        let mut tel = None;
-        build += instructions(|| tel = c.telemetry(t));
-        if let Some(tel) = tel {
-            enc += instructions(|| {
-                let _ = encode(k as u16, &McuMsg::Telemetry(tel), &mut frame);
-            });
+        if tel.is_some() {
+            sent += 1.0;
+            build_sum += build;
+            enc_sum += enc;
+        } else {
+            max_quiet = max_quiet.max(n);
         }
     }
     core::hint::black_box(&frame);
@@ -156,8 +155,9 @@ fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
         mean: total / (steps - 1) as f32,
         max,
         max_without_telemetry: max_quiet,
-        telemetry_build: build / 200.0,
-        telemetry_encode: enc / 200.0,
+        dearest,
+        telemetry_build: build_sum / sent.max(1.0),
+        telemetry_encode: enc_sum / sent.max(1.0),
     }
 }
 
@@ -308,12 +308,15 @@ fn main() -> ! {
     for rate in [500u16, 1000] {
         let s = step_cost(4000, rate);
         hprintln!(
-            "{} Hz loop, 100 Hz telemetry: mean {} instructions per step ({}.{} % of a 125 MHz RP2040 at one instruction per cycle); dearest step {}, dearest without telemetry {}; telemetry build {}, encode {}",
+            "{} Hz loop, 100 Hz telemetry: mean {} instructions per step ({}.{} % of a 125 MHz RP2040 at one instruction per cycle); dearest step {} (step {} + sample {} + frame {}), dearest without telemetry {}; telemetry sample {}, frame {}",
             rate,
             s.mean as u32,
             (s.mean * f32::from(rate) / 1.25e6) as u32,
             ((s.mean * f32::from(rate) / 1.25e5) as u32) % 10,
             s.max as u32,
+            s.dearest[0] as u32,
+            s.dearest[1] as u32,
+            s.dearest[2] as u32,
             s.max_without_telemetry as u32,
             s.telemetry_build as u32,
             s.telemetry_encode as u32
