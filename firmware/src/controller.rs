@@ -63,6 +63,8 @@ pub struct Controller<L, R> {
     odo_acc: OdometryWindow,
     /// The last step closed an odometry window.
     odometry_updated: bool,
+    /// The next step will close one.
+    odometry_next: bool,
     calibration: Option<Calibration>,
     calibration_config: CalibrationConfig,
     last_calibration: Option<Result<(), CalibrationError>>,
@@ -137,6 +139,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             last_duty: [Duty::ZERO; 2],
             odo_acc: OdometryWindow::default(),
             odometry_updated: false,
+            odometry_next: false,
             calibration: None,
             calibration_config: CalibrationConfig::default(),
             last_calibration: None,
@@ -328,9 +331,12 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         imu: Option<ImuSample>,
         battery_mv: u16,
     ) {
-        let p = self.params;
+        // Two fields, not a copy of all the parameters (a copy costs hundreds of
+        // instructions on the M0).
+        let (inverted, control_rate_hz) =
+            (self.params.encoder_inverted, self.params.control_rate_hz);
         let counts = [0, 1].map(|i| {
-            if p.encoder_inverted[i] {
+            if inverted[i] {
                 raw_counts[i].wrapping_neg()
             } else {
                 raw_counts[i]
@@ -365,7 +371,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         }
         w.dt_us = w.dt_us.saturating_add(dt_us);
         w.steps += 1;
-        self.odometry_updated = u32::from(w.steps) * 100 >= u32::from(p.control_rate_hz);
+        self.odometry_updated = u32::from(w.steps) * 100 >= u32::from(control_rate_hz);
         if self.odometry_updated {
             // The mean yaw rate of the window's samples (the steps are evenly spaced).
             let g = w.gyro_ok.then(|| w.gyro_sum / f32::from(w.steps));
@@ -373,6 +379,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             *w = OdometryWindow::default();
             self.odom.update(t, g, span);
         }
+        self.odometry_next = u32::from(self.odo_acc.steps + 1) * 100 >= u32::from(control_rate_hz);
 
         let tripped = self.watchdog.check(now_us);
         if let Some(cal) = &mut self.calibration {
@@ -441,15 +448,24 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.odometry_updated
     }
 
+    /// Whether the next step will close an odometry window.
+    pub fn odometry_next(&self) -> bool {
+        self.odometry_next
+    }
+
     /// The telemetry sample when one is due at `now_us` (every 1 / `telemetry_rate_hz`).
     ///
-    /// A sample due in a step that also updated the odometry waits for the next step, when
-    /// telemetry is at most half the control rate: no step then does both, which keeps the
-    /// dearest step near the mean (the schedule, and so the rate, stays as it was).
+    /// The boards encode a sample's frame in the step after it, so that a step does at most
+    /// one of the three dearest jobs: update the odometry, take a sample, encode a frame.
+    /// For that, a sample due in the step that updated the odometry, or in the step before
+    /// one, waits (when the odometry window spans three steps or more and telemetry is at
+    /// most a third of the control rate; the schedule, and so the rate, stays as it was).
     pub fn telemetry(&mut self, now_us: u64) -> Option<Telemetry> {
         let p = &self.params;
-        let spread = u32::from(p.telemetry_rate_hz) * 2 <= u32::from(p.control_rate_hz);
-        if now_us < self.next_telemetry_us || (spread && self.odometry_updated) {
+        let (control, telemetry) = (u32::from(p.control_rate_hz), u32::from(p.telemetry_rate_hz));
+        let spread = control >= 300 && telemetry * 3 <= control;
+        let busy = self.odometry_updated || self.odometry_next;
+        if now_us < self.next_telemetry_us || (spread && busy) {
             return None;
         }
         let period = 1_000_000 / u64::from(self.params.telemetry_rate_hz.max(1));
@@ -527,6 +543,6 @@ fn sat_i16(v: i32) -> i16 {
 }
 
 fn clamp_i16(v: f32) -> i16 {
-    // `as` saturates and maps NaN to 0; the integer clamp is cheaper than a float one.
-    (v as i32).clamp(i16::MIN.into(), i16::MAX.into()) as i16
+    // Saturating, NaN to 0, as `as` would; the integer clamp is cheaper than a float one.
+    sat_i16(crate::float::to_i32(v))
 }

@@ -218,8 +218,8 @@ impl Odometry {
             // updates would call every tick a slip and drop it. The filter forgets per
             // second, not per update: alpha = dt / (tau + dt).
             let per = self.per_period(dt_us);
-            let lim = i32::MAX as f32;
-            let g_turn = (g * per.bam_per_rad_s).clamp(-lim, lim) as i32;
+            // Saturating: a wild reading is the largest turn, not a wrapped one.
+            let g_turn = crate::float::to_i32(g * per.bam_per_rad_s);
             let (w, gy) = &mut self.turn_lp;
             *w += ((i64::from(dtheta) - *w) * per.alpha_q16) >> 16;
             *gy += ((i64::from(g_turn) - *gy) * per.alpha_q16) >> 16;

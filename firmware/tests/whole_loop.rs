@@ -249,13 +249,18 @@ fn telemetry_at_its_rate_with_odometry() {
     assert_eq!(t.battery_mv, 7400);
 }
 
-/// Telemetry keeps its rate, and from a 1 kHz loop never comes out of the step that also
-/// updated the odometry (the two dearest jobs of a step are kept apart).
+/// Telemetry keeps its rate, and from a fast loop never comes out of the step that updates
+/// the odometry or the step before it, so that the sample's frame, encoded in the step after
+/// it, never shares a step with the odometry either.
 #[test]
 fn telemetry_and_odometry_take_turns() {
-    for (control, telemetry, apart) in
-        [(1000u16, 100u16, true), (500, 100, true), (100, 100, false)]
-    {
+    for (control, telemetry, apart) in [
+        (1000u16, 100u16, true),
+        (500, 100, true),
+        (1000, 30, true),
+        (200, 50, false),
+        (100, 100, false),
+    ] {
         let params = Params {
             control_rate_hz: control,
             telemetry_rate_hz: telemetry,
@@ -269,30 +274,37 @@ fn telemetry_and_odometry_take_turns() {
             "test",
         );
         let period = 1_000_000 / u64::from(control);
-        let (mut sent, mut both, mut odometry) = (0, 0, 0);
+        let (mut sent, mut clashes, mut odometry, mut frame_due) = (0u32, 0, 0u32, false);
         for i in 0..2 * u64::from(control) {
             let t = i * period;
             c.step(t, [i as i32; 2], None, 7400);
             odometry += u32::from(c.odometry_updated());
-            // Asked for the first time, late, in the step that closes the second odometry
-            // window: the schedule restarts there, and without the rule every sample would
-            // fall on an odometry step.
-            if i + 1 < 2 * u64::from(control / 100) {
+            // This step encodes the last step's sample, if there was one.
+            clashes += u32::from(std::mem::take(&mut frame_due) && c.odometry_updated());
+            // Asked for the first time, late, in the step before the one that closes the
+            // second odometry window: the schedule restarts there, and without the rule
+            // every frame would fall on an odometry step.
+            if i + 2 < 2 * u64::from(control / 100) {
                 continue;
             }
             if c.telemetry(t).is_some() {
                 sent += 1;
-                both += u32::from(c.odometry_updated());
+                frame_due = true;
+                clashes += u32::from(c.odometry_updated());
             }
         }
         // Two seconds.
-        assert!((197..=200).contains(&sent), "{control} Hz: {sent} samples");
+        let want = 2 * u32::from(telemetry);
+        assert!(
+            (want - 3..=want).contains(&sent),
+            "{control} Hz: {sent} samples"
+        );
         assert!(
             (199..=201).contains(&odometry),
             "{control} Hz: {odometry} updates"
         );
         if apart {
-            assert_eq!(both, 0, "{control} Hz");
+            assert_eq!(clashes, 0, "{control} Hz, telemetry {telemetry} Hz");
         }
     }
 }

@@ -67,6 +67,8 @@ pub struct MockMcu {
     /// Resets so far.
     pub resets: u32,
     tripped_at_us: Option<u64>,
+    /// The last step's telemetry sample, sent in this step (as the boards do).
+    pending: Option<botlab_protocol::Telemetry>,
 }
 
 impl MockMcu {
@@ -85,6 +87,7 @@ impl MockMcu {
             executed: Vec::new(),
             resets: 0,
             tripped_at_us: None,
+            pending: None,
         };
         // The board introduces itself at boot; a host already listening learns of the reset.
         let hello = m.hello();
@@ -179,11 +182,14 @@ impl MockMcu {
             (false, Some(_)) => self.tripped_at_us = None,
             _ => {}
         }
-        if let Some(t) = self.controller.telemetry(now_us) {
+        // A sample's frame goes out in the step after it, as on the boards (see
+        // `Controller::telemetry`).
+        if let Some(t) = self.pending.take() {
             if self.controller.connected() {
                 self.send(&McuMsg::Telemetry(t));
             }
         }
+        self.pending = self.controller.telemetry(now_us);
         let _ = self.controller.persist(&mut self.store);
     }
 

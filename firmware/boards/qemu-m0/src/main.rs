@@ -27,7 +27,8 @@ const MODE: usize = TIMER0 + 0x504;
 const BITMODE: usize = TIMER0 + 0x508;
 const PRESCALER: usize = TIMER0 + 0x510;
 const CC0: usize = TIMER0 + 0x540;
-/// Most instructions a control step may cost on average at 1 kHz (5 % of 125 MHz).
+/// Most instructions a control step may cost at 1 kHz (5 % of 125 MHz): the dearest step, and
+/// so the mean.
 const STEP_BUDGET: f32 = 5000.0;
 /// Instructions per timer tick: 1 ns per instruction, 16 MHz timer.
 const INSN_PER_TICK: f32 = 62.5;
@@ -70,19 +71,20 @@ fn known_loop(turns: u32) {
     }
 }
 
-/// Instructions per loop iteration (control step, plus the telemetry frame built and
-/// encoded when one is due) over a run of a robot driving an arc.
+/// Instructions per loop iteration over a run of a robot driving an arc. An iteration is
+/// what the RP2040 board's loop does each control period: the control step, the frame of the
+/// previous step's telemetry sample, and a new sample when one is due.
 struct StepCost {
     mean: f32,
-    /// The dearest iteration: the one that also integrates odometry and sends telemetry.
+    /// The dearest iteration, and its step, sample and frame.
     max: f32,
-    /// The dearest iteration that sends no telemetry.
-    max_without_telemetry: f32,
-    /// The dearest iteration's step, telemetry sample and frame encoding.
     dearest: [f32; 3],
-    /// Mean cost of building one telemetry sample, and of encoding it as a frame.
-    telemetry_build: f32,
-    telemetry_encode: f32,
+    /// Mean step with and without an odometry update.
+    step_odometry: f32,
+    step_plain: f32,
+    /// Mean cost of a telemetry sample, and of encoding one as a frame.
+    sample: f32,
+    frame: f32,
 }
 
 fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
@@ -107,8 +109,11 @@ fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
         0,
     );
     let mut frame = [0u8; MCU_FRAME_MAX];
-    let (mut total, mut max, mut max_quiet) = (0.0f32, 0.0f32, 0.0f32);
-    let (mut sent, mut build_sum, mut enc_sum, mut dearest) = (0.0f32, 0.0f32, 0.0f32, [0.0f32; 3]);
+    let (mut total, mut max, mut dearest) = (0.0f32, 0.0f32, [0.0f32; 3]);
+    // Sums and counts: steps with odometry, steps without, samples, frames.
+    let mut sums = [0.0f32; 4];
+    let mut counted = [0.0f32; 4];
+    let mut pending: Option<botlab_protocol::Telemetry> = None;
     let mut counts = [0i32; 2];
     // The wheels' travel per period at about the commanded speeds, in 1/1000 tick.
     let per = [2_000u64, 2_700u64].map(|x| x * period / 1000);
@@ -120,44 +125,54 @@ fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
         for w in 0..2 {
             counts[w] = (u64::from(i) * per[w] / 1000) as i32;
         }
-        let imu = Some(ImuSample {
+        // Opaque to the optimiser, as a sensor's readings are.
+        let imu = core::hint::black_box(Some(ImuSample {
             gyro_z_rad_s: 0.8,
             accel_m_s2: [0.1, 0.0, 9.8],
-        });
+        }));
+        let counts = core::hint::black_box(counts);
         let step = instructions(|| c.step(t, counts, imu, 7400));
         let mut tel = None;
-        let build = instructions(|| tel = c.telemetry(t));
-        let enc = tel.map_or(0.0, |tel| {
-            instructions(|| {
+        let sample = instructions(|| tel = c.telemetry(t));
+        let enc = match pending.take() {
+            Some(tel) => instructions(|| {
                 let _ = encode(i as u16, &McuMsg::Telemetry(tel), &mut frame);
-            })
-        });
+            }),
+            None => 0.0,
+        };
+        pending = tel;
         if i == 0 {
             // The first step also starts the clocks and the estimators.
             continue;
         }
-        let n = step + build + enc;
+        let n = step + sample + enc;
         total += n;
         if n > max {
             max = n;
-            dearest = [step, build, enc];
+            dearest = [step, sample, enc];
         }
-        if tel.is_some() {
-            sent += 1.0;
-            build_sum += build;
-            enc_sum += enc;
-        } else {
-            max_quiet = max_quiet.max(n);
+        let k = if c.odometry_updated() { 0 } else { 1 };
+        sums[k] += step;
+        counted[k] += 1.0;
+        if pending.is_some() {
+            sums[2] += sample;
+            counted[2] += 1.0;
+        }
+        if enc > 0.0 {
+            sums[3] += enc;
+            counted[3] += 1.0;
         }
     }
     core::hint::black_box(&frame);
+    let mean = |k: usize| sums[k] / counted[k].max(1.0);
     StepCost {
         mean: total / (steps - 1) as f32,
         max,
-        max_without_telemetry: max_quiet,
         dearest,
-        telemetry_build: build_sum / sent.max(1.0),
-        telemetry_encode: enc_sum / sent.max(1.0),
+        step_odometry: mean(0),
+        step_plain: mean(1),
+        sample: mean(2),
+        frame: mean(3),
     }
 }
 
@@ -198,8 +213,8 @@ fn breakdown() {
             core::hint::black_box(libm::sinf(x));
         });
     }
-    let (mut add, mut mul, mut div, mut cmp) = (0.0, 0.0, 0.0, 0.0);
     use core::hint::black_box as bb;
+    let (mut add, mut mul, mut div, mut cmp) = (0.0, 0.0, 0.0, 0.0);
     for i in 0..n {
         let (a, b) = (bb(1.2345f32 + i as f32), bb(0.789f32));
         add += instructions(|| {
@@ -242,8 +257,8 @@ fn encode_breakdown() {
     let n = 100u32;
     for i in 0..n {
         let msg = McuMsg::Telemetry(botlab_protocol::Telemetry {
-            mcu_time_us: 1_000_000 + u64::from(i) * 10_000,
-            ticks: [12_345 + i as i32, -23_456 - i as i32],
+            mcu_time_us: 3_500_000 + u64::from(i) * 10_000,
+            ticks: [7_000 + i as i32, 9_450 + i as i32],
             delta_ticks: [20, -27],
             wheel_speed_mm_s: [300, -320],
             pose: botlab_protocol::Pose2 {
@@ -308,7 +323,7 @@ fn main() -> ! {
     for rate in [500u16, 1000] {
         let s = step_cost(4000, rate);
         hprintln!(
-            "{} Hz loop, 100 Hz telemetry: mean {} instructions per step ({}.{} % of a 125 MHz RP2040 at one instruction per cycle); dearest step {} (step {} + sample {} + frame {}), dearest without telemetry {}; telemetry sample {}, frame {}",
+            "{} Hz loop, 100 Hz telemetry: mean {} instructions per step ({}.{} % of a 125 MHz RP2040 at one instruction per cycle); dearest {} (step {} + sample {} + frame {}); mean step {} with odometry, {} without; sample {}, frame {}",
             rate,
             s.mean as u32,
             (s.mean * f32::from(rate) / 1.25e6) as u32,
@@ -317,17 +332,18 @@ fn main() -> ! {
             s.dearest[0] as u32,
             s.dearest[1] as u32,
             s.dearest[2] as u32,
-            s.max_without_telemetry as u32,
-            s.telemetry_build as u32,
-            s.telemetry_encode as u32
+            s.step_odometry as u32,
+            s.step_plain as u32,
+            s.sample as u32,
+            s.frame as u32
         );
         // The budget of issue 3: a 1 kHz loop under 5 % of the RP2040. Instruction counts
         // are exact under -icount, so this is a regression check, not a timing test.
-        if rate == 1000 && s.mean > STEP_BUDGET {
+        if rate == 1000 && s.max > STEP_BUDGET {
             failed += 1;
             hprintln!(
-                "FAIL step budget: mean {} instructions per step at 1 kHz, over {}",
-                s.mean as u32,
+                "FAIL step budget: dearest step {} instructions at 1 kHz, over {}",
+                s.max as u32,
                 STEP_BUDGET as u32
             );
         }

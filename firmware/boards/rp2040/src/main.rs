@@ -173,6 +173,7 @@ fn main() -> ! {
     let mut tx_seq: u16 = 0;
     let mut next_step_us = timer.get_counter().ticks();
     let mut battery_mv: u16 = 0;
+    let mut pending: Option<botlab_protocol::Telemetry> = None;
 
     watchdog.start(200_000.micros());
     loop {
@@ -207,7 +208,9 @@ fn main() -> ! {
             let (counts, _illegal) = encoders::counts();
             let sample = if imu_ok { imu.read().ok() } else { None };
             controller.step(now, counts, sample, battery_mv);
-            if let Some(t) = controller.telemetry(now) {
+            // The frame of the last step's sample goes out in this step, so that no step both
+            // samples and encodes (see `Controller::telemetry`).
+            if let Some(t) = pending.take() {
                 // Telemetry goes only to a host that said Hello; a full buffer drops it.
                 if controller.connected() {
                     tx_seq = tx_seq.wrapping_add(1);
@@ -215,6 +218,9 @@ fn main() -> ! {
                         write_all(&mut usb, &mut serial, &frame[..len]);
                     }
                 }
+            }
+            pending = controller.telemetry(now);
+            if pending.is_some() {
                 let raw: nb::Result<u16, _> = adc.read(&mut battery_pin);
                 if let Ok(raw) = raw {
                     battery_mv = (u32::from(raw) * 3300 * BATTERY_DIVIDER / 4095) as u16;
