@@ -166,7 +166,8 @@ pub fn run(
                 let p = home.compose(&Pose::new(x, y, 0.0));
                 (p.x, p.y)
             };
-            let lap = [at(1.0, 0.0), at(1.0, -1.0), at(0.0, -1.0), at(0.0, 0.0)];
+            // Counter-clockwise, as the course's drive_square (and its map) has it.
+            let lap = [at(1.0, 0.0), at(1.0, 1.0), at(0.0, 1.0), at(0.0, 0.0)];
             let mut laps: Vec<(f64, f64)> = Vec::new();
             for _ in 0..4 {
                 laps.extend_from_slice(&lap);
