@@ -28,6 +28,8 @@ fn explores_the_shipped_maze_and_comes_home() {
         assert!(r.coverage >= 0.95, "{r:?}");
         assert_eq!(r.collisions, 0, "{r:?}");
         assert!(r.home_error_m <= 0.05, "{r:?}");
+        // Home facing the way it started.
+        assert!(r.home_heading_error_deg <= 10.0, "{r:?}");
         assert!(
             out.history.iter().any(|(_, s)| s == "ReturningHome"),
             "{:?}",

@@ -232,7 +232,11 @@ impl Explorer {
         // A path being followed keeps the clearance it was planned with (it is checked and
         // its goal looked for there), so that the robot does not turn back halfway through
         // a narrow passage because the wider clearance sees a frontier again.
-        let first = if self.follower.state() == FollowerState::Following {
+        let moving = matches!(
+            self.follower.state(),
+            FollowerState::Following | FollowerState::Turning
+        );
+        let first = if moving {
             self.path_clearance.min(clearances.len() - 1)
         } else {
             0
@@ -319,7 +323,7 @@ impl Explorer {
                     self.set_state(t_s, ExploreState::Completed);
                     return;
                 }
-                if self.follower.state() == FollowerState::Following && path_ok {
+                if moving && path_ok {
                     return;
                 }
                 let home = grid.world_to_cell(self.home.x, self.home.y);
@@ -339,12 +343,14 @@ impl Explorer {
                 }
                 match planned {
                     Some((k, mut p)) => {
-                        // End exactly on the home point.
+                        // End exactly on the home point, facing the way it started.
                         p.push((self.home.x, self.home.y));
                         self.follow(p, k, true);
+                        self.face_home();
                     }
                     None if d <= 0.3 => {
                         self.follow(vec![(self.home.x, self.home.y)], clearances.len() - 1, true);
+                        self.face_home();
                     }
                     None => {
                         self.home_failures += 1;
@@ -369,6 +375,13 @@ impl Explorer {
             self.config.follower
         };
         self.follower.set_path(path, PathType::Forward, None);
+    }
+
+    /// The path just set ends turning to the start's heading (path type 2).
+    fn face_home(&mut self) {
+        let path = self.follower.path().to_vec();
+        self.follower
+            .set_path(path, PathType::ForwardFinalHeading, Some(self.home.theta));
     }
 
     /// The command (v, omega) for the robot at `pose`, `dt` s after the last.
