@@ -1,7 +1,7 @@
 //! CRC-32/ISO-HDLC, the Ethernet, zlib and PNG CRC: polynomial 0x04C11DB7 reflected
 //! (0xEDB88320), initial value and final xor 0xFFFFFFFF; check value 0xCBF43926.
 //!
-//! One table lookup per byte (a 1 KiB table in flash, built at compile time): about 9
+//! One table lookup per byte (a 1 KiB table in flash, built at compile time): about 15
 //! instructions a byte on a Cortex-M0, which has no CRC unit the core could count on.
 
 /// The CRC of `data`.

@@ -252,7 +252,7 @@ fn breakdown() {
 /// Where a telemetry frame's encoding goes: postcard, the CRC over the body, COBS.
 fn encode_breakdown() {
     use core::hint::black_box as bb;
-    let (mut body, mut raw, mut frame) = ([0u8; 64], [0u8; 64], [0u8; MCU_FRAME_MAX]);
+    let (mut body, mut frame) = ([0u8; 64], [0u8; MCU_FRAME_MAX]);
     let (mut ser, mut crc, mut stuff, mut len) = (0.0, 0.0, 0.0, 0);
     let n = 100u32;
     for i in 0..n {
@@ -276,12 +276,11 @@ fn encode_breakdown() {
         ser += instructions(|| {
             len = postcard::to_slice(bb(&msg), &mut body).map_or(0, |b| b.len());
         });
-        raw[..len].copy_from_slice(&body[..len]);
         crc += instructions(|| {
-            bb(botlab_protocol::crc32::checksum(bb(&raw[..len])));
+            bb(botlab_protocol::crc32::checksum(bb(&body[..len])));
         });
         stuff += instructions(|| {
-            bb(botlab_protocol::cobs::encode(bb(&raw[..len]), &mut frame).ok());
+            bb(botlab_protocol::cobs::encode(bb(&body[..len]), &mut frame).ok());
         });
     }
     let n = n as f32;
