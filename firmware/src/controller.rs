@@ -63,8 +63,6 @@ pub struct Controller<L, R> {
     odo_acc: OdometryWindow,
     /// The last step closed an odometry window.
     odometry_updated: bool,
-    /// The next step will close one.
-    odometry_next: bool,
     calibration: Option<Calibration>,
     calibration_config: CalibrationConfig,
     last_calibration: Option<Result<(), CalibrationError>>,
@@ -139,7 +137,6 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             last_duty: [Duty::ZERO; 2],
             odo_acc: OdometryWindow::default(),
             odometry_updated: false,
-            odometry_next: false,
             calibration: None,
             calibration_config: CalibrationConfig::default(),
             last_calibration: None,
@@ -371,7 +368,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         }
         w.dt_us = w.dt_us.saturating_add(dt_us);
         w.steps += 1;
-        self.odometry_updated = u32::from(w.steps) * 100 >= u32::from(control_rate_hz);
+        self.odometry_updated = window_closes(w.steps, control_rate_hz);
         if self.odometry_updated {
             // The mean yaw rate of the window's samples (the steps are evenly spaced).
             let g = w.gyro_ok.then(|| w.gyro_sum / f32::from(w.steps));
@@ -379,7 +376,6 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             *w = OdometryWindow::default();
             self.odom.update(t, g, span);
         }
-        self.odometry_next = u32::from(self.odo_acc.steps + 1) * 100 >= u32::from(control_rate_hz);
 
         let tripped = self.watchdog.check(now_us);
         if let Some(cal) = &mut self.calibration {
@@ -450,7 +446,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
 
     /// Whether the next step will close an odometry window.
     pub fn odometry_next(&self) -> bool {
-        self.odometry_next
+        window_closes(self.odo_acc.steps + 1, self.params.control_rate_hz)
     }
 
     /// The telemetry sample when one is due at `now_us` (every 1 / `telemetry_rate_hz`).
@@ -464,11 +460,11 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         let p = &self.params;
         let (control, telemetry) = (u32::from(p.control_rate_hz), u32::from(p.telemetry_rate_hz));
         let spread = control >= 300 && telemetry * 3 <= control;
-        let busy = self.odometry_updated || self.odometry_next;
+        let busy = self.odometry_updated || self.odometry_next();
         if now_us < self.next_telemetry_us || (spread && busy) {
             return None;
         }
-        let period = 1_000_000 / u64::from(self.params.telemetry_rate_hz.max(1));
+        let period = 1_000_000 / u64::from(telemetry.max(1));
         self.next_telemetry_us = if now_us - self.next_telemetry_us > period {
             now_us + period
         } else {
@@ -536,6 +532,11 @@ impl Default for OdometryWindow {
 
 fn m_per_tick(p: &Params) -> f32 {
     2.0 * core::f32::consts::PI * p.wheel_radius_m / p.ticks_per_rev
+}
+
+/// Whether an odometry window of `steps` control steps is full: odometry runs at 100 Hz.
+fn window_closes(steps: u16, control_rate_hz: u16) -> bool {
+    u32::from(steps) * 100 >= u32::from(control_rate_hz)
 }
 
 fn sat_i16(v: i32) -> i16 {

@@ -5,8 +5,17 @@
 
 mod common;
 
-use botlab::runtime::{run, MissionConfig, Task};
+use botlab::runtime::{run, MissionConfig, Report, Task};
 use botlab_sim::{World, WorldConfig};
+
+/// Explores the BotLab map `astar/NAME` with `cfg`; `None` when the data is absent (the
+/// skip is said, and is a failure under CI).
+fn explore_botlab_astar(name: &str, cfg: MissionConfig) -> Option<Report> {
+    let dir = common::data_dir(&["botlab/astar"])?;
+    let path = dir.join("botlab/astar").join(name);
+    let world = World::open(path.to_str().unwrap(), WorldConfig::default()).unwrap();
+    Some(run(world, Task::Explore, &cfg, |_, _, _| {}).report)
+}
 
 #[test]
 fn explores_the_shipped_maze_and_comes_home() {
@@ -42,22 +51,14 @@ fn explores_the_shipped_maze_and_comes_home() {
 /// from a wall's corner.
 #[test]
 fn explores_the_botlab_astar_maze_without_touching_a_wall() {
-    let Some(dir) = common::data_dir(&["botlab/astar"]) else {
+    let cfg = MissionConfig {
+        seed: 2,
+        record: false,
+        ..MissionConfig::default()
+    };
+    let Some(r) = &explore_botlab_astar("maze.map", cfg) else {
         return;
     };
-    let path = dir.join("botlab/astar/maze.map");
-    let world = World::open(path.to_str().unwrap(), WorldConfig::default()).unwrap();
-    let out = run(
-        world,
-        Task::Explore,
-        &MissionConfig {
-            seed: 2,
-            record: false,
-            ..MissionConfig::default()
-        },
-        |_, _, _| {},
-    );
-    let r = &out.report;
     println!("astar maze seed 2: {r:?}");
     assert!(r.completed, "{r:?}");
     assert!(r.coverage >= 0.95, "{r:?}");
@@ -98,23 +99,15 @@ fn drives_the_square_within_the_events_tolerance() {
 /// spread the particles that far (seed 6 once did, and the map grew a rotated copy).
 #[test]
 fn explores_the_botlab_empty_room_without_losing_the_heading() {
-    let Some(dir) = common::data_dir(&["botlab/astar"]) else {
+    let cfg = MissionConfig {
+        seed: 6,
+        record: false,
+        max_sim_s: 120.0,
+        ..MissionConfig::default()
+    };
+    let Some(r) = &explore_botlab_astar("empty.map", cfg) else {
         return;
     };
-    let path = dir.join("botlab/astar/empty.map");
-    let world = World::open(path.to_str().unwrap(), WorldConfig::default()).unwrap();
-    let out = run(
-        world,
-        Task::Explore,
-        &MissionConfig {
-            seed: 6,
-            record: false,
-            max_sim_s: 120.0,
-            ..MissionConfig::default()
-        },
-        |_, _, _| {},
-    );
-    let r = &out.report;
     println!("empty room seed 6: {r:?}");
     assert!(r.localization_heading_error_max_deg < 5.0, "{r:?}");
     assert!(r.completed && r.home_error_m <= 0.05, "{r:?}");

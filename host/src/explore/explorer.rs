@@ -306,7 +306,7 @@ impl Explorer {
                 for g in candidates {
                     match self.plan(grid, safe, start, g) {
                         Some(p) if !p.is_empty() => {
-                            self.follow(p, tight, false);
+                            self.follow(p, tight, false, None);
                             self.goal = Some(g);
                             return;
                         }
@@ -345,12 +345,12 @@ impl Explorer {
                     Some((k, mut p)) => {
                         // End exactly on the home point, facing the way it started.
                         p.push((self.home.x, self.home.y));
-                        self.follow(p, k, true);
-                        self.face_home();
+                        self.follow(p, k, true, Some(self.home.theta));
                     }
                     None if d <= 0.3 => {
-                        self.follow(vec![(self.home.x, self.home.y)], clearances.len() - 1, true);
-                        self.face_home();
+                        let last = clearances.len() - 1;
+                        let home = vec![(self.home.x, self.home.y)];
+                        self.follow(home, last, true, Some(self.home.theta));
                     }
                     None => {
                         self.home_failures += 1;
@@ -365,8 +365,15 @@ impl Explorer {
     }
 
     /// Follows `path`, planned with clearance `k` (0 normal, 1 tight), with that clearance's
-    /// follower settings; `unchecked_last` when its last point was not planned on the grid.
-    fn follow(&mut self, path: Vec<(f64, f64)>, k: usize, unchecked_last: bool) {
+    /// follower settings; `unchecked_last` when its last point was not planned on the grid;
+    /// ending turned to `final_heading` if given (path type 2).
+    fn follow(
+        &mut self,
+        path: Vec<(f64, f64)>,
+        k: usize,
+        unchecked_last: bool,
+        final_heading: Option<f64>,
+    ) {
         self.path_clearance = k;
         self.unchecked_last = unchecked_last;
         self.follower.config = if k > 0 {
@@ -374,14 +381,12 @@ impl Explorer {
         } else {
             self.config.follower
         };
-        self.follower.set_path(path, PathType::Forward, None);
-    }
-
-    /// The path just set ends turning to the start's heading (path type 2).
-    fn face_home(&mut self) {
-        let path = self.follower.path().to_vec();
-        self.follower
-            .set_path(path, PathType::ForwardFinalHeading, Some(self.home.theta));
+        let kind = if final_heading.is_some() {
+            PathType::ForwardFinalHeading
+        } else {
+            PathType::Forward
+        };
+        self.follower.set_path(path, kind, final_heading);
     }
 
     /// The command (v, omega) for the robot at `pose`, `dt` s after the last.

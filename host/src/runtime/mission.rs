@@ -362,11 +362,10 @@ pub fn run(
         sim_time_s: sim.time_us() as f64 * 1e-6,
         wall_time_s: wall.elapsed().as_secs_f64(),
         distance_m: sim.robot.distance_m,
-        localization_error_mean_m: loc_err.iter().sum::<f64>() / loc_err.len().max(1) as f64,
-        localization_error_max_m: loc_err.iter().cloned().fold(0.0, f64::max),
-        localization_heading_error_mean_deg: loc_heading_err.iter().sum::<f64>()
-            / loc_heading_err.len().max(1) as f64,
-        localization_heading_error_max_deg: loc_heading_err.iter().cloned().fold(0.0, f64::max),
+        localization_error_mean_m: mean(&loc_err),
+        localization_error_max_m: max(&loc_err),
+        localization_heading_error_mean_deg: mean(&loc_heading_err),
+        localization_heading_error_max_deg: max(&loc_heading_err),
     };
     Outcome {
         report,
@@ -420,4 +419,14 @@ fn accuracy(world: &World, map: Option<&OccupancyGrid>) -> f64 {
         }
     }
     ok as f64 / n.max(1) as f64
+}
+
+/// Mean of non-negative errors (0 for none).
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Largest of non-negative errors (0 for none).
+fn max(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(0.0, f64::max)
 }
