@@ -250,7 +250,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                     return nack(NackReason::InvalidCommand);
                 }
                 let half = 0.5 * self.params.wheel_base_m * t.omega_rad_s;
-                self.mode = Mode::Speed([um_s(t.v_m_s - half), um_s(t.v_m_s + half)]);
+                self.speed_mode([um_s(t.v_m_s - half), um_s(t.v_m_s + half)]);
                 self.watchdog.feed(now_us);
                 ack
             }
@@ -258,7 +258,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 if !finite(w.left_m_s, w.right_m_s) {
                     return nack(NackReason::InvalidCommand);
                 }
-                self.mode = Mode::Speed([um_s(w.left_m_s), um_s(w.right_m_s)]);
+                self.speed_mode([um_s(w.left_m_s), um_s(w.right_m_s)]);
                 self.watchdog.feed(now_us);
                 ack
             }
@@ -271,7 +271,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 ack
             }
             HostMsg::Stop => {
-                self.mode = Mode::Speed([0; 2]);
+                self.speed_mode([0; 2]);
                 self.watchdog.feed(now_us);
                 ack
             }
@@ -304,6 +304,17 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             }
             HostMsg::TimeSync(_) => ack,
         }
+    }
+
+    /// Closed-loop speed targets, µm/s. Taking over from open loop, each ramp starts at its
+    /// wheel's measured speed (the speed loop's own state is stale then).
+    fn speed_mode(&mut self, target: [i32; 2]) {
+        if matches!(self.mode, Mode::OpenLoop(_)) {
+            for (pid, &v) in self.pid.iter_mut().zip(&self.wheel_speed) {
+                pid.start_from(v);
+            }
+        }
+        self.mode = Mode::Speed(target);
     }
 
     fn apply_params(&mut self, p: Params) {
@@ -408,8 +419,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         }
         self.status.set(Status::CALIBRATING, false);
         if tripped {
-            // Ramp to rest through the speed loop (its acceleration limit bounds the time).
-            self.mode = Mode::Speed([0; 2]);
+            // Ramp to rest through the speed loop, from the wheels' real speed (its
+            // acceleration limit bounds the time).
+            self.speed_mode([0; 2]);
         }
         let duty = match self.mode {
             Mode::OpenLoop(duty) => duty,

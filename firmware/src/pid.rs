@@ -42,6 +42,21 @@ struct Coeffs {
     max_duty: i64,
     /// Largest setpoint change per period, µm/s (0: no limit).
     ramp: i32,
+    /// The fastest the calibrated motor can go at `max_duty`, forward and reverse, µm/s
+    /// (both positive; [`MAX_SPEED_UM_S`] where the feed-forward line does not bound it).
+    top: (i32, i32),
+}
+
+/// The speed at which a feed-forward line `slope * v + intercept` reaches `max_duty`, µm/s:
+/// what the motor can do at all. A line that never reaches it (no slope) bounds nothing.
+fn top_speed(slope: f32, intercept: f32, max_duty: f32) -> i32 {
+    let slope = f64::from(slope.abs());
+    let room = f64::from(max_duty.clamp(0.0, 1.0)) - f64::from(intercept.abs());
+    if slope.is_nan() || slope <= 1e-9 || !room.is_finite() {
+        return MAX_SPEED_UM_S;
+    }
+    // A line whose intercept alone saturates leaves the slowest speed that still moves.
+    q((room.max(0.0) / slope * 1e6).min(f64::from(MAX_SPEED_UM_S))).max(1) as i32
 }
 
 fn q(x: f64) -> i64 {
@@ -71,6 +86,10 @@ impl Coeffs {
             ),
             max_duty: q(f64::from(l.max_duty.clamp(0.0, 1.0)) * ONE_Q32),
             ramp,
+            top: (
+                top_speed(ff.fwd_slope, ff.fwd_intercept, l.max_duty),
+                top_speed(ff.rev_slope, ff.rev_intercept, l.max_duty),
+            ),
         }
     }
 }
@@ -87,6 +106,8 @@ pub struct SpeedPid {
     integral: i64,
     prev_meas: Option<i32>,
     ramped: i32,
+    /// The direction the last output saturated in (-1, 0, 1).
+    saturated: i8,
 }
 
 impl SpeedPid {
@@ -101,6 +122,7 @@ impl SpeedPid {
             integral: 0,
             prev_meas: None,
             ramped: 0,
+            saturated: 0,
         }
     }
 
@@ -117,6 +139,7 @@ impl SpeedPid {
             integral: self.integral,
             prev_meas: self.prev_meas,
             ramped: self.ramped,
+            saturated: self.saturated,
             ..Self::new(gains, ff, limits, period_us)
         };
     }
@@ -146,6 +169,21 @@ impl SpeedPid {
         self.integral = 0;
         self.prev_meas = None;
         self.ramped = 0;
+        self.saturated = 0;
+    }
+
+    /// Clears the integral and starts the ramp at the measured speed, µm/s (taking over a
+    /// wheel that was driven open loop, so that its ramp to the new target starts where
+    /// the wheel really is).
+    pub fn start_from(&mut self, measured_um_s: i32) {
+        self.reset();
+        self.ramped = measured_um_s.clamp(-MAX_SPEED_UM_S, MAX_SPEED_UM_S);
+    }
+
+    /// The fastest the calibrated motor can go, forward and reverse, µm/s (both positive):
+    /// where the feed-forward line reaches the duty limit. Targets are clamped to it.
+    pub fn top_speed_um_s(&self) -> (i32, i32) {
+        self.c.top
     }
 
     /// The setpoint after the acceleration limit, µm/s.
@@ -169,13 +207,34 @@ impl SpeedPid {
     }
 
     /// One period: target and measured speed in µm/s; returns the duty, within the limit.
+    ///
+    /// The target is clamped to what the motor can do ([`top_speed_um_s`](Self::top_speed_um_s)),
+    /// and the ramped setpoint never runs away from the wheel: it does not climb while the
+    /// output is saturated in the direction it climbs, and a slow-down starts from the
+    /// measured speed when the wheel is already slower than the setpoint. A stop therefore
+    /// takes at most |speed| / `max_accel_m_s2`, whatever was asked before it.
     pub fn update(&mut self, target_um_s: i32, measured_um_s: i32) -> Duty {
-        let target = target_um_s.clamp(-MAX_SPEED_UM_S, MAX_SPEED_UM_S);
-        let meas = measured_um_s.clamp(-MAX_SPEED_UM_S, MAX_SPEED_UM_S);
         let c = self.c;
+        let target = target_um_s.clamp(-c.top.1, c.top.0);
+        let meas = measured_um_s.clamp(-MAX_SPEED_UM_S, MAX_SPEED_UM_S);
         let max = c.max_duty;
         self.ramped = if c.ramp > 0 {
-            self.ramped + (target - self.ramped).clamp(-c.ramp, c.ramp)
+            let r = self.ramped;
+            // Slowing down (the target is on the near side of the setpoint) with the wheel
+            // between them: ramp from the wheel's speed, not from where the setpoint got to.
+            let between = (target <= meas && meas < r) || (r < meas && meas <= target);
+            let toward_zero = (target - r).signum() == -r.signum();
+            let from = if between && toward_zero { meas } else { r };
+            let step = (target - from).clamp(-c.ramp, c.ramp);
+            // Saturated: the wheel cannot follow a faster setpoint, so do not wind it up.
+            let winds_up = self.saturated != 0
+                && i32::from(self.saturated) == step.signum()
+                && step.signum() == from.signum();
+            if winds_up {
+                from
+            } else {
+                from + step
+            }
         } else {
             target
         };
@@ -199,7 +258,15 @@ impl SpeedPid {
         if sp == 0 && meas == 0 {
             self.integral = 0;
         }
-        Duty::from_q32((base + (self.integral >> I_SHIFT)).clamp(-max, max))
+        let out = base + (self.integral >> I_SHIFT);
+        self.saturated = if out >= max {
+            1
+        } else if out <= -max {
+            -1
+        } else {
+            0
+        };
+        Duty::from_q32(out.clamp(-max, max))
     }
 }
 
@@ -283,16 +350,82 @@ mod tests {
     fn acceleration_limit_ramps_the_setpoint() {
         let mut p = pid();
         let l = PidLimits {
-            max_duty: 0.8,
+            max_duty: 1.0,
             max_accel_m_s2: 1.0,
         };
         p.configure(p.gains(), p.feedforward_line(), l, 100_000);
-        p.update(500_000, 0);
+        // The wheel keeps up with the setpoint, so the output never saturates.
+        p.update(300_000, 0);
         assert_eq!(p.ramped_setpoint(), 100_000);
         for _ in 0..10 {
-            p.update(500_000, 0);
+            p.update(300_000, p.ramped_setpoint());
         }
-        assert_eq!(p.ramped_setpoint(), 500_000);
+        assert_eq!(p.ramped_setpoint(), 300_000);
+    }
+
+    #[test]
+    fn targets_are_clamped_to_what_the_motor_can_do() {
+        let mut p = pid();
+        // ff 2 duty per m/s + 0.1 reaches the 0.8 duty limit at 0.35 m/s.
+        assert_eq!(p.top_speed_um_s(), (350_000, 350_000));
+        p.update(i32::MAX, 350_000);
+        assert_eq!(p.ramped_setpoint(), 350_000);
+        p.update(-16_000_000, -350_000);
+        assert_eq!(p.ramped_setpoint(), -350_000);
+    }
+
+    #[test]
+    fn a_saturated_wheel_does_not_wind_up_the_ramp() {
+        let mut p = pid();
+        let l = PidLimits {
+            max_duty: 0.8,
+            max_accel_m_s2: 2.0,
+        };
+        p.configure(p.gains(), p.feedforward_line(), l, 2000);
+        // A stalled wheel: once the output saturates the setpoint stops climbing (short of
+        // the 0.35 m/s target), where it would otherwise reach the target in 0.175 s.
+        for _ in 0..1000 {
+            p.update(350_000, 0);
+        }
+        let held = p.ramped_setpoint();
+        for _ in 0..1000 {
+            p.update(350_000, 0);
+        }
+        assert_eq!(p.ramped_setpoint(), held);
+        assert!(held < 300_000, "{held}");
+    }
+
+    #[test]
+    fn a_stop_ramps_down_from_the_measured_speed() {
+        let mut p = pid();
+        let l = PidLimits {
+            max_duty: 0.8,
+            max_accel_m_s2: 2.0,
+        };
+        p.configure(p.gains(), p.feedforward_line(), l, 2000);
+        for i in 0..100 {
+            p.update(350_000, (i * 4000).min(300_000));
+        }
+        let before = p.ramped_setpoint();
+        // The wheel is at 0.2 m/s, slower than the setpoint: the ramp starts there.
+        p.update(0, 200_000);
+        assert_eq!(p.ramped_setpoint(), 200_000 - 4000, "from {before}");
+        // And reaches zero in 0.2 m/s / 2 m/s^2 = 0.1 s (50 periods).
+        let mut n = 1;
+        while p.ramped_setpoint() != 0 {
+            p.update(0, p.ramped_setpoint());
+            n += 1;
+        }
+        assert_eq!(n, 50);
+    }
+
+    #[test]
+    fn open_loop_handover_starts_the_ramp_at_the_wheel() {
+        let mut p = pid();
+        p.start_from(-250_000);
+        assert_eq!(p.ramped_setpoint(), -250_000);
+        p.reset();
+        assert_eq!(p.ramped_setpoint(), 0);
     }
 
     #[test]

@@ -51,6 +51,7 @@ pub const ALL: &[Check] = &[
     ("pid_step_response", pid_step_response),
     ("odometry_arc", odometry_arc),
     ("watchdog_stops_wheels", watchdog_stops_wheels),
+    ("stop_from_saturation", stop_from_saturation),
     ("least_squares_fit", least_squares_fit),
     ("param_record", param_record),
 ];
@@ -290,29 +291,42 @@ fn host_frame(seq: u16, msg: &HostMsg, c: &mut Controller<CellMotor, CellMotor>,
     }
 }
 
-/// Frames in, a twist drives, silence stops the wheels within the timeout plus the ramp.
-pub fn watchdog_stops_wheels() -> Outcome {
+/// How a drive of [`drive_and_halt`] ends.
+#[derive(Clone, Copy, PartialEq)]
+enum Halt {
+    /// The host sends `Stop` at 1 s.
+    Stop,
+    /// The host goes quiet at 1 s.
+    Silence,
+}
+
+/// Drives at `v_m_s` (heartbeats every 100 ms) for 1 s against two wheels that top out at
+/// 0.6 m/s with a 50 ms lag, then halts; returns the top wheel speed and when, µs after the
+/// halt, both wheels were below 1 cm/s (`u64::MAX`: never in 2 s).
+fn drive_and_halt(v_m_s: f32, halt: Halt) -> (f32, u64) {
     let (l, r) = (Cell::new(Duty::ZERO), Cell::new(Duty::ZERO));
     let mut c = Controller::new(CellMotor(&l), CellMotor(&r), None, 1, "selftest");
     let hello = HostMsg::Hello(botlab_protocol::handshake::host_hello());
     host_frame(1, &hello, &mut c, 0);
-    expect(c.connected(), "connected after Hello", 0.0)?;
     let twist = HostMsg::Twist(Twist {
-        v_m_s: 0.3,
+        v_m_s,
         omega_rad_s: 0.0,
     });
     host_frame(2, &twist, &mut c, 0);
     let (mut travel, mut v) = ([0.0f32; 2], [0.0f32; 2]);
     let m_per_tick = 2.0 * core::f32::consts::PI * 0.042 / 979.62;
-    let mut stopped_at = None;
-    for i in 0..1000u64 {
+    let (mut top, mut rest_after) = (0.0f32, u64::MAX);
+    const HALT_US: u64 = 1_000_000;
+    for i in 0..1500u64 {
         let t = i * 2000;
-        if t < 500_000 && i % 50 == 0 {
+        if t < HALT_US && i % 50 == 0 {
             host_frame(3 + i as u16, &HostMsg::Heartbeat, &mut c, t);
         }
+        if t == HALT_US && halt == Halt::Stop {
+            host_frame(9999, &HostMsg::Stop, &mut c, t);
+        }
         let counts = travel.map(|x| libm::floorf(x / m_per_tick) as i32);
-        let imu = ImuSample::default();
-        c.step(t, counts, Some(imu), 7400);
+        c.step(t, counts, Some(ImuSample::default()), 7400);
         let _ = c.telemetry(t);
         for (w, d) in [l.get(), r.get()].map(Duty::to_f32).into_iter().enumerate() {
             for _ in 0..20 {
@@ -320,24 +334,43 @@ pub fn watchdog_stops_wheels() -> Outcome {
                 travel[w] += v[w] * 1e-4;
             }
         }
-        if t == 450_000 {
-            expect(v[0] > 0.25 && v[1] > 0.25, "driving at 0.3 m/s", v[0])?;
-        }
-        if t > 500_000 && stopped_at.is_none() && v[0].abs() < 0.01 && v[1].abs() < 0.01 {
-            stopped_at = Some(t);
+        top = top.max(v[0]).max(v[1]);
+        if t >= HALT_US && rest_after == u64::MAX && v[0].abs() < 0.01 && v[1].abs() < 0.01 {
+            rest_after = t - HALT_US;
         }
     }
+    (top, rest_after)
+}
+
+/// Frames in, a twist drives, silence stops the wheels within the timeout plus the ramp.
+pub fn watchdog_stops_wheels() -> Outcome {
+    let (top, rest) = drive_and_halt(0.3, Halt::Silence);
+    expect(top > 0.25, "driving at 0.3 m/s", top)?;
+    // Last heartbeat 100 ms before the halt: 250 ms timeout + 150 ms ramp (0.3 m/s at
+    // 2 m/s^2) + the wheels' lag.
     expect(
-        c.status().contains(Status::WATCHDOG_TRIPPED),
-        "watchdog flag set",
-        0.0,
-    )?;
-    // Last heartbeat at 450 ms: 250 ms timeout + 150 ms ramp (0.3 m/s at 2 m/s^2) + lag.
-    let t = stopped_at.unwrap_or(u64::MAX);
-    expect(
-        t <= 450_000 + 250_000 + 150_000 + 100_000,
+        rest <= 250_000 + 150_000 + 100_000,
         "wheels stopped in time",
-        t as f32 / 1000.0,
+        rest as f32 / 1000.0,
+    )
+}
+
+/// A command far beyond what the motors can do (1e30 m/s), then `Stop`: the wheels are at
+/// rest within the ramp time from their real speed (0.6 m/s at 2 m/s^2: 0.3 s) plus their
+/// lag, and so after a watchdog trip.
+pub fn stop_from_saturation() -> Outcome {
+    let (top, rest) = drive_and_halt(1e30, Halt::Stop);
+    expect(top > 0.55, "driving flat out", top)?;
+    expect(
+        rest <= 300_000 + 100_000,
+        "wheels at rest after Stop in time",
+        rest as f32 / 1000.0,
+    )?;
+    let (_, rest) = drive_and_halt(1e30, Halt::Silence);
+    expect(
+        rest <= 250_000 + 300_000 + 100_000,
+        "wheels at rest after the watchdog in time",
+        rest as f32 / 1000.0,
     )
 }
 

@@ -12,5 +12,5 @@ fn every_check_passes_on_the_host() {
         }
     }
     assert!(failed.is_empty(), "{failed:#?}");
-    assert!(selftest::ALL.len() >= 7);
+    assert!(selftest::ALL.len() >= 8);
 }
