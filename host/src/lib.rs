@@ -12,4 +12,5 @@ pub mod logs;
 pub use botlab_map as map;
 pub mod planning;
 pub mod runtime;
+pub mod signals;
 pub mod slam;

@@ -93,7 +93,7 @@ impl Rig {
     fn hold(&self, msg: HostMsg, ms: u64) {
         let end = self.sim_now() + ms * 1000;
         while self.sim_now() < end {
-            self.link.send(msg.clone());
+            self.link.send(msg.clone()).unwrap();
             let next = self.sim_now() + 20_000;
             while self.sim_now() < next.min(end) {
                 std::thread::sleep(Duration::from_micros(300));
@@ -134,6 +134,44 @@ fn a_twist_brings_the_wheels_to_it() {
     assert!(stats.rtt_samples > 10, "{stats:?}");
 }
 
+/// Drives at `v` for 1 s of simulation time, sends one `Stop` and returns how long (sim
+/// time, s) the wheels took to come below 1 cm/s, and the wheel speed at the Stop.
+fn stop_after_driving(v: f32) -> (f64, f64) {
+    let r = rig(quiet(), pty(2.0));
+    r.link.wait_connected(Duration::from_secs(5)).unwrap();
+    r.hold(twist(v, 0.0), 1000);
+    let at_stop = r.server.with_sim(|s| s.robot.wheel_speed_m_s[0]);
+    let stop_us = r.sim_now();
+    r.link.send(HostMsg::Stop).unwrap();
+    let mut rest_us = None;
+    r.wait_for(Duration::from_secs(10), |s| {
+        let w = s.robot.wheel_speed_m_s;
+        if w[0].abs() < 0.01 && w[1].abs() < 0.01 {
+            rest_us = Some(s.time_us());
+            true
+        } else {
+            false
+        }
+    });
+    let rest = rest_us.expect("the wheels never came to rest");
+    ((rest - stop_us) as f64 * 1e-6, at_stop)
+}
+
+#[test]
+fn stop_after_a_command_beyond_the_motors_rests_within_the_ramp_time() {
+    // The motors top out near 0.6 m/s; the ramp is 2 m/s^2, so 0.3 s from full speed, plus
+    // the wheels' lag (50 ms time constant) and the link's latency.
+    for v in [1e30, 1.5] {
+        let (took, at_stop) = stop_after_driving(v);
+        println!("--v {v}: {at_stop:.3} m/s at Stop, at rest after {took:.3} s");
+        assert!(at_stop > 0.5, "not driving flat out: {at_stop}");
+        assert!(
+            took < 0.3 + 0.1 + 0.05,
+            "--v {v}: at rest after {took:.3} s"
+        );
+    }
+}
+
 #[test]
 fn a_one_metre_square_by_odometry_closes_within_5_cm() {
     let r = rig(quiet(), pty(5.0));
@@ -161,7 +199,7 @@ fn a_one_metre_square_by_odometry_closes_within_5_cm() {
             let err = wrap((gy - y).atan2(gx - x) - th);
             let v = (0.25 * err.cos().max(0.0)).min(1.5 * d).max(0.03);
             let w = (3.0 * err).clamp(-1.5, 1.5);
-            r.link.send(twist(v as f32, w as f32));
+            r.link.send(twist(v as f32, w as f32)).unwrap();
             std::thread::sleep(Duration::from_millis(2));
         }
         // Turn in place to the next side's heading.
@@ -174,7 +212,7 @@ fn a_one_metre_square_by_odometry_closes_within_5_cm() {
             }
             let w = (3.0 * err).clamp(-1.5, 1.5);
             let w = if w.abs() < 0.2 { 0.2 * w.signum() } else { w };
-            r.link.send(twist(0.0, w as f32));
+            r.link.send(twist(0.0, w as f32)).unwrap();
             std::thread::sleep(Duration::from_millis(2));
         }
     }
@@ -285,7 +323,7 @@ fn with_one_byte_in_a_thousand_corrupted_no_bad_command_runs() {
     for k in 0..1500u32 {
         let m = twist(0.1 + k as f32 * 1e-4, -0.2 + k as f32 * 1e-4);
         sent.push(m.clone());
-        r.link.send(m);
+        r.link.send(m).unwrap();
         let next = r.sim_now() + 10_000;
         while r.sim_now() < next {
             std::thread::sleep(Duration::from_micros(200));
@@ -410,7 +448,7 @@ fn the_in_process_pipe_carries_the_same_link() {
     link.wait_connected(Duration::from_secs(2)).unwrap();
     let end = server.clock().now_us() + 1_000_000;
     while server.clock().now_us() < end {
-        link.send(twist(0.25, 0.0));
+        link.send(twist(0.25, 0.0)).unwrap();
         std::thread::sleep(Duration::from_millis(2));
     }
     let v = server.with_sim(|s| s.robot.wheel_speed_m_s[0]);
@@ -452,7 +490,7 @@ fn a_firmware_of_another_protocol_is_refused_with_what_to_flash() {
     assert!(err.contains(&format!("v{}", PROTOCOL_VERSION + 1)), "{err}");
     assert!(err.contains("flash the firmware"), "{err}");
     // Nothing but Hello reaches it.
-    r.link.send(twist(0.3, 0.0));
+    r.link.send(twist(0.3, 0.0)).unwrap();
     std::thread::sleep(Duration::from_millis(200));
     let moved = r.server.with_sim(|s| {
         s.mcu

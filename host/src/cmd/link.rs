@@ -9,8 +9,10 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
 use botlab::clock::WallClock;
-use botlab::link::{Link, LinkConfig, LinkState, SerialOpener};
+use botlab::link::{CommandLimits, Link, LinkConfig, LinkState, SerialOpener};
 use botlab_protocol::{HostMsg, Twist};
+
+use super::num;
 
 #[derive(Subcommand)]
 pub enum LinkCmd {
@@ -34,8 +36,8 @@ pub struct PortArgs {
 pub struct StatsArgs {
     #[command(flatten)]
     port: PortArgs,
-    /// Seconds to listen.
-    #[arg(long, default_value_t = 3.0)]
+    /// Seconds to listen (up to a day).
+    #[arg(long, default_value_t = 3.0, value_parser = num::seconds)]
     seconds: f64,
     /// Print one JSON object.
     #[arg(long)]
@@ -46,15 +48,21 @@ pub struct StatsArgs {
 pub struct DriveArgs {
     #[command(flatten)]
     port: PortArgs,
-    /// Forward speed, m/s.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    /// Forward speed, m/s (clamped to --max-v).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = num::finite_f32)]
     v: f32,
-    /// Turn rate, rad/s.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    /// Turn rate, rad/s (clamped to --max-omega).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = num::finite_f32)]
     omega: f32,
-    /// Seconds to drive.
-    #[arg(long, default_value_t = 1.0)]
+    /// Seconds to drive (up to a day).
+    #[arg(long, default_value_t = 1.0, value_parser = num::seconds)]
     seconds: f64,
+    /// The robot's top speed, m/s.
+    #[arg(long, default_value_t = CommandLimits::default().max_v_m_s, value_parser = num::positive_f32)]
+    max_v: f32,
+    /// The robot's top turn rate, rad/s.
+    #[arg(long, default_value_t = CommandLimits::default().max_omega_rad_s, value_parser = num::positive_f32)]
+    max_omega: f32,
 }
 
 pub fn run(cmd: LinkCmd) -> Result<ExitCode> {
@@ -64,23 +72,23 @@ pub fn run(cmd: LinkCmd) -> Result<ExitCode> {
     }
 }
 
-fn connect(p: &PortArgs) -> Result<Link> {
+fn connect(p: &PortArgs, limits: CommandLimits) -> Result<Link> {
     let opener = SerialOpener {
         path: p.port.clone(),
         baud: p.baud,
     };
-    let link = Link::start(
-        Box::new(opener),
-        LinkConfig::default(),
-        Arc::new(WallClock::new()),
-    );
+    let config = LinkConfig {
+        limits,
+        ..LinkConfig::default()
+    };
+    let link = Link::start(Box::new(opener), config, Arc::new(WallClock::new()));
     link.wait_connected(Duration::from_secs(3))
         .with_context(|| format!("connecting to {}", p.port.display()))?;
     Ok(link)
 }
 
 fn stats(a: StatsArgs) -> Result<ExitCode> {
-    let link = connect(&a.port)?;
+    let link = connect(&a.port, CommandLimits::default())?;
     std::thread::sleep(Duration::from_secs_f64(a.seconds));
     let st = link.stats();
     let state = link.state();
@@ -140,17 +148,43 @@ fn stats(a: StatsArgs) -> Result<ExitCode> {
 }
 
 fn drive(a: DriveArgs) -> Result<ExitCode> {
-    let link = connect(&a.port)?;
+    let limits = CommandLimits {
+        max_v_m_s: a.max_v,
+        max_omega_rad_s: a.max_omega,
+    };
+    let cmd = HostMsg::Twist(Twist {
+        v_m_s: a.v,
+        omega_rad_s: a.omega,
+    });
+    // The values are finite (checked by the parser), so only clamping can happen here.
+    let limited = limits.apply(&cmd)?;
+    if let (true, HostMsg::Twist(t)) = (limited.clamped, &limited.msg) {
+        eprintln!(
+            "botlab: note: --v {} --omega {} is beyond the robot's limits (--max-v {}, --max-omega {}): driving at --v {} --omega {}",
+            a.v, a.omega, a.max_v, a.max_omega, t.v_m_s, t.omega_rad_s
+        );
+    }
+    let link = connect(&a.port, limits)?;
+    let nacks = link.stats().nacks;
     let start = Instant::now();
     while start.elapsed().as_secs_f64() < a.seconds {
-        link.send(HostMsg::Twist(Twist {
-            v_m_s: a.v,
-            omega_rad_s: a.omega,
-        }));
+        link.send(limited.msg.clone())?;
         std::thread::sleep(Duration::from_millis(20));
+        if link.stats().nacks > nacks {
+            break;
+        }
     }
-    link.send(HostMsg::Stop);
+    link.send(HostMsg::Stop)?;
     std::thread::sleep(Duration::from_millis(50));
+    if link.stats().nacks > nacks {
+        let reason = link
+            .last_nack()
+            .map_or_else(|| "no reason".into(), |n| format!("{:?}", n.reason));
+        anyhow::bail!(
+            "{}: the motor controller refused the command ({reason}); sent Stop",
+            a.port.port.display()
+        );
+    }
     if let Some(t) = link.telemetry() {
         let p = t.telemetry.pose;
         println!(

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod eval;
 pub mod link;
+pub mod num;
 pub mod plan;
 pub mod sim;
 pub mod slam;

@@ -8,6 +8,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
+use super::num;
+
 use botlab_sim::{
     Faults, Pose, ServeOptions, Sim, SimConfig, SimServer, Transport, World, WorldConfig,
 };
@@ -390,23 +392,25 @@ fn record(a: RecordArgs) -> Result<ExitCode> {
 pub struct ServeArgs {
     #[command(flatten)]
     world: WorldArgs,
-    /// Simulated seconds per wall second.
-    #[arg(long, default_value_t = 1.0)]
+    /// Simulated seconds per wall second (above 0, at most 1000).
+    #[arg(long, default_value_t = 1.0, value_parser = |s: &str| num::in_range(s, 1e-3, 1000.0))]
     speed: f64,
-    /// A stable symlink to the pseudo-terminal (follows it across replugs).
+    /// A stable symlink to the pseudo-terminal (follows it across replugs). It must not
+    /// exist, or be a symlink to a pseudo-terminal (a leftover of an earlier run): nothing
+    /// else is ever replaced.
     #[arg(long, default_value = "/tmp/botlab-sim-tty")]
     link: PathBuf,
-    /// Probability that a byte is lost, each direction.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability that a byte is lost, each direction (0 to 1).
+    #[arg(long, default_value_t = 0.0, value_parser = num::probability)]
     drop: f64,
-    /// Probability that a byte is corrupted, each direction.
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability that a byte is corrupted, each direction (0 to 1).
+    #[arg(long, default_value_t = 0.0, value_parser = num::probability)]
     corrupt: f64,
-    /// Latency added to every byte, ms of simulation time.
-    #[arg(long, default_value_t = 0)]
+    /// Latency added to every byte, ms of simulation time (at most 10000).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=10_000))]
     delay_ms: u64,
-    /// Stop after this many wall seconds (default: run until killed).
-    #[arg(long)]
+    /// Stop after this many wall seconds (default: run until SIGINT or SIGTERM; up to a day).
+    #[arg(long, value_parser = num::seconds)]
     seconds: Option<f64>,
 }
 
@@ -454,8 +458,12 @@ fn serve(a: ServeArgs) -> Result<ExitCode> {
     );
     let tty = std::io::stdout().is_terminal();
     let start = Instant::now();
+    let term = botlab::signals::termination_flag().context("installing signal handlers")?;
     loop {
-        std::thread::sleep(Duration::from_millis(250));
+        std::thread::sleep(Duration::from_millis(50));
+        if term.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
         if let Some(s) = a.seconds {
             if start.elapsed().as_secs_f64() >= s {
                 break;
@@ -476,6 +484,8 @@ fn serve(a: ServeArgs) -> Result<ExitCode> {
     }
     let (to_mcu, to_host) = server.fault_stats();
     let t = server.with_sim(|s| s.time_us());
+    // Removes the link (if it is still ours) before saying goodbye.
+    drop(server);
     println!(
         "\nbotlab sim: {:.1} s simulated; bytes to the MCU {} ({} dropped, {} corrupted), to the host {} ({} dropped, {} corrupted)",
         t as f64 * 1e-6,

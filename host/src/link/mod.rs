@@ -10,8 +10,10 @@
 //! Commands are never queued across a disconnect: a motion command that could not be sent
 //! when it was current is dropped (and counted), so a reconnect never replays stale motion.
 
+mod limits;
 mod port;
 
+pub use limits::{CommandError, CommandLimits, Limited};
 pub use port::{PipeOpener, Port, PortOpener, SerialOpener};
 
 use std::collections::{HashMap, VecDeque};
@@ -42,6 +44,8 @@ pub struct LinkConfig {
     pub reconnect_min_ms: u64,
     /// Longest wait between attempts, ms (wall clock).
     pub reconnect_max_ms: u64,
+    /// Motion commands are clamped to these before they go out (see [`Link::send`]).
+    pub limits: CommandLimits,
 }
 
 impl Default for LinkConfig {
@@ -52,6 +56,7 @@ impl Default for LinkConfig {
             silence_ms: 500,
             reconnect_min_ms: 20,
             reconnect_max_ms: 250,
+            limits: CommandLimits::default(),
         }
     }
 }
@@ -117,6 +122,10 @@ pub struct LinkStats {
     pub params_resent: u64,
     /// Commands dropped because no MCU was connected.
     pub commands_dropped: u64,
+    /// Motion commands reduced to the configured limits.
+    pub commands_clamped: u64,
+    /// Motion commands refused before sending (NaN or infinite values).
+    pub commands_refused: u64,
     /// Last round trip command -> Ack, us (host clock).
     pub rtt_us_last: u64,
     /// Mean round trip, us.
@@ -184,6 +193,7 @@ impl Inner {
 /// port.
 pub struct Link {
     inner: Arc<Inner>,
+    limits: CommandLimits,
     port_name: String,
     thread: Option<JoinHandle<()>>,
 }
@@ -228,19 +238,31 @@ impl Link {
             .ok();
         Self {
             inner,
+            limits: config.limits,
             port_name,
             thread,
         }
     }
 
-    /// Queues a command; dropped (and counted) unless an MCU is connected.
-    pub fn send(&self, msg: HostMsg) {
+    /// Queues a command; dropped (and counted) unless an MCU is connected. A motion command
+    /// is first clamped to the configured [`CommandLimits`] (counted, and returned as
+    /// `clamped`); one with a NaN or infinite value is refused (counted, and an error).
+    pub fn send(&self, msg: HostMsg) -> Result<Limited, CommandError> {
         let mut s = self.inner.lock();
+        let limited = match self.limits.apply(&msg) {
+            Ok(l) => l,
+            Err(e) => {
+                s.stats.commands_refused += 1;
+                return Err(e);
+            }
+        };
+        s.stats.commands_clamped += u64::from(limited.clamped);
         if matches!(s.state, LinkState::Connected { .. }) {
-            s.queue.push_back(msg);
+            s.queue.push_back(limited.msg.clone());
         } else {
             s.stats.commands_dropped += 1;
         }
+        Ok(limited)
     }
 
     /// Sets the MCU's parameters now and again after every MCU reset.

@@ -7,6 +7,7 @@ pub mod rng;
 pub mod robot;
 pub mod serve;
 pub mod sim;
+pub mod tty_link;
 pub mod world;
 
 pub use botlab_protocol as protocol;

@@ -9,7 +9,7 @@
 
 use std::collections::VecDeque;
 use std::io;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -19,6 +19,7 @@ use serialport::{SerialPort, TTYPort};
 
 use crate::rng::Rng;
 use crate::sim::Sim;
+use crate::tty_link::TtyLink;
 
 /// Simulation time, shared with whoever needs the simulated clock (a host under test).
 #[derive(Debug, Clone, Default)]
@@ -287,19 +288,20 @@ pub struct SimServer {
     shared: Arc<Mutex<Shared>>,
     clock: SimClock,
     transport: Transport,
+    /// The stable symlink of [`Transport::Pty`], when asked for.
+    tty_link: Option<Mutex<TtyLink>>,
     thread: Option<JoinHandle<()>>,
 }
 
-fn relink(link: &Path, target: &Path) -> io::Result<()> {
-    let tmp = link.with_extension("botlab-tmp");
-    let _ = std::fs::remove_file(&tmp);
-    std::os::unix::fs::symlink(target, &tmp)?;
-    std::fs::rename(&tmp, link)
-}
-
 impl SimServer {
-    /// Starts serving `sim`.
+    /// Starts serving `sim`. With [`Transport::Pty`] and a link path, that path must be
+    /// absent or a symlink to a pseudo-terminal (see [`TtyLink`]); anything else there is an
+    /// error and stays as it was.
     pub fn start(sim: Sim, options: ServeOptions) -> io::Result<Self> {
+        let tty_link = match &options.transport {
+            Transport::Pty { link: Some(l) } => Some(Mutex::new(TtyLink::claim(l)?)),
+            _ => None,
+        };
         let seed = sim.time_us() ^ 0x5EED;
         let clock = SimClock::default();
         clock.set(sim.time_us());
@@ -316,6 +318,7 @@ impl SimServer {
             shared: shared.clone(),
             clock: clock.clone(),
             transport: options.transport.clone(),
+            tty_link,
             thread: None,
         };
         server.plug()?;
@@ -375,8 +378,8 @@ impl SimServer {
         }
         s.to_mcu.clear();
         s.to_host.clear();
-        if let Transport::Pty { link: Some(l) } = &self.transport {
-            let _ = std::fs::remove_file(l);
+        if let Some(l) = &self.tty_link {
+            lock(l).remove();
         }
     }
 
@@ -384,10 +387,10 @@ impl SimServer {
     pub fn plug(&self) -> io::Result<()> {
         let mut s = self.lock();
         match &self.transport {
-            Transport::Pty { link } => {
+            Transport::Pty { .. } => {
                 let wire = PtyWire::open()?;
-                if let Some(l) = link {
-                    relink(l, &wire.path)?;
+                if let Some(l) = &self.tty_link {
+                    lock(l).point_at(&wire.path)?;
                 }
                 s.path = Some(wire.path.clone());
                 s.wire = Some(Box::new(wire));
@@ -418,9 +421,7 @@ impl Drop for SimServer {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
-        if let Transport::Pty { link: Some(l) } = &self.transport {
-            let _ = std::fs::remove_file(l);
-        }
+        // The link removes itself (if it is still the one made here) as it drops.
     }
 }
 
