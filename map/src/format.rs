@@ -75,12 +75,8 @@ pub fn parse_botlab_map(text: &str, file: &str) -> Result<OccupancyGrid, MapPars
             format!("header field meters_per_cell: must be positive, found {res}"),
         ));
     }
-    if width.saturating_mul(height) > 100_000_000 {
-        return Err(err(
-            hline,
-            format!("header: {width} x {height} cells is too large"),
-        ));
-    }
+    crate::limits::check_grid(width, height, res, (ox, oy))
+        .map_err(|what| err(hline, format!("header: {what}")))?;
     let mut grid = OccupancyGrid::new(width, height, res, ox, oy);
     let mut n = 0;
     let mut last_line = hline;

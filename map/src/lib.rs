@@ -3,6 +3,7 @@
 
 mod format;
 mod grid;
+pub mod limits;
 pub mod pgm;
 pub mod png;
 

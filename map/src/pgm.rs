@@ -63,9 +63,8 @@ pub fn parse_map_yaml(text: &str, file: &str) -> Result<MapYaml, MapParseError> 
             "image" => image = Some(value.trim_matches(|c| c == '"' || c == '\'').to_string()),
             "resolution" => {
                 let r = num(value)?;
-                if !(r > 0.0 && r.is_finite()) {
-                    return Err(err(file, line, format!("resolution: {r} must be positive")));
-                }
+                crate::limits::check_grid(0, 0, r, (0.0, 0.0))
+                    .map_err(|what| err(file, line, format!("resolution: {what}")))?;
                 resolution = Some(r);
             }
             "origin" => {
@@ -82,7 +81,9 @@ pub fn parse_map_yaml(text: &str, file: &str) -> Result<MapYaml, MapParseError> 
                     ));
                 }
                 let o = [num(parts[0])?, num(parts[1])?, num(parts[2])?];
-                if o[2].abs() > 1e-9 {
+                crate::limits::check_grid(0, 0, 1.0, (o[0], o[1]))
+                    .map_err(|what| err(file, line, format!("origin: {what}")))?;
+                if o[2].is_nan() || o[2].abs() > 1e-9 {
                     return Err(err(
                         file,
                         line,
@@ -186,10 +187,11 @@ pub fn parse_pgm(bytes: &[u8], file: &str) -> Result<Pgm, MapParseError> {
             format!("bad size {width}x{height} or maxval {maxval}"),
         ));
     }
-    let n = width
-        .checked_mul(height)
-        .ok_or_else(|| err(file, line, "image too large"))?;
-    let mut pixels = Vec::with_capacity(n);
+    // The size is checked before anything is allocated for it.
+    crate::limits::check_cells(width, height)
+        .map_err(|what| err(file, line, format!("image size: {what}")))?;
+    let n = width * height;
+    let mut pixels = Vec::new();
     if magic == "P5" {
         pos += 1; // the single whitespace byte after maxval
         let bpp = if maxval < 256 { 1 } else { 2 };
@@ -205,6 +207,7 @@ pub fn parse_pgm(bytes: &[u8], file: &str) -> Result<Pgm, MapParseError> {
             ));
         }
         let data = &bytes[pos..pos + need];
+        pixels.reserve_exact(n);
         if bpp == 1 {
             pixels.extend(data.iter().map(|&b| u16::from(b)));
         } else {

@@ -7,6 +7,8 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 
+use super::num;
+
 use botlab::map::{parse_botlab_map, OccupancyGrid};
 use botlab::planning::suite::{self, Case, CaseResult, PlannerKind};
 use botlab::planning::{
@@ -20,6 +22,27 @@ pub enum PlannerArg {
     All,
 }
 
+/// The planner of `botlab plan` (one path, so no `all`).
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OnePlanner {
+    Astar2d,
+    Astar3d,
+}
+
+/// A heuristic weight: finite, at least 1.
+fn weight(s: &str) -> Result<f64, String> {
+    num::in_range(s, 1.0, 1e6)
+}
+
+/// Heading bins of 3D A*: 8 or 16.
+fn bins(s: &str) -> Result<usize, String> {
+    match s.trim() {
+        "8" => Ok(8),
+        "16" => Ok(16),
+        _ => Err(format!("`{s}`: 3D A* has 8 or 16 heading bins")),
+    }
+}
+
 #[derive(Args)]
 pub struct PlanTestArgs {
     /// Directory of NAME.map + NAME_poses*.txt pairs (the course's data/astar).
@@ -28,14 +51,15 @@ pub struct PlanTestArgs {
     /// Planner(s) to run; `all` runs 2D and 3D, each plain and weighted (TABLE VII).
     #[arg(long, value_enum, default_value_t = PlannerArg::All)]
     planner: PlannerArg,
-    /// Heuristic weight of the weighted variants (with `all`), or of the one planner chosen.
-    #[arg(long)]
+    /// Heuristic weight (at least 1) of the weighted variants (with `all`), or of the one
+    /// planner chosen.
+    #[arg(long, value_parser = weight)]
     weight: Option<f64>,
-    /// Times each query is planned (for timing).
-    #[arg(long, default_value_t = 5)]
-    repeats: usize,
+    /// Times each query is planned (for timing; 1 to 1000).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    repeats: u16,
     /// Heading bins of 3D A* (8 or 16).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = bins)]
     bins: usize,
     /// Print one JSON object.
     #[arg(long)]
@@ -43,8 +67,8 @@ pub struct PlanTestArgs {
 }
 
 fn read_map(path: &Path) -> Result<OccupancyGrid> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = botlab::map::limits::read_text(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     Ok(parse_botlab_map(&text, &path.display().to_string())?)
 }
 
@@ -92,7 +116,7 @@ pub fn load_cases(dir: &Path) -> Result<(Vec<Case>, Vec<String>)> {
                 .to_string_lossy()
                 .to_string();
             let name = format!("{stem}{}", &fname[prefix.len()..fname.len() - 4]);
-            let parsed = std::fs::read_to_string(pf)
+            let parsed = botlab::map::limits::read_text(pf)
                 .map_err(|e| format!("cannot read {}: {e}", pf.display()))
                 .and_then(|t| {
                     suite::parse_poses(&t, &pf.display().to_string()).map_err(|e| e.to_string())
@@ -108,8 +132,13 @@ pub fn load_cases(dir: &Path) -> Result<(Vec<Case>, Vec<String>)> {
         }
     }
     if cases.is_empty() {
+        let why = if errors.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", errors.join("; "))
+        };
         bail!(
-            "no NAME.map + NAME_poses.txt pair could be read in {}",
+            "no NAME.map + NAME_poses.txt pair could be read in {}{why}",
             dir.display()
         );
     }
@@ -124,9 +153,6 @@ pub fn plan_test(a: PlanTestArgs) -> Result<ExitCode> {
         PlannerArg::All => variants.extend([(two, 1.0), (two, w), (three, 1.0), (three, w)]),
         PlannerArg::Astar2d => variants.push((two, a.weight.unwrap_or(1.0))),
         PlannerArg::Astar3d => variants.push((three, a.weight.unwrap_or(1.0))),
-    }
-    if variants.iter().any(|v| v.1.is_nan() || v.1 < 1.0) {
-        bail!("--weight must be at least 1");
     }
     let (loaded, load_errors) = load_cases(&a.dir)?;
     for e in &load_errors {
@@ -146,7 +172,13 @@ pub fn plan_test(a: PlanTestArgs) -> Result<ExitCode> {
                 ..CostConfig::default()
             };
             cases.push(suite::run_case(
-                name, grid, &distances, queries, kind, cost, a.repeats,
+                name,
+                grid,
+                &distances,
+                queries,
+                kind,
+                cost,
+                usize::from(a.repeats),
             ));
         }
     }
@@ -219,14 +251,14 @@ pub struct PlanArgs {
     /// Goal `X,Y[,THETA]`; a THETA asks 3D A* for a final heading.
     #[arg(long, allow_hyphen_values = true)]
     to: String,
-    /// astar2d or astar3d.
-    #[arg(long, value_enum, default_value_t = PlannerArg::Astar3d)]
-    planner: PlannerArg,
-    /// Heuristic weight (>= 1).
-    #[arg(long, default_value_t = 1.0)]
+    /// The planner.
+    #[arg(long, value_enum, default_value_t = OnePlanner::Astar3d)]
+    planner: OnePlanner,
+    /// Heuristic weight (at least 1).
+    #[arg(long, default_value_t = 1.0, value_parser = weight)]
     weight: f64,
-    /// Robot radius, m.
-    #[arg(long, default_value_t = 0.1)]
+    /// Robot radius, m (0 to 10).
+    #[arg(long, default_value_t = 0.1, value_parser = |s: &str| num::in_range(s, 0.0, 10.0))]
     radius: f64,
     /// Shorten the path by line of sight (staying safe).
     #[arg(long)]
@@ -253,9 +285,6 @@ fn parse_pose(s: &str, flag: &str) -> Result<(f64, f64, Option<f64>)> {
 }
 
 pub fn plan(a: PlanArgs) -> Result<ExitCode> {
-    if a.weight.is_nan() || a.weight < 1.0 {
-        bail!("--weight must be at least 1, found {}", a.weight);
-    }
     let grid = read_map(&a.map)?;
     let from = parse_pose(&a.from, "--from")?;
     let to = parse_pose(&a.to, "--to")?;
@@ -276,13 +305,13 @@ pub fn plan(a: PlanArgs) -> Result<ExitCode> {
     );
     let (mut p2, mut p3) = (AStar2d::new(cost), AStar3d::new(cost, 8));
     match a.planner {
-        PlannerArg::Astar2d => p2.prepare(&distances),
-        _ => p3.prepare(&distances),
+        OnePlanner::Astar2d => p2.prepare(&distances),
+        OnePlanner::Astar3d => p3.prepare(&distances),
     }
     let t = Instant::now();
     let result: Result<GridPath, _> = match a.planner {
-        PlannerArg::Astar2d => p2.plan(&distances, s, g),
-        _ => p3.plan(&distances, s, from.2.unwrap_or(0.0), g, to.2),
+        OnePlanner::Astar2d => p2.plan(&distances, s, g),
+        OnePlanner::Astar3d => p3.plan(&distances, s, from.2.unwrap_or(0.0), g, to.2),
     };
     let us = t.elapsed().as_secs_f64() * 1e6;
     let p = result.with_context(|| {

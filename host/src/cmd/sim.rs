@@ -33,14 +33,8 @@ pub struct WorldArgs {
 }
 
 fn parse_pose(s: &str) -> Result<Pose, String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| {
-            p.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("`{p}` is not a number"))
-        })
-        .collect::<Result<_, _>>()?;
+    // Finite numbers only; whether the pose is on the map and free is the world's check.
+    let v: Vec<f64> = s.split(',').map(num::finite).collect::<Result<_, _>>()?;
     match v[..] {
         [x, y, theta] => Ok(Pose::new(x, y, theta)),
         _ => Err(format!("expected X,Y,THETA, found {} numbers", v.len())),
@@ -82,12 +76,12 @@ pub struct MissionArgs {
     /// Print summary.json's object on stdout.
     #[arg(long)]
     json: bool,
-    /// Give up after this much simulated time, s.
-    #[arg(long, default_value_t = 1200.0)]
+    /// Give up after this much simulated time, s (at most a day).
+    #[arg(long, default_value_t = 1200.0, value_parser = num::seconds)]
     max_sim_s: f64,
-    /// SLAM particles.
-    #[arg(long, default_value_t = 300)]
-    particles: usize,
+    /// SLAM particles (1 to 100000).
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    particles: u32,
     /// Skip the MCAP recording.
     #[arg(long)]
     no_record: bool,
@@ -96,6 +90,9 @@ pub struct MissionArgs {
     #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
     seeds: Option<(u64, u64)>,
 }
+
+/// The most seeds one `--seeds` run takes.
+const MAX_SEEDS: u64 = 10_000;
 
 fn parse_seeds(s: &str) -> Result<(u64, u64), String> {
     let num = |p: &str| {
@@ -109,6 +106,12 @@ fn parse_seeds(s: &str) -> Result<(u64, u64), String> {
     };
     if a > b {
         return Err(format!("{a} is after {b}: expected FIRST-LAST"));
+    }
+    if b - a >= MAX_SEEDS {
+        return Err(format!(
+            "{a}-{b} is {} seeds; at most {MAX_SEEDS} in one run",
+            u128::from(b - a) + 1
+        ));
     }
     Ok((a, b))
 }
@@ -152,7 +155,7 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
     let cfg = botlab::runtime::MissionConfig {
         seed: a.world.seed,
         max_sim_s: a.max_sim_s,
-        particles: a.particles.max(1),
+        particles: a.particles as usize,
         record: !a.no_record,
     };
     if let Some(seeds) = a.seeds {
@@ -330,8 +333,8 @@ fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_jso
 pub struct RecordArgs {
     #[command(flatten)]
     world: WorldArgs,
-    /// Simulated seconds.
-    #[arg(long, default_value_t = 60.0)]
+    /// Simulated seconds (at most an hour: the recording is kept in memory until written).
+    #[arg(long, default_value_t = 60.0, value_parser = |s: &str| num::in_range(s, 1e-3, 3600.0))]
     seconds: f64,
     /// Teleport the robot at `T,X,Y,THETA` (s, m, m, rad): the kidnapped robot.
     #[arg(long, allow_hyphen_values = true)]
@@ -354,9 +357,9 @@ fn record(a: RecordArgs) -> Result<ExitCode> {
         Some(s) => {
             let v: Vec<f64> = s
                 .split(',')
-                .map(|p| p.trim().parse::<f64>())
+                .map(num::finite)
                 .collect::<Result<_, _>>()
-                .map_err(|_| anyhow::anyhow!("--kidnap {s}: expected T,X,Y,THETA"))?;
+                .map_err(|e| anyhow::anyhow!("--kidnap {s}: expected T,X,Y,THETA: {e}"))?;
             let [t, x, y, th] = v[..] else {
                 anyhow::bail!("--kidnap {s}: expected 4 numbers, found {}", v.len());
             };

@@ -195,7 +195,7 @@ pub const NEIGHBORS_8: [(i32, i32); 8] = [
 /// Buffers of the 1-D transform (lower envelope of parabolas).
 struct Scratch {
     v: Vec<usize>,
-    z: Vec<f32>,
+    z: Vec<f64>,
 }
 
 impl Scratch {
@@ -206,7 +206,8 @@ impl Scratch {
         }
     }
 
-    /// `out[q] = min_p (q - p)^2 + f[p]`.
+    /// `out[q] = min_p (q - p)^2 + f[p]`, in `f64` inside: `q^2` needs more than an `f32`'s
+    /// 24 bits once `q` passes 4096, and the intersections subtract such squares.
     fn transform(&mut self, f: &[f32], out: &mut [f32]) {
         let n = f.len();
         if n == 0 {
@@ -215,32 +216,33 @@ impl Scratch {
         let (v, z) = (&mut self.v, &mut self.z);
         let mut k = 0usize;
         v[0] = 0;
-        z[0] = f32::NEG_INFINITY;
-        z[1] = f32::INFINITY;
+        z[0] = f64::NEG_INFINITY;
+        z[1] = f64::INFINITY;
+        let sq = |p: usize| (p as f64) * (p as f64);
         for q in 1..n {
-            let fq = f[q] + (q * q) as f32;
+            let fq = f64::from(f[q]) + sq(q);
             loop {
                 let p = v[k];
-                let s = (fq - (f[p] + (p * p) as f32)) / (2.0 * (q - p) as f32);
+                let s = (fq - (f64::from(f[p]) + sq(p))) / (2.0 * (q - p) as f64);
                 if s <= z[k] && k > 0 {
                     k -= 1;
                 } else {
                     k += 1;
                     v[k] = q;
                     z[k] = s;
-                    z[k + 1] = f32::INFINITY;
+                    z[k + 1] = f64::INFINITY;
                     break;
                 }
             }
         }
         k = 0;
         for (q, o) in out.iter_mut().enumerate() {
-            while z[k + 1] < q as f32 {
+            while z[k + 1] < q as f64 {
                 k += 1;
             }
             let p = v[k];
-            let d = q as f32 - p as f32;
-            *o = d * d + f[p];
+            let d = q as f64 - p as f64;
+            *o = (d * d + f64::from(f[p])) as f32;
         }
     }
 }
@@ -248,6 +250,19 @@ impl Scratch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn distance_transform_is_right_at_cell_indices_above_65k() {
+        // One row of 70,000 cells with obstacles at 69,990 and 5: the cell at 69,988 is two
+        // cells (0.10 m) from the first.
+        let mut g = grid_with(&[(69_990, 0), (5, 0)], 70_000, 1);
+        g.resolution_m = 0.05;
+        let d = ObstacleDistanceGrid::new(&g, DistanceConfig::default());
+        for (x, cells) in [(69_988, 2.0), (69_999, 9.0), (40_000, 29_990.0), (0, 5.0)] {
+            let got = d.distance_m((x, 0));
+            assert!((got - cells * 0.05).abs() < 1e-3, "cell {x}: {got} m");
+        }
+    }
 
     fn grid_with(obstacles: &[Cell], w: usize, h: usize) -> OccupancyGrid {
         let mut g = OccupancyGrid::new(w, h, 0.05, 0.0, 0.0);

@@ -52,7 +52,8 @@ pub fn parse_poses(text: &str, file: &str) -> Result<Vec<Query>, PosesParseError
             format!("expected the number of queries, found `{first}`"),
         )
     })?;
-    let mut out = Vec::with_capacity(n);
+    // Grown as the queries are read: the announced count is only a claim.
+    let mut out = Vec::new();
     for (ln, l) in lines {
         if out.len() == n {
             return Err(err(

@@ -65,6 +65,20 @@ pub enum WorldError {
     /// Neither a shipped world nor a file with a known extension.
     #[error("unknown world `{0}`: give a shipped world (maze, arena) or a .map or .yaml file")]
     Unknown(String),
+    /// The start pose is not a finite pose on the map.
+    #[error(
+        "start pose ({x:.3e}, {y:.3e}, {theta:.3e}) is not a finite pose on the map of {world}"
+    )]
+    StartInvalid {
+        /// World name.
+        world: String,
+        /// x, m.
+        x: f64,
+        /// y, m.
+        y: f64,
+        /// Heading, rad.
+        theta: f64,
+    },
     /// The start pose is inside a wall.
     #[error("start pose ({x:.3}, {y:.3}) is not free in {world}")]
     StartBlocked {
@@ -90,7 +104,7 @@ pub struct World {
 }
 
 fn read(path: &Path) -> Result<Vec<u8>, WorldError> {
-    std::fs::read(path).map_err(|source| WorldError::Io {
+    botlab_map::limits::read_file(path).map_err(|source| WorldError::Io {
         path: path.display().to_string(),
         source,
     })
@@ -131,6 +145,13 @@ impl World {
                 let yaml = parse_map_yaml(&text, spec)?;
                 let image = path.parent().unwrap_or(Path::new(".")).join(&yaml.image);
                 let pgm = parse_pgm(&read(&image)?, &image.display().to_string())?;
+                let origin = (yaml.origin[0], yaml.origin[1]);
+                botlab_map::limits::check_grid(pgm.width, pgm.height, yaml.resolution_m, origin)
+                    .map_err(|what| MapParseError {
+                        file: spec.to_string(),
+                        line: 0,
+                        what,
+                    })?;
                 grid_from_pgm(&yaml, &pgm)
             }
             _ => return Err(WorldError::Unknown(spec.to_string())),
@@ -140,6 +161,21 @@ impl World {
 
     /// Sets the start pose; it must leave a disc of `radius_m` free.
     pub fn with_start(mut self, start: Pose, radius_m: f64) -> Result<Self, WorldError> {
+        let g = &self.grid;
+        let on_map = |v: f64, lo: f64, cells: usize| {
+            v.is_finite() && v >= lo && v <= lo + cells as f64 * g.resolution_m
+        };
+        if !(on_map(start.x, g.origin_x_m, g.width)
+            && on_map(start.y, g.origin_y_m, g.height)
+            && start.theta.is_finite())
+        {
+            return Err(WorldError::StartInvalid {
+                world: self.name.clone(),
+                x: start.x,
+                y: start.y,
+                theta: start.theta,
+            });
+        }
         if self.collides(start.x, start.y, radius_m) {
             return Err(WorldError::StartBlocked {
                 world: self.name.clone(),

@@ -1,0 +1,132 @@
+//! Bounds on what an input file may make a program read or allocate, checked before the
+//! allocation, with an error that says which limit and how to raise it.
+//!
+//! The defaults fit every real data set with room to spare (the largest benchmark log is
+//! 19 MB of text; a 100 m square at 1 cm is 10^8 cells); the environment variables
+//! `BOTLAB_MAX_FILE_BYTES` and `BOTLAB_MAX_CELLS` raise or lower them.
+
+use std::io::{self, Read};
+use std::path::Path;
+
+/// The largest file read into memory by default, bytes (1 GiB).
+pub const DEFAULT_MAX_FILE_BYTES: u64 = 1 << 30;
+/// The most cells of a grid read from a file by default (10^8: a 500 m square at 5 cm,
+/// 100 MB of int8).
+pub const DEFAULT_MAX_CELLS: usize = 100_000_000;
+/// Cell sizes a map may have, m.
+pub const RESOLUTION_RANGE_M: (f64, f64) = (1e-4, 1e3);
+/// How far from the origin of its frame anything may be, m (a continent; beyond it an
+/// `f64` position loses the millimetres a grid needs, and a cell index its range).
+pub const MAX_COORDINATE_M: f64 = 1e6;
+
+fn env_limit(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .filter(|&v| v > 0)
+        .unwrap_or(default)
+}
+
+/// The largest file read into memory, bytes (`BOTLAB_MAX_FILE_BYTES`).
+pub fn max_file_bytes() -> u64 {
+    env_limit("BOTLAB_MAX_FILE_BYTES", DEFAULT_MAX_FILE_BYTES)
+}
+
+/// The most cells of a grid read from a file (`BOTLAB_MAX_CELLS`).
+pub fn max_cells() -> usize {
+    usize::try_from(env_limit("BOTLAB_MAX_CELLS", DEFAULT_MAX_CELLS as u64)).unwrap_or(usize::MAX)
+}
+
+/// Reads a whole file, but no more than [`max_file_bytes`]: a larger file (or an endless
+/// one, such as `/dev/zero`) is an error naming the limit.
+pub fn read_file(path: &Path) -> io::Result<Vec<u8>> {
+    read_bounded(std::fs::File::open(path)?, max_file_bytes())
+}
+
+/// Reads `r` to its end, failing once it passes `max` bytes.
+pub fn read_bounded(r: impl Read, max: u64) -> io::Result<Vec<u8>> {
+    let mut out = Vec::new();
+    r.take(max.saturating_add(1)).read_to_end(&mut out)?;
+    if out.len() as u64 > max {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("larger than the limit of {max} bytes (set BOTLAB_MAX_FILE_BYTES to raise it)"),
+        ));
+    }
+    Ok(out)
+}
+
+/// [`read_file`] as text (invalid UTF-8 is an error).
+pub fn read_text(path: &Path) -> io::Result<String> {
+    String::from_utf8(read_file(path)?)
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("not UTF-8 text: {e}")))
+}
+
+/// Checks a grid's geometry where it enters: a cell size in [`RESOLUTION_RANGE_M`], an
+/// origin and a far corner within [`MAX_COORDINATE_M`], at most [`max_cells`] cells.
+/// Returns what is wrong, in words.
+pub fn check_grid(
+    width: usize,
+    height: usize,
+    resolution_m: f64,
+    origin: (f64, f64),
+) -> Result<(), String> {
+    let (lo, hi) = RESOLUTION_RANGE_M;
+    if !(resolution_m.is_finite() && (lo..=hi).contains(&resolution_m)) {
+        return Err(format!(
+            "resolution {resolution_m} m is outside {lo}..={hi} m"
+        ));
+    }
+    for (name, v) in [("origin x", origin.0), ("origin y", origin.1)] {
+        if !(v.is_finite() && v.abs() <= MAX_COORDINATE_M) {
+            return Err(format!(
+                "{name} {v} m is not within {MAX_COORDINATE_M} m of 0"
+            ));
+        }
+    }
+    let far = (
+        origin.0 + width as f64 * resolution_m,
+        origin.1 + height as f64 * resolution_m,
+    );
+    if far.0.abs() > MAX_COORDINATE_M || far.1.abs() > MAX_COORDINATE_M {
+        return Err(format!(
+            "the map reaches ({:.0}, {:.0}) m, beyond {MAX_COORDINATE_M} m",
+            far.0, far.1
+        ));
+    }
+    check_cells(width, height)
+}
+
+/// Checks a grid's or an image's size: at most [`max_cells`] cells.
+pub fn check_cells(width: usize, height: usize) -> Result<(), String> {
+    let max = max_cells();
+    match width.checked_mul(height) {
+        Some(n) if n <= max => Ok(()),
+        _ => Err(format!(
+            "{width} x {height} cells is more than the limit of {max} (set BOTLAB_MAX_CELLS to raise it)"
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_endless_file_stops_at_the_limit() {
+        let e = read_bounded(io::repeat(0), 1000).unwrap_err();
+        assert!(e.to_string().contains("limit of 1000 bytes"), "{e}");
+        assert_eq!(read_bounded(&[1u8, 2, 3][..], 3).unwrap(), vec![1, 2, 3]);
+    }
+
+    #[test]
+    fn grid_geometry_is_checked() {
+        assert!(check_grid(100, 100, 0.05, (-2.5, -2.5)).is_ok());
+        assert!(check_grid(100, 100, 1e-300, (0.0, 0.0)).is_err());
+        assert!(check_grid(100, 100, f64::NAN, (0.0, 0.0)).is_err());
+        assert!(check_grid(100, 100, 0.05, (1e300, 0.0)).is_err());
+        assert!(check_grid(100, 100, 0.05, (0.0, f64::NAN)).is_err());
+        assert!(check_grid(100_000, 100_000, 0.05, (0.0, 0.0)).is_err());
+        assert!(check_grid(usize::MAX, 2, 1e-4, (0.0, 0.0)).is_err());
+    }
+}
