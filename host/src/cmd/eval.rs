@@ -20,16 +20,16 @@ pub struct EvalArgs {
     /// A truth trajectory (TUM).
     #[arg(long)]
     truth: Option<PathBuf>,
-    /// Interval of the relative pose error, s.
-    #[arg(long, default_value_t = 1.0)]
+    /// Interval of the relative pose error, s (above 0, at most a day).
+    #[arg(long, default_value_t = 1.0, value_parser = super::num::seconds)]
     rpe_interval: f64,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
 }
 
-fn read(p: &PathBuf) -> Result<String> {
-    std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))
+fn read(p: &std::path::Path) -> Result<String> {
+    botlab::map::limits::read_text(p).with_context(|| format!("{}", p.display()))
 }
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {

@@ -34,9 +34,9 @@ pub struct SlamArgs {
     /// What to run.
     #[arg(long, value_enum, default_value = "full")]
     mode: Mode,
-    /// Particles.
-    #[arg(long, default_value_t = 1000)]
-    particles: usize,
+    /// Particles (1 to 100000).
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    particles: u32,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -47,21 +47,21 @@ pub struct SlamArgs {
     /// track; both meet the target on the BotLab log).
     #[arg(long, value_enum, default_value = "field")]
     sensor: Sensor,
-    /// Score every k-th beam.
-    #[arg(long, default_value_t = 1)]
-    beam_stride: usize,
-    /// Mapping: log-odds added at a hit.
-    #[arg(long, default_value_t = 3)]
+    /// Score every k-th beam (1 to 1000).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    beam_stride: u16,
+    /// Mapping: log-odds added at a hit (1 to 127).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(i8).range(1..=127))]
     hit: i8,
-    /// Mapping: log-odds taken along a beam.
-    #[arg(long, default_value_t = 1)]
+    /// Mapping: log-odds taken along a beam (1 to 127).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(i8).range(1..=127))]
     miss: i8,
-    /// Weight sharpness: weight = exp(sharpness * mean beam log-likelihood).
-    #[arg(long, default_value_t = 20.0)]
+    /// Weight sharpness: weight = exp(sharpness * mean beam log-likelihood) (above 0).
+    #[arg(long, default_value_t = 20.0, value_parser = |s: &str| super::num::in_range(s, 1e-6, 1e6))]
     sharpness: f64,
     /// Lidar odometry when the best particle's mean beam log-likelihood is below this
     /// (default: 2.0 with the endpoint model, -1.0 with the likelihood field).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::num::finite_f32)]
     match_below: Option<f32>,
     /// Never use lidar odometry on a low score.
     #[arg(long)]
@@ -74,7 +74,7 @@ pub struct SlamArgs {
     global: bool,
     /// The lost threshold (default: -0.7 with the likelihood field, 1.6 with the endpoint
     /// model).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::num::finite_f32)]
     lost_below: Option<f32>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
@@ -84,14 +84,30 @@ pub struct SlamArgs {
     quiet: bool,
 }
 
+/// Makes `dir` and proves it writable (a probe file made and removed), so that a bad
+/// `--out` fails before the work rather than after it.
+fn writable_dir(dir: &std::path::Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let probe = dir.join(format!(".botlab-probe-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .with_context(|| format!("{} is not writable", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
 pub fn run(a: SlamArgs) -> Result<ExitCode> {
+    writable_dir(&a.out)?;
     let log = logs::read(&a.log, &LcmConfig::default())?;
     for w in &log.warnings {
         eprintln!("botlab: warning: {w}");
     }
     let map = match &a.map {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+            let text =
+                botlab::map::limits::read_text(p).with_context(|| format!("{}", p.display()))?;
             Some(parse_botlab_map(&text, &p.display().to_string())?)
         }
         None => None,
@@ -108,9 +124,9 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         seed: a.seed,
         ..SlamConfig::for_sensor(kind)
     };
-    config.filter.particles = a.particles.max(1);
+    config.filter.particles = a.particles as usize;
     config.filter.sharpness = a.sharpness;
-    config.sensor.beam_stride = a.beam_stride.max(1);
+    config.sensor.beam_stride = usize::from(a.beam_stride);
     if a.no_match {
         config.match_below_score = None;
     } else if a.match_below.is_some() {
@@ -150,7 +166,6 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     if progress {
         eprintln!("\r[{}] 100.0 %", "#".repeat(30));
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     super::write_file(
         &a.out,
         "trajectory.tum",
@@ -174,13 +189,21 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         img.path(&path, [220, 30, 30]);
         super::write_file(&a.out, "map.png", &img.to_png())?;
     }
+    // The readers bound every time, so the span is small and the difference exact.
     let span_s = match (log.events.first(), log.events.last()) {
-        (Some(f), Some(l)) => (l.t_us() - f.t_us()) as f64 * 1e-6,
+        (Some(f), Some(l)) => l.t_us().saturating_sub(f.t_us()).max(0) as f64 * 1e-6,
         _ => 0.0,
     };
     let reference = log.reference();
-    let vs_reference =
-        (!reference.is_empty()).then(|| truth::evaluate(&slam.trajectory, &reference, 1.0));
+    let vs_reference = (!reference.is_empty())
+        .then(|| truth::evaluate(&slam.trajectory, &reference, 1.0))
+        .filter(|r| r.poses > 0);
+    if !reference.is_empty() && vs_reference.is_none() {
+        eprintln!(
+            "botlab: warning: {}: no pose of the trajectory falls within the reference's time span; nothing to compare",
+            a.log.display()
+        );
+    }
     let summary = serde_json::json!({
         "log": a.log.display().to_string(),
         "mode": format!("{:?}", a.mode).to_lowercase(),
@@ -208,8 +231,8 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         );
         if let Some(r) = vs_reference {
             println!(
-                "vs the log's reference: distance {:.3} +- {:.3} m (max {:.3}), angle {:.3} +- {:.3} rad, ATE {:.3} m",
-                r.distance_error_m.mean, r.distance_error_m.std, r.distance_error_m.max, r.angle_error_rad.mean, r.angle_error_rad.std, r.ate_m
+                "vs the log's reference ({} poses): distance {:.3} +- {:.3} m (max {:.3}), angle {:.3} +- {:.3} rad, ATE {:.3} m",
+                r.poses, r.distance_error_m.mean, r.distance_error_m.std, r.distance_error_m.max, r.angle_error_rad.mean, r.angle_error_rad.std, r.ate_m
             );
         }
     }

@@ -30,8 +30,15 @@ pub struct TruthResult {
 }
 
 /// Compares `est` with `truth` (interpolated at each estimated pose's time; poses outside
-/// the truth's time span are not compared).
+/// the truth's time span are not compared). Either may come in any order: both are taken
+/// in time order.
 pub fn evaluate(est: &[Stamped], truth: &[Stamped], rpe_interval_s: f64) -> TruthResult {
+    let sorted = |v: &[Stamped]| {
+        let mut v = v.to_vec();
+        v.sort_by_key(|s| s.t_us);
+        v
+    };
+    let (est, truth) = (&sorted(est)[..], &sorted(truth)[..]);
     let (t_lo, t_hi) = match (truth.first(), truth.last()) {
         (Some(a), Some(b)) => (a.t_us, b.t_us),
         _ => (0, -1),
@@ -131,5 +138,21 @@ mod tests {
         assert!(r.distance_error_m.mean > 0.1);
         assert!(r.rpe_translation_m.mean < 1e-9 && r.rpe_rotation_rad.mean < 1e-9);
         assert_eq!(r.poses, 100);
+    }
+
+    #[test]
+    fn eval_truth_unsorted_gives_the_same_ate() {
+        let truth: Vec<Stamped> = (0..50)
+            .map(|k| Stamped {
+                t_us: k * 100_000,
+                pose: Pose::new(k as f64 * 0.1, (k as f64 * 0.3).sin(), 0.0),
+            })
+            .collect();
+        let mut shuffled = truth.clone();
+        shuffled.reverse();
+        shuffled.swap(3, 40);
+        let r = evaluate(&truth, &shuffled, 1.0);
+        assert!(r.ate_m < 1e-12, "{}", r.ate_m);
+        assert_eq!(r.poses, 50);
     }
 }

@@ -10,6 +10,7 @@ use std::io::Read;
 
 use crate::slam::{Beam, LaserScan, Pose, Stamped};
 
+use super::check;
 use super::{Event, Log};
 
 /// Reading options.
@@ -25,26 +26,44 @@ impl Default for CarmenConfig {
     }
 }
 
-/// The text of a plain or gzip log; a damaged gzip stream gives what was decoded and a
-/// warning.
-pub fn decompress(bytes: &[u8], name: &str) -> (String, Option<String>) {
-    if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        let mut dec = flate2::read::MultiGzDecoder::new(bytes);
-        let warning = dec.read_to_end(&mut out).err().map(|e| {
-            format!(
-                "{name}: gzip stream damaged after {} bytes of text ({e}); read up to there",
-                out.len()
-            )
-        });
-        (String::from_utf8_lossy(&out).into_owned(), warning)
-    } else {
-        (String::from_utf8_lossy(bytes).into_owned(), None)
-    }
-}
+/// How much larger than its gzip file a log's text may be. Real logs compress 6 to 8
+/// times; a stream that inflates far beyond this is a decompression bomb, not a log.
+pub const MAX_INFLATION: u64 = 40;
 
-fn seconds_to_us(s: f64) -> i64 {
-    (s * 1e6).round() as i64
+/// The text of a plain or gzip log. A gzip stream cut short gives what was decoded and a
+/// warning (what was decoded is sound); a corrupt one (bad deflate data or checksum) is an
+/// error, since the damage may lie anywhere before the point where it shows. The text is
+/// at most [`MAX_INFLATION`] times the file (and 64 MiB at least) and
+/// [`max_file_bytes`](botlab_map::limits::max_file_bytes) at most.
+pub fn decompress(bytes: &[u8], name: &str) -> Result<(String, Option<String>), String> {
+    if !bytes.starts_with(&[0x1f, 0x8b]) {
+        return Ok((String::from_utf8_lossy(bytes).into_owned(), None));
+    }
+    let limit = (bytes.len() as u64)
+        .saturating_mul(MAX_INFLATION)
+        .max(64 << 20)
+        .min(botlab_map::limits::max_file_bytes());
+    let mut out = Vec::new();
+    let dec = flate2::read::MultiGzDecoder::new(bytes);
+    let warning = match dec.take(limit + 1).read_to_end(&mut out) {
+        Ok(_) if out.len() as u64 > limit => {
+            return Err(format!(
+                "{name}: inflates to more than {limit} bytes ({MAX_INFLATION} times the file, or BOTLAB_MAX_FILE_BYTES): not a log"
+            ))
+        }
+        Ok(_) => None,
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Some(format!(
+            "{name}: gzip stream cut short after {} bytes of text; read up to there",
+            out.len()
+        )),
+        Err(e) => {
+            return Err(format!(
+                "{name}: corrupt gzip data ({e}) after {} bytes of text; the damage may be anywhere before it, so nothing is read",
+                out.len()
+            ))
+        }
+    };
+    Ok((String::from_utf8_lossy(&out).into_owned(), warning))
 }
 
 /// Parses the text of a CARMEN log; bad lines are skipped with a warning naming the line.
@@ -95,14 +114,23 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String
     if n == 0 || n > 10_000 {
         return Err(format!("beam count {n} out of range"));
     }
+    // n ranges, 6 pose numbers, then ipc_timestamp, host, logger_timestamp.
+    if f.len() != n + 10 {
+        return Err(format!(
+            "beam count {n} needs {} fields after it, found {}",
+            n + 9,
+            f.len().saturating_sub(1)
+        ));
+    }
     let ranges: Vec<f32> = (0..n)
         .map(|k| num(f, 1 + k, "range"))
         .collect::<Result<_, _>>()?;
-    let x: f64 = num(f, n + 1, "x")?;
-    let y: f64 = num(f, n + 2, "y")?;
-    let theta: f64 = num(f, n + 3, "theta")?;
-    let ts: f64 = num(f, n + 7, "ipc_timestamp")?;
-    let t_us = seconds_to_us(ts);
+    let pose = check::pose(
+        num(f, n + 1, "x")?,
+        num(f, n + 2, "y")?,
+        num(f, n + 3, "theta")?,
+    )?;
+    let t_us = check::seconds_to_us(num(f, n + 7, "ipc_timestamp")?)?;
     let step = std::f32::consts::PI / n as f32;
     let beams = ranges
         .iter()
@@ -124,10 +152,7 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String
             sensor: Pose::default(),
             max_range_m: cfg.max_range_m,
         },
-        Stamped {
-            t_us,
-            pose: Pose::new(x, y, theta),
-        },
+        Stamped { t_us, pose },
     ))
 }
 
@@ -147,20 +172,24 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
         .collect::<Result<_, _>>()?;
     let m: usize = num(f, 8 + n, "remission count")?;
     let base = 9 + n + m;
-    let robot = Pose::new(
+    let robot = check::pose(
         num(f, base + 3, "robot_x")?,
         num(f, base + 4, "robot_y")?,
         num(f, base + 5, "robot_theta")?,
-    );
-    let ts: f64 = num(f, base + 11, "ipc_timestamp")?;
-    let t_us = seconds_to_us(ts);
+    )?;
+    let t_us = check::seconds_to_us(num(f, base + 11, "ipc_timestamp")?)?;
+    if !(start.is_finite() && res.is_finite() && max.is_finite() && max > 0.0) {
+        return Err(format!(
+            "start_angle {start}, resolution {res}, max_range {max}: not finite and positive"
+        ));
+    }
     let beams = ranges
         .iter()
         .enumerate()
         .map(|(k, &r)| Beam {
             t_us,
             angle_rad: start + k as f32 * res,
-            range_m: if r >= max { 0.0 } else { r },
+            range_m: if r >= max || !r.is_finite() { 0.0 } else { r },
         })
         .collect();
     Ok((
@@ -175,12 +204,9 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
 }
 
 fn odom(f: &[&str]) -> Result<Stamped, String> {
-    let pose = Pose::new(num(f, 0, "x")?, num(f, 1, "y")?, num(f, 2, "theta")?);
-    let ts: f64 = num(f, 6, "ipc_timestamp")?;
-    Ok(Stamped {
-        t_us: seconds_to_us(ts),
-        pose,
-    })
+    let pose = check::pose(num(f, 0, "x")?, num(f, 1, "y")?, num(f, 2, "theta")?)?;
+    let t_us = check::seconds_to_us(num(f, 6, "ipc_timestamp")?)?;
+    Ok(Stamped { t_us, pose })
 }
 
 #[cfg(test)]
@@ -201,7 +227,7 @@ mod tests {
         assert!((s.beams[0].angle_rad + std::f32::consts::FRAC_PI_2).abs() < 1e-6);
         assert_eq!(
             log.warnings,
-            vec!["t.clf:4: FLASER: range: `x` is not a number; line skipped"]
+            vec!["t.clf:4: FLASER: beam count 3 needs 12 fields after it, found 3; line skipped"]
         );
     }
 
@@ -214,9 +240,73 @@ mod tests {
             enc.write_all(line.as_bytes()).unwrap();
         }
         let gz = enc.finish().unwrap();
-        let (text, warning) = decompress(&gz[..gz.len() / 2], "t.clf.gz");
-        assert!(warning.unwrap().contains("t.clf.gz: gzip stream damaged"));
+        let (text, warning) = decompress(&gz[..gz.len() / 2], "t.clf.gz").unwrap();
+        assert!(warning.unwrap().contains("t.clf.gz: gzip stream cut short"));
         let log = read(&text, "t.clf.gz", &CarmenConfig::default());
         assert!(log.events.len() > 100, "{}", log.events.len());
+    }
+
+    #[test]
+    fn corrupt_gzip_data_is_an_error_not_a_log() {
+        use std::io::Write;
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        for k in 0..2000 {
+            writeln!(enc, "ODOM {k}.1 0.2 0.3 0 0 0 12.4 host 12.4").unwrap();
+        }
+        let mut gz = enc.finish().unwrap();
+        let n = gz.len();
+        // A flipped bit in the middle: the deflate data may still decode, to wrong text.
+        gz[n / 2] ^= 0x10;
+        let e = decompress(&gz, "t.clf.gz").unwrap_err();
+        assert!(e.contains("t.clf.gz: corrupt gzip data"), "{e}");
+    }
+
+    #[test]
+    fn a_gzip_of_newlines_is_refused_as_a_bomb() {
+        use std::io::Write;
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        let zeros = vec![b'\n'; 1 << 20];
+        for _ in 0..200 {
+            enc.write_all(&zeros).unwrap();
+        }
+        let gz = enc.finish().unwrap();
+        assert!(gz.len() < 1 << 20);
+        let e = decompress(&gz, "bomb.clf.gz").unwrap_err();
+        assert!(e.contains("inflates to more than"), "{e}");
+    }
+
+    #[test]
+    fn carmen_nan_pose_or_timestamp_is_skipped_with_its_line() {
+        let text = "ODOM 0.1 0.2 0.3 0 0 0 12.4 host 12.4\n\
+                    ODOM nan 0.2 0.3 0 0 0 12.5 host 12.5\n\
+                    ODOM 1e300 0.2 0.3 0 0 0 12.5 host 12.5\n\
+                    ODOM 0.1 0.2 0.3 0 0 0 inf host 12.6\n\
+                    ODOM 0.1 0.2 0.3 0 0 0 nan host 12.6\n";
+        let log = read(text, "t.clf", &CarmenConfig::default());
+        assert_eq!(log.events.len(), 1);
+        assert_eq!(log.warnings.len(), 4, "{:?}", log.warnings);
+        assert!(
+            log.warnings[0].starts_with("t.clf:2: ODOM: x NaN"),
+            "{:?}",
+            log.warnings
+        );
+        assert!(
+            log.warnings[2].starts_with("t.clf:4: ODOM: time inf"),
+            "{:?}",
+            log.warnings
+        );
+    }
+
+    #[test]
+    fn flaser_whose_beam_count_disagrees_with_its_fields_is_skipped() {
+        // Says 4 beams but has 3 ranges: the pose would be read as a range.
+        let text = "FLASER 4 1.0 2.5 3.0 0.1 0.2 0.3 0.1 0.2 0.3 12.5 host 12.6\n";
+        let log = read(text, "t.clf", &CarmenConfig::default());
+        assert!(log.events.is_empty());
+        assert!(
+            log.warnings[0].contains("beam count 4 needs 13 fields"),
+            "{:?}",
+            log.warnings
+        );
     }
 }

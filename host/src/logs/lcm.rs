@@ -148,13 +148,26 @@ fn encoders(channel: &str, data: &[u8]) -> Option<(i64, i64, i64)> {
     }
 }
 
-/// Parses an LCM log; reading stops at the first damaged event, with a warning.
+/// The next sync word at or after `from`, if any.
+fn next_sync(bytes: &[u8], from: usize) -> Option<usize> {
+    let sync = SYNC.to_be_bytes();
+    bytes
+        .get(from..)?
+        .windows(4)
+        .position(|w| w == sync)
+        .map(|k| from + k)
+}
+
+/// Parses an LCM log. A damaged event (bad sync word, impossible lengths, a value out of
+/// range) is skipped with a warning and reading goes on at the next sync word, as LCM's own
+/// log reader does; a log cut short is read up to the cut.
 pub fn read(bytes: &[u8], name: &str, cfg: &LcmConfig) -> Log {
     let mut log = Log::default();
     let mut r = Reader { b: bytes, pos: 0 };
     let mut ticks: Vec<(i64, i64, i64)> = Vec::new();
     let mut have_odometry = false;
     let mut skipped: std::collections::BTreeMap<String, usize> = Default::default();
+    let mut bad = super::check::Skipped::default();
     let mut event = 0usize;
     while r.pos < bytes.len() {
         let at = r.pos;
@@ -162,8 +175,8 @@ pub fn read(bytes: &[u8], name: &str, cfg: &LcmConfig) -> Log {
             let sync = r.u32()?;
             let _n = r.i64()?;
             let _t = r.i64()?;
-            let cl = usize::try_from(r.i32()?).ok()?;
-            let dl = usize::try_from(r.i32()?).ok()?;
+            let cl = usize::try_from(r.i32()?).ok();
+            let dl = usize::try_from(r.i32()?).ok();
             Some((sync, cl, dl))
         })();
         let Some((sync, cl, dl)) = header else {
@@ -172,23 +185,49 @@ pub fn read(bytes: &[u8], name: &str, cfg: &LcmConfig) -> Log {
             ));
             break;
         };
-        if sync != SYNC {
-            log.warnings.push(format!(
-                "{name}: bad sync word {sync:#010x} at byte {at} (event {event}); read up to there"
-            ));
-            break;
-        }
-        let (Some(channel), Some(data)) = (r.take(cl), r.take(dl)) else {
-            log.warnings.push(format!("{name}: event {event} at byte {at} is truncated ({cl} + {dl} bytes announced); read up to there"));
-            break;
+        let body = match (sync == SYNC, cl, dl) {
+            (true, Some(cl), Some(dl)) if cl <= 256 => r.take(cl).zip(r.take(dl)),
+            _ => None,
+        };
+        let Some((channel, data)) = body else {
+            // Damaged: go on at the next sync word after this one.
+            match next_sync(bytes, at + 1) {
+                Some(next) => {
+                    bad.add(format!(
+                        "{name}: damaged event at byte {at} (event {event}); resynchronised at byte {next}"
+                    ));
+                    r.pos = next;
+                    event += 1;
+                    continue;
+                }
+                None => {
+                    log.warnings.push(format!(
+                        "{name}: damaged or truncated event at byte {at} (event {event}), no sync word after it; read up to there"
+                    ));
+                    break;
+                }
+            }
         };
         let channel = String::from_utf8_lossy(channel);
+        let checked = |e: Event, bad: &mut super::check::Skipped| match super::check::event(&e) {
+            Ok(()) => Some(e),
+            Err(what) => {
+                bad.add(format!(
+                    "{name}: event {event} at byte {at} ({channel}): {what}; skipped"
+                ));
+                None
+            }
+        };
         let ok = match &*channel {
-            "RPLIDAR_LASER" => laser(data, cfg).map(|s| log.events.push(Event::Scan(s))),
-            "SLAM_POSE" => pose(data).map(|p| log.events.push(Event::Reference(p))),
+            "RPLIDAR_LASER" => laser(data, cfg).map(|s| {
+                log.events.extend(checked(Event::Scan(s), &mut bad));
+            }),
+            "SLAM_POSE" => pose(data).map(|p| {
+                log.events.extend(checked(Event::Reference(p), &mut bad));
+            }),
             "ODOMETRY" => pose(data).map(|p| {
                 have_odometry = true;
-                log.events.push(Event::Odometry(p));
+                log.events.extend(checked(Event::Odometry(p), &mut bad));
             }),
             "MAEBOT_ENCODERS" | "MBOT_ENCODERS" => encoders(&channel, data).map(|t| ticks.push(t)),
             _ => Some(()),
@@ -198,6 +237,7 @@ pub fn read(bytes: &[u8], name: &str, cfg: &LcmConfig) -> Log {
         }
         event += 1;
     }
+    log.warnings.extend(bad.warnings(name, "events"));
     for (ch, n) in skipped {
         log.warnings.push(format!(
             "{name}: {n} {ch} messages could not be decoded (wrong fingerprint or short)"
@@ -269,6 +309,19 @@ mod tests {
         assert_eq!(log.warnings.len(), 1);
         assert!(
             log.warnings[0].starts_with("t.log: truncated event header at byte"),
+            "{:?}",
+            log.warnings
+        );
+        // A damaged event in the middle: reading goes on after it.
+        let mut damaged = event("MAEBOT_ENCODERS", &enc(0, 0, 0));
+        let mut second = event("MAEBOT_ENCODERS", &enc(10, 1200, 1200));
+        second[0] ^= 0xFF;
+        damaged.extend(second);
+        damaged.extend(event("MAEBOT_ENCODERS", &enc(20, 2400, 2400)));
+        let log = read(&damaged, "t.log", &LcmConfig::default());
+        assert_eq!(log.odometry().len(), 2, "{:?}", log.warnings);
+        assert!(
+            log.warnings[0].contains("resynchronised"),
             "{:?}",
             log.warnings
         );

@@ -226,6 +226,7 @@ pub fn read(bytes: &[u8], name: &str) -> Log {
     }
     let mut pos = 8usize;
     let mut topics: HashMap<u16, String> = HashMap::new();
+    let mut skipped = super::check::Skipped::default();
     while pos + 9 <= bytes.len() {
         let op = bytes[pos];
         let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap_or_default());
@@ -252,8 +253,9 @@ pub fn read(bytes: &[u8], name: &str) -> Log {
             OP_MESSAGE if body.len() >= 22 => {
                 let id = u16::from_le_bytes([body[0], body[1]]);
                 let v: Option<Value> = serde_json::from_slice(&body[22..]).ok();
+                let topic = topics.get(&id).map(String::as_str);
                 let ev =
-                    match (topics.get(&id).map(String::as_str), v) {
+                    match (topic, v) {
                         (Some("/scan"), Some(v)) => json_scan(&v).map(Event::Scan),
                         (Some("/odom"), Some(v)) => json_pose(&v)
                             .map(|(t_us, pose)| Event::Odometry(Stamped { t_us, pose })),
@@ -261,13 +263,25 @@ pub fn read(bytes: &[u8], name: &str) -> Log {
                             .map(|(t_us, pose)| Event::Reference(Stamped { t_us, pose })),
                         _ => None,
                     };
-                log.events.extend(ev);
+                let known = matches!(topic, Some("/scan" | "/odom" | "/reference"));
+                match ev.map(|e| super::check::event(&e).map(|()| e)) {
+                    Some(Ok(e)) => log.events.push(e),
+                    Some(Err(what)) => skipped.add(format!(
+                        "{name}: message at byte {pos}: {what}; skipped"
+                    )),
+                    None if known => skipped.add(format!(
+                        "{name}: message at byte {pos} on {}: missing or non-numeric fields; skipped",
+                        topic.unwrap_or_default()
+                    )),
+                    None => {}
+                }
             }
             OP_FOOTER => break,
             _ => {}
         }
         pos = end;
     }
+    log.warnings.extend(skipped.warnings(name, "messages"));
     log
 }
 
@@ -313,5 +327,24 @@ mod tests {
         let cut = read(&bytes[..bytes.len() - 60], "r.mcap");
         assert_eq!(cut.events.len(), 1);
         assert!(cut.warnings[0].contains("truncated"), "{:?}", cut.warnings);
+    }
+
+    #[test]
+    fn mcap_pose_of_1e300_is_skipped_with_a_warning() {
+        let mut w = Writer::new();
+        for (t, x) in [(1_000_000, 1.0), (2_000_000, 1e300), (3_000_000, f64::NAN)] {
+            w.event(&Event::Odometry(Stamped {
+                t_us: t,
+                pose: Pose::new(x, 0.0, 0.0),
+            }));
+        }
+        let log = read(&w.finish(), "r.mcap");
+        assert_eq!(log.events.len(), 1);
+        assert_eq!(log.warnings.len(), 2, "{:?}", log.warnings);
+        assert!(
+            log.warnings[0].contains("r.mcap: message at byte"),
+            "{:?}",
+            log.warnings
+        );
     }
 }

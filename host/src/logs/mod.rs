@@ -5,6 +5,7 @@
 //! and a warning says where.
 
 pub mod carmen;
+pub mod check;
 pub mod lcm;
 pub mod mcap;
 pub mod sim;
@@ -94,6 +95,12 @@ pub enum LogError {
     /// Not a format this reader knows.
     #[error("{0}: not a BotLab LCM log (.log), a CARMEN log (.clf, .clf.gz) or an MCAP recording (.mcap)")]
     UnknownFormat(String),
+    /// The data is damaged where it cannot be read around.
+    #[error("{what}")]
+    Corrupt {
+        /// What and where, with the file.
+        what: String,
+    },
     /// Nothing usable in it.
     #[error("{path}: {what}")]
     Empty {
@@ -105,7 +112,7 @@ pub enum LogError {
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>, LogError> {
-    std::fs::read(path).map_err(|source| LogError::Io {
+    botlab_map::limits::read_file(path).map_err(|source| LogError::Io {
         path: path.display().to_string(),
         source,
     })
@@ -121,7 +128,8 @@ pub fn read(path: &Path, lcm: &lcm::LcmConfig) -> Result<Log, LogError> {
         mcap::read(&read_bytes(path)?, &name)
     } else if lower.ends_with(".clf") || lower.ends_with(".gz") {
         let bytes = read_bytes(path)?;
-        let (text, warning) = carmen::decompress(&bytes, &name);
+        let (text, warning) =
+            carmen::decompress(&bytes, &name).map_err(|what| LogError::Corrupt { what })?;
         let mut log = carmen::read(&text, &name, &carmen::CarmenConfig::default());
         log.warnings.extend(warning);
         log
@@ -130,10 +138,13 @@ pub fn read(path: &Path, lcm: &lcm::LcmConfig) -> Result<Log, LogError> {
     };
     log.sort();
     if log.scans().next().is_none() {
-        return Err(LogError::Empty {
-            path: name,
-            what: "no laser scans".into(),
-        });
+        // What the reader skipped says why: a corrupt file must not look merely empty.
+        let what = if log.warnings.is_empty() {
+            "no laser scans".to_string()
+        } else {
+            format!("no laser scans; {}", log.warnings.join("; "))
+        };
+        return Err(LogError::Empty { path: name, what });
     }
     Ok(log)
 }

@@ -30,16 +30,22 @@ pub(crate) struct Row<'a> {
 }
 
 impl Row<'_> {
-    /// Field `k` (0-based) as a number; the error names the file, line and field.
+    /// Field `k` (0-based) as a finite number within
+    /// [`MAX_COORDINATE_M`](botlab_map::limits::MAX_COORDINATE_M); the error names the file,
+    /// line and field.
     pub fn number(&self, file: &str, k: usize) -> Result<f64, String> {
         let s = self.fields[k];
-        s.parse().map_err(|_| {
-            format!(
-                "{file}:{}: field {}: `{s}` is not a number",
-                self.line,
-                k + 1
-            )
-        })
+        let lim = botlab_map::limits::MAX_COORDINATE_M;
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && v.abs() <= lim)
+            .ok_or_else(|| {
+                format!(
+                    "{file}:{}: field {}: `{s}` is not a finite number within {lim:e}",
+                    self.line,
+                    k + 1
+                )
+            })
     }
 }
 
@@ -72,8 +78,9 @@ pub(crate) fn rows<'a>(text: &'a str, file: &str, columns: &str) -> Result<Vec<R
 pub fn read(text: &str, file: &str) -> Result<Vec<Stamped>, String> {
     let mut out = Vec::new();
     for row in rows(text, file, "t x y z qx qy qz qw")? {
+        // The time (field 1) is read exactly below, not as a float.
         let mut v = [0f64; 8];
-        for (k, x) in v.iter_mut().enumerate() {
+        for (k, x) in v.iter_mut().enumerate().skip(1) {
             *x = row.number(file, k)?;
         }
         let t_us = parse_us(row.fields[0])

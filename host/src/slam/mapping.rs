@@ -54,6 +54,8 @@ pub struct Mapper {
     pub config: MappingConfig,
     /// The map so far.
     pub grid: OccupancyGrid,
+    /// Scans left out because the grid could not grow to hold them.
+    pub skipped_scans: usize,
 }
 
 impl Mapper {
@@ -64,12 +66,17 @@ impl Mapper {
         Self {
             config,
             grid: OccupancyGrid::new(n, n, config.resolution_m, centre.0 - half, centre.1 - half),
+            skipped_scans: 0,
         }
     }
 
     /// A mapper continuing from an existing grid.
     pub fn with_grid(config: MappingConfig, grid: OccupancyGrid) -> Self {
-        Self { config, grid }
+        Self {
+            config,
+            grid,
+            skipped_scans: 0,
+        }
     }
 
     /// Integrates a scan taken while the robot moved from `start` to `end`.
@@ -93,7 +100,11 @@ impl Mapper {
                 hi = (hi.0.max(p.0), hi.1.max(p.1));
             }
         }
-        self.ensure(lo, hi);
+        if !self.ensure(lo, hi) {
+            // Out of the grid's reach: a pose far beyond the mapped area (a glitch in a log).
+            self.skipped_scans += 1;
+            return;
+        }
         let g = &mut self.grid;
         let (w, h) = (g.width as i32, g.height as i32);
         let inv = 1.0 / g.resolution_m;
@@ -141,8 +152,9 @@ impl Mapper {
         }
     }
 
-    /// Grows the grid so the box `lo..hi` fits, with the margin.
-    fn ensure(&mut self, lo: (f64, f64), hi: (f64, f64)) {
+    /// Grows the grid so the box `lo..hi` fits, with the margin; false (and nothing changes)
+    /// when the grown grid would pass [`max_cells`](crate::map::limits::max_cells) cells.
+    fn ensure(&mut self, lo: (f64, f64), hi: (f64, f64)) -> bool {
         let g = &self.grid;
         let r = g.resolution_m;
         let (gx1, gy1) = (
@@ -150,22 +162,32 @@ impl Mapper {
             g.origin_y_m + g.height as f64 * r,
         );
         if lo.0 >= g.origin_x_m && lo.1 >= g.origin_y_m && hi.0 < gx1 && hi.1 < gy1 {
-            return;
+            return true;
         }
         let m = self.config.grow_margin_m;
-        // Whole cells, so old cells keep their boundaries.
-        let add = |need: f64| {
+        let max = crate::map::limits::max_cells();
+        // Whole cells, so old cells keep their boundaries. NaN or a size past the limit
+        // is refused before anything is allocated.
+        let add = |need: f64| -> Option<usize> {
             if need > 0.0 {
-                ((need + m) / r).ceil() as usize
+                let cells = ((need + m) / r).ceil();
+                (cells <= max as f64).then_some(cells as usize)
+            } else if need.is_nan() {
+                None
             } else {
-                0
+                Some(0)
             }
         };
-        let left = add(g.origin_x_m - lo.0);
-        let bottom = add(g.origin_y_m - lo.1);
-        let right = add(hi.0 - gx1 + r);
-        let top = add(hi.1 - gy1 + r);
-        let (w, h) = (g.width + left + right, g.height + bottom + top);
+        let grown = (|| {
+            let (left, bottom) = (add(g.origin_x_m - lo.0)?, add(g.origin_y_m - lo.1)?);
+            let (right, top) = (add(hi.0 - gx1 + r)?, add(hi.1 - gy1 + r)?);
+            let w = g.width.checked_add(left)?.checked_add(right)?;
+            let h = g.height.checked_add(bottom)?.checked_add(top)?;
+            (w.checked_mul(h)? <= max).then_some((left, bottom, w, h))
+        })();
+        let Some((left, bottom, w, h)) = grown else {
+            return false;
+        };
         let mut next = OccupancyGrid::new(
             w,
             h,
@@ -179,6 +201,7 @@ impl Mapper {
             next.cells[dst..dst + g.width].copy_from_slice(src);
         }
         self.grid = next;
+        true
     }
 }
 
@@ -254,5 +277,18 @@ mod tests {
         assert_eq!(m.grid.get(m.grid.world_to_cell(0.525, 0.025)), before);
         assert!(before < 0, "{before}");
         assert_eq!(m.grid.get(m.grid.world_to_cell(4.025, -1.975)), 3);
+    }
+
+    #[test]
+    fn a_pose_of_1e300_or_nan_leaves_the_grid_as_it_was() {
+        let mut m = Mapper::new(MappingConfig::default(), (0.0, 0.0));
+        m.update(&wall_scan(), &Pose::default(), &Pose::default());
+        let before = m.grid.clone();
+        for far in [1e300, 1e6, f64::NAN] {
+            let p = Pose::new(far, 0.0, 0.0);
+            m.update(&wall_scan(), &p, &p);
+        }
+        assert_eq!(m.grid, before);
+        assert_eq!(m.skipped_scans, 3);
     }
 }

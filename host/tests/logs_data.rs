@@ -1,0 +1,52 @@
+//! The readers on the real logs under `BOTLAB_DATA`, whole and damaged.
+
+mod common;
+
+use botlab::logs::{self, lcm, Event};
+
+/// A tiny seeded generator for the damage (xorshift64*).
+struct Flips(u64);
+
+impl Flips {
+    fn next(&mut self, n: usize) -> usize {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as usize % n
+    }
+}
+
+fn scans(log: &logs::Log) -> usize {
+    log.events
+        .iter()
+        .filter(|e| matches!(e, Event::Scan(_)))
+        .count()
+}
+
+#[test]
+fn lcm_after_200_bit_flips_resynchronises_and_keeps_most_scans() {
+    let Some(dir) = common::data_dir(&["botlab/logs"]) else {
+        return;
+    };
+    let path = dir.join("botlab/logs/maebot_f18_convex.log");
+    let bytes = std::fs::read(&path).unwrap();
+    let cfg = lcm::LcmConfig::default();
+    let clean = scans(&lcm::read(&bytes, "clean.log", &cfg));
+    for seed in 1..=5u64 {
+        let mut damaged = bytes.clone();
+        let mut rng = Flips(0x9E37_79B9_7F4A_7C15 ^ seed);
+        for _ in 0..200 {
+            let k = rng.next(damaged.len());
+            damaged[k] ^= 1 << rng.next(8);
+        }
+        let log = lcm::read(&damaged, "damaged.log", &cfg);
+        let got = scans(&log);
+        println!(
+            "seed {seed}: {got} of {clean} scans, {} warnings",
+            log.warnings.len()
+        );
+        // 200 flips hit at most 200 events; the rest must be read.
+        assert!(got + 200 >= clean, "seed {seed}: {got} of {clean} scans");
+        assert!(!log.warnings.is_empty());
+    }
+}
