@@ -21,7 +21,7 @@ enum Command {
     PlanTest(cmd::plan::PlanTestArgs),
     /// Plan one path on a map.
     Plan(cmd::plan::PlanArgs),
-    /// Measure speed: `protocol`, `astar`, `sim`.
+    /// Measure speed: `protocol`, `astar`, `mcl`, `sim`.
     Bench {
         #[command(subcommand)]
         what: cmd::bench::BenchCmd,
@@ -30,7 +30,8 @@ enum Command {
     Slam(cmd::slam::SlamArgs),
     /// Evaluate a trajectory against relations or a truth trajectory.
     Eval(cmd::eval::EvalArgs),
-    /// The simulated robot: `serve` it behind a pseudo-terminal.
+    /// The simulated robot: `serve` it behind a pseudo-terminal, `explore` a world,
+    /// `drive-square`, `record` a log with ground truth.
     Sim {
         #[command(subcommand)]
         what: cmd::sim::SimCmd,

@@ -398,3 +398,34 @@ fn eval_truth_unsorted_gives_zero_ate_against_itself() {
     assert!(out.status.success());
     assert!(text.contains("ATE 0.0000 m over 20 poses"), "{text}");
 }
+
+/// The subcommand names listed under `Commands:` of a help text (without `help`).
+fn commands(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(String::from))
+        .filter(|c| c != "help")
+        .collect()
+}
+
+#[test]
+fn help_names_every_subcommand_of_each_group() {
+    let top = String::from_utf8(run(&["--help"]).stdout).unwrap();
+    for group in ["bench", "sim", "link"] {
+        let line = top
+            .lines()
+            .find(|l| l.trim_start().starts_with(group))
+            .unwrap_or_else(|| panic!("no {group} in {top}"));
+        let sub = String::from_utf8(run(&[group, "--help"]).stdout).unwrap();
+        let names = commands(&sub);
+        assert!(names.len() >= 2, "{sub}");
+        for n in names {
+            assert!(
+                line.contains(&format!("`{n}`")),
+                "`botlab --help` does not name `{group} {n}`: {line}"
+            );
+        }
+    }
+}

@@ -77,6 +77,19 @@ pub fn parse_botlab_map(text: &str, file: &str) -> Result<OccupancyGrid, MapPars
     }
     crate::limits::check_grid(width, height, res, (ox, oy))
         .map_err(|what| err(hline, format!("header: {what}")))?;
+    // Each cell takes a digit and a separator at least: a header that claims more cells than
+    // the file can hold is refused before the grid is allocated.
+    let cells = width * height;
+    if text.len() / 2 + 1 < cells {
+        return Err(err(
+            hline,
+            format!(
+                "header: {width} x {height} = {cells} cells, but the file's {} bytes hold at most {}",
+                text.len(),
+                text.len() / 2 + 1
+            ),
+        ));
+    }
     let mut grid = OccupancyGrid::new(width, height, res, ox, oy);
     let mut n = 0;
     let mut last_line = hline;

@@ -104,9 +104,9 @@ pub enum BenchCmd {
         /// Directory of NAME.map + NAME_poses*.txt (default: $BOTLAB_DATA/botlab/astar).
         #[arg(long)]
         dir: Option<PathBuf>,
-        /// Runs per query; the median is reported.
-        #[arg(long, default_value_t = 21)]
-        repeats: usize,
+        /// Runs per query; the median is reported (1 to 10000).
+        #[arg(long, default_value_t = 21, value_parser = clap::value_parser!(u16).range(1..=10_000))]
+        repeats: u16,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -116,9 +116,9 @@ pub enum BenchCmd {
         /// The log (default: $BOTLAB_DATA/botlab/logs/maebot_f18_convex.log).
         #[arg(long)]
         log: Option<PathBuf>,
-        /// Updates per particle count; the median is reported.
-        #[arg(long, default_value_t = 51)]
-        repeats: usize,
+        /// Updates per particle count; the median is reported (1 to 10000).
+        #[arg(long, default_value_t = 51, value_parser = clap::value_parser!(u16).range(1..=10_000))]
+        repeats: u16,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -127,8 +127,8 @@ pub enum BenchCmd {
     Sim {
         #[command(flatten)]
         world: super::sim::WorldArgs,
-        /// Simulated seconds per run.
-        #[arg(long, default_value_t = 60.0)]
+        /// Simulated seconds per run (at most a day).
+        #[arg(long, default_value_t = 60.0, value_parser = super::num::seconds)]
         seconds: f64,
         /// Print one JSON object.
         #[arg(long)]
@@ -139,20 +139,21 @@ pub enum BenchCmd {
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
-        /// Timing samples (each of 10,000 frames).
-        #[arg(long, default_value_t = 30)]
-        samples: usize,
+        /// Timing samples (each of 10,000 frames; 1 to 10000).
+        #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u16).range(1..=10_000))]
+        samples: u16,
     },
 }
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
-        BenchCmd::Astar { dir, repeats, json } => astar(dir, repeats, json),
+        BenchCmd::Astar { dir, repeats, json } => astar(dir, usize::from(repeats), json),
         BenchCmd::Mcl { log, repeats, json } => {
             let path =
                 log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log"));
             let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
-            let Some(r) = bench::mcl::run(&l, &[100, 300, 500, 1000, 5000], repeats) else {
+            let Some(r) = bench::mcl::run(&l, &[100, 300, 500, 1000, 5000], usize::from(repeats))
+            else {
                 anyhow::bail!(
                     "{}: needs scans and a reference pose (SLAM_POSE)",
                     path.display()
@@ -205,7 +206,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         BenchCmd::Protocol { json, samples } => {
-            let r = bench::protocol::run(samples.max(1));
+            let r = bench::protocol::run(usize::from(samples));
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {

@@ -75,18 +75,18 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
         let mut it = line.split_ascii_whitespace();
         let Some(tag) = it.next() else { continue };
         let fields: Vec<&str> = it.collect();
-        let parsed = match tag {
-            "FLASER" => flaser(&fields, cfg).map(|(scan, odom)| {
-                log.events.push(Event::Odometry(odom));
-                log.events.push(Event::Scan(scan));
-            }),
-            "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom)| {
-                log.events.push(Event::Odometry(odom));
-                log.events.push(Event::Scan(scan));
-            }),
-            "ODOM" => odom(&fields).map(|o| log.events.push(Event::Odometry(o))),
-            _ => Ok(()), // comments, PARAM, other sensors
+        let events = match tag {
+            "FLASER" => flaser(&fields, cfg).map(|(scan, odom)| vec![odom, scan]),
+            "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom)| vec![odom, scan]),
+            "ODOM" => odom(&fields).map(|o| vec![Event::Odometry(o)]),
+            _ => Ok(Vec::new()), // comments, PARAM, other sensors
         };
+        // The shared checks too (angles, times), so a line goes in whole or not at all.
+        let parsed = events.and_then(|ev| {
+            ev.iter().try_for_each(check::event)?;
+            log.events.extend(ev);
+            Ok(())
+        });
         if let Err(what) = parsed {
             bad += 1;
             if bad <= 5 {
@@ -109,7 +109,7 @@ fn num<T: std::str::FromStr>(f: &[&str], i: usize, what: &str) -> Result<T, Stri
         .map_err(|_| format!("{what}: `{s}` is not a number"))
 }
 
-fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String> {
+fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(Event, Event), String> {
     let n: usize = num(f, 0, "beam count")?;
     if n == 0 || n > 10_000 {
         return Err(format!("beam count {n} out of range"));
@@ -146,20 +146,20 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(LaserScan, Stamped), String
         })
         .collect();
     Ok((
-        LaserScan {
+        Event::Scan(LaserScan {
             t_us,
             beams,
             sensor: Pose::default(),
             max_range_m: cfg.max_range_m,
-        },
-        Stamped { t_us, pose },
+        }),
+        Event::Odometry(Stamped { t_us, pose }),
     ))
 }
 
 /// `ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r1..rn
 /// m remissions.. laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
 /// forward_safety side_safety turn_axis ipc_timestamp host logger_timestamp`.
-fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
+fn robotlaser(f: &[&str]) -> Result<(Event, Event), String> {
     let start: f32 = num(f, 1, "start_angle")?;
     let res: f32 = num(f, 3, "resolution")?;
     let max: f32 = num(f, 4, "max_range")?;
@@ -171,7 +171,18 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
         .map(|k| num(f, 8 + k, "range"))
         .collect::<Result<_, _>>()?;
     let m: usize = num(f, 8 + n, "remission count")?;
+    if m > 10_000 {
+        return Err(format!("remission count {m} out of range"));
+    }
     let base = 9 + n + m;
+    // m remissions, then 12 numbers from laser_x to ipc_timestamp, host, logger_timestamp.
+    if f.len() != base + 14 {
+        return Err(format!(
+            "{n} beams and {m} remissions need {} fields, found {}",
+            base + 14,
+            f.len()
+        ));
+    }
     let robot = check::pose(
         num(f, base + 3, "robot_x")?,
         num(f, base + 4, "robot_y")?,
@@ -193,13 +204,13 @@ fn robotlaser(f: &[&str]) -> Result<(LaserScan, Stamped), String> {
         })
         .collect();
     Ok((
-        LaserScan {
+        Event::Scan(LaserScan {
             t_us,
             beams,
             sensor: Pose::default(),
             max_range_m: max,
-        },
-        Stamped { t_us, pose: robot },
+        }),
+        Event::Odometry(Stamped { t_us, pose: robot }),
     ))
 }
 
