@@ -3,14 +3,14 @@
 
 pub mod bench;
 pub mod clock;
-pub mod control;
 pub mod eval;
-pub mod explore;
 pub mod link;
 pub mod logs;
-/// Occupancy grids and their files (the `botlab-map` crate).
-pub use botlab_map as map;
-pub mod planning;
 pub mod runtime;
 pub mod signals;
-pub mod slam;
+
+/// The brain (the `botlab-brain` crate): the algorithms, free of I/O.
+pub use botlab_brain as brain;
+pub use botlab_brain::{control, explore, geometry, planning, rng, slam, stats};
+/// Occupancy grids and their files (the `botlab-map` crate).
+pub use botlab_map as map;

@@ -165,7 +165,7 @@ fn fuzz_pgm_and_yaml() {
 fn fuzz_poses() {
     let seed = b"3\n0.1 0.2 1.0 1.5 1\n-0.5 0.5 0.5 -0.5 0\n0 0 0.3 0.3 1\n".to_vec();
     fuzz("poses", &[seed], |b| {
-        let _ = botlab::planning::suite::parse_poses(&text(b), "f_poses.txt");
+        let _ = botlab::eval::astar_suite::parse_poses(&text(b), "f_poses.txt");
     });
 }
 

@@ -6,9 +6,9 @@ mod common;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
+use botlab::eval::astar_suite::{self as suite, PlannerKind};
 use botlab::map::{parse_botlab_map, Cell, OccupancyGrid};
 use botlab::planning::distance::NEIGHBORS_8;
-use botlab::planning::suite::{self, PlannerKind};
 use botlab::planning::{
     AStar2d, AStar3d, CostConfig, DistanceConfig, ObstacleDistanceGrid, PlanError,
 };

@@ -115,7 +115,7 @@ fn the_kidnapped_robot_recovers_within_10_s_of_motion() {
         .map(|s| {
             (
                 s.t_us,
-                botlab::slam::pose::pose_at(&truth_traj, s.t_us)
+                botlab::geometry::pose_at(&truth_traj, s.t_us)
                     .unwrap()
                     .distance(&s.pose),
             )

@@ -5,6 +5,7 @@ mod format;
 mod grid;
 pub mod limits;
 pub mod pgm;
+#[cfg(feature = "png")]
 pub mod png;
 
 pub use format::{parse_botlab_map, write_botlab_map, MapParseError};

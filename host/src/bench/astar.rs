@@ -5,7 +5,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use super::Stats;
-use crate::planning::suite::Case;
+use crate::eval::astar_suite::Case;
 use crate::planning::{
     AStar2d, AStar3d, CostConfig, DistanceConfig, HeadingHeuristic, ObstacleDistanceGrid,
 };

@@ -4,12 +4,12 @@
 
 use std::time::Instant;
 
+use crate::geometry::pose_at;
 use crate::logs::Log;
+use crate::rng::Rng;
 use crate::slam::mcl::{
     FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
 };
-use crate::slam::pose::pose_at;
-use crate::slam::rng::Rng;
 use crate::slam::scan::deskewed_endpoints;
 use crate::slam::{Mapper, MappingConfig, Pose, Stamped};
 

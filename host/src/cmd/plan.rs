@@ -9,8 +9,8 @@ use clap::{Args, ValueEnum};
 
 use super::num;
 
+use botlab::eval::astar_suite::{self as suite, Case, CaseResult, PlannerKind};
 use botlab::map::{parse_botlab_map, OccupancyGrid};
-use botlab::planning::suite::{self, Case, CaseResult, PlannerKind};
 use botlab::planning::{
     path, AStar2d, AStar3d, CostConfig, DistanceConfig, GridPath, ObstacleDistanceGrid,
 };

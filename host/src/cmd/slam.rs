@@ -23,6 +23,30 @@ pub enum Sensor {
     Field,
 }
 
+/// What `botlab slam` runs (the brain's [`Mode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Map from the log's reference poses.
+    Map,
+    /// Localise in a given map.
+    Localize,
+    /// Map and localise.
+    Full,
+    /// Odometry only.
+    Odometry,
+}
+
+impl From<ModeArg> for Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Map => Mode::Map,
+            ModeArg::Localize => Mode::Localize,
+            ModeArg::Full => Mode::Full,
+            ModeArg::Odometry => Mode::Odometry,
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct SlamArgs {
     /// The log: BotLab LCM (.log), CARMEN (.clf, .clf.gz) or a botlab MCAP recording.
@@ -33,7 +57,7 @@ pub struct SlamArgs {
     map: Option<PathBuf>,
     /// What to run.
     #[arg(long, value_enum, default_value = "full")]
-    mode: Mode,
+    mode: ModeArg,
     /// Particles (1 to 100000).
     #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     particles: u32,
@@ -112,7 +136,8 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         }
         None => None,
     };
-    if a.mode == Mode::Localize && map.is_none() {
+    let mode = Mode::from(a.mode);
+    if mode == Mode::Localize && map.is_none() {
         bail!("--mode localize needs --map");
     }
     let kind = match a.sensor {
@@ -120,7 +145,7 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         Sensor::Field => SensorKind::LikelihoodField,
     };
     let mut config = SlamConfig {
-        mode: a.mode,
+        mode,
         seed: a.seed,
         ..SlamConfig::for_sensor(kind)
     };

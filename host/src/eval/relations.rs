@@ -5,8 +5,8 @@
 
 use std::collections::HashMap;
 
+use crate::geometry::wrap;
 use crate::logs::tum::{parse_us, rows};
-use crate::slam::pose::wrap;
 use crate::slam::{Pose, Stamped};
 
 use super::{summary, MeanStd};

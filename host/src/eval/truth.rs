@@ -3,7 +3,7 @@
 //! over a fixed interval, and the report's TABLE IV statistics (unaligned distance and angle
 //! error at every pose).
 
-use crate::slam::pose::{pose_at, wrap};
+use crate::geometry::{pose_at, wrap};
 use crate::slam::{Pose, Stamped};
 
 use super::{summary, Summary};

@@ -263,7 +263,7 @@ fn integrate(ticks: &[(i64, i64, i64)], cfg: &LcmConfig, log: &mut Log) {
             pose = Pose::new(
                 pose.x + ds * mid.cos(),
                 pose.y + ds * mid.sin(),
-                crate::slam::pose::wrap(pose.theta + dth),
+                crate::geometry::wrap(pose.theta + dth),
             );
         }
         prev = Some((l, r));

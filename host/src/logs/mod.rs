@@ -15,26 +15,8 @@ use std::path::Path;
 
 use crate::slam::{LaserScan, Stamped};
 
-/// One thing that happened in a log.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    /// The robot's odometry pose.
-    Odometry(Stamped),
-    /// A scan.
-    Scan(LaserScan),
-    /// A reference pose (a log's SLAM_POSE, a simulator's truth).
-    Reference(Stamped),
-}
-
-impl Event {
-    /// Its time, us.
-    pub fn t_us(&self) -> i64 {
-        match self {
-            Event::Odometry(s) | Event::Reference(s) => s.t_us,
-            Event::Scan(s) => s.t_us,
-        }
-    }
-}
+/// One thing that happened in a log: what SLAM takes in.
+pub use crate::slam::Input as Event;
 
 /// A log read into memory.
 #[derive(Debug, Clone, Default)]

@@ -5,7 +5,7 @@
 use botlab_protocol::{handshake, HostMsg, McuDecoder, McuMsg, Telemetry, Twist};
 use botlab_sim::{Sim, SimConfig, World};
 
-use crate::slam::pose::wrap;
+use crate::geometry::wrap;
 use crate::slam::{Beam, LaserScan, Pose, Stamped};
 
 use super::{Event, Log};

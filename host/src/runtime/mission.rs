@@ -8,11 +8,11 @@ use botlab_sim::{Sim, SimConfig, World};
 
 use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
 use crate::explore::{ExploreConfig, ExploreState, Explorer, Frontier};
+use crate::geometry::{pose_at, wrap};
 use crate::logs::sim::{from_sim, odometry_of, scan_from_sim};
 use crate::logs::{mcap, Event};
 use crate::map::OccupancyGrid;
 use crate::slam::mcl::SensorKind;
-use crate::slam::pose::{pose_at, wrap};
 use crate::slam::{Mode, Pose, Slam, SlamConfig, Stamped};
 
 /// Which task.

@@ -3,7 +3,8 @@
 
 pub mod lidar;
 pub mod mcu;
-pub mod rng;
+/// The seeded generator (the brain's: one source of random numbers for the whole stack).
+pub use botlab_brain::rng;
 pub mod robot;
 pub mod serve;
 pub mod sim;

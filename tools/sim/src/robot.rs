@@ -199,15 +199,8 @@ impl Robot {
     }
 }
 
-/// Wraps an angle into -pi..pi.
-pub fn wrap(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let mut a = (a + std::f64::consts::PI) % t;
-    if a < 0.0 {
-        a += t;
-    }
-    a - std::f64::consts::PI
-}
+/// Wraps an angle into -pi..pi (the brain's).
+pub use botlab_brain::geometry::wrap;
 
 #[cfg(test)]
 mod tests {

@@ -15,23 +15,8 @@ use botlab_map::{parse_botlab_map, MapParseError, OccupancyGrid};
 
 use crate::rng::Rng;
 
-/// A planar pose: metres and radians.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Pose {
-    /// x, m.
-    pub x: f64,
-    /// y, m.
-    pub y: f64,
-    /// Heading, rad.
-    pub theta: f64,
-}
-
-impl Pose {
-    /// A pose.
-    pub const fn new(x: f64, y: f64, theta: f64) -> Self {
-        Self { x, y, theta }
-    }
-}
+/// A pose in the world (the brain's one planar pose).
+pub use botlab_brain::geometry::Pose;
 
 /// How a grid becomes walls.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,7 +4,7 @@
 //! final heading); with backwards allowed, a target behind the robot is driven to in reverse.
 //! Speed and acceleration are limited; an invalid path stops the robot.
 
-use crate::slam::pose::{wrap, Pose};
+use crate::geometry::{wrap, Pose};
 
 /// The report's path types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

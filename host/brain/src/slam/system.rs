@@ -9,19 +9,19 @@
 
 use botlab_map::OccupancyGrid;
 
-use crate::logs::Event;
+use super::Input as Event;
 
 use super::mapping::{Mapper, MappingConfig};
 use super::mcl::{
     FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
 };
-use super::pose::{pose_at, Pose, Stamped};
-use super::rng::Rng;
 use super::scan::{deskewed_endpoints, LaserScan};
 use super::scan_match::{search, ScanMatchConfig};
+use crate::geometry::{pose_at, Pose, Stamped};
+use crate::rng::Rng;
 
 /// The mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
     /// Map from given poses.
     Map,

@@ -3,8 +3,8 @@
 //! p. 136), with the min() limits of eq. 9 and 11 so that driving backwards does not turn
 //! into two half-turns and explode the cloud.
 
-use crate::slam::pose::{wrap, Pose};
-use crate::slam::rng::Rng;
+use crate::geometry::{wrap, Pose};
+use crate::rng::Rng;
 
 /// Noise parameters (report TABLE II).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -9,7 +9,6 @@ mod cost;
 pub mod distance;
 mod heap;
 pub mod path;
-pub mod suite;
 
 pub use astar2d::AStar2d;
 pub use astar3d::{AStar3d, HeadingHeuristic};

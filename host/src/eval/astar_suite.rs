@@ -2,9 +2,9 @@
 
 use std::time::Instant;
 
-use super::{AStar2d, AStar3d, CostConfig, GridPath, ObstacleDistanceGrid, PlanError};
 use crate::bench::Stats;
 use crate::map::{Cell, OccupancyGrid};
+use crate::planning::{AStar2d, AStar3d, CostConfig, GridPath, ObstacleDistanceGrid, PlanError};
 
 /// One query of a `_poses.txt` file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -273,7 +273,7 @@ pub fn check_path(
         let ok = match (dx.abs(), dy.abs()) {
             (0, 0) => false,
             (0 | 1, 0 | 1) => true,
-            (1, 2) | (2, 1) => super::path::segment_is_safe(d, w[0], w[1]),
+            (1, 2) | (2, 1) => crate::planning::path::segment_is_safe(d, w[0], w[1]),
             _ => false,
         };
         if !ok {

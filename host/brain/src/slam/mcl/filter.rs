@@ -1,8 +1,8 @@
 //! The particle filter: action model, sensor model, low-variance resampling, and the pose
 //! estimate as the weighted mean of the best 2 % of particles (angles averaged on the circle).
 
-use crate::slam::pose::{wrap, Pose};
-use crate::slam::rng::Rng;
+use crate::geometry::{wrap, Pose};
+use crate::rng::Rng;
 
 use super::action::{sample, ActionConfig, Motion};
 use super::resample::{low_variance, normalize};

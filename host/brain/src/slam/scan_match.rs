@@ -3,7 +3,7 @@
 //! implausible or the filter's best particle scores too low.
 
 use super::mcl::sensor::{score, PreparedScan, ScoreMap};
-use super::pose::{wrap, Pose};
+use crate::geometry::{wrap, Pose};
 
 /// The search window.
 #[derive(Debug, Clone, Copy, PartialEq)]

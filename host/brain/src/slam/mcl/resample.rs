@@ -1,7 +1,7 @@
 //! Low-variance (systematic) resampling, Probabilistic Robotics p. 110, and stable
 //! normalisation of log-domain weights.
 
-use crate::slam::rng::Rng;
+use crate::rng::Rng;
 
 /// Turns log-weights into weights summing to 1 (log-sum-exp: subtract the largest first,
 /// so no weight overflows or all underflow). Non-finite log-weights get weight 0; if none

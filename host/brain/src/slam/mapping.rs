@@ -4,8 +4,8 @@
 
 use botlab_map::OccupancyGrid;
 
-use super::pose::Pose;
 use super::scan::{place_beams, LaserScan};
+use crate::geometry::Pose;
 
 /// Mapping parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,7 +1,7 @@
 //! Laser scans as SLAM sees them: beams in the robot's frame with their own times, whatever
 //! the source (a BotLab log's clockwise RPLidar, a CARMEN log's SICK, the simulator).
 
-use super::pose::Pose;
+use crate::geometry::Pose;
 
 /// One beam.
 #[derive(Debug, Clone, Copy, PartialEq)]

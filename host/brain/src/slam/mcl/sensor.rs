@@ -12,7 +12,7 @@
 
 use botlab_map::OccupancyGrid;
 
-use crate::slam::pose::Pose;
+use crate::geometry::Pose;
 
 /// Which model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

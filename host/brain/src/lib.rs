@@ -1,0 +1,12 @@
+#![doc = include_str!("../README.md")]
+#![forbid(unsafe_code)]
+
+pub mod control;
+pub mod explore;
+pub mod geometry;
+/// Occupancy grids and their files (the `botlab-map` crate).
+pub use botlab_map as map;
+pub mod planning;
+pub mod rng;
+pub mod slam;
+pub mod stats;
