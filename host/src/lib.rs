@@ -11,6 +11,6 @@ pub mod signals;
 
 /// The brain (the `botlab-brain` crate): the algorithms, free of I/O.
 pub use botlab_brain as brain;
-pub use botlab_brain::{control, explore, geometry, planning, rng, slam, stats};
+pub use botlab_brain::{control, explore, geometry, pilot, planning, rng, slam, stats};
 /// Occupancy grids and their files (the `botlab-map` crate).
 pub use botlab_map as map;

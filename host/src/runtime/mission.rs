@@ -3,17 +3,17 @@
 
 use std::time::Instant;
 
-use botlab_protocol::{handshake, HostMsg, McuDecoder, McuMsg, Twist};
 use botlab_sim::{Sim, SimConfig, World};
 
-use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
-use crate::explore::{ExploreConfig, ExploreState, Explorer, Frontier};
-use crate::geometry::{pose_at, wrap};
-use crate::logs::sim::{from_sim, odometry_of, scan_from_sim};
-use crate::logs::{mcap, Event};
+use super::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
+use super::sim::SimRig;
+use crate::explore::{ExploreConfig, ExploreState, Frontier};
+use crate::geometry::wrap;
+use crate::logs::mcap;
 use crate::map::OccupancyGrid;
+use crate::pilot::{Command, ExplorePilot, Pilot, PilotInput, SquarePilot};
 use crate::slam::mcl::SensorKind;
-use crate::slam::{Mode, Pose, Slam, SlamConfig, Stamped};
+use crate::slam::{Input, Mode, Pose, Slam, SlamConfig, Stamped};
 
 /// Which task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,32 +120,123 @@ pub struct Outcome {
     pub history: Vec<(f64, String)>,
 }
 
-/// What drives the robot: the explorer, or the square's waypoints.
-enum Pilot {
-    Explore(Box<Explorer>),
-    Square {
-        follower: Follower,
-        leg: usize,
-        legs: Vec<(Vec<(f64, f64)>, PathType)>,
-    },
+/// The task's pilot.
+enum TaskPilot {
+    Explore(Box<ExplorePilot>),
+    Square(SquarePilot),
 }
 
-/// Runs `task` in `world` (the robot starts at the world's start pose).
+impl Pilot for TaskPilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        match self {
+            Self::Explore(p) => p.step(input),
+            Self::Square(p) => p.step(input),
+        }
+    }
+    fn state(&self) -> String {
+        match self {
+            Self::Explore(p) => p.state(),
+            Self::Square(p) => p.state(),
+        }
+    }
+    fn finished(&self) -> bool {
+        match self {
+            Self::Explore(p) => p.finished(),
+            Self::Square(p) => p.finished(),
+        }
+    }
+}
+
+/// Scores the run from the simulator's side (the truth the loop never sees), records it,
+/// and reports progress.
+struct Scorer<'a, F> {
+    rig: SimRig,
+    world: &'a World,
+    reachable: &'a [bool],
+    rec: Option<mcap::Writer>,
+    truth: Vec<Stamped>,
+    loc_err: Vec<f64>,
+    loc_heading_err: Vec<f64>,
+    collisions_at: Vec<CollisionAt>,
+    state: String,
+    progress: F,
+}
+
+impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
+    fn input(&mut self, input: &Input, slam: Option<&Slam>) {
+        let last = slam.and_then(|s| s.trajectory.last());
+        if let Some(r) = self.rec.as_mut() {
+            r.event(input);
+            if let (Input::Scan(_), Some(p)) = (input, last) {
+                r.pose(3, p);
+            }
+        }
+        // SLAM's pose is for the scan's last beam, where the simulator also keeps the
+        // truth (the 10 Hz truth series would be up to 100 ms old here).
+        if let Input::Scan(scan) = input {
+            if let Some(p) = last.filter(|p| p.t_us == scan.t_us) {
+                if let Some(tp) = self.rig.truth_at_scan(scan.t_us) {
+                    self.loc_err.push(tp.distance(&p.pose));
+                    self.loc_heading_err
+                        .push(wrap(p.pose.theta - tp.theta).abs().to_degrees());
+                }
+            }
+        }
+    }
+
+    fn tick(&mut self, tick: &Tick) {
+        let now = tick.now_us;
+        if now % 100_000 == 0 {
+            let s = Stamped {
+                t_us: now as i64,
+                pose: self.rig.sim().truth(),
+            };
+            self.truth.push(s);
+            if let Some(r) = self.rec.as_mut() {
+                r.pose(2, &s);
+            }
+        }
+        let Some((pose, _)) = tick.control else {
+            return;
+        };
+        let t_s = now as f64 * 1e-6;
+        let (collisions, tp) = {
+            let sim = self.rig.sim();
+            (sim.robot.collisions as usize, sim.truth())
+        };
+        if collisions > self.collisions_at.len() {
+            self.collisions_at.push(CollisionAt {
+                t_s,
+                truth: [tp.x, tp.y, tp.theta],
+                estimate: [pose.x, pose.y, pose.theta],
+            });
+        }
+        if let Some(s) = &tick.pilot_state {
+            self.state.clone_from(s);
+        }
+        if now % 1_000_000 == 0 {
+            let cov = coverage(self.world, self.reachable, tick.slam.and_then(Slam::map));
+            (self.progress)(t_s, &self.state, cov);
+        }
+    }
+}
+
+/// Runs `task` in `world` (the robot starts at the world's start pose) through the robot
+/// loop, with the simulator in process as its devices.
 pub fn run(
     world: World,
     task: Task,
     cfg: &MissionConfig,
-    mut progress: impl FnMut(f64, &str, f64),
+    progress: impl FnMut(f64, &str, f64),
 ) -> Outcome {
     let wall = Instant::now();
     let sim_cfg = SimConfig {
         seed: cfg.seed,
         ..SimConfig::default()
     };
-    let lidar = sim_cfg.lidar.unwrap_or_default();
-    let home = from_sim(world.start);
+    let home = world.start;
     let reachable = world.reachable_cells(sim_cfg.robot.body_radius_m);
-    let mut sim = Sim::new(world.clone(), sim_cfg);
+    let rig = SimRig::new(Sim::new(world.clone(), sim_cfg));
     let mut slam_cfg = SlamConfig {
         mode: Mode::Full,
         seed: cfg.seed,
@@ -155,195 +246,67 @@ pub fn run(
     slam_cfg.filter.particles = cfg.particles;
     slam_cfg.rebuild_every = 2;
     slam_cfg.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
-    let mut slam = Slam::new(slam_cfg, None, Some(home));
-    let mut rec = cfg.record.then(mcap::Writer::new);
-    let mut dec = McuDecoder::new();
-    sim.command(&HostMsg::Hello(handshake::host_hello()));
-    let mut pilot = match task {
-        Task::Explore => Pilot::Explore(Box::new(Explorer::new(ExploreConfig::default(), home))),
-        Task::DriveSquare => {
-            let at = |x: f64, y: f64| {
-                let p = home.compose(&Pose::new(x, y, 0.0));
-                (p.x, p.y)
-            };
-            // Counter-clockwise, as the course's drive_square (and its map) has it.
-            let lap = [at(1.0, 0.0), at(1.0, 1.0), at(0.0, 1.0), at(0.0, 0.0)];
-            let mut laps: Vec<(f64, f64)> = Vec::new();
-            for _ in 0..4 {
-                laps.extend_from_slice(&lap);
-            }
-            // The report's trick: one more edge, then reverse onto the goal, so the last
-            // movement is a straight line and not a rotation.
-            let legs = vec![
-                (laps, PathType::Forward),
-                (vec![at(1.0, 0.0)], PathType::Forward),
-                (vec![at(0.0, 0.0)], PathType::BackwardAllowed),
-            ];
-            let fcfg = FollowerConfig {
-                waypoint_tolerance_m: 0.05,
-                max_speed_m_s: 0.25,
-                goal_tolerance_m: 0.008,
-                distance_gain: 0.8,
-                ..FollowerConfig::default()
-            };
-            let mut follower = Follower::new(fcfg);
-            follower.set_path(legs[0].0.clone(), legs[0].1, None);
-            Pilot::Square {
-                follower,
-                leg: 0,
-                legs,
-            }
+    let pilot = match task {
+        Task::Explore => {
+            TaskPilot::Explore(Box::new(ExplorePilot::new(ExploreConfig::default(), home)))
         }
+        Task::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),
     };
-    let mut odometry: Vec<Stamped> = Vec::new();
-    let mut truth: Vec<Stamped> = Vec::new();
-    let mut loc_err: Vec<f64> = Vec::new();
-    let mut loc_heading_err: Vec<f64> = Vec::new();
-    let max_us = (cfg.max_sim_s * 1e6) as u64;
-    let mut done_at: Option<u64> = None;
-    let mut state = String::from("Initializing");
-    let mut collisions_at = Vec::new();
-    loop {
-        let t = sim.time_us();
-        if t >= max_us || done_at.is_some_and(|d| t >= d + 1_000_000) {
-            break;
-        }
-        sim.step();
-        let now = sim.time_us();
-        let mut frames = Vec::new();
-        dec.feed(&sim.take_tx(), |f| {
-            if let Ok(f) = f {
-                frames.push(f.msg);
-            }
-        });
-        for m in frames {
-            if let McuMsg::Telemetry(tel) = m {
-                let s = odometry_of(&tel);
-                odometry.push(s);
-                let e = Event::Odometry(s);
-                slam.process(&e);
-                if let Some(r) = rec.as_mut() {
-                    r.event(&e);
-                }
-            }
-        }
-        for s in sim.take_scans() {
-            let scan = scan_from_sim(&s, &lidar);
-            let t_scan = scan.t_us;
-            let e = Event::Scan(scan);
-            slam.process(&e);
-            if let Some(r) = rec.as_mut() {
-                r.event(&e);
-                if let Some(p) = slam.trajectory.last() {
-                    r.pose(3, p);
-                }
-            }
-            // SLAM's pose is for the scan's last beam, where the scan also carries the
-            // truth (the 10 Hz truth series would be up to 100 ms old here).
-            if let Some(p) = slam.trajectory.last().filter(|p| p.t_us == t_scan) {
-                let tp = from_sim(s.truth_end);
-                loc_err.push(tp.distance(&p.pose));
-                loc_heading_err.push(wrap(p.pose.theta - tp.theta).abs().to_degrees());
-            }
-        }
-        if now % 100_000 == 0 {
-            let tp = sim.truth();
-            let s = Stamped {
-                t_us: now as i64,
-                pose: from_sim(tp),
-            };
-            truth.push(s);
-            if let Some(r) = rec.as_mut() {
-                r.pose(2, &s);
-            }
-        }
-        if now % 50_000 != 0 {
-            continue;
-        }
-        // The pose now: the last SLAM estimate carried forward by the odometry since.
-        let (Some(est), Some(odo_now)) = (slam.trajectory.last(), odometry.last()) else {
-            continue;
-        };
-        let odo_then = pose_at(&odometry, est.t_us).unwrap_or(odo_now.pose);
-        let pose = est.pose.compose(&odo_then.between(&odo_now.pose));
-        let t_s = now as f64 * 1e-6;
-        if sim.robot.collisions as usize > collisions_at.len() {
-            let tp = from_sim(sim.truth());
-            collisions_at.push(CollisionAt {
-                t_s,
-                truth: [tp.x, tp.y, tp.theta],
-                estimate: [pose.x, pose.y, pose.theta],
-            });
-        }
-        let (v, w) = match &mut pilot {
-            Pilot::Explore(x) => {
-                if now % 1_000_000 == 0 {
-                    if let Some(map) = slam.map() {
-                        x.update(t_s, &pose, map);
-                    }
-                }
-                state = format!("{:?}", x.state());
-                if matches!(x.state(), ExploreState::Completed | ExploreState::Failed)
-                    && done_at.is_none()
-                {
-                    done_at = Some(now);
-                }
-                x.command(&pose, 0.05)
-            }
-            Pilot::Square {
-                follower,
-                leg,
-                legs,
-            } => {
-                if follower.state() == FollowerState::Done {
-                    if *leg + 1 < legs.len() {
-                        *leg += 1;
-                        follower.set_path(legs[*leg].0.clone(), legs[*leg].1, None);
-                    } else if done_at.is_none() {
-                        done_at = Some(now);
-                    }
-                }
-                state = if done_at.is_some() {
-                    "Done".into()
-                } else {
-                    format!("leg {}", *leg + 1)
-                };
-                follower.step(&pose, 0.05)
-            }
-        };
-        let twist = if done_at.is_some() {
-            HostMsg::Stop
-        } else {
-            HostMsg::Twist(Twist {
-                v_m_s: v as f32,
-                omega_rad_s: w as f32,
-            })
-        };
-        sim.command(&twist);
-        if now % 1_000_000 == 0 {
-            let cov = coverage(&world, &reachable, slam.map());
-            progress(t_s, &state, cov);
-        }
-    }
+    let mut brain = Brain {
+        slam: Some(Slam::new(slam_cfg, None, Some(home))),
+        pilot,
+    };
+    let mut scorer = Scorer {
+        rig: rig.clone(),
+        world: &world,
+        reachable: &reachable,
+        rec: cfg.record.then(mcap::Writer::new),
+        truth: Vec::new(),
+        loc_err: Vec::new(),
+        loc_heading_err: Vec::new(),
+        collisions_at: Vec::new(),
+        state: String::from("Initializing"),
+        progress,
+    };
+    let (mut clock, mut mcu, mut lidar) = (rig.clock(), rig.mcu(), rig.lidar());
+    let loop_cfg = LoopConfig {
+        tick_us: sim_cfg.physics_dt_us,
+        end_us: Some((cfg.max_sim_s * 1e6) as u64),
+        ..LoopConfig::default()
+    };
+    robot_loop::run(
+        Devices {
+            clock: &mut clock,
+            mcu: &mut mcu,
+            lidar: lidar.as_mut().map(|l| l as &mut dyn crate::runtime::Lidar),
+        },
+        &mut brain,
+        &loop_cfg,
+        &mut scorer,
+    );
+    let slam = brain.slam.as_ref().expect("the mission runs SLAM");
+    let sim = rig.sim();
     let final_truth = sim.truth();
     let home_error = (final_truth.x - home.x).hypot(final_truth.y - home.y);
     let heading_err = wrap(final_truth.theta - home.theta).abs().to_degrees();
     let cov = coverage(&world, &reachable, slam.map());
-    let (frontiers, history, explored) = match &pilot {
-        Pilot::Explore(x) => (
-            x.frontiers().to_vec(),
-            x.history
+    let (frontiers, history, explored) = match &brain.pilot {
+        TaskPilot::Explore(p) => (
+            p.explorer().frontiers().to_vec(),
+            p.explorer()
+                .history
                 .iter()
                 .map(|(t, s)| (*t, format!("{s:?}")))
                 .collect(),
-            x.state() == ExploreState::Completed,
+            p.explorer().state() == ExploreState::Completed,
         ),
-        Pilot::Square { .. } => (Vec::new(), Vec::new(), done_at.is_some()),
+        TaskPilot::Square(p) => (Vec::new(), Vec::new(), p.finished()),
     };
     let completed = match task {
         Task::Explore => explored && home_error <= 0.05,
         Task::DriveSquare => explored && home_error <= 0.03 && heading_err <= 15.0,
     };
+    let s = &scorer;
     let report = Report {
         task: match task {
             Task::Explore => "explore".into(),
@@ -352,29 +315,30 @@ pub fn run(
         world: world.name.clone(),
         seed: cfg.seed,
         completed,
-        state,
+        state: s.state.clone(),
         coverage: cov,
         map_accuracy: accuracy(&world, slam.map()),
         home_error_m: home_error,
         home_heading_error_deg: heading_err,
         collisions: sim.robot.collisions,
-        collisions_at,
+        collisions_at: s.collisions_at.clone(),
         sim_time_s: sim.time_us() as f64 * 1e-6,
         wall_time_s: wall.elapsed().as_secs_f64(),
         distance_m: sim.robot.distance_m,
-        localization_error_mean_m: mean(&loc_err),
-        localization_error_max_m: max(&loc_err),
-        localization_heading_error_mean_deg: mean(&loc_heading_err),
-        localization_heading_error_max_deg: max(&loc_heading_err),
+        localization_error_mean_m: mean(&s.loc_err),
+        localization_error_max_m: max(&s.loc_err),
+        localization_heading_error_mean_deg: mean(&s.loc_heading_err),
+        localization_heading_error_max_deg: max(&s.loc_heading_err),
     };
+    drop(sim);
     Outcome {
         report,
         map: slam.map().cloned(),
         trajectory: slam.trajectory.clone(),
-        truth,
+        truth: scorer.truth,
         frontiers,
         home,
-        mcap: rec.map(mcap::Writer::finish),
+        mcap: scorer.rec.map(mcap::Writer::finish),
         history,
     }
 }

@@ -1,8 +1,13 @@
-//! Running the whole stack: the simulated robot and lidar, the firmware core as the mock MCU
-//! behind the real protocol (every command and every telemetry frame is encoded and decoded),
-//! SLAM, planning, control and exploration, in simulation time, as fast as the machine
-//! allows.
+//! Running the robot: the one robot loop ([`robot_loop`]) that wires the brain to devices
+//! ([`devices`]: a clock, the motor controller, the lidar), whichever devices they are; the
+//! simulator in process as one backend ([`sim`]); and the scored tasks in simulation
+//! ([`mission`]), run through that loop.
 
+pub mod devices;
 pub mod mission;
+pub mod robot_loop;
+pub mod sim;
 
+pub use devices::{DeviceError, Lidar, LoopClock, McuReading, MotorController};
 pub use mission::{run, MissionConfig, Outcome, Report, Task};
+pub use robot_loop::{Brain, Devices, LoopConfig, LoopEnd, LoopOutcome, Observer, Tick};

@@ -76,6 +76,11 @@ impl Sim {
         }
     }
 
+    /// What is simulated.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
     /// Simulation time, us.
     pub fn time_us(&self) -> u64 {
         self.time_us

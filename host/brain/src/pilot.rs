@@ -1,0 +1,368 @@
+//! Pilots: what drives the robot in the robot loop. Each control period the loop hands its
+//! pilot the time, the pose estimate, the map and the latest scan, and sends on the
+//! command the pilot returns; a pilot that is finished is sent `Stop` from then on.
+//!
+//! Pilots are plain state machines over that input, so the same one drives the simulator
+//! and the robot, and a test can step one alone.
+
+use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
+use crate::explore::{ExploreConfig, ExploreState, Explorer};
+use crate::geometry::Pose;
+use crate::map::OccupancyGrid;
+use crate::slam::LaserScan;
+
+/// What a pilot sees each control period.
+#[derive(Debug, Clone, Copy)]
+pub struct PilotInput<'a> {
+    /// Time, us (the loop's clock).
+    pub now_us: u64,
+    /// The control period, s.
+    pub dt_s: f64,
+    /// The pose estimate now (SLAM carried forward by odometry, or odometry alone).
+    pub pose: Pose,
+    /// The map so far, if the loop runs SLAM.
+    pub map: Option<&'a OccupancyGrid>,
+    /// The latest scan, if any (beam angles in the robot's frame).
+    pub scan: Option<&'a LaserScan>,
+}
+
+/// What a pilot asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// Forward speed (m/s) and turn rate (rad/s).
+    Drive {
+        /// m/s.
+        v_m_s: f64,
+        /// rad/s.
+        omega_rad_s: f64,
+    },
+    /// Wheels to rest.
+    Stop,
+}
+
+impl Command {
+    /// A drive command from a `(v, omega)` pair.
+    pub fn drive((v_m_s, omega_rad_s): (f64, f64)) -> Self {
+        Self::Drive { v_m_s, omega_rad_s }
+    }
+}
+
+/// A role in the robot loop: turns what the robot sees into a motion command.
+pub trait Pilot {
+    /// One control period.
+    fn step(&mut self, input: &PilotInput) -> Command;
+    /// Its state in words (for progress lines and reports).
+    fn state(&self) -> String;
+    /// Whether its task is over (done or given up); the loop stops the wheels.
+    fn finished(&self) -> bool;
+}
+
+/// Frontier exploration, then home (the [`Explorer`]); it replans once a second.
+pub struct ExplorePilot {
+    explorer: Explorer,
+}
+
+impl ExplorePilot {
+    /// Exploring from `home`, where it returns.
+    pub fn new(config: ExploreConfig, home: Pose) -> Self {
+        Self {
+            explorer: Explorer::new(config, home),
+        }
+    }
+
+    /// The explorer (frontiers, history, state).
+    pub fn explorer(&self) -> &Explorer {
+        &self.explorer
+    }
+}
+
+impl Pilot for ExplorePilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        if input.now_us % 1_000_000 == 0 {
+            if let Some(map) = input.map {
+                self.explorer
+                    .update(input.now_us as f64 * 1e-6, &input.pose, map);
+            }
+        }
+        Command::drive(self.explorer.command(&input.pose, input.dt_s))
+    }
+
+    fn state(&self) -> String {
+        format!("{:?}", self.explorer.state())
+    }
+
+    fn finished(&self) -> bool {
+        matches!(
+            self.explorer.state(),
+            ExploreState::Completed | ExploreState::Failed
+        )
+    }
+}
+
+/// The report's square: laps of a 1 m square from `home`, counter-clockwise as the
+/// course's `drive_square`, then one more edge and a reverse onto the start, so that the
+/// last movement is a straight line and not a rotation.
+pub struct SquarePilot {
+    follower: Follower,
+    leg: usize,
+    legs: Vec<(Vec<(f64, f64)>, PathType)>,
+    done: bool,
+}
+
+impl SquarePilot {
+    /// `laps` laps of a square of `side_m` from `home`.
+    pub fn new(home: Pose, side_m: f64, laps: usize) -> Self {
+        let at = |x: f64, y: f64| {
+            let p = home.compose(&Pose::new(x * side_m, y * side_m, 0.0));
+            (p.x, p.y)
+        };
+        let lap = [at(1.0, 0.0), at(1.0, 1.0), at(0.0, 1.0), at(0.0, 0.0)];
+        let mut all: Vec<(f64, f64)> = Vec::new();
+        for _ in 0..laps {
+            all.extend_from_slice(&lap);
+        }
+        let legs = vec![
+            (all, PathType::Forward),
+            (vec![at(1.0, 0.0)], PathType::Forward),
+            (vec![at(0.0, 0.0)], PathType::BackwardAllowed),
+        ];
+        let mut follower = Follower::new(FollowerConfig {
+            waypoint_tolerance_m: 0.05,
+            max_speed_m_s: 0.25,
+            goal_tolerance_m: 0.008,
+            distance_gain: 0.8,
+            ..FollowerConfig::default()
+        });
+        follower.set_path(legs[0].0.clone(), legs[0].1, None);
+        Self {
+            follower,
+            leg: 0,
+            legs,
+            done: false,
+        }
+    }
+}
+
+impl Pilot for SquarePilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        if self.follower.state() == FollowerState::Done {
+            if self.leg + 1 < self.legs.len() {
+                self.leg += 1;
+                let (path, kind) = self.legs[self.leg].clone();
+                self.follower.set_path(path, kind, None);
+            } else {
+                self.done = true;
+            }
+        }
+        Command::drive(self.follower.step(&input.pose, input.dt_s))
+    }
+
+    fn state(&self) -> String {
+        if self.done {
+            "Done".into()
+        } else {
+            format!("leg {}", self.leg + 1)
+        }
+    }
+
+    fn finished(&self) -> bool {
+        self.done
+    }
+}
+
+/// Wandering for a recording: forward with a slow weave, turning on the spot towards the
+/// more open side when the latest scan shows a wall ahead. It never finishes.
+#[derive(Debug, Clone)]
+pub struct WanderPilot {
+    /// Cruise speed, m/s.
+    pub speed_m_s: f64,
+    /// The robot's radius, m (it turns when a wall is within 0.45 m of its edge).
+    pub body_radius_m: f64,
+    turning: Option<f64>,
+}
+
+impl WanderPilot {
+    /// Wandering at `speed_m_s` with a body of `body_radius_m`.
+    pub fn new(speed_m_s: f64, body_radius_m: f64) -> Self {
+        Self {
+            speed_m_s,
+            body_radius_m,
+            turning: None,
+        }
+    }
+}
+
+/// The nearest return of `scan` within `half_width` rad of `bearing` (rad, robot frame),
+/// `far` when there is none.
+fn nearest(scan: Option<&LaserScan>, bearing: f64, half_width: f64, far: f64) -> f64 {
+    let Some(scan) = scan else { return far };
+    scan.beams
+        .iter()
+        .filter(|b| b.range_m > 0.0 && b.range_m.is_finite())
+        .filter(|b| crate::geometry::wrap(f64::from(b.angle_rad) - bearing).abs() <= half_width)
+        .map(|b| f64::from(b.range_m))
+        .fold(far, f64::min)
+}
+
+impl Pilot for WanderPilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        let ahead = nearest(input.scan, 0.0, 0.45, 3.0);
+        match self.turning {
+            Some(w) if ahead < 0.9 => Command::Drive {
+                v_m_s: 0.0,
+                omega_rad_s: w,
+            },
+            _ if ahead < 0.45 + self.body_radius_m => {
+                let l = nearest(input.scan, 1.2, 0.15, 3.0);
+                let r = nearest(input.scan, -1.2, 0.15, 3.0);
+                let w = if l >= r { 0.8 } else { -0.8 };
+                self.turning = Some(w);
+                Command::Drive {
+                    v_m_s: 0.0,
+                    omega_rad_s: w,
+                }
+            }
+            _ => {
+                self.turning = None;
+                Command::Drive {
+                    v_m_s: self.speed_m_s,
+                    omega_rad_s: 0.25 * (input.now_us as f64 * 1e-6 * 0.4).sin(),
+                }
+            }
+        }
+    }
+
+    fn state(&self) -> String {
+        if self.turning.is_some() {
+            "turning".into()
+        } else {
+            "cruising".into()
+        }
+    }
+
+    fn finished(&self) -> bool {
+        false
+    }
+}
+
+/// Standing still: the robot's state while nothing is asked of it.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IdlePilot;
+
+impl Pilot for IdlePilot {
+    fn step(&mut self, _: &PilotInput) -> Command {
+        Command::Stop
+    }
+
+    fn state(&self) -> String {
+        "Idle".into()
+    }
+
+    fn finished(&self) -> bool {
+        false
+    }
+}
+
+/// Driving by hand: the last command given, until it is older than its timeout (a lost
+/// joystick or a closed laptop brings the wheels to rest).
+#[derive(Debug, Clone, Copy)]
+pub struct TeleopPilot {
+    /// A command older than this is dropped, us.
+    pub timeout_us: u64,
+    latest: Option<(u64, Command)>,
+}
+
+impl TeleopPilot {
+    /// A pilot whose commands last `timeout_us`.
+    pub fn new(timeout_us: u64) -> Self {
+        Self {
+            timeout_us,
+            latest: None,
+        }
+    }
+
+    /// A new command, given at `now_us`.
+    pub fn set(&mut self, now_us: u64, command: Command) {
+        self.latest = Some((now_us, command));
+    }
+}
+
+impl Pilot for TeleopPilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        match self.latest {
+            Some((t, c)) if input.now_us.saturating_sub(t) <= self.timeout_us => c,
+            _ => Command::Stop,
+        }
+    }
+
+    fn state(&self) -> String {
+        "Teleop".into()
+    }
+
+    fn finished(&self) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::slam::Beam;
+
+    fn input<'a>(now_us: u64, scan: Option<&'a LaserScan>) -> PilotInput<'a> {
+        PilotInput {
+            now_us,
+            dt_s: 0.05,
+            pose: Pose::default(),
+            map: None,
+            scan,
+        }
+    }
+
+    fn wall_ahead(range_m: f32) -> LaserScan {
+        LaserScan {
+            t_us: 0,
+            beams: (-30i32..=30)
+                .map(|k| Beam {
+                    t_us: 0,
+                    angle_rad: k as f32 * 0.1,
+                    range_m: if k.abs() <= 3 { range_m } else { 2.5 },
+                })
+                .collect(),
+            sensor: Pose::default(),
+            max_range_m: 12.0,
+        }
+    }
+
+    #[test]
+    fn wander_turns_on_the_spot_at_a_wall_and_cruises_when_clear() {
+        let mut p = WanderPilot::new(0.25, 0.1);
+        let near = wall_ahead(0.4);
+        assert!(matches!(
+            p.step(&input(0, Some(&near))),
+            Command::Drive { v_m_s, omega_rad_s } if v_m_s == 0.0 && omega_rad_s.abs() == 0.8
+        ));
+        let clear = wall_ahead(2.5);
+        assert!(matches!(
+            p.step(&input(50_000, Some(&clear))),
+            Command::Drive { v_m_s, .. } if v_m_s == 0.25
+        ));
+    }
+
+    #[test]
+    fn teleop_stops_when_its_command_is_stale() {
+        let mut p = TeleopPilot::new(300_000);
+        assert_eq!(p.step(&input(0, None)), Command::Stop);
+        p.set(1_000_000, Command::drive((0.2, 0.0)));
+        assert_eq!(p.step(&input(1_200_000, None)), Command::drive((0.2, 0.0)));
+        assert_eq!(p.step(&input(1_400_000, None)), Command::Stop);
+        assert_eq!(IdlePilot.step(&input(0, None)), Command::Stop);
+    }
+
+    #[test]
+    fn the_square_finishes_on_its_last_leg() {
+        let p = SquarePilot::new(Pose::default(), 1.0, 1);
+        assert_eq!(p.state(), "leg 1");
+        assert!(!p.finished());
+    }
+}

@@ -1,0 +1,429 @@
+//! The robot loop: the one place where the brain meets devices, for the simulator and the
+//! robot alike.
+//!
+//! Each tick it waits for the clock, takes the motor controller's telemetry and the
+//! lidar's scans into SLAM (in that order), and on control ticks asks the pilot for a
+//! command with the pose estimate (the last SLAM pose carried forward by the odometry
+//! since) and sends it. A device error is counted and the loop goes on (a motor
+//! controller that is back gets the next command); a finished pilot gets its wheels
+//! stopped; leaving the loop, for any reason, sends `Stop`. An [`Observer`] sees every
+//! input and every tick (recording, scoring, live view) without being part of the loop.
+
+use botlab_protocol::{HostMsg, Twist};
+
+use super::devices::{DeviceError, Lidar, LoopClock, McuReading, MotorController};
+use crate::geometry::pose_at;
+use crate::pilot::{Command, Pilot, PilotInput};
+use crate::slam::{Input, LaserScan, Pose, Slam, Stamped};
+
+/// The loop's timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// Tick period, us (in simulation, the physics step, so each tick is one step).
+    pub tick_us: u64,
+    /// Control period, us: the pilot runs and a command goes out at multiples of it.
+    pub control_us: u64,
+    /// End at this time, us (`None`: run until the observer asks to stop).
+    pub end_us: Option<u64>,
+    /// Once the pilot is finished, run this much longer with the wheels stopped, us.
+    pub linger_us: u64,
+}
+
+impl Default for LoopConfig {
+    /// 1 kHz ticks, 20 Hz control, 1 s of rest after the task.
+    fn default() -> Self {
+        Self {
+            tick_us: 1000,
+            control_us: 50_000,
+            end_us: None,
+            linger_us: 1_000_000,
+        }
+    }
+}
+
+/// The brain as the loop drives it: SLAM (optional: a recording run needs none) and a
+/// pilot.
+pub struct Brain<P> {
+    /// SLAM, fed every odometry sample and scan.
+    pub slam: Option<Slam>,
+    /// What drives.
+    pub pilot: P,
+}
+
+/// The devices of one robot.
+pub struct Devices<'a> {
+    /// Time.
+    pub clock: &'a mut dyn LoopClock,
+    /// The motor controller.
+    pub mcu: &'a mut dyn MotorController,
+    /// The lidar, if the robot has one.
+    pub lidar: Option<&'a mut dyn Lidar>,
+}
+
+/// What an observer sees each tick.
+pub struct Tick<'a> {
+    /// The loop's time, us.
+    pub now_us: u64,
+    /// On a control tick: the pose the pilot drove by and what it asked for (`None` on
+    /// other ticks, and before there is a pose estimate).
+    pub control: Option<(Pose, Command)>,
+    /// The pilot's state, on control ticks.
+    pub pilot_state: Option<String>,
+    /// SLAM, if the loop runs it.
+    pub slam: Option<&'a Slam>,
+    /// When the pilot finished, us.
+    pub finished_at_us: Option<u64>,
+}
+
+/// Watches the loop: recording, scoring, live view. Every method has a default that does
+/// nothing.
+pub trait Observer {
+    /// An input went into the brain (after SLAM took it).
+    fn input(&mut self, _input: &Input, _slam: Option<&Slam>) {}
+    /// The end of a tick.
+    fn tick(&mut self, _tick: &Tick) {}
+    /// Whether the loop should end now (a signal, a user); checked every tick.
+    fn stop_requested(&mut self) -> bool {
+        false
+    }
+}
+
+/// An observer that watches nothing.
+pub struct NoObserver;
+
+impl Observer for NoObserver {}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopEnd {
+    /// The pilot finished (and the linger time passed).
+    Finished,
+    /// The end time came first.
+    TimeUp,
+    /// The observer asked (a signal).
+    Stopped,
+}
+
+/// What the loop counted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LoopStats {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Commands sent.
+    pub commands: u64,
+    /// Motor controller errors (a send or a poll).
+    pub mcu_errors: u64,
+    /// Lidar errors.
+    pub lidar_errors: u64,
+    /// The last device error, in words.
+    pub last_error: Option<String>,
+}
+
+impl LoopStats {
+    fn error(&mut self, e: &DeviceError, lidar: bool) {
+        if lidar {
+            self.lidar_errors += 1;
+        } else {
+            self.mcu_errors += 1;
+        }
+        self.last_error = Some(e.to_string());
+    }
+}
+
+/// The loop's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopOutcome {
+    /// Why it ended.
+    pub end: LoopEnd,
+    /// The odometry received.
+    pub odometry: Vec<Stamped>,
+    /// Counts.
+    pub stats: LoopStats,
+}
+
+/// The pose now: the last SLAM estimate carried forward by the odometry since it (the
+/// odometry alone without SLAM).
+fn estimate(slam: Option<&Slam>, odometry: &[Stamped]) -> Option<Pose> {
+    let odo_now = odometry.last()?;
+    let Some(slam) = slam else {
+        return Some(odo_now.pose);
+    };
+    let est = slam.trajectory.last()?;
+    let odo_then = pose_at(odometry, est.t_us).unwrap_or(odo_now.pose);
+    Some(est.pose.compose(&odo_then.between(&odo_now.pose)))
+}
+
+fn to_msg(c: Command) -> HostMsg {
+    match c {
+        Command::Drive { v_m_s, omega_rad_s } => HostMsg::Twist(Twist {
+            v_m_s: v_m_s as f32,
+            omega_rad_s: omega_rad_s as f32,
+        }),
+        Command::Stop => HostMsg::Stop,
+    }
+}
+
+/// Runs the loop until the pilot is finished (plus `linger_us`), the end time, or the
+/// observer's request; the wheels are sent `Stop` on the way out.
+pub fn run<P: Pilot>(
+    devices: Devices,
+    brain: &mut Brain<P>,
+    config: &LoopConfig,
+    observer: &mut dyn Observer,
+) -> LoopOutcome {
+    let Devices {
+        clock,
+        mcu,
+        mut lidar,
+    } = devices;
+    let mut odometry: Vec<Stamped> = Vec::new();
+    let mut readings: Vec<McuReading> = Vec::new();
+    let mut scans: Vec<LaserScan> = Vec::new();
+    let mut last_scan: Option<LaserScan> = None;
+    let mut stats = LoopStats::default();
+    let mut finished_at: Option<u64> = None;
+    let end = loop {
+        let t = clock.now_us();
+        if config.end_us.is_some_and(|e| t >= e) {
+            break LoopEnd::TimeUp;
+        }
+        if finished_at.is_some_and(|d| t >= d.saturating_add(config.linger_us)) {
+            break LoopEnd::Finished;
+        }
+        if observer.stop_requested() {
+            break LoopEnd::Stopped;
+        }
+        clock.wait_until(t + config.tick_us);
+        let now = clock.now_us();
+        stats.ticks += 1;
+        readings.clear();
+        if let Err(e) = mcu.poll(&mut readings) {
+            stats.error(&e, false);
+        }
+        for r in &readings {
+            odometry.push(r.odometry);
+            let input = Input::Odometry(r.odometry);
+            if let Some(s) = brain.slam.as_mut() {
+                s.process(&input);
+            }
+            observer.input(&input, brain.slam.as_ref());
+        }
+        if let Some(l) = lidar.as_deref_mut() {
+            scans.clear();
+            if let Err(e) = l.poll(&mut scans) {
+                stats.error(&e, true);
+            }
+            for scan in scans.drain(..) {
+                let input = Input::Scan(scan);
+                if let Some(s) = brain.slam.as_mut() {
+                    s.process(&input);
+                }
+                observer.input(&input, brain.slam.as_ref());
+                if let Input::Scan(scan) = input {
+                    last_scan = Some(scan);
+                }
+            }
+        }
+        let mut control = None;
+        let mut pilot_state = None;
+        if now % config.control_us == 0 {
+            if let Some(pose) = estimate(brain.slam.as_ref(), &odometry) {
+                let input = PilotInput {
+                    now_us: now,
+                    dt_s: config.control_us as f64 * 1e-6,
+                    pose,
+                    map: brain.slam.as_ref().and_then(Slam::map),
+                    scan: last_scan.as_ref(),
+                };
+                let asked = brain.pilot.step(&input);
+                if brain.pilot.finished() && finished_at.is_none() {
+                    finished_at = Some(now);
+                }
+                let sent = if finished_at.is_some() {
+                    Command::Stop
+                } else {
+                    asked
+                };
+                match mcu.send(&to_msg(sent)) {
+                    Ok(()) => stats.commands += 1,
+                    Err(e) => stats.error(&e, false),
+                }
+                control = Some((pose, sent));
+                pilot_state = Some(brain.pilot.state());
+            }
+        }
+        observer.tick(&Tick {
+            now_us: now,
+            control,
+            pilot_state,
+            slam: brain.slam.as_ref(),
+            finished_at_us: finished_at,
+        });
+    };
+    if let Err(e) = mcu.send(&HostMsg::Stop) {
+        stats.error(&e, false);
+    }
+    LoopOutcome {
+        end,
+        odometry,
+        stats,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pilot::{IdlePilot, TeleopPilot};
+    use botlab_protocol::{Pose2, Status, Telemetry};
+
+    struct FakeClock(u64);
+
+    impl LoopClock for FakeClock {
+        fn now_us(&self) -> u64 {
+            self.0
+        }
+        fn wait_until(&mut self, t_us: u64) {
+            self.0 = self.0.max(t_us);
+        }
+    }
+
+    /// A motor controller that is unplugged between `gone.0` and `gone.1` (us), records what
+    /// it is sent, and reports odometry standing still every 10 ms otherwise.
+    struct FakeMcu {
+        now: std::rc::Rc<std::cell::Cell<u64>>,
+        gone: (u64, u64),
+        sent: Vec<(u64, HostMsg)>,
+    }
+
+    impl FakeMcu {
+        fn away(&self) -> Result<(), DeviceError> {
+            let t = self.now.get();
+            if t >= self.gone.0 && t < self.gone.1 {
+                return Err(DeviceError::Disconnected {
+                    device: "fake".into(),
+                    detail: String::new(),
+                });
+            }
+            Ok(())
+        }
+    }
+
+    impl MotorController for FakeMcu {
+        fn send(&mut self, cmd: &HostMsg) -> Result<(), DeviceError> {
+            self.away()?;
+            self.sent.push((self.now.get(), cmd.clone()));
+            Ok(())
+        }
+        fn poll(&mut self, out: &mut Vec<McuReading>) -> Result<(), DeviceError> {
+            self.away()?;
+            let t = self.now.get();
+            if t % 10_000 == 0 {
+                let telemetry = Telemetry {
+                    mcu_time_us: t,
+                    ticks: [0; 2],
+                    delta_ticks: [0; 2],
+                    wheel_speed_mm_s: [0; 2],
+                    pose: Pose2 {
+                        x_m: 0.0,
+                        y_m: 0.0,
+                        theta_rad: 0.0,
+                    },
+                    v_mm_s: 0,
+                    omega_mrad_s: 0,
+                    gyro_z_mrad_s: 0,
+                    accel_mm_s2: [0; 3],
+                    battery_mv: 7400,
+                    status: Status(0),
+                };
+                out.push(McuReading {
+                    odometry: super::super::devices::odometry_of(&telemetry, t as i64),
+                    telemetry,
+                });
+            }
+            Ok(())
+        }
+    }
+
+    /// Keeps the fake MCU's idea of the time in step with the clock.
+    struct Sync(std::rc::Rc<std::cell::Cell<u64>>);
+
+    impl Observer for Sync {
+        fn tick(&mut self, t: &Tick) {
+            self.0.set(t.now_us + 1000);
+        }
+    }
+
+    #[test]
+    fn an_unplugged_motor_controller_is_counted_and_the_loop_goes_on_and_ends_with_stop() {
+        let now = std::rc::Rc::new(std::cell::Cell::new(1000));
+        let mut clock = FakeClock(0);
+        let mut mcu = FakeMcu {
+            now: now.clone(),
+            gone: (200_000, 400_000),
+            sent: Vec::new(),
+        };
+        let mut teleop = TeleopPilot::new(10_000_000);
+        teleop.set(0, Command::drive((0.2, 0.0)));
+        let mut brain = Brain {
+            slam: None,
+            pilot: teleop,
+        };
+        let out = run(
+            Devices {
+                clock: &mut clock,
+                mcu: &mut mcu,
+                lidar: None,
+            },
+            &mut brain,
+            &LoopConfig {
+                end_us: Some(1_000_000),
+                ..LoopConfig::default()
+            },
+            &mut Sync(now),
+        );
+        assert_eq!(out.end, LoopEnd::TimeUp);
+        assert!(out.stats.mcu_errors > 100, "{:?}", out.stats);
+        // Commands before and after the unplugging, none while away, and Stop at the end.
+        let times: Vec<u64> = mcu.sent.iter().map(|(t, _)| *t).collect();
+        assert!(times.iter().any(|&t| t < 200_000) && times.iter().any(|&t| t > 400_000));
+        assert!(!times.iter().any(|&t| (200_000..400_000).contains(&t)));
+        assert_eq!(mcu.sent.last().unwrap().1, HostMsg::Stop);
+        assert!(matches!(mcu.sent[0].1, HostMsg::Twist(_)));
+    }
+
+    #[test]
+    fn the_observer_can_stop_the_loop_and_the_wheels_stop() {
+        struct StopAt(u64, u64);
+        impl Observer for StopAt {
+            fn tick(&mut self, t: &Tick) {
+                self.1 = t.now_us;
+            }
+            fn stop_requested(&mut self) -> bool {
+                self.1 >= self.0
+            }
+        }
+        let mut clock = FakeClock(0);
+        let mut mcu = FakeMcu {
+            now: std::rc::Rc::new(std::cell::Cell::new(0)),
+            gone: (0, 0),
+            sent: Vec::new(),
+        };
+        let mut brain = Brain {
+            slam: None,
+            pilot: IdlePilot,
+        };
+        let out = run(
+            Devices {
+                clock: &mut clock,
+                mcu: &mut mcu,
+                lidar: None,
+            },
+            &mut brain,
+            &LoopConfig::default(),
+            &mut StopAt(300_000, 0),
+        );
+        assert_eq!(out.end, LoopEnd::Stopped);
+        assert_eq!(clock.0, 300_000);
+        assert_eq!(mcu.sent.last().unwrap().1, HostMsg::Stop);
+    }
+}
