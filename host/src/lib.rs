@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod clock;
 pub mod eval;
+pub mod lidar;
 pub mod link;
 pub mod logs;
 pub mod runtime;

@@ -97,15 +97,20 @@ fn sim_serve_removes_its_link_on_sigterm_and_sigint() {
     for signal in ["TERM", "INT"] {
         let d = scratch(&format!("serve-{signal}"));
         let link = d.join("tty");
+        let lidar = d.join("lidar");
         let mut child = botlab()
-            .args(["sim", "serve", "--world", "arena", "--link"])
+            .args(["sim", "serve", "--world", "arena", "--tty"])
             .arg(&link)
+            .arg("--lidar")
+            .arg(&lidar)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
         let start = Instant::now();
-        while std::fs::symlink_metadata(&link).is_err() {
+        while std::fs::symlink_metadata(&link).is_err()
+            || std::fs::symlink_metadata(&lidar).is_err()
+        {
             assert!(start.elapsed() < Duration::from_secs(20), "no link made");
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -128,6 +133,10 @@ fn sim_serve_removes_its_link_on_sigterm_and_sigint() {
         assert!(
             std::fs::symlink_metadata(&link).is_err(),
             "SIG{signal} left the link"
+        );
+        assert!(
+            std::fs::symlink_metadata(&lidar).is_err(),
+            "SIG{signal} left the lidar's link"
         );
         no_tmp_left(&d);
     }

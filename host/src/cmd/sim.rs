@@ -398,11 +398,29 @@ pub struct ServeArgs {
     /// Simulated seconds per wall second (above 0, at most 1000).
     #[arg(long, default_value_t = 1.0, value_parser = |s: &str| num::in_range(s, 1e-3, 1000.0))]
     speed: f64,
-    /// A stable symlink to the pseudo-terminal (follows it across replugs). It must not
-    /// exist, or be a symlink to a pseudo-terminal (a leftover of an earlier run): nothing
-    /// else is ever replaced.
-    #[arg(long, default_value = "/tmp/botlab-sim-tty")]
-    link: PathBuf,
+    /// A stable symlink to the motor controller's pseudo-terminal (follows it across
+    /// replugs). It must not exist, or be a symlink to a pseudo-terminal (a leftover of an
+    /// earlier run): nothing else is ever replaced.
+    #[arg(long, alias = "link", default_value = "/tmp/botlab-sim-tty")]
+    tty: PathBuf,
+    /// The same for the emulated RPLidar's pseudo-terminal.
+    #[arg(long, default_value = "/tmp/botlab-sim-lidar")]
+    lidar: PathBuf,
+    /// Serve no lidar.
+    #[arg(long)]
+    no_lidar: bool,
+    /// The RPLidar to emulate: `a1` (standard scans) or `a2` (express scans too).
+    #[arg(long, default_value = "a1", value_parser = ["a1", "a2"])]
+    lidar_model: String,
+    /// Probability of a random byte before each byte the lidar sends (0 to 1).
+    #[arg(long, default_value_t = 0.0, value_parser = num::probability)]
+    lidar_garbage: f64,
+    /// The lidar's health: `ok`, `reset` (a protection stop a RESET clears) or `broken`.
+    #[arg(long, default_value = "ok", value_parser = ["ok", "reset", "broken"])]
+    lidar_health: String,
+    /// Unplug the lidar at `START,SECONDS` (simulated seconds), then plug it back.
+    #[arg(long, value_parser = parse_outage)]
+    lidar_outage: Option<(f64, f64)>,
     /// Probability that a byte is lost, each direction (0 to 1).
     #[arg(long, default_value_t = 0.0, value_parser = num::probability)]
     drop: f64,
@@ -426,11 +444,42 @@ pub fn run(cmd: SimCmd) -> Result<ExitCode> {
     }
 }
 
+fn parse_outage(s: &str) -> Result<(f64, f64), String> {
+    let v: Vec<f64> = s.split(',').map(num::finite).collect::<Result<_, _>>()?;
+    match v[..] {
+        [start, len] if start >= 0.0 && len > 0.0 && start + len <= 1e6 => Ok((start, len)),
+        _ => Err(format!("`{s}`: expected START,SECONDS (both positive)")),
+    }
+}
+
 fn serve(a: ServeArgs) -> Result<ExitCode> {
-    let config = SimConfig {
+    let mut config = SimConfig {
         seed: a.world.seed,
         ..SimConfig::default()
     };
+    // An RPLidar turns clockwise; the emulated one reports the simulated lidar's beams.
+    if let Some(l) = config.lidar.as_mut() {
+        l.clockwise = true;
+    }
+    let lidar = (!a.no_lidar).then(|| botlab_sim::serve::LidarServe {
+        link: Some(a.lidar.clone()),
+        options: botlab_sim::rplidar::RplidarOptions {
+            model: if a.lidar_model == "a2" {
+                botlab_sim::rplidar::EmulatedModel::A2
+            } else {
+                botlab_sim::rplidar::EmulatedModel::A1
+            },
+            health: match a.lidar_health.as_str() {
+                "reset" => botlab_sim::rplidar::HealthFault::ClearedByReset,
+                "broken" => botlab_sim::rplidar::HealthFault::Persistent,
+                _ => botlab_sim::rplidar::HealthFault::None,
+            },
+            garbage_rate: a.lidar_garbage,
+        },
+        outage: a
+            .lidar_outage
+            .map(|(s, l)| ((s * 1e6) as u64, (l * 1e6) as u64)),
+    });
     let world = a.world.load("maze", config.robot.body_radius_m)?;
     let name = world.name.clone();
     let faults = Faults {
@@ -445,20 +494,29 @@ fn serve(a: ServeArgs) -> Result<ExitCode> {
             to_mcu: faults,
             to_host: faults,
             transport: Transport::Pty {
-                link: Some(a.link.clone()),
+                link: Some(a.tty.clone()),
             },
+            lidar,
         },
     )
-    .context("starting the simulator's pseudo-terminal")?;
+    .context("starting the simulator's pseudo-terminals")?;
     let device = server
         .device()
         .map(|d| d.display().to_string())
         .unwrap_or_default();
     println!(
         "botlab sim: the robot in {name} is on {} ({device}); try `botlab link stats --port {}`",
-        a.link.display(),
-        a.link.display()
+        a.tty.display(),
+        a.tty.display()
     );
+    if let Some(d) = server.lidar_device() {
+        println!(
+            "botlab sim: its RPLidar {} is on {} ({})",
+            a.lidar_model.to_uppercase(),
+            a.lidar.display(),
+            d.display()
+        );
+    }
     let tty = std::io::stdout().is_terminal();
     let start = Instant::now();
     let term = botlab::signals::termination_flag().context("installing signal handlers")?;

@@ -6,6 +6,7 @@ pub mod mcu;
 /// The seeded generator (the brain's: one source of random numbers for the whole stack).
 pub use botlab_brain::rng;
 pub mod robot;
+pub mod rplidar;
 pub mod serve;
 pub mod sim;
 pub mod tty_link;

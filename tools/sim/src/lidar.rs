@@ -26,6 +26,9 @@ pub struct LidarConfig {
     pub dropout: f64,
     /// Mounting pose in the robot's frame (x, y forward/left, theta the lidar's forward).
     pub mount: Pose,
+    /// It turns clockwise, as an RPLidar does (its beam angles run 0, -step, -2 step...);
+    /// counter-clockwise otherwise.
+    pub clockwise: bool,
 }
 
 impl Default for LidarConfig {
@@ -39,6 +42,7 @@ impl Default for LidarConfig {
             range_noise_m: 0.01,
             dropout: 0.01,
             mount: Pose::new(0.0, 0.0, std::f64::consts::PI),
+            clockwise: false,
         }
     }
 }
@@ -123,7 +127,8 @@ impl Lidar {
                 self.current.clear();
                 self.truth_start = pose;
             }
-            let angle = std::f64::consts::TAU * k as f64 / n as f64;
+            let turn = if self.config.clockwise { -1.0 } else { 1.0 };
+            let angle = turn * std::f64::consts::TAU * k as f64 / n as f64;
             let range_m = self.measure(pose, angle, world);
             self.current.push(Beam {
                 t_us: t,

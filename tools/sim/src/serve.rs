@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 use serialport::{SerialPort, TTYPort};
 
 use crate::rng::Rng;
+use crate::rplidar::{RplidarEmulator, RplidarOptions};
 use crate::sim::Sim;
 use crate::tty_link::TtyLink;
 
@@ -249,6 +250,17 @@ pub enum Transport {
     Pipe,
 }
 
+/// The emulated RPLidar on a pseudo-terminal of its own.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LidarServe {
+    /// A stable symlink to its pseudo-terminal (see [`TtyLink`]).
+    pub link: Option<PathBuf>,
+    /// Model and faults.
+    pub options: RplidarOptions,
+    /// Unplug it at this simulation time for this long, us.
+    pub outage: Option<(u64, u64)>,
+}
+
 /// How to serve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServeOptions {
@@ -260,6 +272,9 @@ pub struct ServeOptions {
     pub to_host: Faults,
     /// The transport.
     pub transport: Transport,
+    /// The lidar as an RPLidar on a second pseudo-terminal (the simulated lidar should turn
+    /// clockwise, as an RPLidar does: [`LidarConfig::clockwise`](crate::lidar::LidarConfig)).
+    pub lidar: Option<LidarServe>,
 }
 
 impl Default for ServeOptions {
@@ -269,8 +284,17 @@ impl Default for ServeOptions {
             to_mcu: Faults::default(),
             to_host: Faults::default(),
             transport: Transport::Pty { link: None },
+            lidar: None,
         }
     }
+}
+
+/// The lidar's side of the server.
+struct LidarSide {
+    wire: Option<PtyWire>,
+    path: Option<PathBuf>,
+    emu: RplidarEmulator,
+    outage: Option<(u64, u64)>,
 }
 
 struct Shared {
@@ -280,6 +304,7 @@ struct Shared {
     pipe: Option<PipeEnd>,
     to_mcu: FaultyQueue,
     to_host: FaultyQueue,
+    lidar: Option<LidarSide>,
     stop: bool,
 }
 
@@ -290,6 +315,8 @@ pub struct SimServer {
     transport: Transport,
     /// The stable symlink of [`Transport::Pty`], when asked for.
     tty_link: Option<Mutex<TtyLink>>,
+    /// The lidar's stable symlink.
+    lidar_link: Option<Arc<Mutex<TtyLink>>>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -302,6 +329,10 @@ impl SimServer {
             Transport::Pty { link: Some(l) } => Some(Mutex::new(TtyLink::claim(l)?)),
             _ => None,
         };
+        let lidar_link = match options.lidar.as_ref().and_then(|l| l.link.as_ref()) {
+            Some(l) => Some(Arc::new(Mutex::new(TtyLink::claim(l)?))),
+            None => None,
+        };
         let seed = sim.time_us() ^ 0x5EED;
         let clock = SimClock::default();
         clock.set(sim.time_us());
@@ -312,6 +343,12 @@ impl SimServer {
             pipe: None,
             to_mcu: FaultyQueue::new(options.to_mcu, Rng::fork(seed, 10)),
             to_host: FaultyQueue::new(options.to_host, Rng::fork(seed, 11)),
+            lidar: options.lidar.as_ref().map(|l| LidarSide {
+                wire: None,
+                path: None,
+                emu: RplidarEmulator::new(l.options, seed),
+                outage: l.outage,
+            }),
             stop: false,
         }));
         let mut server = Self {
@@ -319,14 +356,18 @@ impl SimServer {
             clock: clock.clone(),
             transport: options.transport.clone(),
             tty_link,
+            lidar_link: lidar_link.clone(),
             thread: None,
         };
         server.plug()?;
+        if server.lock().lidar.is_some() {
+            server.plug_lidar()?;
+        }
         let speed = options.speed;
         server.thread = Some(
             std::thread::Builder::new()
                 .name("botlab-sim".into())
-                .spawn(move || serve(shared, clock, speed))?,
+                .spawn(move || serve(shared, clock, speed, lidar_link))?,
         );
         Ok(server)
     }
@@ -409,6 +450,41 @@ impl SimServer {
         Ok(())
     }
 
+    /// The lidar's path (its symlink if there is one).
+    pub fn lidar_path(&self) -> Option<PathBuf> {
+        match &self.lidar_link {
+            Some(l) => Some(lock(l).path().to_path_buf()),
+            None => self.lock().lidar.as_ref().and_then(|l| l.path.clone()),
+        }
+    }
+
+    /// The lidar's pseudo-terminal itself (changes on every replug).
+    pub fn lidar_device(&self) -> Option<PathBuf> {
+        self.lock().lidar.as_ref().and_then(|l| l.path.clone())
+    }
+
+    /// Pulls the lidar's cable: its port goes away and it powers off.
+    pub fn unplug_lidar(&self) {
+        let mut s = self.lock();
+        if let Some(l) = s.lidar.as_mut() {
+            unplug_lidar(l, self.lidar_link.as_deref());
+        }
+    }
+
+    /// Plugs the lidar back in: a new device, powered on and idle.
+    pub fn plug_lidar(&self) -> io::Result<()> {
+        let mut s = self.lock();
+        match s.lidar.as_mut() {
+            Some(l) => plug_lidar(l, self.lidar_link.as_deref()),
+            None => Ok(()),
+        }
+    }
+
+    /// The emulated lidar, to look at (its counts, its motor).
+    pub fn with_lidar<R>(&self, f: impl FnOnce(&RplidarEmulator) -> R) -> Option<R> {
+        self.lock().lidar.as_ref().map(|l| f(&l.emu))
+    }
+
     /// Resets the MCU (new boot id, parameters from its flash).
     pub fn reset_mcu(&self) {
         self.lock().sim.reset_mcu();
@@ -428,7 +504,57 @@ impl Drop for SimServer {
 /// Longest stretch of simulation time run under one lock, us.
 const SLICE_US: u64 = 20_000;
 
-fn serve(shared: Arc<Mutex<Shared>>, clock: SimClock, speed: f64) {
+fn unplug_lidar(l: &mut LidarSide, link: Option<&Mutex<TtyLink>>) {
+    l.wire = None;
+    l.path = None;
+    l.emu.power_cycle();
+    if let Some(link) = link {
+        lock(link).remove();
+    }
+}
+
+fn plug_lidar(l: &mut LidarSide, link: Option<&Mutex<TtyLink>>) -> io::Result<()> {
+    let wire = PtyWire::open()?;
+    if let Some(link) = link {
+        lock(link).point_at(&wire.path)?;
+    }
+    l.path = Some(wire.path.clone());
+    l.wire = Some(wire);
+    Ok(())
+}
+
+/// One slice of the lidar's side: the host's requests in, the due bytes out, the outage.
+fn serve_lidar(l: &mut LidarSide, link: Option<&Mutex<TtyLink>>, now: u64, buf: &mut [u8]) {
+    if let Some((start, len)) = l.outage {
+        let inside = now >= start && now < start.saturating_add(len);
+        if inside && l.wire.is_some() {
+            unplug_lidar(l, link);
+        } else if !inside && now >= start && l.wire.is_none() {
+            let _ = plug_lidar(l, link);
+            l.outage = None;
+        }
+    }
+    let Some(w) = l.wire.as_mut() else {
+        return;
+    };
+    while let Ok(n) = w.read_now(buf) {
+        if n == 0 {
+            break;
+        }
+        l.emu.receive(&buf[..n], now);
+    }
+    let out = l.emu.pop_ready(now);
+    if !out.is_empty() {
+        w.write_now(&out);
+    }
+}
+
+fn serve(
+    shared: Arc<Mutex<Shared>>,
+    clock: SimClock,
+    speed: f64,
+    lidar_link: Option<Arc<Mutex<TtyLink>>>,
+) {
     let wall0 = Instant::now();
     let sim0 = lock(&shared).sim.time_us();
     let mut buf = [0u8; 4096];
@@ -471,8 +597,16 @@ fn serve(shared: Arc<Mutex<Shared>>, clock: SimClock, speed: f64) {
                 if s.wire.is_some() {
                     s.to_host.push(&out, s.sim.time_us());
                 }
+                if let Some(l) = s.lidar.as_mut() {
+                    for scan in s.sim.take_scans() {
+                        l.emu.scan(&scan);
+                    }
+                }
             }
             let t = s.sim.time_us();
+            if let Some(l) = s.lidar.as_mut() {
+                serve_lidar(l, lidar_link.as_deref(), t, &mut buf);
+            }
             let ready = s.to_host.pop_ready(t);
             if let Some(w) = &mut s.wire {
                 if !ready.is_empty() {

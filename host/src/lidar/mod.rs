@@ -1,0 +1,726 @@
+//! The RPLidar driver: a thread that owns the serial port, brings the lidar up (STOP, a
+//! health check with a RESET on a protection stop, GET_INFO, the motor, SCAN or EXPRESS),
+//! reads its points, assembles revolutions stamped with the host's clock, and hands them to
+//! the robot loop through [`Lidar`](crate::runtime::Lidar). Unplugged, it opens the device
+//! again with backoff, as the MCU link does; dropped, it sends STOP and turns the motor off.
+//!
+//! The wire format is `botlab-rplidar`'s, shared with the simulator's emulated lidar.
+
+pub mod assemble;
+
+use std::collections::VecDeque;
+use std::io::{self, ErrorKind, Read, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use botlab_rplidar::{
+    answer, cmd, request, Capsule, Decoder, DecoderStats, DeviceInfo, Event, Health, HEALTH_ERROR,
+    MAX_REQUEST,
+};
+
+pub use assemble::{Assembler, Mount};
+
+use crate::clock::Clock;
+use crate::runtime::{DeviceError, Lidar};
+use crate::slam::LaserScan;
+
+/// The RPLidar models, by how they are driven.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Model {
+    /// A1 (A1M8): the motor by DTR, 115200 baud, standard scans.
+    A1,
+    /// A2 (A2M8 at 115200; A2M7 and A2M12 at 256000): the motor by PWM, express scans.
+    A2,
+    /// A3: the motor by PWM, 256000 baud, express scans.
+    A3,
+    /// S1: the motor by speed, 256000 baud.
+    S1,
+    /// S2: 1000000 baud.
+    S2,
+    /// S3: 1000000 baud.
+    S3,
+}
+
+impl Model {
+    /// Its usual baud rate (A2M7 and A2M12 use 256000: say so in the configuration).
+    pub fn default_baud(self) -> u32 {
+        match self {
+            Model::A1 | Model::A2 => 115_200,
+            Model::A3 | Model::S1 => 256_000,
+            Model::S2 | Model::S3 => 1_000_000,
+        }
+    }
+
+    /// Whether it answers EXPRESS_SCAN with the legacy capsules.
+    pub fn has_express(self) -> bool {
+        matches!(self, Model::A2 | Model::A3)
+    }
+
+    /// The model family GET_INFO reports for it.
+    pub fn family(self) -> u8 {
+        match self {
+            Model::A1 => 1,
+            Model::A2 => 2,
+            Model::A3 => 3,
+            Model::S1 => 6,
+            Model::S2 => 7,
+            Model::S3 => 8,
+        }
+    }
+
+    /// The model of a GET_INFO family, if known.
+    pub fn from_family(f: u8) -> Option<Self> {
+        Some(match f {
+            1 => Model::A1,
+            2 => Model::A2,
+            3 => Model::A3,
+            6 => Model::S1,
+            7 => Model::S2,
+            8 => Model::S3,
+            _ => return None,
+        })
+    }
+}
+
+impl std::str::FromStr for Model {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s.to_ascii_lowercase().as_str() {
+            "a1" | "a1m8" => Model::A1,
+            "a2" | "a2m7" | "a2m8" | "a2m12" => Model::A2,
+            "a3" => Model::A3,
+            "s1" => Model::S1,
+            "s2" => Model::S2,
+            "s3" => Model::S3,
+            _ => {
+                return Err(format!(
+                    "`{s}` is not an RPLidar model (a1, a2, a3, s1, s2, s3)"
+                ))
+            }
+        })
+    }
+}
+
+/// Standard or express scans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanMode {
+    /// 5-byte nodes (every model).
+    Standard,
+    /// 84-byte capsules of 32 points (A2, A3): twice the points at the same baud.
+    Express,
+}
+
+/// How to drive the lidar.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RplidarConfig {
+    /// The model (GET_INFO's answer takes precedence for the motor, with a warning).
+    pub model: Model,
+    /// Scan mode (`None`: express where the model has it).
+    pub mode: Option<ScanMode>,
+    /// Motor PWM of an A2 or A3, 0..=1023.
+    pub motor_pwm: u16,
+    /// Motor speed of an S-series, rpm.
+    pub motor_rpm: u16,
+    /// Where it sits on the robot.
+    pub mount: Mount,
+    /// An answer not back in this long is a failure, ms.
+    pub answer_timeout_ms: u64,
+    /// No point for this long while scanning: start again, ms.
+    pub stall_ms: u64,
+    /// First wait before reopening, ms.
+    pub reconnect_min_ms: u64,
+    /// Longest wait between attempts, ms.
+    pub reconnect_max_ms: u64,
+    /// Revolutions kept for a reader that is late; older ones are dropped.
+    pub queue: usize,
+}
+
+impl Default for RplidarConfig {
+    fn default() -> Self {
+        Self {
+            model: Model::A1,
+            mode: None,
+            motor_pwm: 660,
+            motor_rpm: 600,
+            mount: Mount::default(),
+            answer_timeout_ms: 500,
+            stall_ms: 1000,
+            reconnect_min_ms: 50,
+            reconnect_max_ms: 1000,
+            queue: 16,
+        }
+    }
+}
+
+/// A serial port to a lidar: bytes, and the DTR line that runs an A1's motor.
+pub trait LidarPort: Read + Write + Send {
+    /// Sets DTR (`true`: asserted, which stops an A1's motor).
+    fn set_dtr(&mut self, on: bool) -> io::Result<()>;
+}
+
+impl LidarPort for serialport::TTYPort {
+    fn set_dtr(&mut self, on: bool) -> io::Result<()> {
+        serialport::SerialPort::write_data_terminal_ready(self, on).map_err(io::Error::from)
+    }
+}
+
+/// Opens the lidar's port, again and again across unplugs.
+pub trait LidarOpener: Send {
+    /// Opens it.
+    fn open(&mut self) -> io::Result<Box<dyn LidarPort>>;
+    /// What it opens, for messages.
+    fn describe(&self) -> String;
+    /// Its baud rate (for the time a byte takes on the wire).
+    fn baud(&self) -> u32 {
+        115_200
+    }
+}
+
+/// A lidar on a serial device.
+#[derive(Debug, Clone)]
+pub struct SerialLidarOpener {
+    /// The device (`/dev/rplidar`, `/dev/ttyUSB0`, the simulator's pseudo-terminal).
+    pub path: PathBuf,
+    /// Baud rate.
+    pub baud: u32,
+}
+
+impl LidarOpener for SerialLidarOpener {
+    fn open(&mut self) -> io::Result<Box<dyn LidarPort>> {
+        let port = serialport::new(self.path.to_string_lossy(), self.baud)
+            .timeout(Duration::from_millis(2))
+            .open_native()
+            .map_err(io::Error::from)?;
+        Ok(Box::new(port))
+    }
+
+    fn describe(&self) -> String {
+        self.path.display().to_string()
+    }
+
+    fn baud(&self) -> u32 {
+        self.baud
+    }
+}
+
+/// Where the driver is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LidarState {
+    /// Opening the device.
+    Connecting,
+    /// Open, bringing it up.
+    Starting,
+    /// Points are coming.
+    Scanning,
+    /// It answered with an error it could not clear (a protection stop a RESET did not
+    /// fix); it is tried again, slowly.
+    Failed(String),
+}
+
+/// What the driver counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct LidarStats {
+    /// Times the device was opened.
+    pub connects: u64,
+    /// Times it went away.
+    pub disconnects: u64,
+    /// Failed opens.
+    pub open_failures: u64,
+    /// RESETs sent for a protection stop.
+    pub resets: u64,
+    /// Scans restarted after a stall.
+    pub stalls: u64,
+    /// Revolutions assembled.
+    pub scans: u64,
+    /// Revolutions dropped because the reader was late.
+    pub scans_dropped: u64,
+    /// Points read.
+    pub points: u64,
+    /// Nodes and capsules refused by their checks.
+    pub bad_records: u64,
+    /// Bytes read.
+    pub bytes: u64,
+}
+
+struct Shared {
+    state: LidarState,
+    scans: VecDeque<LaserScan>,
+    info: Option<DeviceInfo>,
+    stats: LidarStats,
+    last_error: Option<String>,
+}
+
+struct Inner {
+    shared: Mutex<Shared>,
+    stop: AtomicBool,
+}
+
+impl Inner {
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        self.shared.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// A running RPLidar driver.
+pub struct Rplidar {
+    inner: Arc<Inner>,
+    name: String,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Rplidar {
+    /// Starts the driver thread on what `opener` opens, stamping points with `clock`.
+    pub fn start(
+        opener: Box<dyn LidarOpener>,
+        config: RplidarConfig,
+        clock: Arc<dyn Clock>,
+    ) -> Self {
+        let inner = Arc::new(Inner {
+            shared: Mutex::new(Shared {
+                state: LidarState::Connecting,
+                scans: VecDeque::new(),
+                info: None,
+                stats: LidarStats::default(),
+                last_error: None,
+            }),
+            stop: AtomicBool::new(false),
+        });
+        let name = opener.describe();
+        let byte_us = 10e6 / f64::from(opener.baud().max(1));
+        let worker = Worker {
+            inner: inner.clone(),
+            opener,
+            config,
+            clock,
+            port: None,
+            decoder: Decoder::default(),
+            assembler: Assembler::new(config.mount),
+            model: config.model,
+            byte_us,
+            prev_capsule: None,
+            last_point: Instant::now(),
+            past: DecoderStats::default(),
+        };
+        let thread = std::thread::Builder::new()
+            .name("botlab-lidar".into())
+            .spawn(move || worker.run())
+            .ok();
+        Self {
+            inner,
+            name,
+            thread,
+        }
+    }
+
+    /// The driver's state.
+    pub fn state(&self) -> LidarState {
+        self.inner.lock().state.clone()
+    }
+
+    /// What GET_INFO said.
+    pub fn info(&self) -> Option<DeviceInfo> {
+        self.inner.lock().info
+    }
+
+    /// The counts so far.
+    pub fn stats(&self) -> LidarStats {
+        self.inner.lock().stats
+    }
+
+    /// The last error, in words.
+    pub fn last_error(&self) -> Option<String> {
+        self.inner.lock().last_error.clone()
+    }
+
+    /// Waits (wall clock) until points come, or fails with the reason.
+    pub fn wait_scanning(&self, timeout: Duration) -> Result<(), String> {
+        let start = Instant::now();
+        loop {
+            match self.state() {
+                LidarState::Scanning => return Ok(()),
+                LidarState::Failed(m) => return Err(m),
+                s if start.elapsed() >= timeout => {
+                    let why = self.last_error().unwrap_or_else(|| format!("still {s:?}"));
+                    return Err(format!("{}: no scan in {timeout:?}: {why}", self.name));
+                }
+                _ => std::thread::sleep(Duration::from_millis(10)),
+            }
+        }
+    }
+}
+
+impl Lidar for Rplidar {
+    fn poll(&mut self, out: &mut Vec<LaserScan>) -> Result<(), DeviceError> {
+        let mut s = self.inner.lock();
+        out.extend(s.scans.drain(..));
+        match &s.state {
+            LidarState::Scanning => Ok(()),
+            LidarState::Failed(m) => Err(DeviceError::Failed {
+                device: self.name.clone(),
+                detail: m.clone(),
+            }),
+            _ => Err(DeviceError::Disconnected {
+                device: self.name.clone(),
+                detail: s.last_error.clone().unwrap_or_default(),
+            }),
+        }
+    }
+}
+
+impl Drop for Rplidar {
+    fn drop(&mut self) {
+        self.inner.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+struct Worker {
+    inner: Arc<Inner>,
+    opener: Box<dyn LidarOpener>,
+    config: RplidarConfig,
+    clock: Arc<dyn Clock>,
+    port: Option<Box<dyn LidarPort>>,
+    decoder: Decoder,
+    assembler: Assembler,
+    model: Model,
+    /// Time per byte on the wire, us (10 bits a byte).
+    byte_us: f64,
+    prev_capsule: Option<Capsule>,
+    last_point: Instant,
+    past: DecoderStats,
+}
+
+fn send(port: &mut dyn LidarPort, c: u8, payload: &[u8]) -> io::Result<()> {
+    let mut b = [0u8; MAX_REQUEST];
+    let n = request(c, payload, &mut b).ok_or_else(|| io::Error::other("payload too long"))?;
+    port.write_all(&b[..n])?;
+    port.flush()
+}
+
+fn is_timeout(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted
+    )
+}
+
+impl Worker {
+    fn run(mut self) {
+        let mut backoff = self.config.reconnect_min_ms;
+        let mut buf = [0u8; 2048];
+        loop {
+            if self.inner.stop.load(Ordering::Acquire) {
+                self.shut_down();
+                return;
+            }
+            if self.port.is_none() {
+                match self.connect() {
+                    Ok(()) => backoff = self.config.reconnect_min_ms,
+                    Err(e) => {
+                        self.port = None;
+                        {
+                            let mut s = self.inner.lock();
+                            s.stats.open_failures += 1;
+                            s.last_error = Some(e.clone());
+                            if !matches!(s.state, LidarState::Failed(_)) {
+                                s.state = LidarState::Connecting;
+                            }
+                        }
+                        self.sleep_ms(backoff);
+                        backoff = (backoff * 2).min(self.config.reconnect_max_ms);
+                    }
+                }
+                continue;
+            }
+            let read = match self.port.as_mut() {
+                Some(p) => p.read(&mut buf),
+                None => continue,
+            };
+            match read {
+                Ok(0) => self.disconnect("end of stream"),
+                Ok(n) => self.receive(&buf[..n]),
+                Err(e) if is_timeout(&e) => {}
+                Err(e) => self.disconnect(&e.to_string()),
+            }
+            if self.port.is_some()
+                && self.last_point.elapsed() > Duration::from_millis(self.config.stall_ms)
+            {
+                // Open but silent: bring it up again from the start.
+                self.inner.lock().stats.stalls += 1;
+                if let Err(e) = self.bring_up() {
+                    self.disconnect(&e);
+                }
+            }
+        }
+    }
+
+    /// Sleeps in short steps so a stop request is seen.
+    fn sleep_ms(&self, ms: u64) {
+        let end = Instant::now() + Duration::from_millis(ms);
+        while Instant::now() < end && !self.inner.stop.load(Ordering::Acquire) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn connect(&mut self) -> Result<(), String> {
+        let port = self
+            .opener
+            .open()
+            .map_err(|e| format!("{}: {e}", self.opener.describe()))?;
+        self.port = Some(port);
+        {
+            let mut s = self.inner.lock();
+            s.stats.connects += 1;
+            s.state = LidarState::Starting;
+        }
+        self.bring_up()
+    }
+
+    /// Reads until nothing has come for `quiet_ms` (at most `max_ms`), discarding it.
+    fn drain(&mut self, quiet_ms: u64, max_ms: u64) -> io::Result<()> {
+        let port = self
+            .port
+            .as_mut()
+            .ok_or_else(|| io::Error::other("closed"))?;
+        let start = Instant::now();
+        let mut last = Instant::now();
+        let mut buf = [0u8; 1024];
+        while start.elapsed() < Duration::from_millis(max_ms) {
+            match port.read(&mut buf) {
+                Ok(0) => return Err(io::Error::new(ErrorKind::UnexpectedEof, "end of stream")),
+                Ok(_) => last = Instant::now(),
+                Err(e) if is_timeout(&e) => {
+                    if last.elapsed() >= Duration::from_millis(quiet_ms) {
+                        break;
+                    }
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    /// Sends `c` and waits for its answer of type `data_type`.
+    fn ask(&mut self, c: u8, data_type: u8) -> Result<Vec<u8>, String> {
+        let timeout = Duration::from_millis(self.config.answer_timeout_ms);
+        let name = self.opener.describe();
+        let port = self.port.as_mut().ok_or("closed")?;
+        self.decoder.expect_descriptor();
+        send(port.as_mut(), c, &[]).map_err(|e| format!("{name}: {e}"))?;
+        let start = Instant::now();
+        let mut buf = [0u8; 256];
+        let mut got: Option<Vec<u8>> = None;
+        while got.is_none() {
+            if start.elapsed() > timeout {
+                return Err(format!(
+                    "{name}: no answer to command {c:#04x} in {} ms (wrong baud rate, or not an RPLidar?)",
+                    self.config.answer_timeout_ms
+                ));
+            }
+            match port.read(&mut buf) {
+                Ok(0) => return Err(format!("{name}: end of stream")),
+                Ok(n) => self.decoder.feed(&buf[..n], |e| {
+                    if let Event::Answer { descriptor, data } = e {
+                        if descriptor.data_type == data_type {
+                            got = Some(data.to_vec());
+                        }
+                    }
+                }),
+                Err(e) if is_timeout(&e) => {}
+                Err(e) => return Err(format!("{name}: {e}")),
+            }
+        }
+        Ok(got.unwrap_or_default())
+    }
+
+    fn health(&mut self) -> Result<Health, String> {
+        let d = self.ask(cmd::GET_HEALTH, answer::HEALTH)?;
+        let b: [u8; 3] = d
+            .get(..3)
+            .and_then(|s| s.try_into().ok())
+            .ok_or("short health answer")?;
+        Ok(Health::decode(&b))
+    }
+
+    /// STOP, health (RESET once on a protection stop), GET_INFO, the motor, the scan.
+    fn bring_up(&mut self) -> Result<(), String> {
+        let name = self.opener.describe();
+        let io = |e: io::Error| format!("{name}: {e}");
+        {
+            let port = self.port.as_mut().ok_or("closed")?;
+            send(port.as_mut(), cmd::STOP, &[]).map_err(io)?;
+        }
+        self.drain(20, 300).map_err(io)?;
+        let mut h = self.health()?;
+        if h.status == HEALTH_ERROR {
+            self.inner.lock().stats.resets += 1;
+            {
+                let port = self.port.as_mut().ok_or("closed")?;
+                send(port.as_mut(), cmd::RESET, &[]).map_err(io)?;
+            }
+            // It reboots and prints a banner; let it finish.
+            self.sleep_ms(800);
+            self.drain(50, 1000).map_err(io)?;
+            h = self.health()?;
+            if h.status == HEALTH_ERROR {
+                let m = format!(
+                    "{name}: the lidar reports a protection stop (error code {:#06x}) that a RESET did not clear; power it off and on, and check the motor turns freely",
+                    h.error_code
+                );
+                self.inner.lock().state = LidarState::Failed(m.clone());
+                return Err(m);
+            }
+        }
+        let d = self.ask(cmd::GET_INFO, answer::DEVICE_INFO)?;
+        let b: [u8; 20] = d
+            .get(..20)
+            .and_then(|s| s.try_into().ok())
+            .ok_or("short info answer")?;
+        let info = DeviceInfo::decode(&b);
+        if let Some(m) = Model::from_family(info.family()) {
+            if m != self.config.model {
+                self.inner.lock().last_error = Some(format!(
+                    "{name}: configured as {:?}, the lidar says {m:?}; driving it as {m:?}",
+                    self.config.model
+                ));
+            }
+            self.model = m;
+        }
+        self.inner.lock().info = Some(info);
+        self.motor(true)?;
+        let mode = self.config.mode.unwrap_or(if self.model.has_express() {
+            ScanMode::Express
+        } else {
+            ScanMode::Standard
+        });
+        self.decoder.expect_descriptor();
+        self.assembler.clear();
+        self.prev_capsule = None;
+        let port = self.port.as_mut().ok_or("closed")?;
+        match mode {
+            ScanMode::Standard => send(port.as_mut(), cmd::SCAN, &[]),
+            ScanMode::Express => send(port.as_mut(), cmd::EXPRESS_SCAN, &[0; 5]),
+        }
+        .map_err(io)?;
+        self.last_point = Instant::now();
+        let mut s = self.inner.lock();
+        s.state = LidarState::Scanning;
+        Ok(())
+    }
+
+    /// Runs or stops the motor the model's way; a DTR call a pseudo-terminal refuses is not
+    /// an error.
+    fn motor(&mut self, on: bool) -> Result<(), String> {
+        let name = self.opener.describe();
+        let model = self.model;
+        let (pwm, rpm) = (self.config.motor_pwm, self.config.motor_rpm);
+        let port = self.port.as_mut().ok_or("closed")?;
+        let r = match model {
+            // An A1's motor runs while DTR is cleared. A port without the line (a
+            // pseudo-terminal says ENOTTY) is not an error: such a lidar runs anyway.
+            Model::A1 => {
+                if let Err(e) = port.set_dtr(!on) {
+                    self.inner.lock().last_error = Some(format!(
+                        "{name}: DTR not set ({e}); the motor is not switched"
+                    ));
+                }
+                Ok(())
+            }
+            Model::A2 | Model::A3 => {
+                let v = if on { pwm.min(1023) } else { 0 };
+                send(port.as_mut(), cmd::SET_MOTOR_PWM, &v.to_le_bytes())
+            }
+            Model::S1 | Model::S2 | Model::S3 => {
+                let v = if on { rpm } else { 0 };
+                send(port.as_mut(), cmd::MOTOR_SPEED_CTRL, &v.to_le_bytes())
+            }
+        };
+        r.map_err(|e| format!("{name}: motor: {e}"))
+    }
+
+    fn receive(&mut self, bytes: &[u8]) {
+        let now = self.clock.now_us() as i64;
+        let n = bytes.len();
+        let byte_us = self.byte_us;
+        let (mut points, mut done) = (0u64, Vec::new());
+        let asm = &mut self.assembler;
+        let prev = &mut self.prev_capsule;
+        // Each record is stamped when its last byte arrived: the read's time less the bytes
+        // that came after it.
+        let dec = &mut self.decoder;
+        for (i, &b) in bytes.iter().enumerate() {
+            let t = now - ((n - 1 - i) as f64 * byte_us) as i64;
+            dec.feed(&[b], |e| match e {
+                Event::Node(node) => {
+                    points += 1;
+                    done.extend(asm.push(t, node.angle_deg(), node.distance_mm()));
+                }
+                Event::Capsule(c) => {
+                    if let Some(p) = prev.take() {
+                        // The previous capsule's 32 points span the time of this one.
+                        let span = (84.0 * byte_us) as i64;
+                        for (k, pt) in p.points(c.start_angle_q6).iter().enumerate() {
+                            let tk = t - span + span * k as i64 / 32;
+                            done.extend(asm.push(tk, pt.angle_deg, pt.distance_mm));
+                        }
+                        points += 32;
+                    }
+                    *prev = Some(c);
+                }
+                Event::Answer { .. } => {}
+            });
+        }
+        if points > 0 {
+            self.last_point = Instant::now();
+        }
+        let d = self.decoder.stats;
+        let mut s = self.inner.lock();
+        s.stats.bytes = self.past.bytes + d.bytes;
+        s.stats.bad_records =
+            self.past.bad_nodes + self.past.bad_capsules + d.bad_nodes + d.bad_capsules;
+        s.stats.points += points;
+        for scan in done {
+            s.stats.scans += 1;
+            if s.scans.len() >= self.config.queue {
+                s.scans.pop_front();
+                s.stats.scans_dropped += 1;
+            }
+            s.scans.push_back(scan);
+        }
+    }
+
+    fn disconnect(&mut self, why: &str) {
+        self.port = None;
+        let d = self.decoder.stats;
+        self.past.bytes += d.bytes;
+        self.past.bad_nodes += d.bad_nodes;
+        self.past.bad_capsules += d.bad_capsules;
+        self.decoder = Decoder::default();
+        self.assembler.clear();
+        self.prev_capsule = None;
+        let mut s = self.inner.lock();
+        s.stats.disconnects += 1;
+        s.last_error = Some(format!("{}: {why}", self.opener.describe()));
+        if !matches!(s.state, LidarState::Failed(_)) {
+            s.state = LidarState::Connecting;
+        }
+    }
+
+    /// STOP and the motor off, if the port is open.
+    fn shut_down(&mut self) {
+        if let Some(port) = self.port.as_mut() {
+            let _ = send(port.as_mut(), cmd::STOP, &[]);
+        }
+        if self.port.is_some() {
+            let _ = self.motor(false);
+        }
+        if let Some(port) = self.port.as_mut() {
+            let _ = port.flush();
+        }
+    }
+}

@@ -1,0 +1,229 @@
+//! The RPLidar driver against the simulator's emulated RPLidar over a pseudo-terminal: the
+//! driver opens it by path, as it opens `/dev/rplidar`, and every byte goes through the real
+//! protocol. The simulator runs paced to the wall clock.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use botlab::clock::WallClock;
+use botlab::lidar::{LidarState, Model, Mount, Rplidar, RplidarConfig, SerialLidarOpener};
+use botlab::runtime::Lidar;
+use botlab::slam::{LaserScan, Pose};
+use botlab_map::OccupancyGrid;
+use botlab_sim::rplidar::{EmulatedModel, HealthFault, RplidarOptions};
+use botlab_sim::serve::LidarServe;
+use botlab_sim::{ServeOptions, Sim, SimConfig, SimServer, World, WorldConfig};
+
+/// A 6 m room (walls 0.1 m thick), the robot at (1, 0) facing +x.
+fn room() -> World {
+    let n = 120;
+    let mut g = OccupancyGrid::new(n, n, 0.05, -3.0, -3.0);
+    for y in 0..n {
+        for x in 0..n {
+            let edge = x < 2 || y < 2 || x >= n - 2 || y >= n - 2;
+            g.cells[y * n + x] = if edge { 127 } else { -128 };
+        }
+    }
+    World::from_grid("room", g, WorldConfig::default())
+        .with_start(Pose::new(1.0, 0.0, 0.0), 0.1)
+        .unwrap()
+}
+
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+struct Rig {
+    lidar: Rplidar,
+    server: SimServer,
+    _dir: std::path::PathBuf,
+    _turn: std::sync::MutexGuard<'static, ()>,
+}
+
+fn rig(name: &str, options: RplidarOptions, model: Model) -> Rig {
+    let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = std::env::temp_dir().join(format!("botlab-lidar-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut config = SimConfig::default();
+    let lidar_cfg = config.lidar.as_mut().unwrap();
+    lidar_cfg.clockwise = true;
+    lidar_cfg.dropout = 0.0;
+    let mount_yaw = lidar_cfg.mount.theta;
+    let server = SimServer::start(
+        Sim::new(room(), config),
+        ServeOptions {
+            lidar: Some(LidarServe {
+                link: Some(dir.join("lidar")),
+                options,
+                outage: None,
+            }),
+            ..ServeOptions::default()
+        },
+    )
+    .unwrap();
+    let lidar = Rplidar::start(
+        Box::new(SerialLidarOpener {
+            path: server.lidar_path().unwrap(),
+            baud: 115_200,
+        }),
+        RplidarConfig {
+            model,
+            mount: Mount {
+                yaw_rad: mount_yaw,
+                ..Mount::default()
+            },
+            ..RplidarConfig::default()
+        },
+        Arc::new(WallClock::new()),
+    );
+    Rig {
+        lidar,
+        server,
+        _dir: dir,
+        _turn: turn,
+    }
+}
+
+fn scans(l: &mut Rplidar, n: usize, wall: Duration) -> Vec<LaserScan> {
+    let start = Instant::now();
+    let mut out = Vec::new();
+    while out.len() < n && start.elapsed() < wall {
+        let _ = l.poll(&mut out);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    out
+}
+
+/// The range of the beam nearest `bearing` (robot frame, rad).
+fn range_at(s: &LaserScan, bearing: f32) -> f32 {
+    s.beams
+        .iter()
+        .filter(|b| b.range_m > 0.0)
+        .min_by(|a, b| {
+            let d = |x: f32| botlab::geometry::wrap(f64::from(x - bearing)).abs();
+            d(a.angle_rad).total_cmp(&d(b.angle_rad))
+        })
+        .map_or(0.0, |b| b.range_m)
+}
+
+fn check_geometry(s: &LaserScan) {
+    assert!(
+        (280..=320).contains(&s.beams.len()),
+        "{} beams",
+        s.beams.len()
+    );
+    // From (1, 0) facing +x in a room whose walls are at +-2.9 m.
+    let (front, back, left) = (
+        range_at(s, 0.0),
+        range_at(s, std::f32::consts::PI),
+        range_at(s, std::f32::consts::FRAC_PI_2),
+    );
+    assert!((front - 1.9).abs() < 0.05, "front {front}");
+    assert!((back - 3.9).abs() < 0.05, "back {back}");
+    assert!((left - 2.9).abs() < 0.05, "left {left}");
+    // Beams are stamped in firing order on the host's clock.
+    assert!(s.beams.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+}
+
+#[test]
+fn an_a1_gives_revolutions_in_the_robots_frame() {
+    let mut r = rig("a1", RplidarOptions::default(), Model::A1);
+    r.lidar.wait_scanning(Duration::from_secs(5)).unwrap();
+    let got = scans(&mut r.lidar, 4, Duration::from_secs(5));
+    assert!(got.len() >= 4, "{:?}", r.lidar.stats());
+    // The first may have started mid-turn.
+    check_geometry(&got[2]);
+    let info = r.lidar.info().unwrap();
+    assert_eq!(info.family(), 1);
+    assert_eq!(r.lidar.stats().bad_records, 0);
+}
+
+#[test]
+fn an_a2_streams_express_capsules() {
+    let options = RplidarOptions {
+        model: EmulatedModel::A2,
+        ..RplidarOptions::default()
+    };
+    let mut r = rig("a2", options, Model::A2);
+    r.lidar.wait_scanning(Duration::from_secs(5)).unwrap();
+    let got = scans(&mut r.lidar, 4, Duration::from_secs(5));
+    assert!(got.len() >= 4, "{:?}", r.lidar.stats());
+    check_geometry(&got[2]);
+    // Dropping the driver stops the scan and the motor.
+    let r = {
+        let Rig {
+            lidar,
+            server,
+            _dir,
+            _turn,
+        } = r;
+        drop(lidar);
+        (server, _dir, _turn)
+    };
+    let start = Instant::now();
+    let (stops, pwm) = loop {
+        let (stops, pwm) = r.0.with_lidar(|e| (e.stops, e.motor_pwm)).unwrap();
+        if (stops >= 2 && pwm == Some(0)) || start.elapsed() > Duration::from_secs(2) {
+            break (stops, pwm);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert!(stops >= 2, "{stops}");
+    assert_eq!(pwm, Some(0));
+}
+
+#[test]
+fn garbage_on_the_line_costs_points_not_the_stream() {
+    let options = RplidarOptions {
+        garbage_rate: 2e-3,
+        ..RplidarOptions::default()
+    };
+    let mut r = rig("garbage", options, Model::A1);
+    r.lidar.wait_scanning(Duration::from_secs(5)).unwrap();
+    let got = scans(&mut r.lidar, 6, Duration::from_secs(8));
+    assert!(got.len() >= 6, "{:?}", r.lidar.stats());
+    assert!(r.lidar.stats().bad_records > 0, "{:?}", r.lidar.stats());
+    assert!(got[3].beams.len() >= 280);
+}
+
+#[test]
+fn a_protection_stop_is_reset_or_named() {
+    let options = RplidarOptions {
+        health: HealthFault::ClearedByReset,
+        ..RplidarOptions::default()
+    };
+    let r = rig("reset", options, Model::A1);
+    r.lidar.wait_scanning(Duration::from_secs(5)).unwrap();
+    assert_eq!(r.lidar.stats().resets, 1);
+    drop(r);
+    let options = RplidarOptions {
+        health: HealthFault::Persistent,
+        ..RplidarOptions::default()
+    };
+    let r = rig("broken", options, Model::A1);
+    let e = r.lidar.wait_scanning(Duration::from_secs(5)).unwrap_err();
+    assert!(e.contains("protection stop"), "{e}");
+    assert!(matches!(r.lidar.state(), LidarState::Failed(_)));
+}
+
+#[test]
+fn unplugged_it_comes_back() {
+    let mut r = rig("replug", RplidarOptions::default(), Model::A1);
+    r.lidar.wait_scanning(Duration::from_secs(5)).unwrap();
+    r.server.unplug_lidar();
+    let start = Instant::now();
+    while r.lidar.state() == LidarState::Scanning {
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "unplug not noticed"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut sink = Vec::new();
+    assert!(r.lidar.poll(&mut sink).is_err());
+    std::thread::sleep(Duration::from_millis(300));
+    r.server.plug_lidar().unwrap();
+    r.lidar.wait_scanning(Duration::from_secs(5)).unwrap();
+    let got = scans(&mut r.lidar, 3, Duration::from_secs(5));
+    assert!(got.len() >= 3);
+    assert!(r.lidar.stats().connects >= 2, "{:?}", r.lidar.stats());
+}
