@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod clock;
+pub mod config;
 pub mod eval;
 pub mod lidar;
 pub mod link;

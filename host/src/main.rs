@@ -36,6 +36,8 @@ enum Command {
         #[command(subcommand)]
         what: cmd::sim::SimCmd,
     },
+    /// Run the robot: the robot loop over its devices, from a configuration file.
+    Run(cmd::run::RunArgs),
     /// Talk to a motor controller: `stats`, `drive`.
     Link {
         #[command(subcommand)]
@@ -63,5 +65,6 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Slam(a) => cmd::slam::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Link { what } => cmd::link::run(what),
+        Command::Run(a) => cmd::run::run(a),
     }
 }

@@ -57,9 +57,11 @@ pub trait Pilot {
     fn finished(&self) -> bool;
 }
 
-/// Frontier exploration, then home (the [`Explorer`]); it replans once a second.
+/// Frontier exploration, then home (the [`Explorer`]); it replans once a second, on whole
+/// seconds of the loop's clock.
 pub struct ExplorePilot {
     explorer: Explorer,
+    next_update_us: u64,
 }
 
 impl ExplorePilot {
@@ -67,6 +69,15 @@ impl ExplorePilot {
     pub fn new(config: ExploreConfig, home: Pose) -> Self {
         Self {
             explorer: Explorer::new(config, home),
+            next_update_us: 1_000_000,
+        }
+    }
+
+    /// Going to `goal` on the map as it grows (the explorer's way home), `Completed` there.
+    pub fn go_to(config: ExploreConfig, goal: Pose) -> Self {
+        Self {
+            explorer: Explorer::go_to(config, goal),
+            next_update_us: 1_000_000,
         }
     }
 
@@ -78,7 +89,8 @@ impl ExplorePilot {
 
 impl Pilot for ExplorePilot {
     fn step(&mut self, input: &PilotInput) -> Command {
-        if input.now_us % 1_000_000 == 0 {
+        if input.now_us >= self.next_update_us {
+            self.next_update_us = (input.now_us / 1_000_000 + 1) * 1_000_000;
             if let Some(map) = input.map {
                 self.explorer
                     .update(input.now_us as f64 * 1e-6, &input.pose, map);

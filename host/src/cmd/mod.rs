@@ -5,6 +5,7 @@ pub mod eval;
 pub mod link;
 pub mod num;
 pub mod plan;
+pub mod run;
 pub mod sim;
 pub mod slam;
 
@@ -13,6 +14,20 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use botlab::map::pgm::write_pgm_yaml;
 use botlab::map::{write_botlab_map, OccupancyGrid};
+
+/// Makes `dir` and proves it writable (a probe file made and removed), so that a bad
+/// output folder fails before the work rather than after it.
+pub fn writable_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let probe = dir.join(format!(".botlab-probe-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .with_context(|| format!("{} is not writable", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
 
 /// Writes `bytes` to `dir/name`; the error names the file.
 pub fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<()> {

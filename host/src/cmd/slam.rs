@@ -108,22 +108,8 @@ pub struct SlamArgs {
     quiet: bool,
 }
 
-/// Makes `dir` and proves it writable (a probe file made and removed), so that a bad
-/// `--out` fails before the work rather than after it.
-fn writable_dir(dir: &std::path::Path) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let probe = dir.join(format!(".botlab-probe-{}", std::process::id()));
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&probe)
-        .with_context(|| format!("{} is not writable", dir.display()))?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
-}
-
 pub fn run(a: SlamArgs) -> Result<ExitCode> {
-    writable_dir(&a.out)?;
+    super::writable_dir(&a.out)?;
     let log = logs::read(&a.log, &LcmConfig::default())?;
     for w in &log.warnings {
         eprintln!("botlab: warning: {w}");

@@ -176,6 +176,8 @@ struct Shared {
     last_nack: Option<Nack>,
     last_open_error: Option<String>,
     queue: VecDeque<HostMsg>,
+    /// Stops the MCU acknowledged.
+    stops_acked: u64,
 }
 
 struct Inner {
@@ -212,6 +214,7 @@ impl Link {
                 last_nack: None,
                 last_open_error: None,
                 queue: VecDeque::new(),
+                stops_acked: 0,
             }),
             stop: AtomicBool::new(false),
         });
@@ -226,6 +229,7 @@ impl Link {
             past: DecoderStats::default(),
             tx_seq: 0,
             pending: HashMap::new(),
+            pending_stops: std::collections::HashSet::new(),
             last_tx_us: 0,
             last_rx_us: 0,
             last_hello_us: 0,
@@ -263,6 +267,27 @@ impl Link {
             s.stats.commands_dropped += 1;
         }
         Ok(limited)
+    }
+
+    /// Sends `Stop` and waits (wall clock, at most `timeout`) until the MCU acknowledges
+    /// one; false when it did not (not connected, or no answer).
+    pub fn stop_acked(&self, timeout: Duration) -> bool {
+        let before = self.inner.lock().stops_acked;
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            if self.send(HostMsg::Stop).is_err() {
+                return false;
+            }
+            // Resent every 50 ms: a Stop lost on the wire is not the end of it.
+            let round = Instant::now();
+            while round.elapsed() < Duration::from_millis(50) {
+                if self.inner.lock().stops_acked > before {
+                    return true;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        false
     }
 
     /// Sets the MCU's parameters now and again after every MCU reset.
@@ -353,6 +378,8 @@ struct Worker {
     tx_seq: u16,
     /// Sent commands waiting for their Ack: seq -> send time.
     pending: HashMap<u16, u64>,
+    /// Of those, the Stops.
+    pending_stops: std::collections::HashSet<u16>,
     last_tx_us: u64,
     last_rx_us: u64,
     last_hello_us: u64,
@@ -463,6 +490,12 @@ impl Worker {
                         .retain(|_, &mut t| now.saturating_sub(t) < 1_000_000);
                 }
                 self.pending.insert(self.tx_seq, now);
+                if *msg == HostMsg::Stop {
+                    if self.pending_stops.len() > 64 {
+                        self.pending_stops.clear();
+                    }
+                    self.pending_stops.insert(self.tx_seq);
+                }
                 let mut s = self.inner.lock();
                 s.stats.frames_tx += 1;
                 s.stats.bytes_tx += n as u64;
@@ -509,6 +542,9 @@ impl Worker {
                 McuMsg::Ack(a) => {
                     let mut s = self.inner.lock();
                     s.stats.acks += 1;
+                    if self.pending_stops.remove(&a.seq) {
+                        s.stops_acked += 1;
+                    }
                     if let Some(sent) = self.pending.remove(&a.seq) {
                         let rtt = now.saturating_sub(sent);
                         let st = &mut s.stats;

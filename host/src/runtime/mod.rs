@@ -5,6 +5,8 @@
 
 pub mod devices;
 pub mod mission;
+pub mod notify;
+pub mod robot;
 pub mod robot_loop;
 pub mod sim;
 

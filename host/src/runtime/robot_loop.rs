@@ -27,6 +27,9 @@ pub struct LoopConfig {
     pub end_us: Option<u64>,
     /// Once the pilot is finished, run this much longer with the wheels stopped, us.
     pub linger_us: u64,
+    /// A lidar that has given no scan for this long (or says it is gone) stops the wheels
+    /// until it is back: driving on odometry alone is driving blind, us.
+    pub lidar_timeout_us: u64,
 }
 
 impl Default for LoopConfig {
@@ -37,6 +40,7 @@ impl Default for LoopConfig {
             control_us: 50_000,
             end_us: None,
             linger_us: 1_000_000,
+            lidar_timeout_us: 500_000,
         }
     }
 }
@@ -115,6 +119,8 @@ pub struct LoopStats {
     pub mcu_errors: u64,
     /// Lidar errors.
     pub lidar_errors: u64,
+    /// Control periods in which the wheels were held because the lidar was away.
+    pub lidar_holds: u64,
     /// The last device error, in words.
     pub last_error: Option<String>,
 }
@@ -182,6 +188,9 @@ pub fn run<P: Pilot>(
     let mut last_scan: Option<LaserScan> = None;
     let mut stats = LoopStats::default();
     let mut finished_at: Option<u64> = None;
+    let mut next_control = 0u64;
+    // When the lidar last gave a scan, and whether it said it is away.
+    let (mut scan_at, mut lidar_away): (Option<u64>, bool) = (None, false);
     let end = loop {
         let t = clock.now_us();
         if config.end_us.is_some_and(|e| t >= e) {
@@ -210,8 +219,15 @@ pub fn run<P: Pilot>(
         }
         if let Some(l) = lidar.as_deref_mut() {
             scans.clear();
-            if let Err(e) = l.poll(&mut scans) {
-                stats.error(&e, true);
+            lidar_away = match l.poll(&mut scans) {
+                Ok(()) => false,
+                Err(e) => {
+                    stats.error(&e, true);
+                    true
+                }
+            };
+            if !scans.is_empty() {
+                scan_at = Some(now);
             }
             for scan in scans.drain(..) {
                 let input = Input::Scan(scan);
@@ -226,8 +242,20 @@ pub fn run<P: Pilot>(
         }
         let mut control = None;
         let mut pilot_state = None;
-        if now % config.control_us == 0 {
-            if let Some(pose) = estimate(brain.slam.as_ref(), &odometry) {
+        if now >= next_control {
+            // On multiples of the period (the simulator's ticks land on them exactly; a wall
+            // clock's a little after).
+            next_control = (now / config.control_us + 1) * config.control_us;
+            let blind = lidar.is_some()
+                && (lidar_away
+                    || scan_at.is_some_and(|t| now.saturating_sub(t) > config.lidar_timeout_us));
+            if blind {
+                stats.lidar_holds += 1;
+                match mcu.send(&HostMsg::Stop) {
+                    Ok(()) => stats.commands += 1,
+                    Err(e) => stats.error(&e, false),
+                }
+            } else if let Some(pose) = estimate(brain.slam.as_ref(), &odometry) {
                 let input = PilotInput {
                     now_us: now,
                     dt_s: config.control_us as f64 * 1e-6,

@@ -100,6 +100,8 @@ pub struct Explorer {
     unchecked_last: bool,
     /// (time s, state) at every change.
     pub history: Vec<(f64, ExploreState)>,
+    /// Go straight to `home` without exploring (a `goto`).
+    goto_only: bool,
 }
 
 fn near(a: Cell, b: Cell, r: i32) -> bool {
@@ -145,6 +147,16 @@ impl Explorer {
             path_clearance: 0,
             unchecked_last: false,
             history: vec![(0.0, ExploreState::Initializing)],
+            goto_only: false,
+        }
+    }
+
+    /// An explorer that only goes to `goal` (as it goes home: planned on the map as it
+    /// grows, arriving facing the goal's heading) and is `Completed` there.
+    pub fn go_to(config: ExploreConfig, goal: Pose) -> Self {
+        Self {
+            goto_only: true,
+            ..Self::new(config, goal)
         }
     }
 
@@ -208,7 +220,12 @@ impl Explorer {
             if t_s - started < self.config.init_time_s {
                 return;
             }
-            self.set_state(t_s, ExploreState::Exploring);
+            let next = if self.goto_only {
+                ExploreState::ReturningHome
+            } else {
+                ExploreState::Exploring
+            };
+            self.set_state(t_s, next);
         }
         if matches!(self.state, ExploreState::Completed | ExploreState::Failed) {
             return;

@@ -1,0 +1,441 @@
+//! `botlab run --config FILE`: the robot loop over the robot's own devices (the MCU link,
+//! the RPLidar, the wall clock), as the systemd service runs it.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use botlab::clock::WallClock;
+use botlab::config::{RunConfig, TaskKind};
+use botlab::explore::ExploreConfig;
+use botlab::geometry::Pose;
+use botlab::lidar::{Mount, Rplidar, RplidarConfig, SerialLidarOpener};
+use botlab::link::{CommandLimits, Link, LinkConfig, SerialOpener};
+use botlab::logs::{mcap, tum};
+use botlab::pilot::{Command, ExplorePilot, IdlePilot, Pilot, PilotInput, SquarePilot};
+use botlab::runtime::notify::Notifier;
+use botlab::runtime::robot::{LinkMcu, WallLoopClock};
+use botlab::runtime::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
+use botlab::slam::mcl::SensorKind;
+use botlab::slam::{Input, Mode, Slam, SlamConfig};
+
+use super::num;
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// The configuration (TOML; see deploy/botlab.toml).
+    #[arg(long)]
+    config: PathBuf,
+    /// Check the file and probe each device, then exit (0 when all is well).
+    #[arg(long)]
+    check: bool,
+    /// End the run after this many seconds (up to a day).
+    #[arg(long, value_parser = num::seconds)]
+    max_seconds: Option<f64>,
+    /// No progress line.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The task's pilot.
+enum RunPilot {
+    Idle(IdlePilot),
+    Explore(Box<ExplorePilot>),
+    Square(SquarePilot),
+}
+
+impl Pilot for RunPilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        match self {
+            Self::Idle(p) => p.step(input),
+            Self::Explore(p) => p.step(input),
+            Self::Square(p) => p.step(input),
+        }
+    }
+    fn state(&self) -> String {
+        match self {
+            Self::Idle(p) => p.state(),
+            Self::Explore(p) => p.state(),
+            Self::Square(p) => p.state(),
+        }
+    }
+    fn finished(&self) -> bool {
+        match self {
+            Self::Idle(p) => p.finished(),
+            Self::Explore(p) => p.finished(),
+            Self::Square(p) => p.finished(),
+        }
+    }
+}
+
+/// What a permission error on a serial device means on Debian and Raspberry Pi OS.
+fn hint(e: &std::io::Error) -> &'static str {
+    match e.kind() {
+        std::io::ErrorKind::PermissionDenied => {
+            " (permission denied: join the dialout group, `sudo usermod -aG dialout $USER`, and log in again)"
+        }
+        std::io::ErrorKind::NotFound => " (no such device: is it plugged in? `ls /dev/serial/by-id/`)",
+        _ => "",
+    }
+}
+
+fn probe(c: &RunConfig) -> bool {
+    let mut ok = true;
+    let clock = Arc::new(WallClock::new());
+    // The motor controller: open, then a handshake.
+    match serialport::new(c.mcu.port.to_string_lossy(), c.mcu.baud).open_native() {
+        Err(e) => {
+            let e = std::io::Error::from(e);
+            println!("mcu   {}: FAILED: {e}{}", c.mcu.port.display(), hint(&e));
+            ok = false;
+        }
+        Ok(p) => {
+            drop(p);
+            let link = Link::start(
+                Box::new(SerialOpener {
+                    path: c.mcu.port.clone(),
+                    baud: c.mcu.baud,
+                }),
+                LinkConfig::default(),
+                clock.clone(),
+            );
+            match link.wait_connected(Duration::from_secs(3)) {
+                Ok(()) => println!("mcu   {}: ok, {:?}", c.mcu.port.display(), link.state()),
+                Err(e) => {
+                    println!(
+                        "mcu   {}: FAILED: {e} (no answer at {} baud? a botlab firmware?)",
+                        c.mcu.port.display(),
+                        c.mcu.baud
+                    );
+                    ok = false;
+                }
+            }
+        }
+    }
+    let baud = c.lidar.baud.unwrap_or(c.lidar_model().default_baud());
+    match serialport::new(c.lidar.port.to_string_lossy(), baud).open_native() {
+        Err(e) => {
+            let e = std::io::Error::from(e);
+            println!("lidar {}: FAILED: {e}{}", c.lidar.port.display(), hint(&e));
+            ok = false;
+        }
+        Ok(p) => {
+            drop(p);
+            let lidar = start_lidar(c, clock);
+            match lidar.wait_scanning(Duration::from_secs(3)) {
+                Ok(()) => {
+                    let info = lidar.info();
+                    println!(
+                        "lidar {}: ok, model {:#04x}, firmware {}.{}",
+                        c.lidar.port.display(),
+                        info.map_or(0, |i| i.model),
+                        info.map_or(0, |i| i.firmware_major),
+                        info.map_or(0, |i| i.firmware_minor)
+                    );
+                }
+                Err(e) => {
+                    println!(
+                        "lidar {}: FAILED: {e} (at {baud} baud)",
+                        c.lidar.port.display()
+                    );
+                    ok = false;
+                }
+            }
+        }
+    }
+    if let Some(m) = &c.slam.map {
+        match botlab::map::limits::read_text(m)
+            .map_err(|e| e.to_string())
+            .and_then(|t| {
+                botlab::map::parse_botlab_map(&t, &m.display().to_string())
+                    .map_err(|e| e.to_string())
+            }) {
+            Ok(_) => println!("map   {}: ok", m.display()),
+            Err(e) => {
+                println!("map   {}: FAILED: {e}", m.display());
+                ok = false;
+            }
+        }
+    }
+    ok
+}
+
+fn start_lidar(c: &RunConfig, clock: Arc<WallClock>) -> Rplidar {
+    let model = c.lidar_model();
+    let m = c.lidar.mount;
+    Rplidar::start(
+        Box::new(SerialLidarOpener {
+            path: c.lidar.port.clone(),
+            baud: c.lidar.baud.unwrap_or(model.default_baud()),
+        }),
+        RplidarConfig {
+            model,
+            mode: c.lidar_mode(),
+            mount: Mount {
+                x_m: m[0],
+                y_m: m[1],
+                yaw_rad: m[2],
+                min_range_m: c.lidar.min_range_m,
+                max_range_m: c.lidar.max_range_m,
+            },
+            ..RplidarConfig::default()
+        },
+        clock,
+    )
+}
+
+/// Watches the run: signals, the systemd watchdog, the recording, progress.
+struct RunObserver {
+    term: Arc<AtomicBool>,
+    notifier: Notifier,
+    rec: Option<mcap::Writer>,
+    progress: bool,
+    last_print: Instant,
+    state: String,
+}
+
+impl Observer for RunObserver {
+    fn input(&mut self, input: &Input, slam: Option<&Slam>) {
+        if let Some(r) = self.rec.as_mut() {
+            r.event(input);
+            if let (Input::Scan(_), Some(p)) = (input, slam.and_then(|s| s.trajectory.last())) {
+                r.pose(3, p);
+            }
+        }
+    }
+
+    fn tick(&mut self, tick: &Tick) {
+        self.notifier.tick();
+        if let Some(s) = &tick.pilot_state {
+            self.state.clone_from(s);
+        }
+        if self.last_print.elapsed() >= Duration::from_secs(1) {
+            self.last_print = Instant::now();
+            let pose = tick.slam.and_then(|s| s.trajectory.last()).map(|p| p.pose);
+            let line = match pose {
+                Some(p) => format!(
+                    "{:<14} pose ({:+.2}, {:+.2}, {:+.2})",
+                    self.state, p.x, p.y, p.theta
+                ),
+                None => format!("{:<14} waiting for odometry and a scan", self.state),
+            };
+            self.notifier.status(&line);
+            if self.progress {
+                eprint!("\r  {:7.1} s  {line}   ", tick.now_us as f64 * 1e-6);
+            }
+        }
+    }
+
+    fn stop_requested(&mut self) -> bool {
+        self.term.load(Ordering::Relaxed)
+    }
+}
+
+pub fn run(a: RunArgs) -> Result<ExitCode> {
+    let c = RunConfig::read(&a.config)?;
+    if a.check {
+        println!("{}: ok", a.config.display());
+        return Ok(if probe(&c) {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    let task = c.task_kind().map_err(anyhow::Error::msg)?;
+    super::writable_dir(&c.log.dir)?;
+    let map = match &c.slam.map {
+        Some(m) => {
+            let t = botlab::map::limits::read_text(m).with_context(|| m.display().to_string())?;
+            Some(botlab::map::parse_botlab_map(&t, &m.display().to_string())?)
+        }
+        None => None,
+    };
+    let term = botlab::signals::termination_flag().context("installing signal handlers")?;
+    let clock = Arc::new(WallClock::new());
+    let limits = CommandLimits {
+        max_v_m_s: c.robot.max_v_m_s,
+        max_omega_rad_s: c.robot.max_omega_rad_s,
+    };
+    let link = Link::start(
+        Box::new(SerialOpener {
+            path: c.mcu.port.clone(),
+            baud: c.mcu.baud,
+        }),
+        LinkConfig {
+            limits,
+            ..LinkConfig::default()
+        },
+        clock.clone(),
+    );
+    let mut lidar = start_lidar(&c, clock.clone());
+    let quiet = a.quiet || !std::io::stderr().is_terminal();
+    if let Err(e) = link.wait_connected(Duration::from_secs(5)) {
+        eprintln!("botlab: warning: {e:#}; the robot waits for it");
+    }
+    if let Err(e) = lidar.wait_scanning(Duration::from_secs(5)) {
+        eprintln!("botlab: warning: {e}; the robot waits for it");
+    }
+    let mut mcu = LinkMcu::new(link, c.mcu.port.display().to_string());
+    let mode = match c.slam.mode.as_str() {
+        "localize" => Mode::Localize,
+        "map" => Mode::Map,
+        "odometry" => Mode::Odometry,
+        _ => Mode::Full,
+    };
+    let mut slam_cfg = SlamConfig {
+        mode,
+        seed: c.slam.seed,
+        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
+    };
+    slam_cfg.filter.particles = c.slam.particles;
+    // The origin of the map's frame is the start pose.
+    let home = Pose::default();
+    let explore = ExploreConfig {
+        clearance_m: ExploreConfig::default().clearance_m.max(c.robot.radius_m),
+        ..ExploreConfig::default()
+    };
+    let pilot = match task {
+        TaskKind::Idle => RunPilot::Idle(IdlePilot),
+        TaskKind::Explore => RunPilot::Explore(Box::new(ExplorePilot::new(explore, home))),
+        TaskKind::DriveSquare => RunPilot::Square(SquarePilot::new(home, 1.0, 4)),
+        TaskKind::Goto([x, y, th]) => {
+            RunPilot::Explore(Box::new(ExplorePilot::go_to(explore, Pose::new(x, y, th))))
+        }
+    };
+    let mut brain = Brain {
+        slam: Some(Slam::new(slam_cfg, map, Some(home))),
+        pilot,
+    };
+    let mut notifier = Notifier::from_env();
+    notifier.ready(&format!("running {}", c.task.kind));
+    let mut observer = RunObserver {
+        term: term.clone(),
+        notifier,
+        rec: c.log.record.then(mcap::Writer::new),
+        progress: !quiet,
+        last_print: Instant::now(),
+        state: "Starting".into(),
+    };
+    let wall = Instant::now();
+    let mut loop_clock = WallLoopClock(clock.clone());
+    let start_us = loop_clock_now(&clock);
+    let out = robot_loop::run(
+        Devices {
+            clock: &mut loop_clock,
+            mcu: &mut mcu,
+            lidar: Some(&mut lidar),
+        },
+        &mut brain,
+        &LoopConfig {
+            tick_us: 5_000,
+            end_us: a.max_seconds.map(|s| start_us + (s * 1e6) as u64),
+            ..LoopConfig::default()
+        },
+        &mut observer,
+    );
+    // Wheels first: a Stop the MCU acknowledged, then the lidar's motor off.
+    observer.notifier.stopping();
+    let stopped = mcu.link().stop_acked(Duration::from_millis(400));
+    let lidar_stats = lidar.stats();
+    let lidar_state = lidar.state();
+    drop(lidar);
+    if observer.progress {
+        eprintln!();
+    }
+    if !stopped {
+        eprintln!("botlab: warning: the motor controller did not acknowledge Stop; its watchdog stops the wheels");
+    }
+    // The outputs.
+    let slam = brain.slam.as_ref().expect("the run has SLAM");
+    let dir = &c.log.dir;
+    let write = |name: &str, bytes: &[u8]| super::write_file(dir, name, bytes);
+    write("trajectory.tum", tum::write(&slam.trajectory).as_bytes())?;
+    if let Some(g) = slam.map() {
+        super::write_map(dir, g)?;
+        let view = g.cropped_to_known(10);
+        let k = (800 / view.width.max(view.height).max(1)).clamp(1, 8);
+        let mut img = botlab::map::png::Image::of_grid(&view).scaled(k);
+        let path: Vec<(f64, f64)> = slam
+            .trajectory
+            .iter()
+            .map(|s| (s.pose.x, s.pose.y))
+            .collect();
+        img.path(&path, [220, 30, 30]);
+        img.disc(home.x, home.y, 0.06, [250, 170, 0]);
+        write("map.png", &img.to_png())?;
+    }
+    if let Some(r) = observer.rec.take() {
+        write("run.mcap", &r.finish())?;
+    }
+    let last = slam.trajectory.last().map(|s| s.pose);
+    let (state, completed, frontiers_left) = match &brain.pilot {
+        // Asked to do nothing, it did.
+        RunPilot::Idle(_) => ("Idle".to_string(), true, None),
+        RunPilot::Explore(p) => (
+            p.state(),
+            p.explorer().state() == botlab::explore::ExploreState::Completed,
+            Some(p.explorer().frontiers().len()),
+        ),
+        RunPilot::Square(p) => (p.state(), p.finished(), None),
+    };
+    let distance_m: f64 = slam
+        .trajectory
+        .windows(2)
+        .map(|w| w[0].pose.distance(&w[1].pose))
+        .sum();
+    let summary = serde_json::json!({
+        "task": c.task.kind,
+        "config": a.config.display().to_string(),
+        "completed": completed,
+        "state": state,
+        "end": format!("{:?}", out.end),
+        "home_error_m": last.map(|p| p.distance(&home)),
+        "home_heading_error_deg": last.map(|p| botlab::geometry::wrap(p.theta - home.theta).abs().to_degrees()),
+        "distance_m": distance_m,
+        "wall_time_s": wall.elapsed().as_secs_f64(),
+        "scans": slam.stats.scans,
+        "frontiers_left": frontiers_left,
+        "stop_acknowledged": stopped,
+        "loop": {
+            "ticks": out.stats.ticks, "commands": out.stats.commands,
+            "mcu_errors": out.stats.mcu_errors, "lidar_errors": out.stats.lidar_errors,
+            "lidar_holds": out.stats.lidar_holds, "last_error": out.stats.last_error,
+        },
+        "link": mcu.link().stats(),
+        "lidar": lidar_stats,
+        "lidar_state": format!("{lidar_state:?}"),
+    });
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    println!(
+        "{}: {} ({state}), {:.1} m, {} scans, {:.0} s; wrote {}",
+        c.task.kind,
+        if completed {
+            "completed"
+        } else {
+            "NOT completed"
+        },
+        distance_m,
+        slam.stats.scans,
+        wall.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    Ok(if completed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}
+
+fn loop_clock_now(clock: &WallClock) -> u64 {
+    use botlab::clock::Clock;
+    clock.now_us()
+}
