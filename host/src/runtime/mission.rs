@@ -344,7 +344,7 @@ pub fn run(
 }
 
 /// Fraction of the world's reachable cells that `map` marks free.
-fn coverage(world: &World, reachable: &[bool], map: Option<&OccupancyGrid>) -> f64 {
+pub fn coverage(world: &World, reachable: &[bool], map: Option<&OccupancyGrid>) -> f64 {
     let Some(map) = map else { return 0.0 };
     let g = &world.grid;
     let (mut n, mut seen) = (0usize, 0usize);

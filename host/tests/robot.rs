@@ -1,0 +1,185 @@
+//! The robot's own path end to end, as separate processes: `botlab sim serve` (the simulated
+//! robot behind two pseudo-terminals, paced to the wall clock) and `botlab run --config`
+//! pointed at them, exactly as on a robot. Three runs side by side: one explores the maze to
+//! completion, one loses its lidar for 2 s on the way and still completes, one is stopped by
+//! SIGTERM while driving.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use botlab_sim::World;
+
+fn botlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_botlab"))
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("botlab-robot-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `sim serve --world maze` with its devices in `d`, and its extra arguments.
+fn serve(d: &Path, extra: &[&str]) -> Child {
+    let c = botlab()
+        .args(["sim", "serve", "--world", "maze", "--tty"])
+        .arg(d.join("tty"))
+        .arg("--lidar")
+        .arg(d.join("lidar"))
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !(d.join("tty").exists() && d.join("lidar").exists()) {
+        assert!(start.elapsed() < Duration::from_secs(20), "no devices");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    c
+}
+
+fn config(d: &Path) -> PathBuf {
+    let p = d.join("botlab.toml");
+    std::fs::write(
+        &p,
+        "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"explore\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n",
+    )
+    .unwrap();
+    p
+}
+
+fn run(d: &Path) -> Child {
+    botlab()
+        .arg("run")
+        .arg("--config")
+        .arg(config(d))
+        .args(["--max-seconds", "400", "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn wait(c: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = c.try_wait().unwrap() {
+            return s;
+        }
+        if start.elapsed() > limit {
+            let _ = c.kill();
+            panic!("still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn summary(d: &Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    serde_json::from_str(&t).unwrap()
+}
+
+fn coverage(d: &Path) -> f64 {
+    let world = World::builtin("maze").unwrap();
+    let text = std::fs::read_to_string(d.join("out/map.map")).unwrap();
+    let map = botlab_map::parse_botlab_map(&text, "map.map").unwrap();
+    let reachable = world.reachable_cells(0.1);
+    botlab::runtime::mission::coverage(&world, &reachable, Some(&map))
+}
+
+fn kill(c: &mut Child, signal: &str) {
+    let ok = Command::new("kill")
+        .args([format!("-{signal}"), c.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+/// The wheel speeds the motor controller reports, through `botlab link stats`.
+fn wheels(d: &Path) -> Vec<i64> {
+    let out = botlab()
+        .args(["link", "stats", "--seconds", "0.3", "--json", "--port"])
+        .arg(d.join("tty"))
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["telemetry"]["wheel_speed_mm_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_i64().unwrap())
+        .collect()
+}
+
+#[test]
+fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
+    let (a, b, c) = (dir("complete"), dir("outage"), dir("sigterm"));
+    let mut sims = [
+        serve(&a, &[]),
+        serve(&b, &["--lidar-outage", "20,2"]),
+        serve(&c, &[]),
+    ];
+    let t0 = Instant::now();
+    let (mut ra, mut rb, mut rc) = (run(&a), run(&b), run(&c));
+
+    // The third is stopped while it drives; its wheels are at rest within 1 s.
+    std::thread::sleep(Duration::from_secs(25));
+    kill(&mut rc, "TERM");
+    let stopped = Instant::now();
+    let status = wait(&mut rc, Duration::from_secs(5));
+    let took = stopped.elapsed();
+    assert!(took < Duration::from_secs(1), "exit took {took:?}");
+    assert!(!status.success() || summary(&c)["end"] == "Stopped");
+    assert_eq!(summary(&c)["end"], "Stopped");
+    assert_eq!(summary(&c)["stop_acknowledged"], true);
+    std::thread::sleep(Duration::from_millis(
+        1000 - took.as_millis().min(1000) as u64,
+    ));
+    assert_eq!(
+        wheels(&c),
+        vec![0, 0],
+        "wheels not at rest 1 s after SIGTERM"
+    );
+
+    for (d, r) in [(&a, &mut ra), (&b, &mut rb)] {
+        let status = wait(r, Duration::from_secs(420));
+        let s = summary(d);
+        let cov = coverage(d);
+        println!(
+            "{}: {:.0} s, coverage {:.3}, home error {}, lidar holds {}, lidar {}",
+            d.display(),
+            t0.elapsed().as_secs_f64(),
+            cov,
+            s["home_error_m"],
+            s["loop"]["lidar_holds"],
+            s["lidar"]
+        );
+        assert!(status.success(), "{s}");
+        assert_eq!(s["completed"], true, "{s}");
+        assert!(cov >= 0.95, "coverage {cov}");
+        // The recording reads back with its scans and odometry.
+        let log = botlab::logs::read(&d.join("out/run.mcap"), &Default::default()).unwrap();
+        assert!(log.scans().count() > 100 && !log.odometry().is_empty());
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        for f in [
+            "map.map",
+            "map.pgm",
+            "map.yaml",
+            "map.png",
+            "trajectory.tum",
+        ] {
+            assert!(d.join("out").join(f).exists(), "{f}");
+        }
+    }
+    let s = summary(&b);
+    assert!(s["lidar"]["disconnects"].as_u64().unwrap() >= 1, "{s}");
+    assert!(s["loop"]["lidar_holds"].as_u64().unwrap() >= 10, "{s}");
+    for sim in &mut sims {
+        kill(sim, "TERM");
+        let _ = wait(sim, Duration::from_secs(5));
+    }
+    assert!(!a.join("tty").exists() && !a.join("lidar").exists());
+}
