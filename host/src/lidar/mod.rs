@@ -167,6 +167,15 @@ impl LidarPort for serialport::TTYPort {
     }
 }
 
+impl LidarPort for crate::link::PlainTty {
+    fn set_dtr(&mut self, _: bool) -> io::Result<()> {
+        Err(io::Error::new(
+            ErrorKind::Unsupported,
+            "DTR through plain termios",
+        ))
+    }
+}
+
 /// Opens the lidar's port, again and again across unplugs.
 pub trait LidarOpener: Send {
     /// Opens it.
@@ -190,11 +199,18 @@ pub struct SerialLidarOpener {
 
 impl LidarOpener for SerialLidarOpener {
     fn open(&mut self) -> io::Result<Box<dyn LidarPort>> {
-        let port = serialport::new(self.path.to_string_lossy(), self.baud)
-            .timeout(Duration::from_millis(2))
+        let timeout = Duration::from_millis(2);
+        match serialport::new(self.path.to_string_lossy(), self.baud)
+            .timeout(timeout)
             .open_native()
-            .map_err(io::Error::from)?;
-        Ok(Box::new(port))
+            .map_err(io::Error::from)
+        {
+            Ok(port) => Ok(Box::new(port)),
+            Err(e) if crate::link::lacks_termios2(&e) => Ok(Box::new(crate::link::PlainTty::open(
+                &self.path, self.baud, timeout,
+            )?)),
+            Err(e) => Err(e),
+        }
     }
 
     fn describe(&self) -> String {

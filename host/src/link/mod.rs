@@ -14,7 +14,7 @@ mod limits;
 mod port;
 
 pub use limits::{CommandError, CommandLimits, Limited};
-pub use port::{PipeOpener, Port, PortOpener, SerialOpener};
+pub use port::{lacks_termios2, PipeOpener, PlainTty, Port, PortOpener, SerialOpener};
 
 use std::collections::{HashMap, VecDeque};
 use std::io::ErrorKind;
