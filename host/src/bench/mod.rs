@@ -2,6 +2,7 @@
 //! binary only prints them.
 
 pub mod astar;
+pub mod lidar;
 pub mod mcl;
 pub mod protocol;
 pub mod sim;

@@ -134,6 +134,15 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// The RPLidar parser's throughput: bytes to revolutions, standard and express.
+    Lidar {
+        /// Points per stream (1000 to 100000000).
+        #[arg(long, default_value_t = 2_000_000, value_parser = clap::value_parser!(u64).range(1000..=100_000_000))]
+        points: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Encode + decode time and wire size of a Telemetry frame.
     Protocol {
         /// Print one JSON object instead of a table.
@@ -200,6 +209,26 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
                         s.wall_s,
                         s.speedup,
                         s.scans
+                    );
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCmd::Lidar { points, json } => {
+            let r = bench::lidar::run(points as usize);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "RPLidar parser, bytes to revolutions: standard nodes {:.1} M points/s, express capsules {:.1} M points/s ({} points each)",
+                    r.standard_points_per_s / 1e6,
+                    r.express_points_per_s / 1e6,
+                    r.points
+                );
+                for (name, pps) in r.real_lidars {
+                    println!(
+                        "  {name}: {pps:.0} points/s, {:.3} % of one core",
+                        pps / r.standard_points_per_s.min(r.express_points_per_s) * 100.0
                     );
                 }
             }
