@@ -81,7 +81,7 @@ fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
         .into_iter()
         .filter(|r| r.t2_us <= end && r.t1_us <= end)
         .collect();
-    let r = relations::evaluate(&slam.trajectory, &rel, 0);
+    let r = relations::evaluate(&slam.trajectory, &rel, relations::DEFAULT_TOLERANCE_US);
     println!(
         "Intel, first 2500 scans: translational {:.4} +- {:.4} m over {} relations",
         r.translational_error_m.mean, r.translational_error_m.std, r.relations_used

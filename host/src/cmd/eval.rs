@@ -20,6 +20,10 @@ pub struct EvalArgs {
     /// A truth trajectory (TUM).
     #[arg(long)]
     truth: Option<PathBuf>,
+    /// How far a relation's time may be from a pose's, us (the benchmark's files round to
+    /// 10 us).
+    #[arg(long, default_value_t = relations::DEFAULT_TOLERANCE_US, value_parser = clap::value_parser!(i64).range(0..=100_000))]
+    tolerance_us: i64,
     /// Interval of the relative pose error, s (above 0, at most a day).
     #[arg(long, default_value_t = 1.0, value_parser = super::num::seconds)]
     rpe_interval: f64,
@@ -41,13 +45,24 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
     if let Some(rp) = &a.relations {
         let rel =
             relations::read(&read(rp)?, &rp.display().to_string()).map_err(anyhow::Error::msg)?;
-        let r = relations::evaluate(&traj, &rel, 0);
+        let r = relations::evaluate(&traj, &rel, a.tolerance_us);
         if r.relations_used == 0 {
             bail!(
                 "none of the {} relations of {} match a pose time of {}",
                 rel.len(),
                 rp.display(),
                 a.traj.display()
+            );
+        }
+        if r.relations_missing > 0 {
+            eprintln!(
+                "botlab: warning: {} of the {} relations of {} have no pose of {} within {} us; the figures are over the other {}",
+                r.relations_missing,
+                rel.len(),
+                rp.display(),
+                a.traj.display(),
+                a.tolerance_us,
+                r.relations_used
             );
         }
         if a.json {

@@ -63,9 +63,17 @@ pub struct RelationsResult {
     pub relations_missing: usize,
 }
 
-/// Evaluates `traj` against `relations`. A relation's times must be poses of the trajectory
-/// (to the microsecond, or within `tolerance_us`).
+/// How far a relation's time may be from a pose's by default, us. The benchmark's relation
+/// files round times to 10 us (and some logs' timestamps to 1 ms), while scans are at
+/// least 13 ms apart, so half a millisecond matches each relation to its own scan only.
+pub const DEFAULT_TOLERANCE_US: i64 = 500;
+
+/// Evaluates `traj` (in any order) against `relations`. A relation's times must be poses
+/// of the trajectory, within `tolerance_us` (the nearest pose is taken).
 pub fn evaluate(traj: &[Stamped], relations: &[Relation], tolerance_us: i64) -> RelationsResult {
+    let mut sorted = traj.to_vec();
+    sorted.sort_by_key(|s| s.t_us);
+    let traj = &sorted[..];
     let exact: HashMap<i64, Pose> = traj.iter().map(|s| (s.t_us, s.pose)).collect();
     let find = |t: i64| -> Option<Pose> {
         if let Some(p) = exact.get(&t) {
@@ -120,6 +128,12 @@ mod tests {
         assert_eq!((r.relations_used, r.relations_missing), (2, 1));
         assert!(r.translational_error_m.mean < 1e-9);
         assert!((r.rotational_error_rad.mean - 0.05).abs() < 1e-9);
+        // Times rounded to 10 us still find their poses within the default tolerance.
+        let rounded = read("0.000010 0.004990 0.5 0 0 0 0 0\n", "r").unwrap();
+        assert_eq!(evaluate(&traj, &rounded, 0).relations_used, 0);
+        let r = evaluate(&traj, &rounded, DEFAULT_TOLERANCE_US);
+        assert_eq!(r.relations_used, 1);
+        assert!(r.translational_error_m.mean < 1e-9);
         assert!(read("1 2 3", "r")
             .unwrap_err()
             .starts_with("r:1: expected 8 numbers"));
