@@ -10,6 +10,8 @@ pub mod link;
 pub mod logs;
 pub mod runtime;
 pub mod signals;
+#[cfg(feature = "viz")]
+pub mod viz;
 
 /// The brain (the `botlab-brain` crate): the algorithms, free of I/O.
 pub use botlab_brain as brain;

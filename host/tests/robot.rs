@@ -41,21 +41,21 @@ fn serve(d: &Path, extra: &[&str]) -> Child {
     c
 }
 
-fn config(d: &Path) -> PathBuf {
+fn config(d: &Path, bind: &str) -> PathBuf {
     let p = d.join("botlab.toml");
     std::fs::write(
         &p,
-        "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"explore\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n",
+        format!("[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"explore\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"{bind}\"\n"),
     )
     .unwrap();
     p
 }
 
-fn run(d: &Path) -> Child {
+fn run(d: &Path, bind: &str) -> Child {
     botlab()
         .arg("run")
         .arg("--config")
-        .arg(config(d))
+        .arg(config(d, bind))
         .args(["--max-seconds", "400", "--quiet"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -114,6 +114,38 @@ fn wheels(d: &Path) -> Vec<i64> {
         .collect()
 }
 
+/// Connects to the live view at `addr` with the `foxglove.sdk.v1` subprotocol and returns
+/// the topics it advertises within 10 s.
+fn advertised(addr: &str) -> Vec<String> {
+    use tungstenite::client::IntoClientRequest;
+    let stream = std::net::TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(1)))
+        .unwrap();
+    let mut req = format!("ws://{addr}/").into_client_request().unwrap();
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, resp) = tungstenite::client(req, stream).unwrap();
+    assert_eq!(
+        resp.headers().get("sec-websocket-protocol").unwrap(),
+        "foxglove.sdk.v1"
+    );
+    let mut topics = Vec::new();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(10) && topics.len() < 9 {
+        let Ok(msg) = ws.read() else { continue };
+        if let tungstenite::Message::Text(t) = msg {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    topics.push(c["topic"].as_str().unwrap().to_string());
+                }
+            }
+        }
+    }
+    topics
+}
+
 #[test]
 fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
     let (a, b, c) = (dir("complete"), dir("outage"), dir("sigterm"));
@@ -123,7 +155,38 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
         serve(&c, &[]),
     ];
     let t0 = Instant::now();
-    let (mut ra, mut rb, mut rc) = (run(&a), run(&b), run(&c));
+    let (mut ra, mut rb, mut rc) = (run(&a, "127.0.0.1:0"), run(&b, ""), run(&c, ""));
+
+    // The live view: its address is on stderr; a client with Foxglove's subprotocol is told
+    // the channels.
+    let mut err = std::io::BufReader::new(ra.stderr.take().unwrap());
+    let mut line = String::new();
+    let addr = loop {
+        line.clear();
+        let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
+        assert!(n > 0, "no live view address");
+        if let Some(rest) = line.split("live view on ws://").nth(1) {
+            break rest.split_whitespace().next().unwrap().to_string();
+        }
+    };
+    // Keep draining stderr so the run never blocks on it.
+    std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
+    let topics = advertised(&addr);
+    for t in [
+        "/scan",
+        "/map",
+        "/pose",
+        "/odom",
+        "/tf",
+        "/path",
+        "/frontiers",
+        "/log",
+    ] {
+        assert!(
+            topics.iter().any(|x| x == t),
+            "{t} not advertised: {topics:?}"
+        );
+    }
 
     // The third is stopped while it drives; its wheels are at rest within 1 s.
     std::thread::sleep(Duration::from_secs(25));
@@ -160,7 +223,7 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
         assert!(status.success(), "{s}");
         assert_eq!(s["completed"], true, "{s}");
         assert!(cov >= 0.95, "coverage {cov}");
-        // The recording reads back with its scans and odometry.
+        // The recording (through the Foxglove SDK) reads back with its scans and odometry.
         let log = botlab::logs::read(&d.join("out/run.mcap"), &Default::default()).unwrap();
         assert!(log.scans().count() > 100 && !log.odometry().is_empty());
         assert!(log.warnings.is_empty(), "{:?}", log.warnings);

@@ -55,6 +55,14 @@ pub trait Pilot {
     fn state(&self) -> String;
     /// Whether its task is over (done or given up); the loop stops the wheels.
     fn finished(&self) -> bool;
+    /// The path it follows now, world x/y in m (for a live view).
+    fn path(&self) -> &[(f64, f64)] {
+        &[]
+    }
+    /// The frontiers it knows (for a live view).
+    fn frontiers(&self) -> &[crate::explore::Frontier] {
+        &[]
+    }
 }
 
 /// Frontier exploration, then home (the [`Explorer`]); it replans once a second, on whole
@@ -108,6 +116,14 @@ impl Pilot for ExplorePilot {
             self.explorer.state(),
             ExploreState::Completed | ExploreState::Failed
         )
+    }
+
+    fn path(&self) -> &[(f64, f64)] {
+        self.explorer.path()
+    }
+
+    fn frontiers(&self) -> &[crate::explore::Frontier] {
+        self.explorer.frontiers()
     }
 }
 

@@ -190,11 +190,15 @@ fn start_lidar(c: &RunConfig, clock: Arc<WallClock>) -> Rplidar {
     )
 }
 
-/// Watches the run: signals, the systemd watchdog, the recording, progress.
+/// Watches the run: signals, the systemd watchdog, the live view and recording, progress.
 struct RunObserver {
     term: Arc<AtomicBool>,
     notifier: Notifier,
+    /// botlab's own JSON recording (without the `viz` feature).
     rec: Option<mcap::Writer>,
+    #[cfg(feature = "viz")]
+    viz: Option<botlab::viz::Viz>,
+    next_map_us: u64,
     progress: bool,
     last_print: Instant,
     state: String,
@@ -202,16 +206,46 @@ struct RunObserver {
 
 impl Observer for RunObserver {
     fn input(&mut self, input: &Input, slam: Option<&Slam>) {
+        let last = slam.and_then(|s| s.trajectory.last());
         if let Some(r) = self.rec.as_mut() {
             r.event(input);
-            if let (Input::Scan(_), Some(p)) = (input, slam.and_then(|s| s.trajectory.last())) {
+            if let (Input::Scan(_), Some(p)) = (input, last) {
                 r.pose(3, p);
+            }
+        }
+        #[cfg(feature = "viz")]
+        if let Some(v) = self.viz.as_mut() {
+            match input {
+                Input::Scan(scan) => {
+                    v.scan(scan);
+                    if let Some(p) = last.filter(|p| p.t_us == scan.t_us) {
+                        v.pose(p);
+                    }
+                }
+                Input::Odometry(o) => v.odometry(o),
+                Input::Reference(_) => {}
             }
         }
     }
 
     fn tick(&mut self, tick: &Tick) {
         self.notifier.tick();
+        if tick.now_us >= self.next_map_us {
+            self.next_map_us = tick.now_us + 1_000_000;
+            #[cfg(feature = "viz")]
+            if let (Some(v), Some(map)) = (self.viz.as_mut(), tick.slam.and_then(Slam::map)) {
+                let t = tick.now_us as i64;
+                v.map(map, t);
+                v.path(tick.pilot.path(), t);
+                let cells: Vec<Vec<(f64, f64)>> = tick
+                    .pilot
+                    .frontiers()
+                    .iter()
+                    .map(|f| f.cells.iter().map(|&c| map.cell_center(c)).collect())
+                    .collect();
+                v.frontiers(&cells, t);
+            }
+        }
         if let Some(s) = &tick.pilot_state {
             self.state.clone_from(s);
         }
@@ -312,12 +346,40 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         slam: Some(Slam::new(slam_cfg, map, Some(home))),
         pilot,
     };
+    // The live view and the recording, through the Foxglove SDK.
+    #[cfg(feature = "viz")]
+    let (viz, recording) = {
+        let mut v = botlab::viz::Viz::new();
+        if !c.viz.bind.is_empty() {
+            let addr = v.serve(&c.viz.bind, "botlab").map_err(anyhow::Error::msg)?;
+            eprintln!("botlab: live view on ws://{addr} (Foxglove: Open connection)");
+        }
+        let rec = if c.log.record {
+            let path = c.log.dir.join("run.mcap");
+            if path.exists() {
+                // Never overwrite: the earlier run's recording keeps its name.
+                let mut k = 1;
+                while c.log.dir.join(format!("run.{k}.mcap")).exists() {
+                    k += 1;
+                }
+                std::fs::rename(&path, c.log.dir.join(format!("run.{k}.mcap")))
+                    .with_context(|| format!("moving the earlier {}", path.display()))?;
+            }
+            Some(v.record_file(&path).map_err(anyhow::Error::msg)?)
+        } else {
+            None
+        };
+        (Some(v), rec)
+    };
     let mut notifier = Notifier::from_env();
     notifier.ready(&format!("running {}", c.task.kind));
     let mut observer = RunObserver {
         term: term.clone(),
         notifier,
-        rec: c.log.record.then(mcap::Writer::new),
+        rec: (c.log.record && cfg!(not(feature = "viz"))).then(mcap::Writer::new),
+        #[cfg(feature = "viz")]
+        viz,
+        next_map_us: 0,
         progress: !quiet,
         last_print: Instant::now(),
         state: "Starting".into(),
@@ -372,6 +434,22 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     if let Some(r) = observer.rec.take() {
         write("run.mcap", &r.finish())?;
+    }
+    #[cfg(feature = "viz")]
+    {
+        if let Some(v) = observer.viz.as_mut() {
+            v.say(
+                foxglove::messages::log::Level::Info,
+                &format!("{} ended: {:?}", c.task.kind, out.end),
+            );
+        }
+        if let Some(r) = recording {
+            r.finish()
+                .map_err(|e| anyhow::anyhow!("finishing {}/run.mcap: {e}", dir.display()))?;
+        }
+        if let Some(mut v) = observer.viz.take() {
+            v.stop();
+        }
     }
     let last = slam.trajectory.last().map(|s| s.pose);
     let (state, completed, frontiers_left) = match &brain.pilot {

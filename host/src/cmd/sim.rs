@@ -85,10 +85,22 @@ pub struct MissionArgs {
     /// Skip the MCAP recording.
     #[arg(long)]
     no_record: bool,
+    /// Serve the live view (Foxglove) on ADDR (default 127.0.0.1:8765), paced to the wall
+    /// clock.
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_parser = parse_addr)]
+    viz: Option<std::net::SocketAddr>,
     /// Run every seed of `FIRST-LAST` (in parallel, one per core), each into `OUT/seed-N`, and
     /// print each run's score, the worst figures and how many met the task's targets.
     #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
     seeds: Option<(u64, u64)>,
+}
+
+fn parse_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+    if cfg!(not(feature = "viz")) {
+        return Err("this botlab was built without the `viz` feature".into());
+    }
+    s.parse()
+        .map_err(|_| format!("`{s}` is not an address:port"))
 }
 
 /// The most seeds one `--seeds` run takes.
@@ -157,6 +169,7 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
         max_sim_s: a.max_sim_s,
         particles: a.particles as usize,
         record: !a.no_record,
+        viz: a.viz,
     };
     if let Some(seeds) = a.seeds {
         return many_seeds(&a, world, task, cfg, seeds);
@@ -373,9 +386,9 @@ fn record(a: RecordArgs) -> Result<ExitCode> {
         ..Default::default()
     };
     let log = botlab::logs::sim::record(world, config, &rc);
-    let mut w = botlab::logs::mcap::Writer::new();
+    let mut w = botlab::logs::recorder::Recorder::new();
     for e in &log.events {
-        w.event(e);
+        w.input(e);
     }
     std::fs::write(&a.out, w.finish()).with_context(|| format!("writing {}", a.out.display()))?;
     if let Some(t) = &a.truth {

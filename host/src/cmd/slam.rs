@@ -9,7 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 
 use botlab::eval::truth;
-use botlab::logs::{self, lcm::LcmConfig, mcap, tum, Event};
+use botlab::logs::{self, lcm::LcmConfig, tum, Event};
 use botlab::map::parse_botlab_map;
 use botlab::map::png::Image;
 use botlab::slam::mcl::SensorKind;
@@ -153,13 +153,13 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         !a.quiet && !a.json && std::io::stderr().is_terminal() && std::env::var_os("CI").is_none();
     let total = log.events.len();
     let start = Instant::now();
-    let mut rec = mcap::Writer::new();
+    let mut rec = botlab::logs::recorder::Recorder::new();
     for (i, e) in log.events.iter().enumerate() {
         slam.process(e);
-        rec.event(e);
+        rec.input(e);
         if let Event::Scan(_) = e {
             if let Some(p) = slam.trajectory.last() {
-                rec.pose(3, p);
+                rec.slam_pose(p);
             }
         }
         if progress && i % 200 == 0 {

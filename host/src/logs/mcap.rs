@@ -285,6 +285,100 @@ pub fn read(bytes: &[u8], name: &str) -> Log {
     log
 }
 
+/// Reads a recording made through the Foxglove SDK (`viz`): chunked, zstd, protobuf, with
+/// the exact scans on `/botlab/scan` (JSON) and the odometry on `/odom`
+/// (`foxglove.PoseInFrame`). Damage ends the reading with a warning, keeping what came
+/// before.
+#[cfg(feature = "viz")]
+pub fn read_sdk(bytes: &[u8], name: &str) -> Log {
+    use prost::Message as _;
+    let mut log = Log::default();
+    let mut skipped = super::check::Skipped::default();
+    let stream = match ::mcap::MessageStream::new(bytes) {
+        Ok(s) => s,
+        Err(e) => {
+            log.warnings
+                .push(format!("{name}: not a readable MCAP file ({e})"));
+            return log;
+        }
+    };
+    for (k, m) in stream.enumerate() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                log.warnings.push(format!(
+                    "{name}: damaged after {k} messages ({e}); read up to there"
+                ));
+                break;
+            }
+        };
+        let ev = match m.channel.topic.as_str() {
+            crate::viz::RAW_SCAN_TOPIC => serde_json::from_slice::<Value>(&m.data)
+                .ok()
+                .and_then(|v| raw_scan(&v))
+                .map(Event::Scan),
+            topic @ ("/odom" | "/reference") => {
+                foxglove::messages::PoseInFrame::decode(&m.data[..])
+                    .ok()
+                    .and_then(|p| {
+                        let ts = p.timestamp?;
+                        let pose = p.pose?;
+                        let (pos, q) = (pose.position?, pose.orientation?);
+                        let t_us = ts.sec() as i64 * 1_000_000 + i64::from(ts.nsec() / 1000);
+                        let s = Stamped {
+                            t_us,
+                            pose: Pose::new(pos.x, pos.y, 2.0 * q.z.atan2(q.w)),
+                        };
+                        Some(if topic == "/odom" {
+                            Event::Odometry(s)
+                        } else {
+                            Event::Reference(s)
+                        })
+                    })
+            }
+            _ => continue,
+        };
+        match ev.map(|e| super::check::event(&e).map(|()| e)) {
+            Some(Ok(e)) => log.events.push(e),
+            Some(Err(what)) => skipped.add(format!("{name}: message {k}: {what}; skipped")),
+            None => skipped.add(format!(
+                "{name}: message {k} on {}: not readable; skipped",
+                m.channel.topic
+            )),
+        }
+    }
+    log.warnings.extend(skipped.warnings(name, "messages"));
+    log
+}
+
+/// A `/botlab/scan` message: the scan as the SLAM took it.
+#[cfg(feature = "viz")]
+fn raw_scan(v: &Value) -> Option<LaserScan> {
+    let t_us = v["t_us"].as_i64()?;
+    let angles = v["angles"].as_array()?;
+    let ranges = v["ranges"].as_array()?;
+    let times = v["beam_times_us"].as_array()?;
+    if angles.len() != ranges.len() || times.len() != ranges.len() {
+        return None;
+    }
+    let beams = (0..ranges.len())
+        .map(|k| {
+            Some(Beam {
+                t_us: times[k].as_i64()?,
+                angle_rad: angles[k].as_f64()? as f32,
+                range_m: ranges[k].as_f64()? as f32,
+            })
+        })
+        .collect::<Option<Vec<_>>>()?;
+    let sensor = v["sensor"].as_array()?;
+    Some(LaserScan {
+        t_us,
+        beams,
+        sensor: Pose::new(sensor.first()?.as_f64()?, sensor.get(1)?.as_f64()?, 0.0),
+        max_range_m: v["max_range"].as_f64()? as f32,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,6 +8,7 @@ pub mod carmen;
 pub mod check;
 pub mod lcm;
 pub mod mcap;
+pub mod recorder;
 pub mod sim;
 pub mod tum;
 
@@ -107,7 +108,16 @@ pub fn read(path: &Path, lcm: &lcm::LcmConfig) -> Result<Log, LogError> {
     let mut log = if lower.ends_with(".log") {
         lcm::read(&read_bytes(path)?, &name, lcm)
     } else if lower.ends_with(".mcap") {
-        mcap::read(&read_bytes(path)?, &name)
+        let bytes = read_bytes(path)?;
+        let log = mcap::read(&bytes, &name);
+        // Chunked recordings (the Foxglove SDK's) hold no message the plain reader sees.
+        #[cfg(feature = "viz")]
+        let log = if log.events.is_empty() {
+            mcap::read_sdk(&bytes, &name)
+        } else {
+            log
+        };
+        log
     } else if lower.ends_with(".clf") || lower.ends_with(".gz") {
         let bytes = read_bytes(path)?;
         let (text, warning) =

@@ -46,7 +46,7 @@ impl Observer for Recorder {
     }
 
     fn tick(&mut self, tick: &Tick) {
-        if tick.now_us % 10_000 == 0 {
+        if tick.now_us.is_multiple_of(10_000) {
             self.log.events.push(Event::Reference(Stamped {
                 t_us: tick.now_us as i64,
                 pose: self.rig.sim().truth(),

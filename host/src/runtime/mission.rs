@@ -9,7 +9,7 @@ use super::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
 use super::sim::SimRig;
 use crate::explore::{ExploreConfig, ExploreState, Frontier};
 use crate::geometry::wrap;
-use crate::logs::mcap;
+use crate::logs::recorder::Recorder;
 use crate::map::OccupancyGrid;
 use crate::pilot::{Command, ExplorePilot, Pilot, PilotInput, SquarePilot};
 use crate::slam::mcl::SensorKind;
@@ -35,6 +35,8 @@ pub struct MissionConfig {
     pub particles: usize,
     /// Record an MCAP of the run.
     pub record: bool,
+    /// Serve the live view here, paced to the wall clock (the `viz` feature).
+    pub viz: Option<std::net::SocketAddr>,
 }
 
 impl Default for MissionConfig {
@@ -44,6 +46,7 @@ impl Default for MissionConfig {
             max_sim_s: 1200.0,
             particles: 300,
             record: true,
+            viz: None,
         }
     }
 }
@@ -153,7 +156,10 @@ struct Scorer<'a, F> {
     rig: SimRig,
     world: &'a World,
     reachable: &'a [bool],
-    rec: Option<mcap::Writer>,
+    rec: Option<Recorder>,
+    /// The live view, and the wall-clock start it is paced from.
+    #[cfg(feature = "viz")]
+    live: Option<(crate::viz::Viz, Instant)>,
     truth: Vec<Stamped>,
     loc_err: Vec<f64>,
     loc_heading_err: Vec<f64>,
@@ -166,9 +172,16 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
     fn input(&mut self, input: &Input, slam: Option<&Slam>) {
         let last = slam.and_then(|s| s.trajectory.last());
         if let Some(r) = self.rec.as_mut() {
-            r.event(input);
+            r.input(input);
             if let (Input::Scan(_), Some(p)) = (input, last) {
-                r.pose(3, p);
+                r.slam_pose(p);
+            }
+        }
+        #[cfg(feature = "viz")]
+        if let Some((v, _)) = self.live.as_mut() {
+            v.input(input);
+            if let (Input::Scan(_), Some(p)) = (input, last) {
+                v.pose(p);
             }
         }
         // SLAM's pose is for the scan's last beam, where the simulator also keeps the
@@ -186,14 +199,37 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
 
     fn tick(&mut self, tick: &Tick) {
         let now = tick.now_us;
-        if now % 100_000 == 0 {
+        if now.is_multiple_of(100_000) {
             let s = Stamped {
                 t_us: now as i64,
                 pose: self.rig.sim().truth(),
             };
             self.truth.push(s);
             if let Some(r) = self.rec.as_mut() {
-                r.pose(2, &s);
+                r.truth(&s);
+            }
+        }
+        #[cfg(feature = "viz")]
+        if let Some((v, wall0)) = self.live.as_mut() {
+            if now.is_multiple_of(1_000_000) {
+                if let Some(map) = tick.slam.and_then(Slam::map) {
+                    v.map(map, now as i64);
+                    v.path(tick.pilot.path(), now as i64);
+                    let cells: Vec<Vec<(f64, f64)>> = tick
+                        .pilot
+                        .frontiers()
+                        .iter()
+                        .map(|f| f.cells.iter().map(|&c| map.cell_center(c)).collect())
+                        .collect();
+                    v.frontiers(&cells, now as i64);
+                }
+            }
+            // Paced to the wall clock, so the view moves as the robot would.
+            if now.is_multiple_of(10_000) {
+                let due = *wall0 + std::time::Duration::from_micros(now);
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
             }
         }
         let Some((pose, _)) = tick.control else {
@@ -214,7 +250,7 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
         if let Some(s) = &tick.pilot_state {
             self.state.clone_from(s);
         }
-        if now % 1_000_000 == 0 {
+        if now.is_multiple_of(1_000_000) {
             let cov = coverage(self.world, self.reachable, tick.slam.and_then(Slam::map));
             (self.progress)(t_s, &self.state, cov);
         }
@@ -260,7 +296,19 @@ pub fn run(
         rig: rig.clone(),
         world: &world,
         reachable: &reachable,
-        rec: cfg.record.then(mcap::Writer::new),
+        rec: cfg.record.then(Recorder::new),
+        #[cfg(feature = "viz")]
+        live: match cfg.viz {
+            Some(addr) => {
+                let mut v = crate::viz::Viz::new();
+                match v.serve(&addr.to_string(), "botlab sim") {
+                    Ok(a) => eprintln!("botlab: live view on ws://{a} (Foxglove: Open connection)"),
+                    Err(e) => eprintln!("botlab: warning: {e}"),
+                }
+                Some((v, Instant::now()))
+            }
+            None => None,
+        },
         truth: Vec::new(),
         loc_err: Vec::new(),
         loc_heading_err: Vec::new(),
@@ -338,7 +386,7 @@ pub fn run(
         truth: scorer.truth,
         frontiers,
         home,
-        mcap: scorer.rec.map(mcap::Writer::finish),
+        mcap: scorer.rec.map(Recorder::finish),
         history,
     }
 }

@@ -77,6 +77,8 @@ pub struct Tick<'a> {
     pub slam: Option<&'a Slam>,
     /// When the pilot finished, us.
     pub finished_at_us: Option<u64>,
+    /// The pilot (its path and frontiers, for a live view).
+    pub pilot: &'a dyn Pilot,
 }
 
 /// Watches the loop: recording, scoring, live view. Every method has a default that does
@@ -171,7 +173,7 @@ fn to_msg(c: Command) -> HostMsg {
 
 /// Runs the loop until the pilot is finished (plus `linger_us`), the end time, or the
 /// observer's request; the wheels are sent `Stop` on the way out.
-pub fn run<P: Pilot>(
+pub fn run<P: Pilot + 'static>(
     devices: Devices,
     brain: &mut Brain<P>,
     config: &LoopConfig,
@@ -286,6 +288,7 @@ pub fn run<P: Pilot>(
             pilot_state,
             slam: brain.slam.as_ref(),
             finished_at_us: finished_at,
+            pilot: &brain.pilot,
         });
     };
     if let Err(e) = mcu.send(&HostMsg::Stop) {
@@ -345,7 +348,7 @@ mod tests {
         fn poll(&mut self, out: &mut Vec<McuReading>) -> Result<(), DeviceError> {
             self.away()?;
             let t = self.now.get();
-            if t % 10_000 == 0 {
+            if t.is_multiple_of(10_000) {
                 let telemetry = Telemetry {
                     mcu_time_us: t,
                     ticks: [0; 2],
