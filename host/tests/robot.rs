@@ -4,6 +4,8 @@
 //! completion, one loses its lidar for 2 s on the way and still completes, one is stopped by
 //! SIGTERM while driving.
 
+#![cfg(feature = "viz")]
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
