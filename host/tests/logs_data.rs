@@ -24,6 +24,10 @@ fn scans(log: &logs::Log) -> usize {
 }
 
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn lcm_after_200_bit_flips_resynchronises_and_keeps_most_scans() {
     let Some(dir) = common::data_dir(&["botlab/logs"]) else {
         return;

@@ -50,6 +50,10 @@ fn explores_the_shipped_maze_and_comes_home() {
 /// The course's A* maze: passages of 0.30 m for a robot 0.20 m across, and a start 4 cm
 /// from a wall's corner.
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn explores_the_botlab_astar_maze_without_touching_a_wall() {
     let cfg = MissionConfig {
         seed: 2,
@@ -98,6 +102,10 @@ fn drives_the_square_within_the_events_tolerance() {
 /// heading a right angle off fits as well as the truth. The first turn on the spot must not
 /// spread the particles that far (seed 6 once did, and the map grew a rotated copy).
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn explores_the_botlab_empty_room_without_losing_the_heading() {
     let cfg = MissionConfig {
         seed: 6,

@@ -158,6 +158,10 @@ const GOLDEN: [(usize, usize, i64); 3] =
     [(101, 2965, 64497), (101, 3846, 92858), (101, 22188, 155690)];
 
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn the_course_suite_passes_for_every_planner() {
     let Some(dir) = common::data_dir(&["botlab/astar"]) else {
         return;
@@ -205,6 +209,10 @@ fn the_course_suite_passes_for_every_planner() {
 }
 
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn narrow_third_query_is_blocked_by_the_exact_radius_rule() {
     let Some(dir) = common::data_dir(&["botlab/astar"]) else {
         return;

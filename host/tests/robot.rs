@@ -229,6 +229,24 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
         let log = botlab::logs::read(&d.join("out/run.mcap"), &Default::default()).unwrap();
         assert!(log.scans().count() > 100 && !log.odometry().is_empty());
         assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        // Every channel is in it, readable by the mcap crate.
+        let bytes = std::fs::read(d.join("out/run.mcap")).unwrap();
+        let topics: std::collections::BTreeSet<String> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap().channel.topic.clone())
+            .collect();
+        for t in [
+            "/scan",
+            "/map",
+            "/pose",
+            "/odom",
+            "/tf",
+            "/path",
+            "/frontiers",
+            "/botlab/scan",
+        ] {
+            assert!(topics.contains(t), "{t} missing from {topics:?}");
+        }
         for f in [
             "map.map",
             "map.pgm",

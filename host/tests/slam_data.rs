@@ -28,6 +28,10 @@ fn run(events: &[Event], cfg: SlamConfig) -> Slam {
 }
 
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn full_slam_tracks_the_courses_slam_pose_on_the_botlab_log_and_repeats_exactly() {
     let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
         return;
@@ -59,6 +63,10 @@ fn full_slam_tracks_the_courses_slam_pose_on_the_botlab_log_and_repeats_exactly(
 }
 
 #[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
     let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
         return;
