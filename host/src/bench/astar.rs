@@ -23,6 +23,13 @@ pub struct AStarCase {
     pub pathfinding_us: Vec<f64>,
     /// True when both found paths of equal cost (or both none) on every query.
     pub equal_cost: bool,
+    /// Per query: a path exists.
+    pub found: Vec<bool>,
+    /// Speedup over the queries with a path (0: not compared or none).
+    pub speedup_found: f64,
+    /// Speedup over the queries without one (a failed search explores the whole component;
+    /// 0: not compared or none).
+    pub speedup_no_path: f64,
     /// Sum of our medians over sum of theirs' (higher is better for us); 0 without `compare`.
     pub speedup: f64,
 }
@@ -84,6 +91,7 @@ pub fn run(cases: &[Case], repeats: usize) -> AStarBench {
             let mut ours = AStar2d::new(cost);
             ours.prepare(&d);
             let mut ours_us = Vec::new();
+            let mut found = Vec::new();
             #[cfg_attr(not(feature = "compare"), allow(unused_mut))]
             let mut theirs_us = Vec::new();
             #[cfg_attr(not(feature = "compare"), allow(unused_mut))]
@@ -92,6 +100,7 @@ pub fn run(cases: &[Case], repeats: usize) -> AStarBench {
                 let s = grid.world_to_cell(q.start.0, q.start.1);
                 let g = grid.world_to_cell(q.goal.0, q.goal.1);
                 let mine = ours.plan(&d, s, g).ok().map(|p| p.cost);
+                found.push(mine.is_some());
                 ours_us.push(median_us(repeats, || {
                     black_box(ours.plan(&d, s, g).ok());
                 }));
@@ -110,17 +119,31 @@ pub fn run(cases: &[Case], repeats: usize) -> AStarBench {
                 #[cfg(not(feature = "compare"))]
                 let _ = mine;
             }
-            let speedup = if theirs_us.is_empty() {
-                0.0
-            } else {
-                theirs_us.iter().sum::<f64>() / ours_us.iter().sum::<f64>().max(1e-9)
+            let ratio = |want: Option<bool>| {
+                let (mut o, mut t) = (0.0, 0.0);
+                for (k, (a, b)) in ours_us.iter().zip(&theirs_us).enumerate() {
+                    if want.is_none_or(|w| found[k] == w) {
+                        o += a;
+                        t += b;
+                    }
+                }
+                if o > 0.0 {
+                    t / o
+                } else {
+                    0.0
+                }
             };
+            let (speedup, speedup_found, speedup_no_path) =
+                (ratio(None), ratio(Some(true)), ratio(Some(false)));
             out.push(AStarCase {
                 name: name.clone(),
                 cost: label.to_string(),
                 ours_us,
                 pathfinding_us: theirs_us,
                 equal_cost,
+                found,
+                speedup_found,
+                speedup_no_path,
                 speedup,
             });
         }

@@ -11,8 +11,23 @@ use botlab::bench;
 
 use super::plan::load_cases;
 
+/// `path` if it exists, else an error that says how to point at the data.
+fn data_path(path: PathBuf, given: bool) -> Result<PathBuf> {
+    if given || path.exists() {
+        return Ok(path);
+    }
+    anyhow::bail!(
+        "{} not found: set BOTLAB_DATA to the folder of the data sets (default ../shared/data, from the project root; see README)",
+        path.display()
+    )
+}
+
 fn astar(dir: Option<PathBuf>, repeats: usize, json: bool) -> Result<ExitCode> {
-    let dir = dir.unwrap_or_else(|| super::data_dir().join("botlab/astar"));
+    let given = dir.is_some();
+    let dir = data_path(
+        dir.unwrap_or_else(|| super::data_dir().join("botlab/astar")),
+        given,
+    )?;
     let (cases, errors) = load_cases(&dir)?;
     for e in &errors {
         eprintln!("botlab: warning: skipping {e}");
@@ -28,23 +43,43 @@ fn astar(dir: Option<PathBuf>, repeats: usize, json: bool) -> Result<ExitCode> {
         );
     }
     println!("2D A*: median us per query, ours vs pathfinding, same grid and cost function");
+    println!(
+        "  {:<12} {:<8} per query: ours/pathfinding us (* = no path)  equal cost  speedup: paths found / no path / all",
+        "case", "cost"
+    );
+    let x = |v: f64| {
+        if v > 0.0 {
+            format!("x{v:.2}")
+        } else {
+            "-".into()
+        }
+    };
     for c in &r.cases {
         let pairs: Vec<String> = c
             .ours_us
             .iter()
             .enumerate()
-            .map(|(i, o)| match c.pathfinding_us.get(i) {
-                Some(t) => format!("{o:.1}/{t:.1}"),
-                None => format!("{o:.1}"),
+            .map(|(i, o)| {
+                let star = if c.found.get(i) == Some(&false) {
+                    "*"
+                } else {
+                    ""
+                };
+                match c.pathfinding_us.get(i) {
+                    Some(t) => format!("{o:.1}/{t:.1}{star}"),
+                    None => format!("{o:.1}{star}"),
+                }
             })
             .collect();
         println!(
-            "  {:<12} {:<8} {}  equal cost: {}  speedup x{:.2}",
+            "  {:<12} {:<8} {}  {}  {} / {} / {}",
             c.name,
             c.cost,
             pairs.join("  "),
-            c.equal_cost,
-            c.speedup
+            if c.equal_cost { "equal" } else { "DIFFERENT" },
+            x(c.speedup_found),
+            x(c.speedup_no_path),
+            x(c.speedup)
         );
     }
     if r.compared {
@@ -158,8 +193,11 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
         BenchCmd::Astar { dir, repeats, json } => astar(dir, usize::from(repeats), json),
         BenchCmd::Mcl { log, repeats, json } => {
-            let path =
-                log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log"));
+            let given = log.is_some();
+            let path = data_path(
+                log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log")),
+                given,
+            )?;
             let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
             let Some(r) = bench::mcl::run(&l, &[100, 300, 500, 1000, 5000], usize::from(repeats))
             else {

@@ -139,12 +139,44 @@ fn stats(a: StatsArgs) -> Result<ExitCode> {
     );
     if let Some(t) = tel {
         let p = t.telemetry.pose;
+        let w = t.telemetry.wheel_speed_mm_s;
         println!(
-            "odometry ({:+.3}, {:+.3}, {:+.3}), wheels {:?} mm/s, status {:#06x}",
-            p.x_m, p.y_m, p.theta_rad, t.telemetry.wheel_speed_mm_s, t.telemetry.status.0
+            "odometry x {:+.3} m, y {:+.3} m, heading {:+.3} rad; wheels {} and {} mm/s; battery {} mV; status {:#06x} ({})",
+            p.x_m,
+            p.y_m,
+            p.theta_rad,
+            w[0],
+            w[1],
+            t.telemetry.battery_mv,
+            t.telemetry.status.0,
+            status_words(t.telemetry.status)
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The status bits in words.
+fn status_words(s: botlab_protocol::Status) -> String {
+    use botlab_protocol::Status as S;
+    let names = [
+        (S::WATCHDOG_TRIPPED, "watchdog tripped"),
+        (S::MOTORS_ENABLED, "motors on"),
+        (S::CALIBRATING, "calibrating"),
+        (S::FAULT, "FAULT"),
+        (S::OPEN_LOOP, "open loop"),
+        (S::IMU_MISSING, "no IMU"),
+        (S::UNCALIBRATED, "uncalibrated: run calibration"),
+    ];
+    let on: Vec<&str> = names
+        .iter()
+        .filter(|(bit, _)| s.contains(*bit))
+        .map(|&(_, n)| n)
+        .collect();
+    if on.is_empty() {
+        "idle".into()
+    } else {
+        on.join(", ")
+    }
 }
 
 fn drive(a: DriveArgs) -> Result<ExitCode> {
@@ -188,7 +220,7 @@ fn drive(a: DriveArgs) -> Result<ExitCode> {
     if let Some(t) = link.telemetry() {
         let p = t.telemetry.pose;
         println!(
-            "odometry ({:+.3}, {:+.3}, {:+.3})",
+            "odometry x {:+.3} m, y {:+.3} m, heading {:+.3} rad",
             p.x_m, p.y_m, p.theta_rad
         );
     }

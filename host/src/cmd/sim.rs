@@ -70,9 +70,10 @@ pub enum SimCmd {
 pub struct MissionArgs {
     #[command(flatten)]
     world: WorldArgs,
-    /// Output folder (map, picture, recording, summary.json).
-    #[arg(long, default_value = "out/sim")]
-    out: PathBuf,
+    /// Output folder (map, picture, recording, summary.json) [default: `out/sim` for
+    /// explore, `out/square` for drive-square].
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Print summary.json's object on stdout.
     #[arg(long)]
     json: bool,
@@ -137,11 +138,14 @@ fn meets_targets(r: &botlab::runtime::Report, task: botlab::runtime::Task) -> bo
 
 fn score_line(r: &botlab::runtime::Report) -> String {
     format!(
-        "{} in {}: {} ({}); coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, localization error {:.3} m / {:.1} deg mean, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
+        "{} in {}: {}; coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, localization error {:.3} m / {:.1} deg mean, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
         r.task,
         r.world,
-        if r.completed { "completed" } else { "NOT completed" },
-        r.state,
+        if r.completed {
+            "completed".to_string()
+        } else {
+            format!("NOT completed ({})", r.state)
+        },
         r.coverage * 100.0,
         r.map_accuracy * 100.0,
         r.home_error_m,
@@ -155,7 +159,12 @@ fn score_line(r: &botlab::runtime::Report) -> String {
     )
 }
 
-fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
+fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
+    // Each task its own folder, so one does not replace the other's output.
+    a.out.get_or_insert_with(|| match task {
+        botlab::runtime::Task::DriveSquare => "out/square".into(),
+        botlab::runtime::Task::Explore => "out/sim".into(),
+    });
     let default = match task {
         botlab::runtime::Task::DriveSquare => "arena",
         botlab::runtime::Task::Explore => "maze",
@@ -186,14 +195,15 @@ fn mission(a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> {
     if tty {
         eprintln!();
     }
-    let summary = write_outcome(&a.out, &out)?;
+    let dir = a.out.clone().unwrap_or_default();
+    let summary = write_outcome(&dir, &out)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!("{}", score_line(&out.report));
         println!(
             "wrote {} (map.png: map, trajectory, frontiers, home)",
-            a.out.display()
+            dir.display()
         );
     }
     Ok(if out.report.completed {
@@ -222,7 +232,11 @@ fn many_seeds(
                 let Some(&seed) = seeds.get(i) else { break };
                 let cfg = botlab::runtime::MissionConfig { seed, ..cfg };
                 let out = botlab::runtime::run(world.clone(), task, &cfg, |_, _, _| {});
-                let dir = a.out.join(format!("seed-{seed}"));
+                let dir = a
+                    .out
+                    .clone()
+                    .unwrap_or_default()
+                    .join(format!("seed-{seed}"));
                 let written = write_outcome(&dir, &out).map(|_| ());
                 if !a.json {
                     println!("seed {seed:>3}: {}", score_line(&out.report));
@@ -292,7 +306,7 @@ fn many_seeds(
             } else {
                 ""
             },
-            a.out.display()
+            a.out.clone().unwrap_or_default().display()
         );
     }
     Ok(if passed == reports.len() {
@@ -320,8 +334,9 @@ fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_jso
                 img.plot(x, y, [40, 90, 230]);
             }
         }
+        // The truth wide and under, the SLAM path thin on top: both stay visible.
         let truth: Vec<(f64, f64)> = out.truth.iter().map(|s| (s.pose.x, s.pose.y)).collect();
-        img.path(&truth, [60, 170, 60]);
+        img.path_wide(&truth, [60, 170, 60], (k + 2).max(3));
         let path: Vec<(f64, f64)> = out
             .trajectory
             .iter()
@@ -329,6 +344,26 @@ fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_jso
             .collect();
         img.path(&path, [220, 30, 30]);
         img.disc(out.home.x, out.home.y, 0.06, [250, 170, 0]);
+        let r = &out.report;
+        let title = format!(
+            "{} in {}, seed {}: coverage {:.1} %, home error {:.3} m",
+            r.task,
+            r.world,
+            r.seed,
+            r.coverage * 100.0,
+            r.home_error_m
+        );
+        let frontiers = format!("frontiers left ({})", out.frontiers.len());
+        let img = img.framed(
+            &title,
+            &[
+                ([220, 30, 30], "SLAM"),
+                ([60, 170, 60], "truth"),
+                ([40, 90, 230], &frontiers),
+                ([250, 170, 0], "home"),
+            ],
+            1.0,
+        );
         write("map.png", &img.to_png())?;
     }
     if let Some(m) = &out.mcap {
