@@ -31,7 +31,7 @@ enum Command {
     /// Evaluate a trajectory against relations or a truth trajectory.
     Eval(cmd::eval::EvalArgs),
     /// The simulated robot: `serve` it behind a pseudo-terminal, `explore` a world,
-    /// `drive-square`, `record` a log with ground truth.
+    /// `drive-square`, `record` a log with ground truth, generate a `world`.
     Sim {
         #[command(subcommand)]
         what: cmd::sim::SimCmd,

@@ -120,3 +120,20 @@ fn explores_the_botlab_empty_room_without_losing_the_heading() {
     assert!(r.localization_heading_error_max_deg < 5.0, "{r:?}");
     assert!(r.completed && r.home_error_m <= 0.05, "{r:?}");
 }
+
+#[test]
+fn explores_generated_worlds_completely() {
+    for spec in ["gen:rooms:2", "gen:maze:3", "gen:arena:4"] {
+        let world = World::open(spec, WorldConfig::default()).unwrap();
+        let cfg = MissionConfig {
+            seed: 1,
+            record: false,
+            ..MissionConfig::default()
+        };
+        let r = run(world, Task::Explore, &cfg, |_, _, _| {}).report;
+        println!("{spec}: {r:?}");
+        assert!(r.completed, "{spec}: {r:?}");
+        assert!(r.coverage >= 0.95, "{spec}: {r:?}");
+        assert_eq!(r.collisions, 0, "{spec}: {r:?}");
+    }
+}

@@ -21,9 +21,10 @@ pub struct WorldArgs {
     /// [default: `arena` for drive-square, where a 1 m square fits; `maze` otherwise].
     #[arg(long)]
     pub world: Option<String>,
-    /// Start pose `X,Y,THETA` (m, m, rad).
-    #[arg(long, value_parser = parse_pose, default_value = "0,0,0", allow_hyphen_values = true)]
-    pub start: Pose,
+    /// Start pose `X,Y,THETA` (m, m, rad) [default: the world's own start: the origin of a
+    /// shipped world or a file, a free place of a generated one].
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    pub start: Option<Pose>,
     /// Treat unknown cells as free instead of as walls.
     #[arg(long)]
     pub unknown_free: bool,
@@ -49,7 +50,8 @@ impl WorldArgs {
         };
         let name = self.world.as_deref().unwrap_or(default);
         let world = World::open(name, cfg).with_context(|| format!("world {name}"))?;
-        Ok(world.with_start(self.start, body_radius_m)?)
+        let start = self.start.unwrap_or(world.start);
+        Ok(world.with_start(start, body_radius_m)?)
     }
 }
 
@@ -64,6 +66,47 @@ pub enum SimCmd {
     /// Record a wandering robot's scans, odometry and true pose as MCAP (a log with ground
     /// truth for `botlab slam` and `botlab eval`).
     Record(RecordArgs),
+    /// Generate a world (maze, rooms, office, arena) from a seed, as a BotLab .map and a
+    /// picture beside it; `--world gen:KIND:SEED` runs one directly.
+    World(WorldGenArgs),
+}
+
+#[derive(Args)]
+pub struct WorldGenArgs {
+    /// `maze`, `rooms`, `office` or `arena`.
+    #[arg(long, value_parser = |s: &str| s.parse::<botlab_sim::worldgen::WorldKind>())]
+    kind: botlab_sim::worldgen::WorldKind,
+    /// The seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// About this many metres across (a default per kind; 2 to 40).
+    #[arg(long, value_parser = |s: &str| num::in_range(s, 2.0, 40.0))]
+    size: Option<f64>,
+    /// The .map file to write (a .png of it goes beside).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn world(a: WorldGenArgs) -> Result<ExitCode> {
+    let w = botlab_sim::worldgen::generate(a.kind, a.seed, a.size);
+    std::fs::write(&a.out, botlab::map::write_botlab_map(&w.grid))
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    let mut img = botlab::map::png::Image::of_grid(&w.grid).scaled(2);
+    img.disc(w.start.x, w.start.y, 0.08, [250, 170, 0]);
+    let img = img.framed(&w.name, &[([250, 170, 0], "start")], 1.0);
+    let png = a.out.with_extension("png");
+    std::fs::write(&png, img.to_png()).with_context(|| format!("writing {}", png.display()))?;
+    println!(
+        "{}: {:.1} x {:.1} m, start ({:.2}, {:.2}); wrote {} and {}",
+        w.name,
+        w.grid.width as f64 * w.grid.resolution_m,
+        w.grid.height as f64 * w.grid.resolution_m,
+        w.start.x,
+        w.start.y,
+        a.out.display(),
+        png.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(Args)]
@@ -487,6 +530,7 @@ pub fn run(cmd: SimCmd) -> Result<ExitCode> {
     match cmd {
         SimCmd::Serve(a) => serve(a),
         SimCmd::Record(a) => record(a),
+        SimCmd::World(a) => world(a),
         SimCmd::Explore(a) => mission(a, botlab::runtime::Task::Explore),
         SimCmd::DriveSquare(a) => mission(a, botlab::runtime::Task::DriveSquare),
     }

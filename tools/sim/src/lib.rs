@@ -11,6 +11,7 @@ pub mod serve;
 pub mod sim;
 pub mod tty_link;
 pub mod world;
+pub mod worldgen;
 
 pub use botlab_protocol as protocol;
 pub use serve::{Faults, ServeOptions, SimClock, SimServer, Transport};

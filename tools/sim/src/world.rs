@@ -47,8 +47,11 @@ pub enum WorldError {
     /// The file's content is wrong.
     #[error(transparent)]
     Parse(#[from] MapParseError),
+    /// A `gen:KIND:SEED` that names no generated world.
+    #[error("{0}")]
+    Generated(String),
     /// Neither a shipped world nor a file with a known extension.
-    #[error("unknown world `{0}`: give a shipped world (maze, arena) or a .map or .yaml file")]
+    #[error("unknown world `{0}`: give a shipped world (maze, arena), gen:KIND:SEED (maze, rooms, office, arena) or a .map or .yaml file")]
     Unknown(String),
     /// The start pose is not a finite pose on the map.
     #[error(
@@ -115,6 +118,11 @@ impl World {
     pub fn open(spec: &str, cfg: WorldConfig) -> Result<Self, WorldError> {
         if let Some(w) = Self::builtin(spec) {
             return Ok(w);
+        }
+        // `gen:KIND:SEED`: a generated world (crate::worldgen).
+        if let Some(g) = crate::worldgen::parse_spec(spec) {
+            let (kind, seed) = g.map_err(WorldError::Generated)?;
+            return Ok(crate::worldgen::generate(kind, seed, None));
         }
         let path = Path::new(spec);
         let name = path
