@@ -78,21 +78,9 @@ impl Image {
         }
     }
 
-    /// A polyline through world points.
+    /// A polyline through world points, one pixel wide.
     pub fn path(&mut self, points: &[(f64, f64)], rgb: [u8; 3]) {
-        for w in points.windows(2) {
-            let ((x0, y0), (x1, y1)) = (w[0], w[1]);
-            let n = ((x1 - x0).hypot(y1 - y0) / (self.resolution_m * 0.5))
-                .ceil()
-                .max(1.0) as usize;
-            for k in 0..=n {
-                let f = k as f64 / n as f64;
-                self.plot(x0 + f * (x1 - x0), y0 + f * (y1 - y0), rgb);
-            }
-        }
-        if let [p] = points {
-            self.plot(p.0, p.1, rgb);
-        }
+        self.path_wide(points, rgb, 1);
     }
 
     /// The image with every pixel made a `k` x `k` block (for small maps).
