@@ -43,6 +43,58 @@ pub fn write_map(dir: &Path, grid: &OccupancyGrid) -> Result<()> {
     write_file(dir, "map.yaml", yaml.as_bytes())
 }
 
+/// What a map picture shows besides the map.
+pub struct Picture<'a> {
+    /// The title line.
+    pub title: String,
+    /// The SLAM trajectory, drawn thin on top.
+    pub slam: &'a [botlab::slam::Stamped],
+    /// A reference (the truth, a log's reference) and its name, drawn wide underneath so
+    /// both stay visible.
+    pub reference: Option<(&'a [botlab::slam::Stamped], &'a str)>,
+    /// The frontiers left, if the task has frontiers.
+    pub frontiers: Option<&'a [botlab::explore::Frontier]>,
+    /// Home.
+    pub home: Option<botlab::geometry::Pose>,
+}
+
+/// The PNG of `grid`'s known part, drawn bigger (so a 3 m maze is not 60 pixels of a 10 m
+/// grid), with what `pic` shows, a legend and a 1 m scale bar.
+pub fn map_png(grid: &OccupancyGrid, pic: &Picture) -> Vec<u8> {
+    use botlab::map::png::Image;
+    const SLAM: [u8; 3] = [220, 30, 30];
+    const REFERENCE: [u8; 3] = [60, 170, 60];
+    const FRONTIER: [u8; 3] = [40, 90, 230];
+    const HOME: [u8; 3] = [250, 170, 0];
+    let xy = |t: &[botlab::slam::Stamped]| -> Vec<(f64, f64)> {
+        t.iter().map(|s| (s.pose.x, s.pose.y)).collect()
+    };
+    let view = grid.cropped_to_known(10);
+    let k = (800 / view.width.max(view.height).max(1)).clamp(1, 8);
+    let mut img = Image::of_grid(&view).scaled(k);
+    let mut legend: Vec<([u8; 3], String)> = vec![(SLAM, "SLAM".into())];
+    if let Some(f) = pic.frontiers {
+        for &c in f.iter().flat_map(|f| &f.cells) {
+            let (x, y) = grid.cell_center(c);
+            img.plot(x, y, FRONTIER);
+        }
+    }
+    if let Some((r, name)) = pic.reference {
+        img.path_wide(&xy(r), REFERENCE, (k + 2).max(3));
+        legend.push((REFERENCE, name.into()));
+    }
+    img.path(&xy(pic.slam), SLAM);
+    if let Some(f) = pic.frontiers {
+        legend.push((FRONTIER, format!("frontiers left ({})", f.len())));
+    }
+    if let Some(h) = pic.home {
+        img.disc(h.x, h.y, 0.06, HOME);
+        legend.push((HOME, "home".into()));
+    }
+    let legend: Vec<([u8; 3], &str)> = legend.iter().map(|(c, l)| (*c, l.as_str())).collect();
+    img.framed(&pic.title, &legend, 1.0).to_png()
+}
+
 /// The data directory: `$BOTLAB_DATA`, else `../shared/data`.
 pub fn data_dir() -> std::path::PathBuf {
     std::env::var_os("BOTLAB_DATA")

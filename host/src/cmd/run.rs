@@ -420,17 +420,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     write("trajectory.tum", tum::write(&slam.trajectory).as_bytes())?;
     if let Some(g) = slam.map() {
         super::write_map(dir, g)?;
-        let view = g.cropped_to_known(10);
-        let k = (800 / view.width.max(view.height).max(1)).clamp(1, 8);
-        let mut img = botlab::map::png::Image::of_grid(&view).scaled(k);
-        let path: Vec<(f64, f64)> = slam
-            .trajectory
-            .iter()
-            .map(|s| (s.pose.x, s.pose.y))
-            .collect();
-        img.path(&path, [220, 30, 30]);
-        img.disc(home.x, home.y, 0.06, [250, 170, 0]);
-        write("map.png", &img.to_png())?;
+        let pic = super::Picture {
+            title: format!("{} on the robot: {} scans", c.task.kind, slam.stats.scans),
+            slam: &slam.trajectory,
+            reference: None,
+            frontiers: matches!(brain.pilot, RunPilot::Explore(_)).then(|| brain.pilot.frontiers()),
+            home: Some(home),
+        };
+        write("map.png", &super::map_png(g, &pic))?;
     }
     if let Some(r) = observer.rec.take() {
         write("run.mcap", &r.finish())?;

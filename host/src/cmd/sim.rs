@@ -362,52 +362,26 @@ fn many_seeds(
 /// Writes a run's files into `dir` (map, picture, recording, summary.json); returns the
 /// summary.
 fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_json::Value> {
-    use botlab::map::png::Image;
     let write = |name: &str, bytes: &[u8]| super::write_file(dir, name, bytes);
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     if let Some(g) = &out.map {
         super::write_map(dir, g)?;
-        // The explored part only, drawn bigger, so a 3 m maze is not 60 pixels of a 10 m grid.
-        let view = g.cropped_to_known(10);
-        let k = (800 / view.width.max(view.height).max(1)).clamp(1, 8);
-        let mut img = Image::of_grid(&view).scaled(k);
-        for f in &out.frontiers {
-            for &c in &f.cells {
-                let (x, y) = g.cell_center(c);
-                img.plot(x, y, [40, 90, 230]);
-            }
-        }
-        // The truth wide and under, the SLAM path thin on top: both stay visible.
-        let truth: Vec<(f64, f64)> = out.truth.iter().map(|s| (s.pose.x, s.pose.y)).collect();
-        img.path_wide(&truth, [60, 170, 60], (k + 2).max(3));
-        let path: Vec<(f64, f64)> = out
-            .trajectory
-            .iter()
-            .map(|s| (s.pose.x, s.pose.y))
-            .collect();
-        img.path(&path, [220, 30, 30]);
-        img.disc(out.home.x, out.home.y, 0.06, [250, 170, 0]);
         let r = &out.report;
-        let title = format!(
-            "{} in {}, seed {}: coverage {:.1} %, home error {:.3} m",
-            r.task,
-            r.world,
-            r.seed,
-            r.coverage * 100.0,
-            r.home_error_m
-        );
-        let frontiers = format!("frontiers left ({})", out.frontiers.len());
-        let img = img.framed(
-            &title,
-            &[
-                ([220, 30, 30], "SLAM"),
-                ([60, 170, 60], "truth"),
-                ([40, 90, 230], &frontiers),
-                ([250, 170, 0], "home"),
-            ],
-            1.0,
-        );
-        write("map.png", &img.to_png())?;
+        let pic = super::Picture {
+            title: format!(
+                "{} in {}, seed {}: coverage {:.1} %, home error {:.3} m",
+                r.task,
+                r.world,
+                r.seed,
+                r.coverage * 100.0,
+                r.home_error_m
+            ),
+            slam: &out.trajectory,
+            reference: Some((&out.truth, "truth")),
+            frontiers: Some(&out.frontiers),
+            home: Some(out.home),
+        };
+        write("map.png", &super::map_png(g, &pic))?;
     }
     if let Some(m) = &out.mcap {
         write("run.mcap", m)?;

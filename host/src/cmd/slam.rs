@@ -11,7 +11,6 @@ use clap::{Args, ValueEnum};
 use botlab::eval::truth;
 use botlab::logs::{self, lcm::LcmConfig, tum, Event};
 use botlab::map::parse_botlab_map;
-use botlab::map::png::Image;
 use botlab::slam::mcl::SensorKind;
 use botlab::slam::{Mode, Slam, SlamConfig};
 
@@ -185,36 +184,19 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     super::write_file(&a.out, "run.mcap", &rec.finish())?;
     if let Some(g) = slam.map() {
         super::write_map(&a.out, g)?;
-        // The known part only, drawn bigger.
-        let view = g.cropped_to_known(10);
-        let k = (800 / view.width.max(view.height).max(1)).clamp(1, 8);
-        let mut img = Image::of_grid(&view).scaled(k);
-        let reference: Vec<(f64, f64)> = log
-            .reference()
-            .iter()
-            .map(|s| (s.pose.x, s.pose.y))
-            .collect();
-        img.path_wide(&reference, [60, 170, 60], (k + 2).max(3));
-        let path: Vec<(f64, f64)> = slam
-            .trajectory
-            .iter()
-            .map(|s| (s.pose.x, s.pose.y))
-            .collect();
-        img.path(&path, [220, 30, 30]);
         let name = a.log.file_name().map_or_else(
             || a.log.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
         );
-        let title = format!("slam on {name}: {} scans", slam.stats.scans);
-        let img = img.framed(
-            &title,
-            &[
-                ([220, 30, 30], "SLAM"),
-                ([60, 170, 60], "the log's reference"),
-            ],
-            1.0,
-        );
-        super::write_file(&a.out, "map.png", &img.to_png())?;
+        let reference = log.reference();
+        let pic = super::Picture {
+            title: format!("slam on {name}: {} scans", slam.stats.scans),
+            slam: &slam.trajectory,
+            reference: Some((&reference, "the log's reference")),
+            frontiers: None,
+            home: None,
+        };
+        super::write_file(&a.out, "map.png", &super::map_png(g, &pic))?;
     }
     // The readers bound every time, so the span is small and the difference exact.
     let span_s = match (log.events.first(), log.events.last()) {
