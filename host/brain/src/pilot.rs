@@ -332,6 +332,65 @@ impl Pilot for TeleopPilot {
     }
 }
 
+/// Whichever pilot a task needs, as one type (a loop is generic over its pilot; a command
+/// chooses the task at run time).
+pub enum TaskPilot {
+    /// Standing still.
+    Idle(IdlePilot),
+    /// Exploring, or going to a pose.
+    Explore(Box<ExplorePilot>),
+    /// The square.
+    Square(SquarePilot),
+    /// Wandering.
+    Wander(WanderPilot),
+    /// By hand.
+    Teleop(TeleopPilot),
+}
+
+impl TaskPilot {
+    fn inner(&self) -> &dyn Pilot {
+        match self {
+            Self::Idle(p) => p,
+            Self::Explore(p) => p.as_ref(),
+            Self::Square(p) => p,
+            Self::Wander(p) => p,
+            Self::Teleop(p) => p,
+        }
+    }
+
+    fn inner_mut(&mut self) -> &mut dyn Pilot {
+        match self {
+            Self::Idle(p) => p,
+            Self::Explore(p) => p.as_mut(),
+            Self::Square(p) => p,
+            Self::Wander(p) => p,
+            Self::Teleop(p) => p,
+        }
+    }
+}
+
+impl Pilot for TaskPilot {
+    fn step(&mut self, input: &PilotInput) -> Command {
+        self.inner_mut().step(input)
+    }
+
+    fn state(&self) -> String {
+        self.inner().state()
+    }
+
+    fn finished(&self) -> bool {
+        self.inner().finished()
+    }
+
+    fn path(&self) -> &[(f64, f64)] {
+        self.inner().path()
+    }
+
+    fn frontiers(&self) -> &[crate::explore::Frontier] {
+        self.inner().frontiers()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

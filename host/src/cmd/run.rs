@@ -18,7 +18,7 @@ use botlab::geometry::Pose;
 use botlab::lidar::{Mount, Rplidar, RplidarConfig, SerialLidarOpener};
 use botlab::link::{CommandLimits, Link, LinkConfig, SerialOpener};
 use botlab::logs::{mcap, tum};
-use botlab::pilot::{Command, ExplorePilot, IdlePilot, Pilot, PilotInput, SquarePilot};
+use botlab::pilot::{ExplorePilot, IdlePilot, Pilot, SquarePilot, TaskPilot};
 use botlab::runtime::notify::Notifier;
 use botlab::runtime::robot::{LinkMcu, WallLoopClock};
 use botlab::runtime::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
@@ -41,37 +41,6 @@ pub struct RunArgs {
     /// No progress line.
     #[arg(long)]
     quiet: bool,
-}
-
-/// The task's pilot.
-enum RunPilot {
-    Idle(IdlePilot),
-    Explore(Box<ExplorePilot>),
-    Square(SquarePilot),
-}
-
-impl Pilot for RunPilot {
-    fn step(&mut self, input: &PilotInput) -> Command {
-        match self {
-            Self::Idle(p) => p.step(input),
-            Self::Explore(p) => p.step(input),
-            Self::Square(p) => p.step(input),
-        }
-    }
-    fn state(&self) -> String {
-        match self {
-            Self::Idle(p) => p.state(),
-            Self::Explore(p) => p.state(),
-            Self::Square(p) => p.state(),
-        }
-    }
-    fn finished(&self) -> bool {
-        match self {
-            Self::Idle(p) => p.finished(),
-            Self::Explore(p) => p.finished(),
-            Self::Square(p) => p.finished(),
-        }
-    }
 }
 
 /// What a permission error on a serial device means on Debian and Raspberry Pi OS.
@@ -215,16 +184,7 @@ impl Observer for RunObserver {
         }
         #[cfg(feature = "viz")]
         if let Some(v) = self.viz.as_mut() {
-            match input {
-                Input::Scan(scan) => {
-                    v.scan(scan);
-                    if let Some(p) = last.filter(|p| p.t_us == scan.t_us) {
-                        v.pose(p);
-                    }
-                }
-                Input::Odometry(o) => v.odometry(o),
-                Input::Reference(_) => {}
-            }
+            v.loop_input(input, last);
         }
     }
 
@@ -234,16 +194,7 @@ impl Observer for RunObserver {
             self.next_map_us = tick.now_us + 1_000_000;
             #[cfg(feature = "viz")]
             if let (Some(v), Some(map)) = (self.viz.as_mut(), tick.slam.and_then(Slam::map)) {
-                let t = tick.now_us as i64;
-                v.map(map, t);
-                v.path(tick.pilot.path(), t);
-                let cells: Vec<Vec<(f64, f64)>> = tick
-                    .pilot
-                    .frontiers()
-                    .iter()
-                    .map(|f| f.cells.iter().map(|&c| map.cell_center(c)).collect())
-                    .collect();
-                v.frontiers(&cells, t);
+                v.loop_state(map, tick.pilot, tick.now_us as i64);
             }
         }
         if let Some(s) = &tick.pilot_state {
@@ -335,11 +286,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         ..ExploreConfig::default()
     };
     let pilot = match task {
-        TaskKind::Idle => RunPilot::Idle(IdlePilot),
-        TaskKind::Explore => RunPilot::Explore(Box::new(ExplorePilot::new(explore, home))),
-        TaskKind::DriveSquare => RunPilot::Square(SquarePilot::new(home, 1.0, 4)),
+        TaskKind::Idle => TaskPilot::Idle(IdlePilot),
+        TaskKind::Explore => TaskPilot::Explore(Box::new(ExplorePilot::new(explore, home))),
+        TaskKind::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),
         TaskKind::Goto([x, y, th]) => {
-            RunPilot::Explore(Box::new(ExplorePilot::go_to(explore, Pose::new(x, y, th))))
+            TaskPilot::Explore(Box::new(ExplorePilot::go_to(explore, Pose::new(x, y, th))))
         }
     };
     let mut brain = Brain {
@@ -424,7 +375,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             title: format!("{} on the robot: {} scans", c.task.kind, slam.stats.scans),
             slam: &slam.trajectory,
             reference: None,
-            frontiers: matches!(brain.pilot, RunPilot::Explore(_)).then(|| brain.pilot.frontiers()),
+            frontiers: matches!(brain.pilot, TaskPilot::Explore(_))
+                .then(|| brain.pilot.frontiers()),
             home: Some(home),
         };
         write("map.png", &super::map_png(g, &pic))?;
@@ -451,13 +403,13 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let last = slam.trajectory.last().map(|s| s.pose);
     let (state, completed, frontiers_left) = match &brain.pilot {
         // Asked to do nothing, it did.
-        RunPilot::Idle(_) => ("Idle".to_string(), true, None),
-        RunPilot::Explore(p) => (
+        TaskPilot::Idle(_) => ("Idle".to_string(), true, None),
+        TaskPilot::Explore(p) => (
             p.state(),
             p.explorer().state() == botlab::explore::ExploreState::Completed,
             Some(p.explorer().frontiers().len()),
         ),
-        RunPilot::Square(p) => (p.state(), p.finished(), None),
+        p => (p.state(), p.finished(), None),
     };
     let distance_m: f64 = slam
         .trajectory

@@ -11,7 +11,7 @@ use crate::explore::{ExploreConfig, ExploreState, Frontier};
 use crate::geometry::wrap;
 use crate::logs::recorder::Recorder;
 use crate::map::OccupancyGrid;
-use crate::pilot::{Command, ExplorePilot, Pilot, PilotInput, SquarePilot};
+use crate::pilot::{ExplorePilot, Pilot, SquarePilot, TaskPilot};
 use crate::slam::mcl::SensorKind;
 use crate::slam::{Input, Mode, Pose, Slam, SlamConfig, Stamped};
 
@@ -123,33 +123,6 @@ pub struct Outcome {
     pub history: Vec<(f64, String)>,
 }
 
-/// The task's pilot.
-enum TaskPilot {
-    Explore(Box<ExplorePilot>),
-    Square(SquarePilot),
-}
-
-impl Pilot for TaskPilot {
-    fn step(&mut self, input: &PilotInput) -> Command {
-        match self {
-            Self::Explore(p) => p.step(input),
-            Self::Square(p) => p.step(input),
-        }
-    }
-    fn state(&self) -> String {
-        match self {
-            Self::Explore(p) => p.state(),
-            Self::Square(p) => p.state(),
-        }
-    }
-    fn finished(&self) -> bool {
-        match self {
-            Self::Explore(p) => p.finished(),
-            Self::Square(p) => p.finished(),
-        }
-    }
-}
-
 /// Scores the run from the simulator's side (the truth the loop never sees), records it,
 /// and reports progress.
 struct Scorer<'a, F> {
@@ -179,10 +152,7 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
         }
         #[cfg(feature = "viz")]
         if let Some((v, _)) = self.live.as_mut() {
-            v.input(input);
-            if let (Input::Scan(_), Some(p)) = (input, last) {
-                v.pose(p);
-            }
+            v.loop_input(input, last);
         }
         // SLAM's pose is for the scan's last beam, where the simulator also keeps the
         // truth (the 10 Hz truth series would be up to 100 ms old here).
@@ -213,15 +183,7 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
         if let Some((v, wall0)) = self.live.as_mut() {
             if now.is_multiple_of(1_000_000) {
                 if let Some(map) = tick.slam.and_then(Slam::map) {
-                    v.map(map, now as i64);
-                    v.path(tick.pilot.path(), now as i64);
-                    let cells: Vec<Vec<(f64, f64)>> = tick
-                        .pilot
-                        .frontiers()
-                        .iter()
-                        .map(|f| f.cells.iter().map(|&c| map.cell_center(c)).collect())
-                        .collect();
-                    v.frontiers(&cells, now as i64);
+                    v.loop_state(map, tick.pilot, now as i64);
                 }
             }
             // Paced to the wall clock, so the view moves as the robot would.
@@ -348,7 +310,8 @@ pub fn run(
                 .collect(),
             p.explorer().state() == ExploreState::Completed,
         ),
-        TaskPilot::Square(p) => (Vec::new(), Vec::new(), p.finished()),
+        // The mission runs only the two above.
+        p => (Vec::new(), Vec::new(), p.finished()),
     };
     let completed = match task {
         Task::Explore => explored && home_error <= 0.05,

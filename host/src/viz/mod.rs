@@ -236,6 +236,28 @@ impl Viz {
         }
     }
 
+    /// One input of the robot loop, and the SLAM pose a scan produced (if it did).
+    pub fn loop_input(&mut self, e: &crate::slam::Input, slam_pose: Option<&Stamped>) {
+        self.input(e);
+        if let (crate::slam::Input::Scan(scan), Some(p)) = (e, slam_pose) {
+            if p.t_us == scan.t_us {
+                self.pose(p);
+            }
+        }
+    }
+
+    /// The map, and the pilot's path and frontiers on it (once a second is enough).
+    pub fn loop_state(&mut self, map: &OccupancyGrid, pilot: &dyn crate::pilot::Pilot, t_us: i64) {
+        self.map(map, t_us);
+        self.path(pilot.path(), t_us);
+        let cells: Vec<Vec<(f64, f64)>> = pilot
+            .frontiers()
+            .iter()
+            .map(|f| f.cells.iter().map(|&c| map.cell_center(c)).collect())
+            .collect();
+        self.frontiers(&cells, t_us);
+    }
+
     /// The SLAM pose, and `map` to `base_link` with it.
     pub fn pose(&mut self, s: &Stamped) {
         let t = self.time(s.t_us);
