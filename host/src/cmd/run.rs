@@ -337,7 +337,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     };
     let wall = Instant::now();
     let mut loop_clock = WallLoopClock(clock.clone());
-    let start_us = loop_clock_now(&clock);
+    let start_us = botlab::clock::Clock::now_us(clock.as_ref());
     let out = robot_loop::run(
         Devices {
             clock: &mut loop_clock,
@@ -460,9 +460,4 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(2)
     })
-}
-
-fn loop_clock_now(clock: &WallClock) -> u64 {
-    use botlab::clock::Clock;
-    clock.now_us()
 }

@@ -161,18 +161,17 @@ pub trait LidarPort: Read + Write + Send {
     fn set_dtr(&mut self, on: bool) -> io::Result<()>;
 }
 
-impl LidarPort for serialport::TTYPort {
+impl LidarPort for crate::link::SerialDevice {
     fn set_dtr(&mut self, on: bool) -> io::Result<()> {
-        serialport::SerialPort::write_data_terminal_ready(self, on).map_err(io::Error::from)
-    }
-}
-
-impl LidarPort for crate::link::PlainTty {
-    fn set_dtr(&mut self, _: bool) -> io::Result<()> {
-        Err(io::Error::new(
-            ErrorKind::Unsupported,
-            "DTR through plain termios",
-        ))
+        match self {
+            Self::Tty(p) => {
+                serialport::SerialPort::write_data_terminal_ready(p, on).map_err(io::Error::from)
+            }
+            Self::Plain(_) => Err(io::Error::new(
+                ErrorKind::Unsupported,
+                "DTR through plain termios",
+            )),
+        }
     }
 }
 
@@ -199,18 +198,8 @@ pub struct SerialLidarOpener {
 
 impl LidarOpener for SerialLidarOpener {
     fn open(&mut self) -> io::Result<Box<dyn LidarPort>> {
-        let timeout = Duration::from_millis(2);
-        match serialport::new(self.path.to_string_lossy(), self.baud)
-            .timeout(timeout)
-            .open_native()
-            .map_err(io::Error::from)
-        {
-            Ok(port) => Ok(Box::new(port)),
-            Err(e) if crate::link::lacks_termios2(&e) => Ok(Box::new(crate::link::PlainTty::open(
-                &self.path, self.baud, timeout,
-            )?)),
-            Err(e) => Err(e),
-        }
+        let port = crate::link::open_serial(&self.path, self.baud, Duration::from_millis(2))?;
+        Ok(Box::new(port))
     }
 
     fn describe(&self) -> String {

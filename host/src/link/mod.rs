@@ -14,7 +14,9 @@ mod limits;
 mod port;
 
 pub use limits::{CommandError, CommandLimits, Limited};
-pub use port::{lacks_termios2, PipeOpener, PlainTty, Port, PortOpener, SerialOpener};
+pub use port::{
+    lacks_termios2, open_serial, PipeOpener, PlainTty, Port, PortOpener, SerialDevice, SerialOpener,
+};
 
 use std::collections::{HashMap, VecDeque};
 use std::io::ErrorKind;

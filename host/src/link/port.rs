@@ -2,7 +2,7 @@
 //! again after the device went away) by a [`PortOpener`].
 
 use std::io::{self, Read, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// A byte stream to the MCU. Reads wait a short time and then fail with `TimedOut` or
@@ -38,20 +38,61 @@ impl SerialOpener {
     }
 }
 
+/// A serial device opened by [`open_serial`]: serialport's, or the plain-termios fallback.
+pub enum SerialDevice {
+    /// serialport's port (termios2).
+    Tty(serialport::TTYPort),
+    /// The fallback.
+    Plain(PlainTty),
+}
+
+impl Read for SerialDevice {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        match self {
+            Self::Tty(p) => p.read(buf),
+            Self::Plain(p) => p.read(buf),
+        }
+    }
+}
+
+impl Write for SerialDevice {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        match self {
+            Self::Tty(p) => p.write(buf),
+            Self::Plain(p) => p.write(buf),
+        }
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        match self {
+            Self::Tty(p) => p.flush(),
+            Self::Plain(p) => p.flush(),
+        }
+    }
+}
+
+/// Opens `path` at `baud`, reads waiting up to `timeout`: through serialport, or with plain
+/// termios where its termios2 ioctls are missing.
+pub fn open_serial(path: &Path, baud: u32, timeout: Duration) -> io::Result<SerialDevice> {
+    match serialport::new(path.to_string_lossy(), baud)
+        .timeout(timeout)
+        .open_native()
+        .map_err(io::Error::from)
+    {
+        Ok(port) => Ok(SerialDevice::Tty(port)),
+        Err(e) if lacks_termios2(&e) => {
+            Ok(SerialDevice::Plain(PlainTty::open(path, baud, timeout)?))
+        }
+        Err(e) => Err(e),
+    }
+}
+
 impl PortOpener for SerialOpener {
     fn open(&mut self) -> io::Result<Box<dyn Port>> {
-        let timeout = Duration::from_millis(2);
-        match serialport::new(self.path.to_string_lossy(), self.baud)
-            .timeout(timeout)
-            .open_native()
-            .map_err(io::Error::from)
-        {
-            Ok(port) => Ok(Box::new(port)),
-            Err(e) if lacks_termios2(&e) => {
-                Ok(Box::new(PlainTty::open(&self.path, self.baud, timeout)?))
-            }
-            Err(e) => Err(e),
-        }
+        Ok(Box::new(open_serial(
+            &self.path,
+            self.baud,
+            Duration::from_millis(2),
+        )?))
     }
 
     fn describe(&self) -> String {
