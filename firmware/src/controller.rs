@@ -56,6 +56,11 @@ pub struct Controller<L, R> {
     next_telemetry_us: u64,
     imu: Option<ImuSample>,
     battery_mv: u16,
+    /// The largest |period - nominal| since the last telemetry, µs.
+    jitter_us: u32,
+    /// The nominal control period, µs (kept, not divided out each step: the M0 has no
+    /// divider).
+    nominal_period_us: u32,
     last_duty: [Duty; 2],
     /// Odometry runs at 100 Hz on what the control steps accumulate (ticks, gyro turn,
     /// time): the pose is needed at the telemetry rate, and on an FPU-less M0 its
@@ -134,6 +139,8 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             next_telemetry_us: 0,
             imu: None,
             battery_mv: 0,
+            jitter_us: 0,
+            nominal_period_us: period_us(&params),
             last_duty: [Duty::ZERO; 2],
             odo_acc: OdometryWindow::default(),
             odometry_updated: false,
@@ -319,6 +326,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
 
     fn apply_params(&mut self, p: Params) {
         self.params = p;
+        self.nominal_period_us = period_us(&p);
         let nm = nm_per_tick(m_per_tick(&p));
         for i in 0..2 {
             self.pid[i].configure(p.pid[i], p.feedforward[i], limits(&p), period_us(&p));
@@ -353,6 +361,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         let dt_us = self.last_step_us.map_or(0, |t| {
             now_us.saturating_sub(t).min(u64::from(u32::MAX)) as u32
         });
+        if self.last_step_us.is_some() {
+            self.jitter_us = self.jitter_us.max(dt_us.abs_diff(self.nominal_period_us));
+        }
         self.last_step_us = Some(now_us);
         let prev = self.last_counts.unwrap_or(counts);
         if self.last_counts.is_none() {
@@ -498,6 +509,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             gyro_z_mrad_s: clamp_i16(imu.gyro_z_rad_s * 1000.0),
             accel_mm_s2: imu.accel_m_s2.map(|a| clamp_i16(a * 1000.0)),
             battery_mv: self.battery_mv,
+            loop_jitter_us: core::mem::take(&mut self.jitter_us).min(u32::from(u16::MAX)) as u16,
             status: self.status,
         })
     }

@@ -308,3 +308,39 @@ fn telemetry_and_odometry_take_turns() {
         }
     }
 }
+
+/// Telemetry reports the worst control period's distance from nominal since the last sample,
+/// and starts over after each sample.
+#[test]
+fn telemetry_reports_loop_jitter() {
+    let params = Params {
+        control_rate_hz: 500,
+        telemetry_rate_hz: 50,
+        ..Params::default()
+    };
+    let mut c = Controller::new(
+        SimWheel::default(),
+        SimWheel::default(),
+        Some(params),
+        1,
+        "test",
+    );
+    // 2 ms periods, one of them 2.3 ms late and the next one short by as much.
+    let mut t = 0u64;
+    let mut jitters = Vec::new();
+    for i in 0..200u64 {
+        t += match i {
+            40 => 2_000 + 2_300,
+            41 => 2_000 - 1_700,
+            _ => 2_000,
+        };
+        c.step(t, [0; 2], None, 7400);
+        if let Some(s) = c.telemetry(t) {
+            jitters.push(s.loop_jitter_us);
+        }
+    }
+    // The short period is in the same window or the next one; every other window is even.
+    let odd: Vec<u16> = jitters.iter().copied().filter(|&j| j != 0).collect();
+    assert!(odd == [2_300] || odd == [2_300, 1_700], "{jitters:?}");
+    assert!(jitters.len() >= 19, "{jitters:?}");
+}

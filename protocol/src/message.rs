@@ -197,6 +197,9 @@ pub struct Telemetry {
     pub accel_mm_s2: [i16; 3],
     /// Battery voltage, mV.
     pub battery_mv: u16,
+    /// Control-loop jitter: the largest difference between a control period and its nominal
+    /// length since the previous telemetry, µs (saturating).
+    pub loop_jitter_us: u16,
     /// Status bits, see [`Status`].
     pub status: Status,
 }

@@ -56,6 +56,7 @@ pub fn telemetry(r: &mut Rng) -> Telemetry {
         gyro_z_mrad_s: r.u64() as i16,
         accel_mm_s2: [r.u64() as i16, r.u64() as i16, r.u64() as i16],
         battery_mv: r.u64() as u16,
+        loop_jitter_us: r.u64() as u16,
         status: Status(r.u64() as u16),
     }
 }
@@ -222,6 +223,7 @@ fn worst_case_messages_fit_the_compiled_bound() {
         gyro_z_mrad_s: i16::MIN,
         accel_mm_s2: [i16::MIN; 3],
         battery_mv: u16::MAX,
+        loop_jitter_us: u16::MAX,
         status: Status(u16::MAX),
     };
     let log = McuMsg::Log(Log::new(LogLevel::Error, &"x".repeat(200)));

@@ -49,6 +49,7 @@ pub fn typical_telemetry() -> McuMsg {
         gyro_z_mrad_s: 23,
         accel_mm_s2: [120, -35, 9_806],
         battery_mv: 11_920,
+        loop_jitter_us: 40,
         status: Status(Status::MOTORS_ENABLED),
     })
 }

@@ -364,6 +364,7 @@ mod tests {
                     gyro_z_mrad_s: 0,
                     accel_mm_s2: [0; 3],
                     battery_mv: 7400,
+                    loop_jitter_us: 0,
                     status: Status(0),
                 };
                 out.push(McuReading {

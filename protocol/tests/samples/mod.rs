@@ -101,6 +101,7 @@ pub fn telemetry() -> Telemetry {
         gyro_z_mrad_s: 11,
         accel_mm_s2: [15, -3, 9810],
         battery_mv: 11_900,
+        loop_jitter_us: 37,
         status: Status(Status::MOTORS_ENABLED),
     }
 }

@@ -271,6 +271,7 @@ fn encode_breakdown() {
             gyro_z_mrad_s: 801,
             accel_mm_s2: [100, -20, 9_800],
             battery_mv: 7_400,
+            loop_jitter_us: 12,
             status: botlab_protocol::Status(botlab_protocol::Status::MOTORS_ENABLED),
         });
         ser += instructions(|| {
