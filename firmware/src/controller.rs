@@ -5,8 +5,8 @@
 //! two [`Motor`]s, so it runs the same on a board, in the mock MCU and in tests.
 
 use botlab_protocol::{
-    handshake, Ack, HostMsg, McuHello, McuMsg, Nack, NackReason, Params, Status, Telemetry,
-    PROTOCOL_VERSION, SCHEMA_HASH,
+    handshake, Ack, HostMsg, McuHello, McuMsg, Nack, NackReason, ParamField, Params, Status,
+    Telemetry, PROTOCOL_VERSION, SCHEMA_HASH,
 };
 
 use crate::calibration::{Calibration, CalibrationConfig, CalibrationError};
@@ -184,6 +184,19 @@ impl<L: Motor, R: Motor> Controller<L, R> {
     /// How the last calibration ended (`None` while one runs or before the first).
     pub fn last_calibration(&self) -> Option<Result<(), CalibrationError>> {
         self.last_calibration
+    }
+
+    /// Sets the telemetry rate as a board's default for its link (before the host connects),
+    /// without counting it as a change to store; a rate the parameters do not allow is
+    /// refused.
+    pub fn set_telemetry_rate_hz(&mut self, hz: u16) -> Result<(), ParamField> {
+        let p = Params {
+            telemetry_rate_hz: hz,
+            ..self.params
+        };
+        validate(&p)?;
+        self.apply_params(p);
+        Ok(())
     }
 
     /// True while the parameters differ from what was last stored.

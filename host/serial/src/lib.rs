@@ -39,6 +39,23 @@ impl Write for SerialDevice {
     }
 }
 
+impl SerialDevice {
+    /// Makes writes return `WouldBlock` instead of waiting when the device's buffer is full
+    /// (a loop that must keep its period writes what fits and drops the rest).
+    pub fn set_nonblocking(&self) -> io::Result<()> {
+        use nix::fcntl::{fcntl, FcntlArg, OFlag};
+        use std::os::unix::io::AsRawFd;
+        let fd = match self {
+            Self::Tty(p) => p.as_raw_fd(),
+            Self::Plain(p) => p.file.as_raw_fd(),
+        };
+        let flags =
+            OFlag::from_bits_truncate(fcntl(fd, FcntlArg::F_GETFL).map_err(io::Error::from)?);
+        fcntl(fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).map_err(io::Error::from)?;
+        Ok(())
+    }
+}
+
 /// Opens `path` at `baud`, reads waiting up to `timeout`: through serialport, or with plain
 /// termios where its termios2 ioctls are missing.
 pub fn open_serial(path: &Path, baud: u32, timeout: Duration) -> io::Result<SerialDevice> {
