@@ -472,3 +472,25 @@ pub fn run(
     }
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_telemetry_rate_keeps_under_half_of_the_link() {
+        let frame = telemetry_frame_max();
+        for baud in [115_200, 230_400, 460_800, 921_600] {
+            let hz = telemetry_rate_for(baud, TELEMETRY_SHARE);
+            let load = f64::from(hz) * frame as f64 * 10.0 / f64::from(baud);
+            assert!(load <= 0.5, "{baud}: {hz} Hz is {load}");
+            assert!(f64::from(hz + 1) * frame as f64 * 10.0 / f64::from(baud) > 0.5);
+        }
+        // 921600 baud carries the parameters' default 100 Hz with room to spare.
+        assert!(telemetry_rate_for(921_600, TELEMETRY_SHARE) >= 100);
+        eprintln!(
+            "longest frame {frame} bytes, {} Hz at 115200",
+            telemetry_rate_for(115_200, 0.5)
+        );
+    }
+}

@@ -14,6 +14,22 @@ use serialport::{SerialPort, TTYPort};
 
 const BIN: &str = env!("CARGO_BIN_EXE_botlab-mcu-beaglebone");
 
+/// The board binary as a command: run directly, or through qemu-arm where this is the armv7
+/// build under qemu-user on another machine (no binfmt there: the exec fails, which the
+/// child reports as exit status 127).
+fn board() -> Command {
+    let runs = Command::new(BIN)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if runs || !cfg!(target_arch = "arm") {
+        return Command::new(BIN);
+    }
+    let mut c = Command::new("qemu-arm");
+    c.args(["-L", "/usr/arm-linux-gnueabihf", BIN]);
+    c
+}
+
 /// A fake sysfs tree with two PWM channels, five GPIO lines and two counters.
 struct Tree {
     root: PathBuf,
@@ -154,7 +170,7 @@ fn start(tree: &Tree, params: Option<&Path>) -> (Child, Host) {
     master.set_timeout(Duration::from_millis(20)).unwrap();
     let port = slave.name().unwrap();
     let config = tree.config(&port, params);
-    let child = Command::new(BIN)
+    let child = board()
         .args(["run", "--config"])
         .arg(&config)
         .stderr(Stdio::piped())
@@ -346,7 +362,7 @@ fn after_a_kill_the_units_stop_command_leaves_pwm_disabled() {
     child.kill();
     assert_eq!(tree.pwm(0, "enable"), "1");
     let config = tree.root.join("board.toml");
-    let out = Command::new(BIN)
+    let out = board()
         .args(["off", "--config"])
         .arg(&config)
         .output()
@@ -366,7 +382,7 @@ fn a_missing_device_is_an_error_naming_it_and_the_outputs_stay_off() {
     let tree = Tree::new("missing");
     std::fs::remove_dir_all(tree.root.join("counter1")).unwrap();
     let config = tree.config("/dev/null", None);
-    let out = Command::new(BIN)
+    let out = board()
         .args(["run", "--config"])
         .arg(&config)
         .output()
@@ -386,7 +402,7 @@ fn a_missing_device_is_an_error_naming_it_and_the_outputs_stay_off() {
             .replace("baud = 115200", "baud = -3"),
     )
     .unwrap();
-    let out = Command::new(BIN)
+    let out = board()
         .args(["check", "--config"])
         .arg(&config)
         .output()
