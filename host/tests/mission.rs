@@ -47,6 +47,31 @@ fn explores_the_shipped_maze_and_comes_home() {
     }
 }
 
+/// Telemetry at 20 Hz (a BeagleBone on a slow UART) instead of 100: the odometry is five
+/// times sparser, and scans wait for the odometry that covers them, so SLAM is as good.
+#[test]
+fn explores_the_maze_with_telemetry_at_20_hz() {
+    let out = run(
+        World::builtin("maze").unwrap(),
+        Task::Explore,
+        &MissionConfig {
+            seed: 2,
+            record: false,
+            telemetry_rate_hz: 20,
+            ..MissionConfig::default()
+        },
+        |_, _, _| {},
+    );
+    let r = &out.report;
+    println!("maze at 20 Hz telemetry: {r:?}");
+    assert!(r.completed && r.coverage >= 0.95, "{r:?}");
+    assert_eq!(r.collisions, 0, "{r:?}");
+    assert!(r.home_error_m <= 0.05, "{r:?}");
+    assert!(r.localization_error_mean_m <= 0.008, "{r:?}");
+    // The rate did reach the MCU.
+    assert!((19.0..=21.0).contains(&r.odometry_rate_hz), "{r:?}");
+}
+
 /// The course's A* maze: passages of 0.30 m for a robot 0.20 m across, and a start 4 cm
 /// from a wall's corner.
 #[test]

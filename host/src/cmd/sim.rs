@@ -129,6 +129,10 @@ pub struct MissionArgs {
     /// Skip the MCAP recording.
     #[arg(long)]
     no_record: bool,
+    /// The MCU's telemetry rate, Hz (20 to 200; a slow link's rate, as on a BeagleBone at
+    /// 115200 baud).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(20..=200))]
+    telemetry_hz: u16,
     /// Serve the live view (Foxglove) on ADDR (default 127.0.0.1:8765), paced to the wall
     /// clock.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_parser = parse_addr)]
@@ -222,6 +226,7 @@ fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> 
         particles: a.particles as usize,
         record: !a.no_record,
         viz: a.viz,
+        telemetry_rate_hz: a.telemetry_hz,
     };
     if let Some(seeds) = a.seeds {
         return many_seeds(&a, world, task, cfg, seeds);

@@ -37,6 +37,9 @@ pub struct MissionConfig {
     pub record: bool,
     /// Serve the live view here, paced to the wall clock (the `viz` feature).
     pub viz: Option<std::net::SocketAddr>,
+    /// The MCU's telemetry rate, Hz (the host sets it as it would on a robot whose link is
+    /// slow; the odometry and SLAM take any rate from 20 to 200 Hz).
+    pub telemetry_rate_hz: u16,
 }
 
 impl Default for MissionConfig {
@@ -47,6 +50,7 @@ impl Default for MissionConfig {
             particles: 300,
             record: true,
             viz: None,
+            telemetry_rate_hz: botlab_protocol::Params::default().telemetry_rate_hz,
         }
     }
 }
@@ -78,6 +82,8 @@ pub struct Report {
     pub collisions_at: Vec<CollisionAt>,
     /// Simulated time, s.
     pub sim_time_s: f64,
+    /// Odometry samples (telemetry frames) the loop received per simulated second, Hz.
+    pub odometry_rate_hz: f64,
     /// Wall time, s.
     pub wall_time_s: f64,
     /// Distance driven, m.
@@ -135,6 +141,7 @@ struct Scorer<'a, F> {
     live: Option<(crate::viz::Viz, Instant)>,
     truth: Vec<Stamped>,
     loc_err: Vec<f64>,
+    odometry_samples: u64,
     loc_heading_err: Vec<f64>,
     collisions_at: Vec<CollisionAt>,
     state: String,
@@ -156,6 +163,7 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
         }
         // SLAM's pose is for the scan's last beam, where the simulator also keeps the
         // truth (the 10 Hz truth series would be up to 100 ms old here).
+        self.odometry_samples += u64::from(matches!(input, Input::Odometry(_)));
         if let Input::Scan(scan) = input {
             if let Some(p) = last.filter(|p| p.t_us == scan.t_us) {
                 if let Some(tp) = self.rig.truth_at_scan(scan.t_us) {
@@ -235,6 +243,15 @@ pub fn run(
     let home = world.start;
     let reachable = world.reachable_cells(sim_cfg.robot.body_radius_m);
     let rig = SimRig::new(Sim::new(world.clone(), sim_cfg));
+    let default_params = botlab_protocol::Params::default();
+    if cfg.telemetry_rate_hz != default_params.telemetry_rate_hz {
+        rig.sim_mut().command(&botlab_protocol::HostMsg::SetParams(
+            botlab_protocol::Params {
+                telemetry_rate_hz: cfg.telemetry_rate_hz,
+                ..default_params
+            },
+        ));
+    }
     let mut slam_cfg = SlamConfig {
         mode: Mode::Full,
         seed: cfg.seed,
@@ -273,6 +290,7 @@ pub fn run(
         },
         truth: Vec::new(),
         loc_err: Vec::new(),
+        odometry_samples: 0,
         loc_heading_err: Vec::new(),
         collisions_at: Vec::new(),
         state: String::from("Initializing"),
@@ -334,6 +352,7 @@ pub fn run(
         collisions: sim.robot.collisions,
         collisions_at: s.collisions_at.clone(),
         sim_time_s: sim.time_us() as f64 * 1e-6,
+        odometry_rate_hz: s.odometry_samples as f64 / (sim.time_us() as f64 * 1e-6).max(1e-6),
         wall_time_s: wall.elapsed().as_secs_f64(),
         distance_m: sim.robot.distance_m,
         localization_error_mean_m: mean(&s.loc_err),
