@@ -30,10 +30,6 @@ pub struct LoopConfig {
     /// A lidar that has given no scan for this long (or says it is gone) stops the wheels
     /// until it is back: driving on odometry alone is driving blind, us.
     pub lidar_timeout_us: u64,
-    /// A scan waits for the odometry that covers its last beam (telemetry comes at 20 to
-    /// 200 Hz, so at 20 Hz the odometry can be 50 ms behind a scan), but no longer than
-    /// this, us.
-    pub scan_hold_us: u64,
 }
 
 impl Default for LoopConfig {
@@ -45,7 +41,6 @@ impl Default for LoopConfig {
             end_us: None,
             linger_us: 1_000_000,
             lidar_timeout_us: 500_000,
-            scan_hold_us: 250_000,
         }
     }
 }
@@ -192,8 +187,6 @@ pub fn run<P: Pilot + 'static>(
     let mut odometry: Vec<Stamped> = Vec::new();
     let mut readings: Vec<McuReading> = Vec::new();
     let mut scans: Vec<LaserScan> = Vec::new();
-    // Scans waiting for their odometry, with when they arrived.
-    let mut held: std::collections::VecDeque<(LaserScan, u64)> = Default::default();
     let mut last_scan: Option<LaserScan> = None;
     let mut stats = LoopStats::default();
     let mut finished_at: Option<u64> = None;
@@ -238,17 +231,7 @@ pub fn run<P: Pilot + 'static>(
             if !scans.is_empty() {
                 scan_at = Some(now);
             }
-            held.extend(scans.drain(..).map(|s| (s, now)));
-            // In time order: a scan goes to SLAM once the odometry reaches its last beam.
-            let odometry_until = odometry.last().map(|o| o.t_us);
-            while let Some((scan, arrived)) = held.front() {
-                let covered = odometry_until.is_some_and(|t| t >= scan.span_us().1);
-                if !covered && now.saturating_sub(*arrived) < config.scan_hold_us {
-                    break;
-                }
-                let Some((scan, _)) = held.pop_front() else {
-                    break;
-                };
+            for scan in scans.drain(..) {
                 let input = Input::Scan(scan);
                 if let Some(s) = brain.slam.as_mut() {
                     s.process(&input);
