@@ -37,6 +37,7 @@ fn explores_the_shipped_maze_and_comes_home() {
         assert!(r.coverage >= 0.95, "{r:?}");
         assert_eq!(r.collisions, 0, "{r:?}");
         assert!(r.home_error_m <= 0.05, "{r:?}");
+        assert_eq!(r.frontiers_left, 0, "{r:?}");
         // Home facing the way it started.
         assert!(r.home_heading_error_deg <= 10.0, "{r:?}");
         assert!(
@@ -161,5 +162,7 @@ fn explores_generated_worlds_completely() {
         assert!(r.completed, "{spec}: {r:?}");
         assert!(r.coverage >= 0.95, "{spec}: {r:?}");
         assert_eq!(r.collisions, 0, "{spec}: {r:?}");
+        // Completed means no frontier the explorer could still reach is left.
+        assert_eq!(r.frontiers_left, 0, "{spec}: {r:?}");
     }
 }

@@ -184,8 +184,16 @@ fn meets_targets(r: &botlab::runtime::Report, task: botlab::runtime::Task) -> bo
 }
 
 fn score_line(r: &botlab::runtime::Report) -> String {
+    let left = if r.frontiers_left + r.unreachable_frontiers > 0 {
+        format!(
+            ", frontiers left {} ({} given up)",
+            r.frontiers_left, r.unreachable_frontiers
+        )
+    } else {
+        String::new()
+    };
     format!(
-        "{} in {}: {}; coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, localization error {:.3} m / {:.1} deg mean, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
+        "{} in {}: {}{left}; coverage {:.1} %, map accuracy {:.1} %, home error {:.3} m / {:.1} deg, localization error {:.3} m / {:.1} deg mean, collisions {}, {:.1} m driven, {:.0} s simulated in {:.1} s",
         r.task,
         r.world,
         if r.completed {

@@ -72,6 +72,10 @@ pub struct Report {
     pub coverage: f64,
     /// Fraction of the map's known cells that agree with the world, 0..1.
     pub map_accuracy: f64,
+    /// Explore: frontiers on the final map the explorer could still reach (not given up).
+    pub frontiers_left: usize,
+    /// Explore: frontiers on the final map it gave up on after its tries.
+    pub unreachable_frontiers: usize,
     /// Distance of the final true pose from the start, m.
     pub home_error_m: f64,
     /// Heading of the final true pose against the start's, degrees.
@@ -318,6 +322,11 @@ pub fn run(
     let home_error = (final_truth.x - home.x).hypot(final_truth.y - home.y);
     let heading_err = wrap(final_truth.theta - home.theta).abs().to_degrees();
     let cov = coverage(&world, &reachable, slam.map());
+    // The frontiers the final map still has, from where SLAM puts the robot.
+    let survey = match (&brain.pilot, slam.map(), slam.trajectory.last()) {
+        (TaskPilot::Explore(p), Some(map), Some(at)) => p.explorer().survey(map, &at.pose),
+        _ => Default::default(),
+    };
     let (frontiers, history, explored) = match &brain.pilot {
         TaskPilot::Explore(p) => (
             p.explorer().frontiers().to_vec(),
@@ -347,6 +356,8 @@ pub fn run(
         state: s.state.clone(),
         coverage: cov,
         map_accuracy: accuracy(&world, slam.map()),
+        frontiers_left: survey.reachable,
+        unreachable_frontiers: survey.given_up,
         home_error_m: home_error,
         home_heading_error_deg: heading_err,
         collisions: sim.robot.collisions,

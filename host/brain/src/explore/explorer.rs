@@ -80,6 +80,15 @@ impl Default for ExploreConfig {
     }
 }
 
+/// What [`Explorer::survey`] found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrontierSurvey {
+    /// Frontiers reachable and not given up.
+    pub reachable: usize,
+    /// Frontiers reachable on the map but given up after `max_tries`.
+    pub given_up: usize,
+}
+
 /// The explorer.
 pub struct Explorer {
     /// Parameters.
@@ -168,6 +177,30 @@ impl Explorer {
     /// The frontiers found at the last update.
     pub fn frontiers(&self) -> &[Frontier] {
         &self.frontiers
+    }
+
+    /// The frontiers on `grid` as seen from `pose`, reachable under the tightest clearance
+    /// the explorer plans with: how many it would still drive to, and how many it gave up on
+    /// (`max_tries` failed plans or fruitless arrivals). A run that ends `Completed` with
+    /// some left says why in its summary.
+    pub fn survey(&self, grid: &OccupancyGrid, pose: &Pose) -> FrontierSurvey {
+        let safe = ObstacleDistanceGrid::new(
+            grid,
+            DistanceConfig {
+                robot_radius_m: self.config.tight_clearance_m,
+                unknown: UnknownCells::Obstacle,
+            },
+        );
+        let here = grid.world_to_cell(pose.x, pose.y);
+        let Some(start) = nearest_safe(&safe, here, 6) else {
+            return FrontierSurvey::default();
+        };
+        let found = frontier::find(grid, &safe, start, &self.config.frontier);
+        let given_up = found.iter().filter(|f| self.given_up(f.goal)).count();
+        FrontierSurvey {
+            reachable: found.len() - given_up,
+            given_up,
+        }
     }
 
     /// The path being driven.
@@ -447,5 +480,37 @@ mod tests {
         x.update(2.0, &near, &g);
         assert_eq!(x.path(), &path[..]);
         assert_eq!(x.state(), ExploreState::ReturningHome);
+    }
+
+    #[test]
+    fn the_survey_counts_frontiers_left_and_given_up() {
+        let home = Pose::default();
+        let mut x = Explorer::new(ExploreConfig::default(), home);
+        let mut g = room();
+        assert_eq!(x.survey(&g, &home), FrontierSurvey::default());
+        // The room's right third unknown: one frontier, reachable.
+        for y in 1..59 {
+            for c in 40..59 {
+                g.set((c, y), 0);
+            }
+        }
+        let s = x.survey(&g, &home);
+        assert_eq!((s.reachable, s.given_up), (1, 0), "{s:?}");
+        // Given up after its tries: counted as such, not as left.
+        let here = g.world_to_cell(home.x, home.y);
+        let safe = ObstacleDistanceGrid::new(
+            &g,
+            DistanceConfig {
+                robot_radius_m: x.config.tight_clearance_m,
+                unknown: UnknownCells::Obstacle,
+            },
+        );
+        let start = nearest_safe(&safe, here, 6).unwrap();
+        let goal = frontier::find(&g, &safe, start, &x.config.frontier)[0].goal;
+        for _ in 0..x.config.max_tries {
+            x.tried(goal);
+        }
+        let s = x.survey(&g, &home);
+        assert_eq!((s.reachable, s.given_up), (0, 1), "{s:?}");
     }
 }

@@ -5,5 +5,5 @@
 pub mod explorer;
 pub mod frontier;
 
-pub use explorer::{ExploreConfig, ExploreState, Explorer};
+pub use explorer::{ExploreConfig, ExploreState, Explorer, FrontierSurvey};
 pub use frontier::{Frontier, FrontierConfig};
