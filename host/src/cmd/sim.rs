@@ -141,6 +141,41 @@ pub struct MissionArgs {
     /// print each run's score, the worst figures and how many met the task's targets.
     #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
     seeds: Option<(u64, u64)>,
+    /// Run every world of a comma-separated list, each with `--seed`, on all cores, each into
+    /// `OUT/<world>`, and print each run's score, the worst figures and the worlds that
+    /// missed: `gen:KIND:FIRST-LAST` stands for each generated world of those seeds
+    /// (`gen:maze:1-50,gen:office:1-50`), anything else is one world as for `--world`.
+    #[arg(long, value_parser = parse_worlds, conflicts_with_all = ["seeds", "world"])]
+    worlds: Option<WorldList>,
+}
+
+/// The worlds of `--worlds`.
+#[derive(Debug, Clone)]
+struct WorldList(Vec<String>);
+
+/// `--worlds`: the world specs, `gen:KIND:A-B` expanded.
+fn parse_worlds(s: &str) -> Result<WorldList, String> {
+    let mut out = Vec::new();
+    for item in s.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+        let range = item
+            .strip_prefix("gen:")
+            .and_then(|rest| rest.split_once(':'))
+            .filter(|(_, seeds)| seeds.contains('-'));
+        match range {
+            Some((kind, seeds)) => {
+                let (a, b) = parse_seeds(seeds)?;
+                out.extend((a..=b).map(|n| format!("gen:{kind}:{n}")));
+            }
+            None => out.push(item.to_string()),
+        }
+        if out.len() as u64 > MAX_SEEDS {
+            return Err(format!("more than {MAX_SEEDS} worlds in one run"));
+        }
+    }
+    if out.is_empty() {
+        return Err("expected at least one world".into());
+    }
+    Ok(WorldList(out))
 }
 
 fn parse_addr(s: &str) -> Result<std::net::SocketAddr, String> {
@@ -180,8 +215,11 @@ fn parse_seeds(s: &str) -> Result<(u64, u64), String> {
 /// collisions, and for exploration 95 % coverage.
 fn meets_targets(r: &botlab::runtime::Report, task: botlab::runtime::Task) -> bool {
     let cover = task == botlab::runtime::Task::DriveSquare || r.coverage >= 0.95;
-    r.completed && r.collisions == 0 && cover
+    r.completed && r.collisions == 0 && cover && r.wall_time_s <= MAX_WALL_S
 }
+
+/// A run's wall time target, s (issue 18: every generated world under a minute).
+const MAX_WALL_S: f64 = 60.0;
 
 fn score_line(r: &botlab::runtime::Report) -> String {
     let left = if r.frontiers_left + r.unreachable_frontiers > 0 {
@@ -224,10 +262,6 @@ fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> 
         botlab::runtime::Task::DriveSquare => "arena",
         botlab::runtime::Task::Explore => "maze",
     };
-    let world = a.world.load(
-        default,
-        botlab_sim::robot::RobotConfig::default().body_radius_m,
-    )?;
     let cfg = botlab::runtime::MissionConfig {
         seed: a.world.seed,
         max_sim_s: a.max_sim_s,
@@ -236,8 +270,26 @@ fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> 
         viz: a.viz,
         telemetry_rate_hz: a.telemetry_hz,
     };
-    if let Some(seeds) = a.seeds {
-        return many_seeds(&a, world, task, cfg, seeds);
+    let radius = botlab_sim::robot::RobotConfig::default().body_radius_m;
+    if let Some(WorldList(specs)) = &a.worlds {
+        let mut runs = Vec::new();
+        for spec in specs {
+            let w = WorldArgs {
+                world: Some(spec.clone()),
+                start: a.world.start,
+                unknown_free: a.world.unknown_free,
+                seed: a.world.seed,
+            };
+            runs.push((spec.clone(), w.load(default, radius)?, a.world.seed));
+        }
+        return many_runs(&a, runs, task, cfg, "world");
+    }
+    let world = a.world.load(default, radius)?;
+    if let Some((first, last)) = a.seeds {
+        let runs = (first..=last)
+            .map(|seed| (seed.to_string(), world.clone(), seed))
+            .collect();
+        return many_runs(&a, runs, task, cfg, "seed");
     }
     let tty = !a.json && std::io::stderr().is_terminal() && std::env::var_os("CI").is_none();
     let out = botlab::runtime::run(world, task, &cfg, |t, state, cov| {
@@ -269,103 +321,121 @@ fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> 
     })
 }
 
-/// Runs seeds `first..=last` on all cores; exits 2 unless every run met the targets.
-fn many_seeds(
+/// Runs each `(label, world, seed)` on all cores, each into `OUT/<label>`; exits 2 unless
+/// every run met the targets. `what` names the label in the output (`seed`, `world`).
+fn many_runs(
     a: &MissionArgs,
-    world: botlab_sim::World,
+    runs: Vec<(String, botlab_sim::World, u64)>,
     task: botlab::runtime::Task,
     cfg: botlab::runtime::MissionConfig,
-    (first, last): (u64, u64),
+    what: &str,
 ) -> Result<ExitCode> {
-    let seeds: Vec<u64> = (first..=last).collect();
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(Vec::new());
+    let width = runs.iter().map(|r| r.0.len()).max().unwrap_or(0).max(3);
     std::thread::scope(|scope| {
-        for _ in 0..cores.min(seeds.len()) {
+        for _ in 0..cores.min(runs.len()) {
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(&seed) = seeds.get(i) else { break };
-                let cfg = botlab::runtime::MissionConfig { seed, ..cfg };
+                let Some((label, world, seed)) = runs.get(i) else {
+                    break;
+                };
+                let cfg = botlab::runtime::MissionConfig { seed: *seed, ..cfg };
                 let out = botlab::runtime::run(world.clone(), task, &cfg, |_, _, _| {});
                 let dir = a
                     .out
                     .clone()
                     .unwrap_or_default()
-                    .join(format!("seed-{seed}"));
+                    .join(format!("{what}-{}", label.replace([':', '/', '.'], "-")));
                 let written = write_outcome(&dir, &out).map(|_| ());
                 if !a.json {
-                    println!("seed {seed:>3}: {}", score_line(&out.report));
+                    println!("{what} {label:>width$}: {}", score_line(&out.report));
                 }
-                results.lock().unwrap().push((out.report, written));
+                results
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push((i, out.report, written));
             });
         }
     });
-    let mut results = results.into_inner().unwrap();
-    results.sort_by_key(|(r, _)| r.seed);
+    let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    results.sort_by_key(|(i, _, _)| *i);
     let mut reports = Vec::new();
-    for (r, written) in results {
+    for (i, r, written) in results {
         written?;
-        reports.push(r);
+        reports.push((runs[i].0.as_str(), r));
     }
-    let passed = reports.iter().filter(|r| meets_targets(r, task)).count();
+    let missed: Vec<&str> = reports
+        .iter()
+        .filter(|(_, r)| !meets_targets(r, task))
+        .map(|(l, _)| *l)
+        .collect();
+    let passed = reports.len() - missed.len();
     let worst = |f: fn(&botlab::runtime::Report) -> f64, low: bool| {
         reports
             .iter()
-            .map(|r| (f(r), r.seed))
-            .fold(None, |acc: Option<(f64, u64)>, x| match acc {
+            .map(|(l, r)| (f(r), *l))
+            .fold(None, |acc: Option<(f64, &str)>, x| match acc {
                 Some(b) if (low && b.0 <= x.0) || (!low && b.0 >= x.0) => Some(b),
                 _ => Some(x),
             })
-            .unwrap_or((0.0, 0))
+            .unwrap_or((0.0, ""))
     };
     let cov = worst(|r| r.coverage, true);
     let home = worst(|r| r.home_error_m, false);
     let heading = worst(|r| r.home_heading_error_deg, false);
     let col = worst(|r| f64::from(r.collisions), false);
     let wall = worst(|r| r.wall_time_s, false);
+    let to_95: Vec<f64> = reports
+        .iter()
+        .filter_map(|(_, r)| r.distance_to_95_m)
+        .collect();
+    let mean_95 = (!to_95.is_empty()).then(|| to_95.iter().sum::<f64>() / to_95.len() as f64);
     if a.json {
         let v = serde_json::json!({
-            "runs": reports,
+            "runs": reports.iter().map(|(l, r)| serde_json::json!({"run": l, "report": r})).collect::<Vec<_>>(),
             "passed": passed,
+            "missed": missed,
+            "mean_distance_to_95_m": mean_95,
             "worst": {
-                "coverage": {"value": cov.0, "seed": cov.1},
-                "home_error_m": {"value": home.0, "seed": home.1},
-                "home_heading_error_deg": {"value": heading.0, "seed": heading.1},
-                "collisions": {"value": col.0, "seed": col.1},
-                "wall_time_s": {"value": wall.0, "seed": wall.1},
+                "coverage": {"value": cov.0, what: cov.1},
+                "home_error_m": {"value": home.0, what: home.1},
+                "home_heading_error_deg": {"value": heading.0, what: heading.1},
+                "collisions": {"value": col.0, what: col.1},
+                "wall_time_s": {"value": wall.0, what: wall.1},
             },
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        let coverage = if task == botlab::runtime::Task::Explore {
-            format!("coverage {:.1} % (seed {}), ", cov.0 * 100.0, cov.1)
+        let explore = task == botlab::runtime::Task::Explore;
+        let coverage = if explore {
+            format!("coverage {:.1} % ({what} {}), ", cov.0 * 100.0, cov.1)
         } else {
             String::new()
         };
         println!(
-            "worst: {coverage}home error {:.3} m (seed {}) / {:.1} deg (seed {}), collisions {} (seed {}), wall time {:.1} s (seed {})",
-            home.0,
-            home.1,
-            heading.0,
-            heading.1,
-            col.0,
-            col.1,
-            wall.0,
-            wall.1
+            "worst: {coverage}home error {:.3} m ({what} {}) / {:.1} deg ({what} {}), collisions {} ({what} {}), wall time {:.1} s ({what} {})",
+            home.0, home.1, heading.0, heading.1, col.0, col.1, wall.0, wall.1
         );
+        if let (true, Some(m)) = (explore, mean_95) {
+            println!(
+                "mean distance to 95 % coverage: {m:.1} m over {} of {} runs",
+                to_95.len(),
+                reports.len()
+            );
+        }
         println!(
-            "{passed}/{} runs met the targets (completed, no collisions{}); wrote {}/seed-N",
+            "{passed}/{} runs met the targets (completed, no collisions{}, under {MAX_WALL_S:.0} s of wall time); wrote {}/{what}-N",
             reports.len(),
-            if task == botlab::runtime::Task::Explore {
-                ", coverage >= 95 %"
-            } else {
-                ""
-            },
+            if explore { ", coverage >= 95 %" } else { "" },
             a.out.clone().unwrap_or_default().display()
         );
+        if !missed.is_empty() {
+            println!("missed: {}", missed.join(" "));
+        }
     }
-    Ok(if passed == reports.len() {
+    Ok(if missed.is_empty() {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(2)

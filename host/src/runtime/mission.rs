@@ -92,6 +92,11 @@ pub struct Report {
     pub wall_time_s: f64,
     /// Distance driven, m.
     pub distance_m: f64,
+    /// Explore: the distance driven when the map first covered 95 % of the reachable free
+    /// space, m (checked each simulated second; `None`: never).
+    pub distance_to_95_m: Option<f64>,
+    /// ... and the simulated time then, s.
+    pub time_to_95_s: Option<f64>,
     /// SLAM pose against the truth at each scan: mean, m.
     pub localization_error_mean_m: f64,
     /// ... and largest, m.
@@ -146,6 +151,8 @@ struct Scorer<'a, F> {
     truth: Vec<Stamped>,
     loc_err: Vec<f64>,
     odometry_samples: u64,
+    /// (distance m, time s) when coverage first reached 95 %.
+    at_95: Option<(f64, f64)>,
     loc_heading_err: Vec<f64>,
     collisions_at: Vec<CollisionAt>,
     state: String,
@@ -226,6 +233,9 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
         }
         if now.is_multiple_of(1_000_000) {
             let cov = coverage(self.world, self.reachable, tick.slam.and_then(Slam::map));
+            if cov >= 0.95 && self.at_95.is_none() {
+                self.at_95 = Some((self.rig.sim().robot.distance_m, t_s));
+            }
             (self.progress)(t_s, &self.state, cov);
         }
     }
@@ -295,6 +305,7 @@ pub fn run(
         truth: Vec::new(),
         loc_err: Vec::new(),
         odometry_samples: 0,
+        at_95: None,
         loc_heading_err: Vec::new(),
         collisions_at: Vec::new(),
         state: String::from("Initializing"),
@@ -366,6 +377,8 @@ pub fn run(
         odometry_rate_hz: s.odometry_samples as f64 / (sim.time_us() as f64 * 1e-6).max(1e-6),
         wall_time_s: wall.elapsed().as_secs_f64(),
         distance_m: sim.robot.distance_m,
+        distance_to_95_m: s.at_95.map(|(d, _)| d),
+        time_to_95_s: s.at_95.map(|(_, t)| t),
         localization_error_mean_m: mean(&s.loc_err),
         localization_error_max_m: max(&s.loc_err),
         localization_heading_error_mean_deg: mean(&s.loc_heading_err),
