@@ -89,6 +89,18 @@ pub struct FrontierSurvey {
     pub given_up: usize,
 }
 
+/// A frontier goal the explorer tried.
+#[derive(Debug, Clone, Copy)]
+struct Tried {
+    cell: Cell,
+    /// Failed plans or fruitless arrivals.
+    n: u32,
+    /// Known cells around it at the last try.
+    known: usize,
+    /// Given up once and tried again since (it is not tried a third time).
+    forgiven: bool,
+}
+
 /// The explorer.
 pub struct Explorer {
     /// Parameters.
@@ -97,7 +109,8 @@ pub struct Explorer {
     home: Pose,
     follower: Follower,
     planner: AStar2d,
-    tries: Vec<(Cell, u32)>,
+    /// Goals tried.
+    tries: Vec<Tried>,
     goal: Option<Cell>,
     frontiers: Vec<Frontier>,
     started_s: Option<f64>,
@@ -111,6 +124,25 @@ pub struct Explorer {
     pub history: Vec<(f64, ExploreState)>,
     /// Go straight to `home` without exploring (a `goto`).
     goto_only: bool,
+}
+
+/// Known cells within this many cells of a goal ...
+const AROUND_CELLS: i32 = 10;
+/// ... that must change for a goal given up to be tried again.
+const MAP_CHANGE_CELLS: usize = 60;
+
+/// The known cells in the square of `AROUND_CELLS` around `c`.
+fn known_around(grid: &OccupancyGrid, c: Cell) -> usize {
+    let r = AROUND_CELLS;
+    let mut n = 0;
+    for y in c.1 - r..=c.1 + r {
+        for x in c.0 - r..=c.0 + r {
+            if x >= 0 && y >= 0 && (x as usize) < grid.width && (y as usize) < grid.height {
+                n += usize::from(grid.get((x, y)) != 0);
+            }
+        }
+    }
+    n
 }
 
 fn near(a: Cell, b: Cell, r: i32) -> bool {
@@ -217,17 +249,42 @@ impl Explorer {
         }
     }
 
-    fn tried(&mut self, c: Cell) {
-        match self.tries.iter_mut().find(|(g, _)| near(*g, c, 3)) {
-            Some((_, n)) => *n += 1,
-            None => self.tries.push((c, 1)),
+    fn tried(&mut self, c: Cell, grid: &OccupancyGrid) {
+        let known = known_around(grid, c);
+        match self.tries.iter_mut().find(|t| near(t.cell, c, 3)) {
+            Some(t) => {
+                t.n += 1;
+                t.known = known;
+            }
+            None => self.tries.push(Tried {
+                cell: c,
+                n: 1,
+                known,
+                forgiven: false,
+            }),
         }
     }
 
     fn given_up(&self, c: Cell) -> bool {
         self.tries
             .iter()
-            .any(|&(g, n)| n >= self.config.max_tries && near(g, c, 3))
+            .any(|t| t.n >= self.config.max_tries && near(t.cell, c, 3))
+    }
+
+    /// A goal given up is tried again, once, when the map around it has changed since (more
+    /// of it seen from elsewhere: a way in may have appeared).
+    fn forgive(&mut self, grid: &OccupancyGrid) {
+        let max = self.config.max_tries;
+        for t in &mut self.tries {
+            if t.n >= max && !t.forgiven {
+                let now = known_around(grid, t.cell);
+                if now.abs_diff(t.known) >= MAP_CHANGE_CELLS {
+                    t.n = 0;
+                    t.known = now;
+                    t.forgiven = true;
+                }
+            }
+        }
     }
 
     fn plan(
@@ -263,6 +320,7 @@ impl Explorer {
         if matches!(self.state, ExploreState::Completed | ExploreState::Failed) {
             return;
         }
+        self.forgive(grid);
         // Plan with the normal clearance; where that reaches nothing, with the tight one,
         // whose distance grid is only built then.
         let clearances = [self.config.clearance_m, self.config.tight_clearance_m];
@@ -298,7 +356,9 @@ impl Explorer {
             // further (the line to it is unchecked).
             let reach = if k + 1 == clearances.len() { 6 } else { 2 };
             if let Some(start) = nearest_safe(safe, here, reach) {
-                let found = if self.state == ExploreState::Exploring {
+                let looking = self.state == ExploreState::Exploring
+                    || (self.state == ExploreState::ReturningHome && !self.goto_only);
+                let found = if looking {
                     frontier::find(grid, safe, start, &self.config.frontier)
                         .into_iter()
                         .filter(|f| !self.given_up(f.goal))
@@ -306,10 +366,7 @@ impl Explorer {
                 } else {
                     Vec::new()
                 };
-                if !found.is_empty()
-                    || k + 1 == clearances.len()
-                    || self.state != ExploreState::Exploring
-                {
+                if !found.is_empty() || k + 1 == clearances.len() || !looking {
                     pick = Some((k, safe, start, found));
                     break;
                 }
@@ -342,7 +399,7 @@ impl Explorer {
                 if arrived {
                     if let Some(g) = self.goal {
                         // Here, and the frontier is still there: count it against the goal.
-                        self.tried(g);
+                        self.tried(g, grid);
                     }
                 }
                 let goal_alive = self
@@ -360,12 +417,17 @@ impl Explorer {
                             self.goal = Some(g);
                             return;
                         }
-                        _ => self.tried(g),
+                        _ => self.tried(g, grid),
                     }
                 }
                 self.follower.clear();
             }
             ExploreState::ReturningHome => {
+                // The map grew on the way: what it shows now is explored first.
+                if !found.is_empty() {
+                    self.set_state(t_s, ExploreState::Exploring);
+                    return self.update(t_s, pose, grid);
+                }
                 let d = pose.distance(&self.home);
                 if self.follower.state() == FollowerState::Done
                     && d <= self.config.home_tolerance_m + 0.02
@@ -508,7 +570,7 @@ mod tests {
         let start = nearest_safe(&safe, here, 6).unwrap();
         let goal = frontier::find(&g, &safe, start, &x.config.frontier)[0].goal;
         for _ in 0..x.config.max_tries {
-            x.tried(goal);
+            x.tried(goal, &g);
         }
         let s = x.survey(&g, &home);
         assert_eq!((s.reachable, s.given_up), (0, 1), "{s:?}");

@@ -11,8 +11,15 @@ use crate::planning::distance::ObstacleDistanceGrid;
 /// Frontier detection parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrontierConfig {
-    /// Smallest frontier kept, cells.
+    /// Smallest frontier kept whatever its unknown side; a smaller one is kept unless that
+    /// side is a gap in a seen wall (a doorway seen edge on is a frontier of a cell or two).
     pub min_size_cells: usize,
+    /// The unknown behind a frontier is searched this far, cells.
+    pub probe_cells: usize,
+    /// ... and must hold this many cells ...
+    pub min_unknown_cells: usize,
+    /// ... one of them with no wall within this many cells (past a wall's thickness).
+    pub wall_clearance_cells: usize,
     /// How far (cells) a goal may be from its frontier: the robot must stop short of the
     /// unknown, and safe cells begin a robot radius from it.
     pub reach_cells: usize,
@@ -22,6 +29,9 @@ impl Default for FrontierConfig {
     fn default() -> Self {
         Self {
             min_size_cells: 4,
+            probe_cells: 400,
+            min_unknown_cells: 12,
+            wall_clearance_cells: 2,
             reach_cells: 6,
         }
     }
@@ -63,17 +73,13 @@ pub fn find(
     let idx = |(x, y): Cell| -> Option<usize> {
         (x >= 0 && y >= 0 && x < w && y < h).then(|| (y * w + x) as usize)
     };
-    // Free, next to unknown, and not next to a wall: unknown cells along a wall are the
-    // wall's own unseen inside, not unexplored space.
+    // Free and next to unknown. Whether the unknown behind is unexplored space or only the
+    // unseen inside of a wall (or a gap between two beams) is the group's test below.
     let is_frontier = |c: Cell| -> bool {
         grid.get(c) < 0
             && N4.iter().any(|&(dx, dy)| {
                 let n = (c.0 + dx, c.1 + dy);
                 idx(n).is_some_and(|i| grid.cells[i] == 0)
-            })
-            && N8.iter().all(|&(dx, dy)| {
-                let n = (c.0 + dx, c.1 + dy);
-                idx(n).is_none_or(|i| grid.cells[i] <= 0)
             })
     };
     // Group frontier cells (8-connected).
@@ -107,6 +113,61 @@ pub fn find(
             groups.push(cells);
         }
     }
+    // A frontier opens onto unexplored space when the unknown behind it reaches, within a
+    // short search, cells clear of every wall: a wall's inside is unknown too, but all of it
+    // lies against the wall's two seen faces, and a gap between beams is a few cells.
+    let mut probed = vec![u32::MAX; n];
+    let opens = |id: u32, cells: &[Cell], probed: &mut Vec<u32>| -> bool {
+        let mut q: VecDeque<Cell> = VecDeque::new();
+        for &c in cells {
+            for &(dx, dy) in &N4 {
+                let m = (c.0 + dx, c.1 + dy);
+                if let Some(j) = idx(m) {
+                    if grid.cells[j] == 0 && probed[j] != id {
+                        probed[j] = id;
+                        q.push_back(m);
+                    }
+                }
+            }
+        }
+        let (mut seen, mut clear) = (0usize, false);
+        while let Some(c) = q.pop_front() {
+            seen += 1;
+            if seen > cfg.probe_cells {
+                break;
+            }
+            let r = cfg.wall_clearance_cells as i32;
+            clear |= (-r..=r).all(|dy| {
+                (-r..=r).all(|dx| idx((c.0 + dx, c.1 + dy)).is_none_or(|j| grid.cells[j] <= 0))
+            });
+            for &(dx, dy) in &N4 {
+                let m = (c.0 + dx, c.1 + dy);
+                if let Some(j) = idx(m) {
+                    if grid.cells[j] == 0 && probed[j] != id {
+                        probed[j] = id;
+                        q.push_back(m);
+                    }
+                }
+            }
+        }
+        clear && seen >= cfg.min_unknown_cells
+    };
+    // A frontier smaller than `min_size_cells` is kept only where its unknown side is not a
+    // gap in a seen wall: a gap's unknown cells have wall on two opposite sides.
+    let occupied = |c: Cell| idx(c).is_some_and(|j| grid.cells[j] > 0);
+    let pinched = |c: Cell| -> bool {
+        let wall_within =
+            |dx: i32, dy: i32| (1..=2).any(|k| occupied((c.0 + k * dx, c.1 + k * dy)));
+        (wall_within(1, 0) && wall_within(-1, 0)) || (wall_within(0, 1) && wall_within(0, -1))
+    };
+    let a_gap = |cells: &[Cell]| -> bool {
+        cells.iter().all(|&c| {
+            N4.iter().all(|&(dx, dy)| {
+                let m = (c.0 + dx, c.1 + dy);
+                idx(m).is_none_or(|j| grid.cells[j] != 0) || pinched(m)
+            })
+        })
+    };
     // Breadth-first from the robot through safe cells: what it can reach, and how far.
     let mut dist = vec![u32::MAX; n];
     let Some(si) = idx(robot) else {
@@ -132,7 +193,8 @@ pub fn find(
     let r = cfg.reach_cells as i32 * 2;
     let mut out: Vec<Option<Frontier>> = vec![None; groups.len()];
     for (id, cells) in groups.iter().enumerate() {
-        if cells.len() < cfg.min_size_cells {
+        let small = cells.len() < cfg.min_size_cells;
+        if (small && a_gap(cells)) || !opens(id as u32, cells, &mut probed) {
             continue;
         }
         let (sx, sy) = cells.iter().fold((0.0, 0.0), |(a, b), &k| {
@@ -141,19 +203,33 @@ pub fn find(
         });
         let centroid = (sx / cells.len() as f64, sy / cells.len() as f64);
         let cc = grid.world_to_cell(centroid.0, centroid.1);
-        let mut best: Option<(i32, u32, Cell)> = None;
-        for y in cc.1 - r..=cc.1 + r {
-            for x in cc.0 - r..=cc.0 + r {
-                let Some(j) = idx((x, y)) else { continue };
-                if dist[j] == u32::MAX {
-                    continue;
-                }
-                let e = (x - cc.0).pow(2) + (y - cc.1).pow(2);
-                if e <= r * r && best.is_none_or(|(be, bd, _)| (e, dist[j]) < (be, bd)) {
-                    best = Some((e, dist[j], (x, y)));
+        // The reachable cell nearest `to` within `r` cells, by distance then by path length.
+        let nearest = |to: Cell| -> Option<(i32, u32, Cell)> {
+            let mut best: Option<(i32, u32, Cell)> = None;
+            for y in to.1 - r..=to.1 + r {
+                for x in to.0 - r..=to.0 + r {
+                    let Some(j) = idx((x, y)) else { continue };
+                    if dist[j] == u32::MAX {
+                        continue;
+                    }
+                    let e = (x - to.0).pow(2) + (y - to.1).pow(2);
+                    if e <= r * r && best.is_none_or(|(be, bd, _)| (e, dist[j]) < (be, bd)) {
+                        best = Some((e, dist[j], (x, y)));
+                    }
                 }
             }
-        }
+            best
+        };
+        // Near the middle, to look into it; where the middle is out of reach (a long
+        // frontier seen down a corridor), the reachable cell nearest any of its cells.
+        let best = nearest(cc).or_else(|| {
+            let step = cells.len().div_ceil(64).max(1);
+            cells
+                .iter()
+                .step_by(step)
+                .filter_map(|&c| nearest(c))
+                .min_by_key(|&(e, d, _)| (e, d))
+        });
         if let Some((_, d, goal)) = best {
             out[id] = Some(Frontier {
                 cells: cells.clone(),
@@ -216,5 +292,76 @@ mod tests {
             },
         );
         assert!(find(&g, &safe, (5, 10), &FrontierConfig::default()).is_empty());
+    }
+
+    /// A known room 3 m x 2 m, walls all round (1 cell), unknown outside; `hole` opens a
+    /// gap of that many cells in the right wall, with unknown behind it to the map's edge.
+    fn room_with_gap(hole: usize) -> OccupancyGrid {
+        let (w, h) = (100, 40);
+        let mut g = OccupancyGrid::new(w, h, 0.05, 0.0, 0.0);
+        for y in 0..h {
+            for x in 0..61 {
+                let wall = y == 0 || y == h - 1 || x == 0 || x == 60;
+                g.cells[y * w + x] = if wall { 127 } else { -128 };
+            }
+        }
+        for y in 20..20 + hole {
+            g.cells[y * w + 60] = 0;
+        }
+        g
+    }
+
+    fn safe(g: &OccupancyGrid) -> ObstacleDistanceGrid {
+        ObstacleDistanceGrid::new(
+            g,
+            DistanceConfig {
+                robot_radius_m: 0.1,
+                unknown: UnknownCells::Obstacle,
+            },
+        )
+    }
+
+    #[test]
+    fn a_wall_seen_from_inside_has_no_frontier_but_an_opening_in_it_has_one() {
+        // Closed: the unknown beyond the walls lies against their seen faces only where it
+        // is the walls' own inside; here the walls are one cell, so nothing is a frontier.
+        let g = room_with_gap(0);
+        assert!(find(&g, &safe(&g), (30, 20), &FrontierConfig::default()).is_empty());
+        // A doorway of 0.4 m onto unknown space: one frontier, its goal inside the room.
+        let g = room_with_gap(8);
+        let f = find(&g, &safe(&g), (30, 20), &FrontierConfig::default());
+        assert_eq!(f.len(), 1, "{f:?}");
+        assert!(f[0].goal.0 < 60, "{:?}", f[0].goal);
+    }
+
+    #[test]
+    fn a_gap_of_a_cell_in_a_seen_wall_is_not_a_frontier() {
+        let g = room_with_gap(1);
+        assert!(find(&g, &safe(&g), (30, 20), &FrontierConfig::default()).is_empty());
+    }
+
+    #[test]
+    fn a_small_frontier_onto_open_unknown_space_is_kept() {
+        // A doorway seen edge on: the wall ends, and only two free cells touch the unknown.
+        let (w, h) = (80, 40);
+        let mut g = OccupancyGrid::new(w, h, 0.05, 0.0, 0.0);
+        for y in 0..h {
+            for x in 0..w {
+                g.cells[y * w + x] = if x < 40 { -128 } else { 0 };
+            }
+        }
+        // The room's right wall stops at y = 20, the unknown begins beyond x = 40 for y < 2.
+        for y in 2..h {
+            g.cells[y * w + 40] = 127;
+        }
+        for y in 0..2 {
+            g.cells[y * w + 40] = 0;
+        }
+        let f = find(&g, &safe(&g), (20, 20), &FrontierConfig::default());
+        assert_eq!(f.len(), 1, "{f:?}");
+        assert!(
+            f[0].cells.len() < FrontierConfig::default().min_size_cells,
+            "{f:?}"
+        );
     }
 }
