@@ -133,6 +133,10 @@ pub struct MissionArgs {
     /// 115200 baud).
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(20..=200))]
     telemetry_hz: u16,
+    /// Frontier choice: metres of travel a metre of frontier is worth (0: the nearest
+    /// frontier first).
+    #[arg(long, value_parser = gain)]
+    frontier_gain: Option<f64>,
     /// Serve the live view (Foxglove) on ADDR (default 127.0.0.1:8765), paced to the wall
     /// clock.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_parser = parse_addr)]
@@ -152,6 +156,13 @@ pub struct MissionArgs {
 /// The worlds of `--worlds`.
 #[derive(Debug, Clone)]
 struct WorldList(Vec<String>);
+
+fn gain(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.0..=100.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}` is not a weight in 0..=100")),
+    }
+}
 
 /// `--worlds`: the world specs, `gen:KIND:A-B` expanded.
 fn parse_worlds(s: &str) -> Result<WorldList, String> {
@@ -269,6 +280,12 @@ fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result<ExitCode> 
         record: !a.no_record,
         viz: a.viz,
         telemetry_rate_hz: a.telemetry_hz,
+        explore: botlab::explore::ExploreConfig {
+            frontier_gain: a
+                .frontier_gain
+                .unwrap_or(botlab::explore::ExploreConfig::default().frontier_gain),
+            ..botlab::explore::ExploreConfig::default()
+        },
     };
     let radius = botlab_sim::robot::RobotConfig::default().body_radius_m;
     if let Some(WorldList(specs)) = &a.worlds {

@@ -40,6 +40,8 @@ pub struct MissionConfig {
     /// The MCU's telemetry rate, Hz (the host sets it as it would on a robot whose link is
     /// slow; the odometry and SLAM take any rate from 20 to 200 Hz).
     pub telemetry_rate_hz: u16,
+    /// The explorer.
+    pub explore: ExploreConfig,
 }
 
 impl Default for MissionConfig {
@@ -51,6 +53,7 @@ impl Default for MissionConfig {
             record: true,
             viz: None,
             telemetry_rate_hz: botlab_protocol::Params::default().telemetry_rate_hz,
+            explore: ExploreConfig::default(),
         }
     }
 }
@@ -276,9 +279,7 @@ pub fn run(
     slam_cfg.rebuild_every = 2;
     slam_cfg.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
     let pilot = match task {
-        Task::Explore => {
-            TaskPilot::Explore(Box::new(ExplorePilot::new(ExploreConfig::default(), home)))
-        }
+        Task::Explore => TaskPilot::Explore(Box::new(ExplorePilot::new(cfg.explore, home))),
         Task::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),
     };
     let mut brain = Brain {
