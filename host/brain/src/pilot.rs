@@ -104,7 +104,9 @@ impl Pilot for ExplorePilot {
                     .update(input.now_us as f64 * 1e-6, &input.pose, map);
             }
         }
-        Command::drive(self.explorer.command(&input.pose, input.dt_s))
+        let (v, w) = self.explorer.command(&input.pose, input.dt_s);
+        let guard = self.explorer.config.guard;
+        Command::drive((crate::control::limit_speed(v, input.scan, &guard), w))
     }
 
     fn state(&self) -> String {

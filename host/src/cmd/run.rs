@@ -283,6 +283,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let home = Pose::default();
     let explore = ExploreConfig {
         clearance_m: ExploreConfig::default().clearance_m.max(c.robot.radius_m),
+        guard: botlab::control::GuardConfig {
+            body_radius_m: c.robot.radius_m,
+            ..botlab::control::GuardConfig::default()
+        },
         ..ExploreConfig::default()
     };
     let pilot = match task {

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use crate::control::{Follower, FollowerConfig, FollowerState, PathType};
+use crate::control::{Follower, FollowerConfig, FollowerState, GuardConfig, PathType};
 use crate::map::{Cell, OccupancyGrid};
 use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
 use crate::planning::{path, AStar2d, CostConfig};
@@ -52,6 +52,8 @@ pub struct ExploreConfig {
     pub home_tolerance_m: f64,
     /// The follower.
     pub follower: FollowerConfig,
+    /// The last line before a wall (the robot's radius, kept from every scan return).
+    pub guard: GuardConfig,
     /// The follower on paths planned with `tight_clearance_m`: slow, through each corner
     /// point, and turning on the spot, since a couple of centimetres is all the room there is.
     pub tight_follower: FollowerConfig,
@@ -74,6 +76,7 @@ impl Default for ExploreConfig {
                 distance_gain: 1.0,
                 ..FollowerConfig::default()
             },
+            guard: GuardConfig::default(),
             tight_follower: FollowerConfig {
                 max_speed_m_s: 0.12,
                 waypoint_tolerance_m: 0.015,

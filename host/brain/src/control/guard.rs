@@ -1,0 +1,99 @@
+//! The last line before a wall: the forward (or backward) speed is limited so that the
+//! robot's disc stops short of every return of the latest scan, as nav2's collision monitor
+//! slows and stops in front of obstacles. The planner's clearance keeps paths away from
+//! walls; this keeps the disc off them where the follower cuts a corner.
+
+use crate::slam::LaserScan;
+
+/// The guard's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardConfig {
+    /// The robot's radius, m (a disc about the scan's origin).
+    pub body_radius_m: f64,
+    /// Distance kept from every return, m.
+    pub margin_m: f64,
+    /// The speed allowed is what stops in this time before contact, s.
+    pub horizon_s: f64,
+}
+
+impl Default for GuardConfig {
+    fn default() -> Self {
+        Self {
+            body_radius_m: 0.1,
+            margin_m: 0.02,
+            horizon_s: 0.3,
+        }
+    }
+}
+
+/// `v` (m/s, forward positive) limited so that moving straight for `horizon_s` keeps the
+/// disc `margin_m` clear of every return of `scan`; turning on the spot is never limited.
+pub fn limit_speed(v: f64, scan: Option<&LaserScan>, cfg: &GuardConfig) -> f64 {
+    let Some(scan) = scan else { return v };
+    if v == 0.0 {
+        return v;
+    }
+    let reach = cfg.body_radius_m + cfg.margin_m;
+    let sign = v.signum();
+    let mut free = f64::INFINITY;
+    let max = f64::from(scan.max_range_m);
+    for b in &scan.beams {
+        let r = f64::from(b.range_m);
+        if !(r > 0.0 && r.is_finite()) || (max > 0.0 && r >= max) {
+            continue;
+        }
+        let (s, c) = f64::from(b.angle_rad).sin_cos();
+        // The point (the sensor sits at `scan.sensor` in the robot's frame) in the direction
+        // of travel, and off the line of travel.
+        let (x, y) = (scan.sensor.x + r * c, scan.sensor.y + r * s);
+        let (ahead, side) = (sign * x, y);
+        if side.abs() >= reach || ahead <= 0.0 {
+            continue;
+        }
+        // How far the disc can move before it is `margin_m` from the point.
+        let d = ahead - (reach * reach - side * side).sqrt();
+        free = free.min(d.max(0.0));
+    }
+    let allowed = free / cfg.horizon_s;
+    sign * v.abs().min(allowed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::slam::Beam;
+
+    fn scan(points: &[(f32, f32)]) -> LaserScan {
+        LaserScan {
+            max_range_m: 12.0,
+            beams: points
+                .iter()
+                .map(|&(angle_rad, range_m)| Beam {
+                    t_us: 0,
+                    angle_rad,
+                    range_m,
+                })
+                .collect(),
+            ..LaserScan::default()
+        }
+    }
+
+    #[test]
+    fn it_slows_and_stops_in_front_of_a_wall_only() {
+        let cfg = GuardConfig::default();
+        // A return 1 m ahead: 0.25 m/s is allowed.
+        assert_eq!(limit_speed(0.25, Some(&scan(&[(0.0, 1.0)])), &cfg), 0.25);
+        // 0.15 m ahead: the disc (0.12 m with the margin) has 3 cm, 0.1 m/s over 0.3 s.
+        let v = limit_speed(0.25, Some(&scan(&[(0.0, 0.15)])), &cfg);
+        assert!((v - 0.1).abs() < 1e-6, "{v}");
+        // Touching: no forward motion, but backing away and turning are free.
+        let touching = scan(&[(0.0, 0.11)]);
+        assert_eq!(limit_speed(0.25, Some(&touching), &cfg), 0.0);
+        assert_eq!(limit_speed(-0.2, Some(&touching), &cfg), -0.2);
+        assert_eq!(limit_speed(0.0, Some(&touching), &cfg), 0.0);
+        // A corner beside the path (0.3 m to the left) does not slow it.
+        assert_eq!(limit_speed(0.25, Some(&scan(&[(1.57, 0.3)])), &cfg), 0.25);
+        // No scan: nothing to limit by.
+        assert_eq!(limit_speed(0.25, None, &cfg), 0.25);
+    }
+}
