@@ -149,6 +149,15 @@ impl Write for PlainTty {
     }
 }
 
+/// Whether a read or write on a serial device only found nothing to do yet (it timed out,
+/// would block, or a signal came): try again later, the device is still there.
+pub fn is_transient(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+    )
+}
+
 /// Whether an open failed because the kernel (or an emulator) lacks serialport's ioctls.
 pub fn lacks_termios2(e: &io::Error) -> bool {
     e.raw_os_error() == Some(nix::libc::ENOSYS) || e.to_string().contains("not implemented")

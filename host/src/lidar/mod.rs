@@ -407,13 +407,6 @@ fn send(port: &mut dyn LidarPort, c: u8, payload: &[u8]) -> io::Result<()> {
     port.flush()
 }
 
-fn is_timeout(e: &io::Error) -> bool {
-    matches!(
-        e.kind(),
-        ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted
-    )
-}
-
 impl Worker {
     fn run(mut self) {
         let mut backoff = self.config.reconnect_min_ms;
@@ -449,7 +442,7 @@ impl Worker {
             match read {
                 Ok(0) => self.disconnect("end of stream"),
                 Ok(n) => self.receive(&buf[..n]),
-                Err(e) if is_timeout(&e) => {}
+                Err(e) if botlab_serial::is_transient(&e) => {}
                 Err(e) => self.disconnect(&e.to_string()),
             }
             if self.port.is_some()
@@ -499,7 +492,7 @@ impl Worker {
             match port.read(&mut buf) {
                 Ok(0) => return Err(io::Error::new(ErrorKind::UnexpectedEof, "end of stream")),
                 Ok(_) => last = Instant::now(),
-                Err(e) if is_timeout(&e) => {
+                Err(e) if botlab_serial::is_transient(&e) => {
                     if last.elapsed() >= Duration::from_millis(quiet_ms) {
                         break;
                     }
@@ -536,7 +529,7 @@ impl Worker {
                         }
                     }
                 }),
-                Err(e) if is_timeout(&e) => {}
+                Err(e) if botlab_serial::is_transient(&e) => {}
                 Err(e) => return Err(format!("{name}: {e}")),
             }
         }

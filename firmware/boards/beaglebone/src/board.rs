@@ -17,7 +17,7 @@ use botlab_firmware::motor::{DualInputMotor, MotorConfig, PwmDirMotor};
 use botlab_firmware::params::ParamStore;
 use botlab_protocol::frame::max_frame_len;
 use botlab_protocol::{encode, HostDecoder, McuMsg, Telemetry, MCU_FRAME_MAX};
-use botlab_serial::{open_serial, SerialDevice};
+use botlab_serial::{is_transient, open_serial, SerialDevice};
 use linux_embedded_hal::{Delay, I2cdev};
 use postcard::experimental::max_size::MaxSize;
 
@@ -245,16 +245,7 @@ impl Uart {
                 0
             }
             Ok(n) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::TimedOut
-                        | io::ErrorKind::WouldBlock
-                        | io::ErrorKind::Interrupted
-                ) =>
-            {
-                0
-            }
+            Err(e) if is_transient(&e) => 0,
             Err(e) => {
                 self.lost(&e);
                 0
@@ -279,16 +270,7 @@ impl Uart {
             match p.write(&self.tx[sent..]) {
                 Ok(0) => break,
                 Ok(n) => sent += n,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::TimedOut
-                            | io::ErrorKind::WouldBlock
-                            | io::ErrorKind::Interrupted
-                    ) =>
-                {
-                    break
-                }
+                Err(e) if is_transient(&e) => break,
                 Err(e) => {
                     self.lost(&e);
                     return sent;

@@ -4,15 +4,20 @@
 
 use std::io;
 
-/// CLOCK_MONOTONIC now, ns.
-pub fn now_ns() -> u64 {
+/// `clock` now, ns.
+fn clock_ns(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: clock_gettime writes the timespec it is given.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    unsafe { libc::clock_gettime(clock, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// CLOCK_MONOTONIC now, ns.
+pub fn now_ns() -> u64 {
+    clock_ns(libc::CLOCK_MONOTONIC)
 }
 
 /// Sleeps until CLOCK_MONOTONIC reads `t_ns`, or a signal arrives (then returns early).
@@ -55,13 +60,7 @@ pub fn lock_memory() -> io::Result<()> {
 
 /// CPU time the process has used (user and system), ns.
 pub fn cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: as for `now_ns`.
-    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
 }
 
 /// Wake-up lateness, in 1 µs bins up to 100 ms (later ones in the last bin).

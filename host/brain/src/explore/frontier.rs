@@ -119,7 +119,8 @@ pub fn find(
     let mut probed = vec![u32::MAX; n];
     let opens = |id: u32, cells: &[Cell], probed: &mut Vec<u32>| -> bool {
         let mut q: VecDeque<Cell> = VecDeque::new();
-        for &c in cells {
+        // Queues the unknown 4-neighbours of `c` not yet probed for this frontier.
+        let mut enqueue = |c: Cell, q: &mut VecDeque<Cell>| {
             for &(dx, dy) in &N4 {
                 let m = (c.0 + dx, c.1 + dy);
                 if let Some(j) = idx(m) {
@@ -129,6 +130,9 @@ pub fn find(
                     }
                 }
             }
+        };
+        for &c in cells {
+            enqueue(c, &mut q);
         }
         let (mut seen, mut clear) = (0usize, false);
         while let Some(c) = q.pop_front() {
@@ -140,15 +144,7 @@ pub fn find(
             clear |= (-r..=r).all(|dy| {
                 (-r..=r).all(|dx| idx((c.0 + dx, c.1 + dy)).is_none_or(|j| grid.cells[j] <= 0))
             });
-            for &(dx, dy) in &N4 {
-                let m = (c.0 + dx, c.1 + dy);
-                if let Some(j) = idx(m) {
-                    if grid.cells[j] == 0 && probed[j] != id {
-                        probed[j] = id;
-                        q.push_back(m);
-                    }
-                }
-            }
+            enqueue(c, &mut q);
         }
         clear && seen >= cfg.min_unknown_cells
     };
