@@ -7,13 +7,13 @@ mod common;
 use std::time::{Duration, Instant};
 
 use botlab_protocol::{HostMsg, McuMsg, Params, Twist};
-use common::{board, eventually, handshake, scopeguard, start, stderr_of, Tree};
+use common::{board, eventually, handshake, start, stderr_of, Guard, Tree};
 
 #[test]
 fn outputs_stay_off_until_the_handshake_and_a_twist_reaches_the_pwm_files() {
     let tree = Tree::new("twist");
     let (child, mut host) = start(&tree, None);
-    let mut child = scopeguard(child);
+    let mut child = Guard(child);
     // Opened: every channel disabled, standby low, the period at 25 kHz (the core brakes at
     // rest, so the duty is the whole period, behind a disabled output).
     assert!(eventually(Duration::from_secs(10), || tree
@@ -98,7 +98,7 @@ fn outputs_stay_off_until_the_handshake_and_a_twist_reaches_the_pwm_files() {
 fn ticks_in_the_counter_files_come_back_as_odometry_across_the_wrap() {
     let tree = Tree::new("ticks");
     let (child, mut host) = start(&tree, None);
-    let mut child = scopeguard(child);
+    let mut child = Guard(child);
     handshake(&mut host);
     let first = host.telemetry(Duration::from_secs(5), |_| true);
     assert_eq!(first.ticks, [0, 0]);
@@ -142,7 +142,7 @@ fn ticks_in_the_counter_files_come_back_as_odometry_across_the_wrap() {
 fn after_a_kill_the_units_stop_command_leaves_pwm_disabled() {
     let tree = Tree::new("kill");
     let (child, mut host) = start(&tree, None);
-    let mut child = scopeguard(child);
+    let mut child = Guard(child);
     handshake(&mut host);
     assert!(eventually(Duration::from_secs(2), || tree.pwm(0, "enable") == "1"));
     // SIGKILL: the process cannot clean up; ExecStopPost runs `off`.

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use botlab::clock::WallClock;
 use botlab::link::{Link, LinkConfig, LinkState, Port, PortOpener};
 use botlab_protocol::{HostMsg, Params, Twist};
-use common::{eventually, scopeguard, start, Tree};
+use common::{eventually, start, Guard, Tree};
 use serialport::{SerialPort, TTYPort};
 
 /// The pty's master end, handed to the link once.
@@ -38,7 +38,7 @@ impl PortOpener for Master {
 fn the_pis_link_handshakes_sets_20_hz_telemetry_and_drives() {
     let tree = Tree::new("link");
     let (child, host) = start(&tree, None);
-    let _child = scopeguard(child);
+    let _child = Guard(child);
     let mut port = host.port;
     port.set_timeout(Duration::from_millis(2)).unwrap();
     let link = Link::start(

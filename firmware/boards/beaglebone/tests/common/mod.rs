@@ -223,10 +223,6 @@ pub fn stderr_of(child: &mut Child) -> (std::process::ExitStatus, String) {
 /// Kills the child when the test ends, however it ends.
 pub struct Guard(pub Child);
 
-pub fn scopeguard(c: Child) -> Guard {
-    Guard(c)
-}
-
 impl Guard {
     pub fn kill(&mut self) {
         let _ = self.0.kill();
