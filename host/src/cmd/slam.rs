@@ -12,7 +12,7 @@ use botlab::eval::truth;
 use botlab::logs::{self, lcm::LcmConfig, tum, Event};
 use botlab::map::parse_botlab_map;
 use botlab::slam::mcl::SensorKind;
-use botlab::slam::{Mode, Slam, SlamConfig};
+use botlab::slam::{GraphConfig, GraphSlam, Mode, Slam, SlamConfig};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Sensor {
@@ -27,10 +27,14 @@ pub enum Sensor {
 pub enum ModeArg {
     /// Map from the log's reference poses.
     Map,
-    /// Localise in a given map.
+    /// Localise in a given map (MCL).
     Localize,
-    /// Map and localise.
+    /// The particle filter against the map built so far (MCL plus mapping; what the
+    /// missions run).
     Full,
+    /// Graph SLAM: submaps, correlative scan matching, loop closure, sparse pose
+    /// adjustment (better on Intel, not yet on ACES: see README).
+    Graph,
     /// Odometry only.
     Odometry,
 }
@@ -40,7 +44,7 @@ impl From<ModeArg> for Mode {
         match m {
             ModeArg::Map => Mode::Map,
             ModeArg::Localize => Mode::Localize,
-            ModeArg::Full => Mode::Full,
+            ModeArg::Full | ModeArg::Graph => Mode::Full,
             ModeArg::Odometry => Mode::Odometry,
         }
     }
@@ -99,6 +103,19 @@ pub struct SlamArgs {
     /// model).
     #[arg(long, allow_hyphen_values = true, value_parser = super::num::finite_f32)]
     lost_below: Option<f32>,
+    /// Graph SLAM (`graph`): no loop closure, the front end alone.
+    #[arg(long)]
+    no_loop_closure: bool,
+    /// Graph SLAM: the least score of a loop closure (mean likelihood of the scan's points,
+    /// 0 to 1).
+    #[arg(long, value_parser = |s: &str| super::num::in_range(s, 0.0, 1.0))]
+    loop_min_score: Option<f64>,
+    /// Graph SLAM: the loop-closure search's half-width, m (0.1 to 20).
+    #[arg(long, value_parser = |s: &str| super::num::in_range(s, 0.1, 20.0))]
+    loop_window: Option<f64>,
+    /// Graph SLAM: nodes a submap takes before the next starts (2 to 1000).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(2..=1000))]
+    submap_nodes: Option<u16>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -124,6 +141,12 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     let mode = Mode::from(a.mode);
     if mode == Mode::Localize && map.is_none() {
         bail!("--mode localize needs --map");
+    }
+    if a.mode == ModeArg::Graph {
+        if a.map.is_some() {
+            bail!("--mode graph builds its map from nothing; give --mode full to continue a map, or --mode localize to localise in one");
+        }
+        return run_graph(&a, &log);
     }
     let kind = match a.sensor {
         Sensor::Endpoint => SensorKind::Endpoint,
@@ -237,6 +260,117 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
             slam.stats.lost,
             slam.stats.relocalized,
             a.out.display()
+        );
+        if let Some(r) = vs_reference {
+            println!(
+                "vs the log's reference ({} poses): distance {:.3} +- {:.3} m (max {:.3}), angle {:.3} +- {:.3} rad, ATE {:.3} m",
+                r.poses, r.distance_error_m.mean, r.distance_error_m.std, r.distance_error_m.max, r.angle_error_rad.mean, r.angle_error_rad.std, r.ate_m
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The log's span, s (the readers bound every time, so the difference is exact).
+fn span_s(log: &logs::Log) -> f64 {
+    match (log.events.first(), log.events.last()) {
+        (Some(f), Some(l)) => l.t_us().saturating_sub(f.t_us()).max(0) as f64 * 1e-6,
+        _ => 0.0,
+    }
+}
+
+/// `--mode graph`: graph SLAM.
+fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
+    let config = GraphConfig {
+        mapping: botlab::slam::MappingConfig {
+            hit: a.hit,
+            miss: a.miss,
+            ..botlab::slam::MappingConfig::default()
+        },
+        ..GraphConfig::default()
+    };
+    let mut config = config;
+    if a.no_loop_closure {
+        config.loop_every = usize::MAX;
+    }
+    if let Some(v) = a.loop_min_score {
+        config.loop_min_score = v;
+    }
+    if let Some(v) = a.loop_window {
+        config.loop_window.xy_m = v;
+    }
+    if let Some(v) = a.submap_nodes {
+        config.nodes_per_submap = usize::from(v);
+    }
+    let started = Instant::now();
+    let mut slam =
+        GraphSlam::new(config, None).with_clock(move || started.elapsed().as_micros() as u64);
+    let mut rec = botlab::logs::recorder::Recorder::new();
+    let start = Instant::now();
+    for e in &log.events {
+        slam.process(e);
+        rec.input(e);
+        if let Event::Scan(s) = e {
+            if let Some(p) = slam.estimate() {
+                rec.slam_pose(&botlab::geometry::Stamped {
+                    t_us: s.t_us,
+                    pose: p,
+                });
+            }
+        }
+    }
+    slam.finish();
+    let trajectory = slam.trajectory();
+    let wall_s = start.elapsed().as_secs_f64();
+    super::write_file(&a.out, "trajectory.tum", tum::write(&trajectory).as_bytes())?;
+    super::write_file(&a.out, "run.mcap", &rec.finish())?;
+    if let Some(g) = slam.map() {
+        super::write_map(&a.out, &g)?;
+        let name = a.log.file_name().map_or_else(
+            || a.log.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        let reference = log.reference();
+        let pic = super::Picture {
+            title: format!(
+                "slam on {name}: {} scans, {} nodes, {} loop closures",
+                slam.stats.scans, slam.stats.nodes, slam.stats.loop_closures
+            ),
+            slam: &trajectory,
+            reference: Some((&reference, "the log's reference")),
+            frontiers: None,
+            home: None,
+        };
+        super::write_file(&a.out, "map.png", &super::map_png(&g, &pic))?;
+    }
+    let span = span_s(log);
+    let reference = log.reference();
+    let vs_reference = (!reference.is_empty())
+        .then(|| truth::evaluate(&trajectory, &reference, 1.0))
+        .filter(|r| r.poses > 0);
+    let solve = &slam.stats.solve_us;
+    let solve_mean_ms = solve.iter().sum::<u64>() as f64 / solve.len().max(1) as f64 * 1e-3;
+    let solve_max_ms = solve.iter().copied().max().unwrap_or(0) as f64 * 1e-3;
+    let summary = serde_json::json!({
+        "log": a.log.display().to_string(),
+        "mode": "graph",
+        "seed": a.seed,
+        "stats": slam.stats,
+        "solve_mean_ms": solve_mean_ms,
+        "solve_max_ms": solve_max_ms,
+        "log_seconds": span,
+        "wall_seconds": wall_s,
+        "realtime_factor": span / wall_s.max(1e-9),
+        "vs_reference": vs_reference,
+        "out": a.out.display().to_string(),
+    });
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let st = &slam.stats;
+        println!(
+            "{} scans in {:.2} s ({:.0}x real time); {} nodes, {} submaps, {} loop closures of {} searches; {} optimisations, {:.1} ms each on average (max {:.1}); wrote {}",
+            st.scans, wall_s, span / wall_s.max(1e-9), st.nodes, st.submaps, st.loop_closures, st.loop_searches, st.optimisations, solve_mean_ms, solve_max_ms, a.out.display()
         );
         if let Some(r) = vs_reference {
             println!(

@@ -1,6 +1,7 @@
 //! SLAM: occupancy-grid mapping and Monte Carlo localisation (the BotLab report's section
 //! II-B), with lidar odometry and global localisation.
 
+pub mod graph;
 pub mod mapping;
 pub mod mcl;
 pub mod scan;
@@ -8,6 +9,7 @@ pub mod scan_match;
 pub mod system;
 
 pub use crate::geometry::{Pose, Stamped};
+pub use graph::{GraphConfig, GraphSlam, GraphStats};
 pub use mapping::{Mapper, MappingConfig};
 pub use scan::{Beam, LaserScan};
 pub use system::{Mode, Slam, SlamConfig, SlamStats};

@@ -1,0 +1,593 @@
+//! Graph SLAM (Hess et al. 2016, "Real-time loop closure in 2D lidar SLAM", in outline):
+//!
+//! - **local SLAM**: each scan is matched against the older of two active submaps by
+//!   correlative scan matching (branch and bound over max-pooled likelihood fields, then
+//!   Gauss-Newton below a cell), starting from the odometry's prediction; scans that moved
+//!   far enough become nodes and go into both active submaps;
+//! - **loop closure**: nodes are searched against finished submaps within a radius by
+//!   branch and bound over a wide window; a match scoring above a threshold becomes an edge;
+//! - **the back end**: sparse pose adjustment ([`optimizer`]) every few nodes, loop closures
+//!   under a Huber kernel; the map is rebuilt from the optimised nodes at the end.
+//!
+//! Deterministic: no randomness, no threads; the same events and configuration give the
+//! same trajectory, bit for bit.
+
+pub mod matcher;
+pub mod optimizer;
+pub mod submap;
+
+use botlab_map::OccupancyGrid;
+
+use super::mapping::{Mapper, MappingConfig};
+use super::scan::{deskewed_endpoints, LaserScan};
+use super::Input;
+use crate::geometry::{pose_at, Pose, Stamped};
+use matcher::{covariance, levels_for, refine, search, Window};
+use optimizer::{Edge, Kernel, Optimizer};
+use submap::{Pooled, Submap};
+
+/// Everything graph SLAM is tuned by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraphConfig {
+    /// Submap cell size, m.
+    pub resolution_m: f64,
+    /// Width of the likelihood field around each hit, m.
+    pub sigma_m: f64,
+    /// Nodes a submap takes before the next one starts (it takes twice as many in all).
+    pub nodes_per_submap: usize,
+    /// Beams shorter than this are dropped, m.
+    pub min_range_m: f32,
+    /// Beams longer than this are left out of matching and submaps, m.
+    pub max_range_m: f32,
+    /// A new node after this much motion since the last (m, rad) or this long (us).
+    pub node_every: (f64, f64, i64),
+    /// Local matching's window around the odometry's prediction.
+    pub local_window: Window,
+    /// Local matching's window when the odometry jumped.
+    pub glitch_window: Window,
+    /// Local refinement's pull towards the odometry's prediction (per m, per rad; on the
+    /// Intel log any pull made the front end drift more).
+    pub local_prior: (f64, f64),
+    /// Loop closure: submaps whose centre is within this of the node, m.
+    pub loop_radius_m: f64,
+    /// Loop closure's widest window around the node's estimate.
+    pub loop_window: Window,
+    /// Loop closure's narrowest window (for a submap just left behind); the window widens
+    /// with the distance travelled since the submap by `loop_window_growth` (m per m, rad
+    /// per m), as the drift does.
+    pub loop_window_min: Window,
+    /// See `loop_window_min`.
+    pub loop_window_growth: (f64, f64),
+    /// Loop closure searches with points at least this far apart (in firing order), m.
+    pub loop_point_spacing_m: f64,
+    /// Loop closure searches with points out to this range, m.
+    pub loop_max_range_m: f64,
+    /// Loop closure: the most submaps searched per node (the nearest).
+    pub loop_submaps_per_node: usize,
+    /// Loop closure: the least score accepted.
+    pub loop_min_score: f64,
+    /// Loop closure: the fewest points a scan must have.
+    pub loop_min_points: usize,
+    /// Loop closure: search every this many nodes.
+    pub loop_every: usize,
+    /// Optimise every this many nodes (when there are new loop closures).
+    pub optimise_every: usize,
+    /// Levenberg-Marquardt iterations per optimisation.
+    pub iterations: usize,
+    /// Information of a node's pose in its submaps (x, y, theta).
+    pub local_information: [f64; 3],
+    /// Information of a loop closure.
+    pub loop_information: [f64; 3],
+    /// Loop closures' robust kernel. Huber: a true closure after a long loop is many
+    /// standard deviations from the estimate, and a redescending kernel (DCS) would drop it.
+    pub kernel: Kernel,
+    /// Odometry faster than this is a glitch and is not used for the prediction, m/s.
+    pub max_speed_m_s: f64,
+    /// The most cells one submap may hold.
+    pub max_submap_cells: usize,
+    /// Finished submaps whose pooled fields are kept for loop closure.
+    pub pooled_cache: usize,
+    /// The map rebuilt at the end.
+    pub mapping: MappingConfig,
+}
+
+impl Default for GraphConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: 0.05,
+            sigma_m: 0.05,
+            nodes_per_submap: 35,
+            min_range_m: 0.15,
+            max_range_m: 30.0,
+            node_every: (0.1, 0.1, 5_000_000),
+            local_window: Window {
+                xy_m: 0.15,
+                theta_rad: 0.15,
+                penalty: (0.0, 0.0),
+            },
+            glitch_window: Window {
+                xy_m: 0.5,
+                theta_rad: 0.6,
+                penalty: (0.0, 0.0),
+            },
+            local_prior: (0.0, 0.0),
+            loop_radius_m: 7.0,
+            loop_window: Window {
+                xy_m: 4.0,
+                theta_rad: 0.5,
+                penalty: (0.0, 0.0),
+            },
+            loop_window_min: Window {
+                xy_m: 0.3,
+                theta_rad: 0.1,
+                penalty: (0.0, 0.0),
+            },
+            loop_window_growth: (0.05, 0.01),
+            loop_point_spacing_m: 0.1,
+            loop_max_range_m: 30.0,
+            loop_submaps_per_node: 3,
+            loop_min_score: 0.55,
+            loop_min_points: 40,
+            loop_every: 3,
+            optimise_every: 30,
+            iterations: 10,
+            local_information: [1e4, 1e4, 1e5],
+            loop_information: [1e4, 1e4, 1e5],
+            kernel: Kernel::Huber(10.0),
+            max_speed_m_s: 2.0,
+            max_submap_cells: 16 << 20,
+            pooled_cache: 16,
+            mapping: MappingConfig::default(),
+        }
+    }
+}
+
+/// Counts and timings.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct GraphStats {
+    /// Scans processed.
+    pub scans: usize,
+    /// Scans skipped (no odometry around them yet).
+    pub skipped: usize,
+    /// Nodes.
+    pub nodes: usize,
+    /// Submaps.
+    pub submaps: usize,
+    /// Loop-closure searches run.
+    pub loop_searches: usize,
+    /// Loop closures accepted.
+    pub loop_closures: usize,
+    /// Optimisations run.
+    pub optimisations: usize,
+    /// Time each optimisation took, us (from the injected clock; empty without one).
+    pub solve_us: Vec<u64>,
+    /// Odometry glitches (implausible speed) not used for the prediction.
+    pub odometry_glitches: usize,
+}
+
+struct Node {
+    pose: Pose,
+    /// Distance travelled from the first node, m (from the local estimates).
+    travelled: f64,
+    t_us: i64,
+    scan: LaserScan,
+    /// Odometry motion from the scan's first beam to its last.
+    skew: Pose,
+}
+
+/// One pose per scan: relative to a node, so it follows the node when the graph moves.
+struct TrajectoryEntry {
+    t_us: i64,
+    node: usize,
+    relative: Pose,
+}
+
+/// Graph SLAM over a stream of [`Input`]s.
+pub struct GraphSlam {
+    /// Configuration.
+    pub config: GraphConfig,
+    /// Counts.
+    pub stats: GraphStats,
+    odometry: Vec<Stamped>,
+    reference: Vec<Stamped>,
+    nodes: Vec<Node>,
+    submaps: Vec<Submap>,
+    pooled: Vec<(usize, Pooled)>,
+    /// Per submap: its last node.
+    submap_last_node: Vec<usize>,
+    local_pooled: Option<(usize, usize, Pooled)>,
+    edges: Vec<Edge>,
+    loops_pending: usize,
+    optimizer: Optimizer,
+    /// The estimate at the last scan and that scan's odometry (time, pose).
+    last: Option<(Pose, i64, Pose)>,
+    start: Option<Pose>,
+    origin: Option<Pose>,
+    trajectory: Vec<TrajectoryEntry>,
+    clock: Option<Box<dyn FnMut() -> u64>>,
+}
+
+impl std::fmt::Debug for GraphSlam {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraphSlam")
+            .field("config", &self.config)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl GraphSlam {
+    /// Graph SLAM starting at `start` (or at the log's first reference pose, or the origin).
+    pub fn new(config: GraphConfig, start: Option<Pose>) -> Self {
+        Self {
+            config,
+            stats: GraphStats::default(),
+            odometry: Vec::new(),
+            reference: Vec::new(),
+            nodes: Vec::new(),
+            submaps: Vec::new(),
+            pooled: Vec::new(),
+            submap_last_node: Vec::new(),
+            local_pooled: None,
+            edges: Vec::new(),
+            loops_pending: 0,
+            optimizer: Optimizer::default(),
+            last: None,
+            start,
+            origin: None,
+            trajectory: Vec::new(),
+            clock: None,
+        }
+    }
+
+    /// Times the back end with `clock` (microseconds, monotonic): the figures go to
+    /// [`GraphStats::solve_us`] and change nothing else.
+    pub fn with_clock(mut self, clock: impl FnMut() -> u64 + 'static) -> Self {
+        self.clock = Some(Box::new(clock));
+        self
+    }
+
+    /// Feeds one event (in time order).
+    pub fn process(&mut self, event: &Input) {
+        match event {
+            Input::Odometry(s) => self.odometry.push(*s),
+            Input::Reference(s) => self.reference.push(*s),
+            Input::Scan(scan) => self.scan(scan),
+        }
+    }
+
+    fn scan(&mut self, scan: &LaserScan) {
+        let (t0, t1) = scan.span_us();
+        let (Some(o0), Some(o1)) = (pose_at(&self.odometry, t0), pose_at(&self.odometry, t1))
+        else {
+            self.stats.skipped += 1;
+            return;
+        };
+        if self.odometry.first().is_none_or(|o| o.t_us > t1) {
+            self.stats.skipped += 1;
+            return;
+        }
+        let c = self.config;
+        let points: Vec<(f64, f64)> =
+            deskewed_endpoints(scan, &o0, &o1, c.min_range_m, c.mapping.surface_depth_m)
+                .into_iter()
+                .filter(|p| p.0.hypot(p.1) <= c.max_range_m)
+                .map(|(x, y)| (f64::from(x), f64::from(y)))
+                .collect();
+        let skew = o1.between(&o0);
+        self.stats.scans += 1;
+        let Some((last_pose, last_t, last_odom)) = self.last else {
+            // The first scan: the start pose, from the reference at the first odometry.
+            let first = self.odometry[0];
+            let start = self
+                .start
+                .or_else(|| {
+                    pose_at(&self.reference, first.t_us).filter(|_| !self.reference.is_empty())
+                })
+                .unwrap_or_default();
+            let origin = *self.origin.get_or_insert(first.pose);
+            let pose = start.compose(&origin.between(&o1));
+            self.add_node(pose, scan, skew, &points);
+            self.last = Some((pose, t1, o1));
+            return;
+        };
+        let d = last_odom.between(&o1);
+        let dt = ((t1 - last_t) as f64 * 1e-6).max(0.1);
+        let pose = if d.x.hypot(d.y) / dt > c.max_speed_m_s {
+            // The odometry jumped (a glitch, or motion logged late after a gap): match from
+            // where the robot was and from where the odometry says, wider, and keep the
+            // better fit.
+            self.stats.odometry_glitches += 1;
+            let turn = last_pose.compose(&Pose::new(0.0, 0.0, d.theta));
+            let mut best = self.track(last_pose, &points, &c.glitch_window);
+            for from in [turn, last_pose.compose(&d)] {
+                let m = self.track(from, &points, &c.glitch_window);
+                if m.1 > best.1 {
+                    best = m;
+                }
+            }
+            best.0
+        } else {
+            self.track(last_pose.compose(&d), &points, &c.local_window)
+                .0
+        };
+        self.last = Some((pose, t1, o1));
+        let (node_pose, node_t) = {
+            let n = self.nodes.last().expect("a node");
+            (n.pose, n.t_us)
+        };
+        let moved = node_pose.between(&pose);
+        let (dmin, amin, tmax) = c.node_every;
+        if moved.x.hypot(moved.y) >= dmin || moved.theta.abs() >= amin || scan.t_us - node_t >= tmax
+        {
+            self.add_node(pose, scan, skew, &points);
+        } else {
+            self.trajectory.push(TrajectoryEntry {
+                t_us: scan.t_us,
+                node: self.nodes.len() - 1,
+                relative: moved,
+            });
+        }
+    }
+
+    /// The scan's pose (and its score) by matching against the older active submap.
+    fn track(&mut self, prediction: Pose, points: &[(f64, f64)], window: &Window) -> (Pose, f64) {
+        let c = self.config;
+        let Some(k) = self.submaps.iter().position(|s| !s.finished) else {
+            return (prediction, 0.0);
+        };
+        if points.len() < 3 {
+            return (prediction, 0.0);
+        }
+        let s = &self.submaps[k];
+        let anchor = self.nodes[s.anchor].pose;
+        let levels = levels_for(window.xy_m, c.resolution_m);
+        if self
+            .local_pooled
+            .as_ref()
+            .is_none_or(|(id, n, p)| *id != k || *n != s.nodes || p.levels() < levels)
+        {
+            self.local_pooled = Some((k, s.nodes, Pooled::new(&s.field, levels)));
+        }
+        let Some((_, _, pooled)) = self.local_pooled.as_ref() else {
+            return (prediction, 0.0);
+        };
+        let guess = anchor.between(&prediction);
+        let Some(m) = search(&s.field, pooled, points, &guess, window, 0.0) else {
+            return (prediction, 0.0);
+        };
+        let fine = refine(&s.field, points, &m.pose, &guess, c.local_prior);
+        (anchor.compose(&fine.pose), fine.score)
+    }
+
+    fn add_node(&mut self, pose: Pose, scan: &LaserScan, skew: Pose, points: &[(f64, f64)]) {
+        let c = self.config;
+        let id = self.nodes.len();
+        let travelled = self
+            .nodes
+            .last()
+            .map_or(0.0, |n| n.travelled + n.pose.distance(&pose));
+        self.nodes.push(Node {
+            pose,
+            travelled,
+            t_us: scan.t_us,
+            scan: scan.clone(),
+            skew,
+        });
+        self.stats.nodes = self.nodes.len();
+        self.trajectory.push(TrajectoryEntry {
+            t_us: scan.t_us,
+            node: id,
+            relative: Pose::default(),
+        });
+        // Two active submaps: a new one when the newest has taken its share; the older
+        // finishes when it has twice that.
+        let newest = self.submaps.iter().rposition(|s| !s.finished);
+        if newest.is_none_or(|k| self.submaps[k].nodes >= c.nodes_per_submap) {
+            self.submaps.push(Submap::new(id, c.resolution_m));
+            self.submap_last_node.push(id);
+            self.stats.submaps = self.submaps.len();
+        }
+        let pts: Vec<(f32, f32)> = points.iter().map(|&(x, y)| (x as f32, y as f32)).collect();
+        for k in 0..self.submaps.len() {
+            if self.submaps[k].finished {
+                continue;
+            }
+            let anchor = self.submaps[k].anchor;
+            let local = self.nodes[anchor].pose.between(&pose);
+            self.submaps[k].insert(&local, &pts, c.sigma_m, c.max_submap_cells);
+            self.submap_last_node[k] = id;
+            if anchor != id {
+                self.edges.push(Edge {
+                    from: anchor,
+                    to: id,
+                    measured: local,
+                    information: c.local_information,
+                    kernel: None,
+                });
+            }
+            if self.submaps[k].nodes >= 2 * c.nodes_per_submap {
+                self.submaps[k].finished = true;
+            }
+        }
+        if id.is_multiple_of(c.loop_every.max(1)) {
+            self.close_loops(id, points);
+        }
+        if self.loops_pending > 0 && id.is_multiple_of(c.optimise_every.max(1)) {
+            self.optimise(c.iterations);
+        }
+    }
+
+    /// Searches finished submaps near node `id` and adds the matches as edges.
+    fn close_loops(&mut self, id: usize, points: &[(f64, f64)]) {
+        let c = self.config;
+        let pose = self.nodes[id].pose;
+        let all = points;
+        let points = thin(points, c.loop_point_spacing_m, c.loop_max_range_m);
+        let points = &points[..];
+        if points.len() < c.loop_min_points {
+            return;
+        }
+        // The nearest finished submaps within the radius, nearest first.
+        let mut near: Vec<(f64, usize)> = self
+            .submaps
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.finished)
+            .map(|(k, s)| {
+                let a = self.nodes[s.anchor].pose;
+                let centre = a.compose(&Pose::new(s.centre.0, s.centre.1, 0.0));
+                (centre.distance(&pose), k)
+            })
+            .filter(|(d, _)| *d <= c.loop_radius_m)
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near.truncate(c.loop_submaps_per_node.max(1));
+        for (_, k) in near {
+            let s = &self.submaps[k];
+            let anchor = self.nodes[s.anchor].pose;
+            let since = self.nodes[id].travelled - self.nodes[self.submap_last_node[k]].travelled;
+            let window = Window {
+                penalty: c.loop_window.penalty,
+                xy_m: (c.loop_window_min.xy_m + c.loop_window_growth.0 * since)
+                    .min(c.loop_window.xy_m),
+                theta_rad: (c.loop_window_min.theta_rad + c.loop_window_growth.1 * since)
+                    .min(c.loop_window.theta_rad),
+            };
+            let levels = levels_for(window.xy_m, c.resolution_m);
+            self.stats.loop_searches += 1;
+            // Any cached pooling with at least the levels needed serves (a higher top level
+            // only starts the search coarser).
+            match self
+                .pooled
+                .iter()
+                .position(|(i, p)| *i == k && p.levels() >= levels)
+            {
+                Some(at) => {
+                    let hit = self.pooled.remove(at);
+                    self.pooled.push(hit);
+                }
+                None => {
+                    self.pooled.retain(|(i, _)| *i != k);
+                    if self.pooled.len() >= c.pooled_cache.max(1) {
+                        self.pooled.remove(0);
+                    }
+                    self.pooled.push((k, Pooled::new(&s.field, levels)));
+                }
+            }
+            let Some((_, pooled)) = self.pooled.last() else {
+                continue;
+            };
+            let guess = anchor.between(&pose);
+            let Some(m) = search(&s.field, pooled, points, &guess, &window, c.loop_min_score)
+            else {
+                continue;
+            };
+            // Refined with every point.
+            let fine = refine(&s.field, all, &m.pose, &m.pose, (0.0, 0.0));
+            // The geometric check: refinement stays near the match and keeps its score.
+            if fine.score < c.loop_min_score || fine.pose.distance(&m.pose) > 2.0 * c.resolution_m {
+                continue;
+            }
+            let _ = covariance;
+            self.edges.push(Edge {
+                from: s.anchor,
+                to: id,
+                measured: fine.pose,
+                information: c.loop_information,
+                kernel: Some(c.kernel),
+            });
+            self.stats.loop_closures += 1;
+            self.loops_pending += 1;
+        }
+    }
+
+    fn optimise(&mut self, iterations: usize) {
+        let t0 = self.clock.as_mut().map(|c| c());
+        let mut poses: Vec<Pose> = self.nodes.iter().map(|n| n.pose).collect();
+        let before = poses.last().copied();
+        self.optimizer.optimise(&mut poses, &self.edges, iterations);
+        for (n, p) in self.nodes.iter_mut().zip(&poses) {
+            n.pose = *p;
+        }
+        // The estimate moves with the last node.
+        if let (Some(b), Some(a), Some(last)) = (before, poses.last(), self.last.as_mut()) {
+            last.0 = a.compose(&b.between(&last.0));
+        }
+        self.loops_pending = 0;
+        self.stats.optimisations += 1;
+        if let (Some(t0), Some(c)) = (t0, self.clock.as_mut()) {
+            self.stats.solve_us.push(c().saturating_sub(t0));
+        }
+    }
+
+    /// Ends the run: a last optimisation if loop closures came since the previous one.
+    pub fn finish(&mut self) {
+        if self.loops_pending > 0 {
+            self.optimise(self.config.iterations * 3);
+        }
+    }
+
+    /// One pose per processed scan, at the scan's time, from the graph as it stands.
+    pub fn trajectory(&self) -> Vec<Stamped> {
+        self.trajectory
+            .iter()
+            .map(|e| Stamped {
+                t_us: e.t_us,
+                pose: self.nodes[e.node].pose.compose(&e.relative),
+            })
+            .collect()
+    }
+
+    /// The estimate at the last scan.
+    pub fn estimate(&self) -> Option<Pose> {
+        self.last.map(|l| l.0)
+    }
+
+    /// The nodes' poses.
+    pub fn node_poses(&self) -> Vec<Stamped> {
+        self.nodes
+            .iter()
+            .map(|n| Stamped {
+                t_us: n.t_us,
+                pose: n.pose,
+            })
+            .collect()
+    }
+
+    /// The loop-closure edges (from, to), for pictures.
+    pub fn loop_edges(&self) -> Vec<(Pose, Pose)> {
+        self.edges
+            .iter()
+            .filter(|e| e.kernel.is_some())
+            .map(|e| (self.nodes[e.from].pose, self.nodes[e.to].pose))
+            .collect()
+    }
+
+    /// The occupancy grid from every node's scan at its optimised pose.
+    pub fn map(&self) -> Option<OccupancyGrid> {
+        let first = self.nodes.first()?;
+        let mut m = Mapper::new(self.config.mapping, (first.pose.x, first.pose.y));
+        for n in &self.nodes {
+            m.update(&n.scan, &n.pose.compose(&n.skew), &n.pose);
+        }
+        Some(m.grid)
+    }
+}
+
+/// Points at least `spacing` apart in firing order and within `max_range` of the robot.
+fn thin(points: &[(f64, f64)], spacing: f64, max_range: f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(points.len());
+    for &p in points {
+        if p.0.hypot(p.1) > max_range {
+            continue;
+        }
+        if out
+            .last()
+            .is_none_or(|q| (p.0 - q.0).hypot(p.1 - q.1) >= spacing)
+        {
+            out.push(p);
+        }
+    }
+    out
+}

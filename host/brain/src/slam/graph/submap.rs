@@ -1,0 +1,342 @@
+//! Submaps: a likelihood field built from the hits of a run of scans, in the frame of the
+//! submap's first node, and the max-pooled copies of it that branch and bound searches.
+//!
+//! Each hit raises the cells around it to `exp(-d^2 / 2 sigma^2)` of their distance `d` to
+//! the hit's exact position (a maximum, so the field is the Gaussian of the distance to the
+//! nearest hit, cut at three sigma). Bilinear interpolation of it is smooth enough for
+//! Gauss-Newton refinement below a cell.
+
+use crate::geometry::Pose;
+
+/// The field's largest value (a point exactly on a hit).
+pub const FIELD_MAX: u16 = u16::MAX;
+
+/// A grid of field values, growing as hits land outside it.
+#[derive(Debug, Clone)]
+pub struct Field {
+    /// Cell size, m.
+    pub resolution: f64,
+    /// World (submap frame) position of cell (0, 0)'s corner, m.
+    pub origin: (f64, f64),
+    /// Cells along x and y.
+    pub size: (usize, usize),
+    /// Row-major values, 0 (nothing near) to [`FIELD_MAX`] (on a hit).
+    pub cells: Vec<u16>,
+}
+
+impl Field {
+    /// An empty field around `centre`.
+    pub fn new(resolution: f64, centre: (f64, f64)) -> Self {
+        Self {
+            resolution,
+            origin: (centre.0 - 1.0, centre.1 - 1.0),
+            size: ((2.0 / resolution) as usize, (2.0 / resolution) as usize),
+            cells: vec![0; ((2.0 / resolution) as usize).pow(2)],
+        }
+    }
+
+    /// The value of cell (i, j), 0 outside.
+    #[inline]
+    pub fn at(&self, i: i64, j: i64) -> u16 {
+        if i < 0 || j < 0 || i >= self.size.0 as i64 || j >= self.size.1 as i64 {
+            return 0;
+        }
+        self.cells[j as usize * self.size.0 + i as usize]
+    }
+
+    /// The cell holding point (x, y), as signed indices.
+    #[inline]
+    pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
+        (
+            ((x - self.origin.0) / self.resolution).floor() as i64,
+            ((y - self.origin.1) / self.resolution).floor() as i64,
+        )
+    }
+
+    /// The field at (x, y) by bicubic (Catmull-Rom) interpolation between cell centres,
+    /// about 0..1, and its gradient (per m). Bilinear interpolation would be flat between
+    /// the two centres either side of a wall, so a pose could slide half a cell for free.
+    #[inline]
+    pub fn interpolate(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let u = (x - self.origin.0) / self.resolution - 0.5;
+        let v = (y - self.origin.1) / self.resolution - 0.5;
+        let (i, j) = (u.floor(), v.floor());
+        let (tu, tv) = (u - i, v - j);
+        let (i, j) = (i as i64, j as i64);
+        let weights = |t: f64| {
+            let (t2, t3) = (t * t, t * t * t);
+            (
+                [
+                    0.5 * (-t + 2.0 * t2 - t3),
+                    0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
+                    0.5 * (t + 4.0 * t2 - 3.0 * t3),
+                    0.5 * (-t2 + t3),
+                ],
+                [
+                    0.5 * (-1.0 + 4.0 * t - 3.0 * t2),
+                    0.5 * (-10.0 * t + 9.0 * t2),
+                    0.5 * (1.0 + 8.0 * t - 9.0 * t2),
+                    0.5 * (-2.0 * t + 3.0 * t2),
+                ],
+            )
+        };
+        let (wu, du) = weights(tu);
+        let (wv, dv) = weights(tv);
+        let (mut val, mut gu, mut gv) = (0.0, 0.0, 0.0);
+        for b in 0..4 {
+            let (mut row, mut drow) = (0.0, 0.0);
+            for a in 0..4 {
+                let q = f64::from(self.at(i + a as i64 - 1, j + b as i64 - 1));
+                row += wu[a] * q;
+                drow += du[a] * q;
+            }
+            val += wv[b] * row;
+            gu += wv[b] * drow;
+            gv += dv[b] * row;
+        }
+        let s = 1.0 / f64::from(FIELD_MAX);
+        (val * s, gu * s / self.resolution, gv * s / self.resolution)
+    }
+
+    /// Grows the grid (with a margin) so that the box `lo..hi` fits; false when that would
+    /// pass `max_cells`.
+    fn fit(&mut self, lo: (f64, f64), hi: (f64, f64), max_cells: usize) -> bool {
+        let (i0, j0) = self.cell_of(lo.0, lo.1);
+        let (i1, j1) = self.cell_of(hi.0, hi.1);
+        if i0 >= 0 && j0 >= 0 && i1 < self.size.0 as i64 && j1 < self.size.1 as i64 {
+            return true;
+        }
+        let margin = (2.0 / self.resolution) as i64;
+        let ni0 = i0.min(0) - if i0 < 0 { margin } else { 0 };
+        let nj0 = j0.min(0) - if j0 < 0 { margin } else { 0 };
+        let ni1 =
+            i1.max(self.size.0 as i64 - 1) + if i1 >= self.size.0 as i64 { margin } else { 0 };
+        let nj1 =
+            j1.max(self.size.1 as i64 - 1) + if j1 >= self.size.1 as i64 { margin } else { 0 };
+        let (w, h) = ((ni1 - ni0 + 1) as usize, (nj1 - nj0 + 1) as usize);
+        if w.saturating_mul(h) > max_cells {
+            return false;
+        }
+        let mut cells = vec![0u16; w * h];
+        let (di, dj) = ((-ni0) as usize, (-nj0) as usize);
+        for j in 0..self.size.1 {
+            let src = &self.cells[j * self.size.0..(j + 1) * self.size.0];
+            let at = (j + dj) * w + di;
+            cells[at..at + self.size.0].copy_from_slice(src);
+        }
+        self.origin = (
+            self.origin.0 + ni0 as f64 * self.resolution,
+            self.origin.1 + nj0 as f64 * self.resolution,
+        );
+        self.size = (w, h);
+        self.cells = cells;
+        true
+    }
+
+    /// Raises the field around each hit (points in this field's frame); false (and nothing
+    /// changed) when the grid would pass `max_cells`.
+    pub fn add_hits(&mut self, hits: &[(f64, f64)], sigma: f64, max_cells: usize) -> bool {
+        if hits.is_empty() {
+            return true;
+        }
+        let reach = 3.0 * sigma;
+        let (mut lo, mut hi) = (hits[0], hits[0]);
+        for &(x, y) in hits {
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        }
+        if !self.fit(
+            (lo.0 - reach, lo.1 - reach),
+            (hi.0 + reach, hi.1 + reach),
+            max_cells,
+        ) {
+            return false;
+        }
+        let k = (reach / self.resolution).ceil() as i64;
+        let inv = 1.0 / (2.0 * sigma * sigma);
+        let r = self.resolution;
+        for &(x, y) in hits {
+            let (ci, cj) = self.cell_of(x, y);
+            for j in (cj - k).max(0)..=(cj + k).min(self.size.1 as i64 - 1) {
+                let cy = self.origin.1 + (j as f64 + 0.5) * r;
+                for i in (ci - k).max(0)..=(ci + k).min(self.size.0 as i64 - 1) {
+                    let cx = self.origin.0 + (i as f64 + 0.5) * r;
+                    let d2 = (cx - x).powi(2) + (cy - y).powi(2);
+                    if d2 > reach * reach {
+                        continue;
+                    }
+                    let v = ((-d2 * inv).exp() * f64::from(FIELD_MAX)) as u16;
+                    let c = &mut self.cells[j as usize * self.size.0 + i as usize];
+                    *c = (*c).max(v);
+                }
+            }
+        }
+        true
+    }
+}
+
+/// A submap.
+#[derive(Debug, Clone)]
+pub struct Submap {
+    /// The node whose pose is this submap's frame.
+    pub anchor: usize,
+    /// The field, in the anchor's frame.
+    pub field: Field,
+    /// Nodes inserted.
+    pub nodes: usize,
+    /// No more scans go in; loop closure may search it.
+    pub finished: bool,
+    /// The mean of the inserted nodes' positions, in the anchor's frame.
+    pub centre: (f64, f64),
+}
+
+impl Submap {
+    /// A new submap framed by node `anchor`.
+    pub fn new(anchor: usize, resolution: f64) -> Self {
+        Self {
+            anchor,
+            field: Field::new(resolution, (0.0, 0.0)),
+            nodes: 0,
+            finished: false,
+            centre: (0.0, 0.0),
+        }
+    }
+
+    /// Inserts the hits of a scan taken at `pose` (in the submap's frame; `points` in the
+    /// robot's frame).
+    pub fn insert(&mut self, pose: &Pose, points: &[(f32, f32)], sigma: f64, max_cells: usize) {
+        let hits: Vec<(f64, f64)> = points
+            .iter()
+            .map(|&(x, y)| {
+                let p = pose.compose(&Pose::new(f64::from(x), f64::from(y), 0.0));
+                (p.x, p.y)
+            })
+            .collect();
+        self.field.add_hits(&hits, sigma, max_cells);
+        let n = self.nodes as f64;
+        self.centre = (
+            (self.centre.0 * n + pose.x) / (n + 1.0),
+            (self.centre.1 * n + pose.y) / (n + 1.0),
+        );
+        self.nodes += 1;
+    }
+}
+
+/// Max-pooled copies of a field: level `h` holds, at each cell, the largest value of the
+/// `2^h` by `2^h` block starting there, so a score over level `h` bounds the score of every
+/// offset of that block from above (Hess et al. 2016, section V-C).
+#[derive(Debug, Clone)]
+pub struct Pooled {
+    /// Cells below (0, 0) kept on each axis: `2^levels - 1`.
+    pad: i64,
+    /// Size of each level, padded.
+    size: (usize, usize),
+    levels: Vec<Vec<u16>>,
+}
+
+impl Pooled {
+    /// Pools `field` into `levels` levels (level 0 is the field itself).
+    pub fn new(field: &Field, levels: usize) -> Self {
+        let levels = levels.max(1);
+        let pad = (1i64 << (levels - 1)) - 1;
+        let (w, h) = (field.size.0 + pad as usize, field.size.1 + pad as usize);
+        let mut base = vec![0u16; w * h];
+        for j in 0..field.size.1 {
+            let at = (j + pad as usize) * w + pad as usize;
+            base[at..at + field.size.0]
+                .copy_from_slice(&field.cells[j * field.size.0..(j + 1) * field.size.0]);
+        }
+        let mut out = vec![base];
+        for l in 1..levels {
+            let step = 1usize << (l - 1);
+            let prev = &out[l - 1];
+            let mut row_max = vec![0u16; w * h];
+            for j in 0..h {
+                for i in 0..w {
+                    let a = prev[j * w + i];
+                    let b = if i + step < w {
+                        prev[j * w + i + step]
+                    } else {
+                        0
+                    };
+                    row_max[j * w + i] = a.max(b);
+                }
+            }
+            let mut next = vec![0u16; w * h];
+            for j in 0..h {
+                for i in 0..w {
+                    let a = row_max[j * w + i];
+                    let b = if j + step < h {
+                        row_max[(j + step) * w + i]
+                    } else {
+                        0
+                    };
+                    next[j * w + i] = a.max(b);
+                }
+            }
+            out.push(next);
+        }
+        Self {
+            pad,
+            size: (w, h),
+            levels: out,
+        }
+    }
+
+    /// Levels held.
+    pub fn levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Level `l` at field cell (i, j) (the block starting there), 0 outside.
+    #[inline]
+    pub fn at(&self, l: usize, i: i64, j: i64) -> u16 {
+        let (u, v) = (i + self.pad, j + self.pad);
+        if u < 0 || v < 0 || u >= self.size.0 as i64 || v >= self.size.1 as i64 {
+            return 0;
+        }
+        self.levels[l][v as usize * self.size.0 + u as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_field_peaks_at_a_hit_and_grows_to_hold_far_ones() {
+        let mut f = Field::new(0.05, (0.0, 0.0));
+        assert!(f.add_hits(&[(0.3, 0.2), (5.0, -4.0)], 0.05, 1 << 22));
+        let (v, _, _) = f.interpolate(0.3, 0.2);
+        assert!(v > 0.75, "{v}");
+        let (far, _, _) = f.interpolate(0.6, 0.2);
+        assert!(far < 1e-3);
+        let (v2, _, _) = f.interpolate(5.0, -4.0);
+        assert!(v2 > 0.75);
+        // The gradient points to the hit.
+        let (_, gx, _) = f.interpolate(0.34, 0.2);
+        assert!(gx < 0.0);
+        assert!(!f.add_hits(&[(1e4, 0.0)], 0.05, 1 << 22), "bounded");
+    }
+
+    #[test]
+    fn pooled_levels_bound_every_block() {
+        let mut f = Field::new(0.05, (0.0, 0.0));
+        f.add_hits(&[(0.1, 0.1), (0.5, -0.3), (-0.4, 0.7)], 0.05, 1 << 22);
+        let p = Pooled::new(&f, 4);
+        for l in 0..4 {
+            let w = 1i64 << l;
+            for j in -10..f.size.1 as i64 {
+                for i in -10..f.size.0 as i64 {
+                    let mut m = 0;
+                    for b in 0..w {
+                        for a in 0..w {
+                            m = m.max(f.at(i + a, j + b));
+                        }
+                    }
+                    assert_eq!(p.at(l, i, j), m, "level {l} at {i},{j}");
+                }
+            }
+        }
+    }
+}
