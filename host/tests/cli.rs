@@ -408,6 +408,51 @@ fn eval_truth_unsorted_gives_zero_ate_against_itself() {
     assert!(text.contains("ATE 0.0000 m over 20 poses"), "{text}");
 }
 
+#[test]
+fn eval_relations_fails_when_under_95_percent_match_and_a_wider_tolerance_matches_them() {
+    let d = scratch("eval-rel");
+    // Poses every second; relation times 3 ms off the poses for half of them.
+    let traj: Vec<String> = (0..20)
+        .map(|k| format!("{}.0 {} 0 0 0 0 0 1", 100 + k, k as f64 * 0.1))
+        .collect();
+    let traj = file(&d, "t.tum", &traj.join("\n"));
+    let rel: Vec<String> = (0..10)
+        .map(|k| {
+            let off = if k % 2 == 0 { 0.003 } else { 0.0 };
+            format!(
+                "{:.6} {:.6} 0.1 0 0 0 0 0",
+                100.0 + k as f64 + off,
+                101.0 + k as f64 + off
+            )
+        })
+        .collect();
+    let rel = file(&d, "r.relations", &rel.join("\n"));
+    let out = run(&["eval", "--traj", &traj, "--relations", &rel]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("only 5 of the 10 relations (50.0 %) matched"),
+        "{err}"
+    );
+    let out = run(&[
+        "eval",
+        "--traj",
+        &traj,
+        "--relations",
+        &rel,
+        "--tolerance-ms",
+        "5",
+        "--json",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("\"relations_used\": 10"), "{text}");
+}
+
 /// The subcommand names listed under `Commands:` of a help text (without `help`).
 fn commands(help: &str) -> Vec<String> {
     help.lines()

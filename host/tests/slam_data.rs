@@ -98,3 +98,50 @@ fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
     assert_eq!(r.relations_missing, 0);
     assert!(r.translational_error_m.mean < 0.22, "{r:?}");
 }
+
+#[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
+fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
+    use botlab::slam::{GraphConfig, GraphSlam};
+    let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
+        return;
+    };
+    let log = logs::read(&dir.join("carmen/intel.clf.gz"), &LcmConfig::default()).unwrap();
+    let scans: Vec<i64> = log.scans().map(|s| s.t_us).collect();
+    let end = scans[2499];
+    let events: Vec<Event> = log
+        .events
+        .iter()
+        .filter(|e| e.t_us() <= end)
+        .cloned()
+        .collect();
+    let graph = || {
+        let mut g = GraphSlam::new(GraphConfig::default(), None);
+        for e in &events {
+            g.process(e);
+        }
+        g.finish();
+        g
+    };
+    let a = graph();
+    assert!(a.stats.loop_closures > 100, "{:?}", a.stats);
+    let text = std::fs::read_to_string(dir.join("carmen/intel.relations")).unwrap();
+    let rel: Vec<_> = relations::read(&text, "intel.relations")
+        .unwrap()
+        .into_iter()
+        .filter(|r| r.t2_us <= end && r.t1_us <= end)
+        .collect();
+    let r = relations::evaluate(&a.trajectory(), &rel, relations::DEFAULT_TOLERANCE_US);
+    println!(
+        "Intel, first 2500 scans, graph SLAM: translational {:.4} +- {:.4} m over {} relations; {:?}",
+        r.translational_error_m.mean, r.translational_error_m.std, r.relations_used, a.stats
+    );
+    assert_eq!(r.relations_missing, 0);
+    assert!(r.translational_error_m.mean < 0.035, "{r:?}");
+    // Byte-identical on a second run.
+    let b = graph();
+    assert_eq!(tum::write(&a.trajectory()), tum::write(&b.trajectory()));
+}

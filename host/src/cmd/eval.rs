@@ -20,10 +20,10 @@ pub struct EvalArgs {
     /// A truth trajectory (TUM).
     #[arg(long)]
     truth: Option<PathBuf>,
-    /// How far a relation's time may be from a pose's, us (the benchmark's files round to
-    /// 10 us).
-    #[arg(long, default_value_t = relations::DEFAULT_TOLERANCE_US, value_parser = clap::value_parser!(i64).range(0..=100_000))]
-    tolerance_us: i64,
+    /// How far a relation's time may be from a pose's, ms (0 to 100; the benchmark's files
+    /// round times to 10 us).
+    #[arg(long, default_value_t = relations::DEFAULT_TOLERANCE_US as f64 / 1000.0, value_parser = |s: &str| super::num::in_range(s, 0.0, 100.0))]
+    tolerance_ms: f64,
     /// Interval of the relative pose error, s (above 0, at most a day).
     #[arg(long, default_value_t = 1.0, value_parser = super::num::seconds)]
     rpe_interval: f64,
@@ -45,7 +45,8 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
     if let Some(rp) = &a.relations {
         let rel =
             relations::read(&read(rp)?, &rp.display().to_string()).map_err(anyhow::Error::msg)?;
-        let r = relations::evaluate(&traj, &rel, a.tolerance_us);
+        let tolerance_us = (a.tolerance_ms * 1000.0).round() as i64;
+        let r = relations::evaluate(&traj, &rel, tolerance_us);
         if r.relations_used == 0 {
             bail!(
                 "none of the {} relations of {} match a pose time of {}",
@@ -56,15 +57,17 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
         }
         if r.relations_missing > 0 {
             eprintln!(
-                "botlab: warning: {} of the {} relations of {} have no pose of {} within {} us; the figures are over the other {}",
+                "botlab: warning: {} of the {} relations of {} have no pose of {} within {} ms; the figures are over the other {}",
                 r.relations_missing,
                 rel.len(),
                 rp.display(),
                 a.traj.display(),
-                a.tolerance_us,
+                a.tolerance_ms,
                 r.relations_used
             );
         }
+        // Figures over a few relations say little about the trajectory: fail below 95 %.
+        let matched = r.relations_used as f64 / rel.len().max(1) as f64;
         if a.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
         } else {
@@ -72,6 +75,16 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
                 "translational error {:.3} +- {:.3} m, rotational error {:.3} +- {:.3} rad over {} relations ({} missing)",
                 r.translational_error_m.mean, r.translational_error_m.std, r.rotational_error_rad.mean, r.rotational_error_rad.std, r.relations_used, r.relations_missing
             );
+        }
+        if matched < 0.95 {
+            eprintln!(
+                "botlab: error: only {} of the {} relations ({:.1} %) matched a pose within {} ms (95 % needed); is it the right log, or do its times need a wider --tolerance-ms?",
+                r.relations_used,
+                rel.len(),
+                matched * 100.0,
+                a.tolerance_ms
+            );
+            return Ok(ExitCode::FAILURE);
         }
     } else if let Some(tp) = &a.truth {
         let t = tum::read(&read(tp)?, &tp.display().to_string()).map_err(anyhow::Error::msg)?;

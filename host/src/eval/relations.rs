@@ -66,7 +66,7 @@ pub struct RelationsResult {
 /// How far a relation's time may be from a pose's by default, us. The benchmark's relation
 /// files round times to 10 us (and some logs' timestamps to 1 ms), while scans are at
 /// least 13 ms apart, so half a millisecond matches each relation to its own scan only.
-pub const DEFAULT_TOLERANCE_US: i64 = 500;
+pub const DEFAULT_TOLERANCE_US: i64 = 1000;
 
 /// Evaluates `traj` (in any order) against `relations`. A relation's times must be poses
 /// of the trajectory, within `tolerance_us` (the nearest pose is taken).
