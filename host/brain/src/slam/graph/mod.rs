@@ -33,6 +33,8 @@ pub struct GraphConfig {
     pub resolution_m: f64,
     /// Width of the likelihood field around each hit, m.
     pub sigma_m: f64,
+    /// Width of the wide field refinement starts on, m.
+    pub sigma_wide_m: f64,
     /// Nodes a submap takes before the next one starts (it takes twice as many in all).
     pub nodes_per_submap: usize,
     /// Beams shorter than this are dropped, m.
@@ -94,8 +96,9 @@ pub struct GraphConfig {
 impl Default for GraphConfig {
     fn default() -> Self {
         Self {
-            resolution_m: 0.05,
-            sigma_m: 0.05,
+            resolution_m: envf("RES", 0.05),
+            sigma_m: envf("SIG", 0.05),
+            sigma_wide_m: envf("SIGW", 0.15),
             nodes_per_submap: 35,
             min_range_m: 0.15,
             max_range_m: 30.0,
@@ -356,7 +359,11 @@ impl GraphSlam {
         let Some(m) = search(&s.field, pooled, points, &guess, window, 0.0) else {
             return (prediction, 0.0);
         };
-        let fine = refine(&s.field, points, &m.pose, &guess, c.local_prior);
+        let start = refine(&s.wide, points, &m.pose, &guess, c.local_prior).pose;
+        let fine = refine(&s.field, points, &start, &guess, c.local_prior);
+        if std::env::var("DBG").is_ok() {
+            eprintln!("guess {:.3} {:.3} {:.3} bb {:.3} {:.3} {:.3} s {:.3} fine {:.3} {:.3} {:.3} s {:.3} guess-s {:.3} n {}", guess.x, guess.y, guess.theta, m.pose.x, m.pose.y, m.pose.theta, m.score, fine.pose.x, fine.pose.y, fine.pose.theta, fine.score, matcher::score_at(&s.field, points, &guess), points.len());
+        }
         (anchor.compose(&fine.pose), fine.score)
     }
 
@@ -395,7 +402,7 @@ impl GraphSlam {
             }
             let anchor = self.submaps[k].anchor;
             let local = self.nodes[anchor].pose.between(&pose);
-            self.submaps[k].insert(&local, &pts, c.sigma_m, c.max_submap_cells);
+            self.submaps[k].insert(&local, &pts, (c.sigma_m, c.sigma_wide_m), c.max_submap_cells);
             self.submap_last_node[k] = id;
             if anchor != id {
                 self.edges.push(Edge {
@@ -484,7 +491,8 @@ impl GraphSlam {
                 continue;
             };
             // Refined with every point.
-            let fine = refine(&s.field, all, &m.pose, &m.pose, (0.0, 0.0));
+            let start = refine(&s.wide, all, &m.pose, &m.pose, (0.0, 0.0)).pose;
+            let fine = refine(&s.field, all, &start, &m.pose, (0.0, 0.0));
             // The geometric check: refinement stays near the match and keeps its score.
             if fine.score < c.loop_min_score || fine.pose.distance(&m.pose) > 2.0 * c.resolution_m {
                 continue;
@@ -590,4 +598,8 @@ fn thin(points: &[(f64, f64)], spacing: f64, max_range: f64) -> Vec<(f64, f64)> 
         }
     }
     out
+}
+
+fn envf(k: &str, d: f64) -> f64 {
+    std::env::var(k).map_or(d, |v| v.parse().unwrap())
 }

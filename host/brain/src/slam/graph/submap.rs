@@ -182,6 +182,9 @@ pub struct Submap {
     pub anchor: usize,
     /// The field, in the anchor's frame.
     pub field: Field,
+    /// The same hits under a wider Gaussian: its basin reaches a pose further off, so
+    /// refinement starts on it and ends on `field`.
+    pub wide: Field,
     /// Nodes inserted.
     pub nodes: usize,
     /// No more scans go in; loop closure may search it.
@@ -196,6 +199,7 @@ impl Submap {
         Self {
             anchor,
             field: Field::new(resolution, (0.0, 0.0)),
+            wide: Field::new(resolution, (0.0, 0.0)),
             nodes: 0,
             finished: false,
             centre: (0.0, 0.0),
@@ -203,8 +207,14 @@ impl Submap {
     }
 
     /// Inserts the hits of a scan taken at `pose` (in the submap's frame; `points` in the
-    /// robot's frame).
-    pub fn insert(&mut self, pose: &Pose, points: &[(f32, f32)], sigma: f64, max_cells: usize) {
+    /// robot's frame) into the narrow and the wide field (`sigma`).
+    pub fn insert(
+        &mut self,
+        pose: &Pose,
+        points: &[(f32, f32)],
+        sigma: (f64, f64),
+        max_cells: usize,
+    ) {
         let hits: Vec<(f64, f64)> = points
             .iter()
             .map(|&(x, y)| {
@@ -212,7 +222,8 @@ impl Submap {
                 (p.x, p.y)
             })
             .collect();
-        self.field.add_hits(&hits, sigma, max_cells);
+        self.field.add_hits(&hits, sigma.0, max_cells);
+        self.wide.add_hits(&hits, sigma.1, max_cells);
         let n = self.nodes as f64;
         self.centre = (
             (self.centre.0 * n + pose.x) / (n + 1.0),
