@@ -29,12 +29,12 @@ pub enum ModeArg {
     Map,
     /// Localise in a given map (MCL).
     Localize,
+    /// Graph SLAM: submaps, correlative scan matching, loop closure, sparse pose
+    /// adjustment.
+    Full,
     /// The particle filter against the map built so far (MCL plus mapping; what the
     /// missions run).
-    Full,
-    /// Graph SLAM: submaps, correlative scan matching, loop closure, sparse pose
-    /// adjustment (better on Intel, not yet on ACES: see README).
-    Graph,
+    Filter,
     /// Odometry only.
     Odometry,
 }
@@ -44,7 +44,7 @@ impl From<ModeArg> for Mode {
         match m {
             ModeArg::Map => Mode::Map,
             ModeArg::Localize => Mode::Localize,
-            ModeArg::Full | ModeArg::Graph => Mode::Full,
+            ModeArg::Full | ModeArg::Filter => Mode::Full,
             ModeArg::Odometry => Mode::Odometry,
         }
     }
@@ -55,7 +55,7 @@ pub struct SlamArgs {
     /// The log: BotLab LCM (.log), CARMEN (.clf, .clf.gz) or a botlab MCAP recording.
     #[arg(long)]
     log: PathBuf,
-    /// A map to localise in (`localize`) or to continue (`full`), BotLab .map.
+    /// A map to localise in (`localize`) or to continue (`filter`), BotLab .map.
     #[arg(long)]
     map: Option<PathBuf>,
     /// What to run.
@@ -103,7 +103,7 @@ pub struct SlamArgs {
     /// model).
     #[arg(long, allow_hyphen_values = true, value_parser = super::num::finite_f32)]
     lost_below: Option<f32>,
-    /// Graph SLAM (`graph`): no loop closure, the front end alone.
+    /// Graph SLAM (`full`): no loop closure, the front end alone.
     #[arg(long)]
     no_loop_closure: bool,
     /// Graph SLAM: the least score of a loop closure (mean likelihood of the scan's points,
@@ -142,9 +142,9 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     if mode == Mode::Localize && map.is_none() {
         bail!("--mode localize needs --map");
     }
-    if a.mode == ModeArg::Graph {
+    if a.mode == ModeArg::Full {
         if a.map.is_some() {
-            bail!("--mode graph builds its map from nothing; give --mode full to continue a map, or --mode localize to localise in one");
+            bail!("--mode full builds its map from nothing; give --mode filter to continue a map, or --mode localize to localise in one");
         }
         return run_graph(&a, &log);
     }
@@ -279,7 +279,7 @@ fn span_s(log: &logs::Log) -> f64 {
     }
 }
 
-/// `--mode graph`: graph SLAM.
+/// `--mode full`: graph SLAM.
 fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     let config = GraphConfig {
         mapping: botlab::slam::MappingConfig {
@@ -353,7 +353,7 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     let solve_max_ms = solve.iter().copied().max().unwrap_or(0) as f64 * 1e-3;
     let summary = serde_json::json!({
         "log": a.log.display().to_string(),
-        "mode": "graph",
+        "mode": "full",
         "seed": a.seed,
         "stats": slam.stats,
         "solve_mean_ms": solve_mean_ms,

@@ -96,9 +96,9 @@ pub struct GraphConfig {
 impl Default for GraphConfig {
     fn default() -> Self {
         Self {
-            resolution_m: envf("RES", 0.05),
-            sigma_m: envf("SIG", 0.05),
-            sigma_wide_m: envf("SIGW", 0.15),
+            resolution_m: 0.05,
+            sigma_m: 0.05,
+            sigma_wide_m: 0.15,
             nodes_per_submap: 35,
             min_range_m: 0.15,
             max_range_m: 30.0,
@@ -278,6 +278,8 @@ impl GraphSlam {
                 .map(|(x, y)| (f64::from(x), f64::from(y)))
                 .collect();
         let skew = o1.between(&o0);
+        // The estimate is at the last beam; the trajectory is at the scan's own time.
+        let stamp = pose_at(&self.odometry, scan.t_us).map_or(Pose::default(), |o| o1.between(&o));
         self.stats.scans += 1;
         let Some((last_pose, last_t, last_odom)) = self.last else {
             // The first scan: the start pose, from the reference at the first odometry.
@@ -290,7 +292,7 @@ impl GraphSlam {
                 .unwrap_or_default();
             let origin = *self.origin.get_or_insert(first.pose);
             let pose = start.compose(&origin.between(&o1));
-            self.add_node(pose, scan, skew, &points);
+            self.add_node(pose, scan, skew, stamp, &points);
             self.last = Some((pose, t1, o1));
             return;
         };
@@ -323,12 +325,12 @@ impl GraphSlam {
         let (dmin, amin, tmax) = c.node_every;
         if moved.x.hypot(moved.y) >= dmin || moved.theta.abs() >= amin || scan.t_us - node_t >= tmax
         {
-            self.add_node(pose, scan, skew, &points);
+            self.add_node(pose, scan, skew, stamp, &points);
         } else {
             self.trajectory.push(TrajectoryEntry {
                 t_us: scan.t_us,
                 node: self.nodes.len() - 1,
-                relative: moved,
+                relative: moved.compose(&stamp),
             });
         }
     }
@@ -361,13 +363,17 @@ impl GraphSlam {
         };
         let start = refine(&s.wide, points, &m.pose, &guess, c.local_prior).pose;
         let fine = refine(&s.field, points, &start, &guess, c.local_prior);
-        if std::env::var("DBG").is_ok() {
-            eprintln!("guess {:.3} {:.3} {:.3} bb {:.3} {:.3} {:.3} s {:.3} fine {:.3} {:.3} {:.3} s {:.3} guess-s {:.3} n {}", guess.x, guess.y, guess.theta, m.pose.x, m.pose.y, m.pose.theta, m.score, fine.pose.x, fine.pose.y, fine.pose.theta, fine.score, matcher::score_at(&s.field, points, &guess), points.len());
-        }
         (anchor.compose(&fine.pose), fine.score)
     }
 
-    fn add_node(&mut self, pose: Pose, scan: &LaserScan, skew: Pose, points: &[(f64, f64)]) {
+    fn add_node(
+        &mut self,
+        pose: Pose,
+        scan: &LaserScan,
+        skew: Pose,
+        stamp: Pose,
+        points: &[(f64, f64)],
+    ) {
         let c = self.config;
         let id = self.nodes.len();
         let travelled = self
@@ -385,7 +391,7 @@ impl GraphSlam {
         self.trajectory.push(TrajectoryEntry {
             t_us: scan.t_us,
             node: id,
-            relative: Pose::default(),
+            relative: stamp,
         });
         // Two active submaps: a new one when the newest has taken its share; the older
         // finishes when it has twice that.
@@ -402,7 +408,12 @@ impl GraphSlam {
             }
             let anchor = self.submaps[k].anchor;
             let local = self.nodes[anchor].pose.between(&pose);
-            self.submaps[k].insert(&local, &pts, (c.sigma_m, c.sigma_wide_m), c.max_submap_cells);
+            self.submaps[k].insert(
+                &local,
+                &pts,
+                (c.sigma_m, c.sigma_wide_m),
+                c.max_submap_cells,
+            );
             self.submap_last_node[k] = id;
             if anchor != id {
                 self.edges.push(Edge {
@@ -598,8 +609,4 @@ fn thin(points: &[(f64, f64)], spacing: f64, max_range: f64) -> Vec<(f64, f64)> 
         }
     }
     out
-}
-
-fn envf(k: &str, d: f64) -> f64 {
-    std::env::var(k).map_or(d, |v| v.parse().unwrap())
 }
