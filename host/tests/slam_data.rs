@@ -140,7 +140,7 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
         r.translational_error_m.mean, r.translational_error_m.std, r.relations_used, a.stats
     );
     assert_eq!(r.relations_missing, 0);
-    assert!(r.translational_error_m.mean < 0.035, "{r:?}");
+    assert!(r.translational_error_m.mean < 0.025, "{r:?}");
     // Byte-identical on a second run.
     let b = graph();
     assert_eq!(tum::write(&a.trajectory()), tum::write(&b.trajectory()));

@@ -31,10 +31,14 @@ use submap::{Pooled, Submap};
 pub struct GraphConfig {
     /// Submap cell size, m.
     pub resolution_m: f64,
-    /// Width of the likelihood field around each hit, m.
+    /// Width of the likelihood field around each hit, m: narrow, for precision (the
+    /// correlative search and the last refinement run on it).
     pub sigma_m: f64,
-    /// Width of the wide field refinement starts on, m.
+    /// Width of the wide field refinement starts on, m: its basin reaches a pose that a
+    /// fast turn left a few centimetres off.
     pub sigma_wide_m: f64,
+    /// Width of the field between, m.
+    pub sigma_mid_m: f64,
     /// Nodes a submap takes before the next one starts (it takes twice as many in all).
     pub nodes_per_submap: usize,
     /// Beams shorter than this are dropped, m.
@@ -45,6 +49,8 @@ pub struct GraphConfig {
     pub node_every: (f64, f64, i64),
     /// Local matching's window around the odometry's prediction.
     pub local_window: Window,
+    /// Scans further apart than this are matched as after a glitch, us.
+    pub max_gap_us: i64,
     /// Local matching's window when the odometry jumped.
     pub glitch_window: Window,
     /// Local refinement's pull towards the odometry's prediction (per m, per rad; on the
@@ -97,8 +103,9 @@ impl Default for GraphConfig {
     fn default() -> Self {
         Self {
             resolution_m: 0.05,
-            sigma_m: 0.05,
+            sigma_m: 0.02,
             sigma_wide_m: 0.15,
+            sigma_mid_m: 0.08,
             nodes_per_submap: 35,
             min_range_m: 0.15,
             max_range_m: 30.0,
@@ -108,10 +115,11 @@ impl Default for GraphConfig {
                 theta_rad: 0.15,
                 penalty: (0.0, 0.0),
             },
+            max_gap_us: 1_000_000,
             glitch_window: Window {
                 xy_m: 0.5,
-                theta_rad: 0.6,
-                penalty: (0.0, 0.0),
+                theta_rad: std::f64::consts::PI,
+                penalty: (0.0, 0.2),
             },
             local_prior: (0.0, 0.0),
             loop_radius_m: 7.0,
@@ -298,17 +306,19 @@ impl GraphSlam {
         };
         let d = last_odom.between(&o1);
         let dt = ((t1 - last_t) as f64 * 1e-6).max(0.1);
-        let pose = if d.x.hypot(d.y) / dt > c.max_speed_m_s {
-            // The odometry jumped (a glitch, or motion logged late after a gap): match from
-            // where the robot was and from where the odometry says, wider, and keep the
-            // better fit.
+        let gap = t1 - last_t > c.max_gap_us;
+        let pose = if d.x.hypot(d.y) / dt > c.max_speed_m_s || gap {
+            // The odometry jumped (a glitch, or motion logged late after a gap), or the log
+            // has a gap (the odometry of the first scan after it may be stale): match from
+            // where the odometry says, from its turn alone and from where the robot was, in
+            // a wide window (every heading), and keep the best fit.
             self.stats.odometry_glitches += 1;
             let turn = last_pose.compose(&Pose::new(0.0, 0.0, d.theta));
-            let mut best = self.track(last_pose, &points, &c.glitch_window);
-            for from in [turn, last_pose.compose(&d)] {
-                let m = self.track(from, &points, &c.glitch_window);
-                if m.1 > best.1 {
-                    best = m;
+            let mut best = self.track(last_pose.compose(&d), &points, &c.glitch_window);
+            for from in [turn, last_pose] {
+                let r = self.track(from, &points, &c.glitch_window);
+                if r.1 > best.1 {
+                    best = r;
                 }
             }
             best.0
@@ -361,8 +371,10 @@ impl GraphSlam {
         let Some(m) = search(&s.field, pooled, points, &guess, window, 0.0) else {
             return (prediction, 0.0);
         };
-        let start = refine(&s.wide, points, &m.pose, &guess, c.local_prior).pose;
-        let fine = refine(&s.field, points, &start, &guess, c.local_prior);
+        // Wide, then mid, then narrow: each basin catches the pose the one before left.
+        let wide = refine(&s.wide, points, &m.pose, &guess, c.local_prior).pose;
+        let mid = refine(&s.mid, points, &wide, &guess, c.local_prior).pose;
+        let fine = refine(&s.field, points, &mid, &guess, c.local_prior);
         (anchor.compose(&fine.pose), fine.score)
     }
 
@@ -411,7 +423,7 @@ impl GraphSlam {
             self.submaps[k].insert(
                 &local,
                 &pts,
-                (c.sigma_m, c.sigma_wide_m),
+                (c.sigma_m, c.sigma_wide_m, c.sigma_mid_m),
                 c.max_submap_cells,
             );
             self.submap_last_node[k] = id;
@@ -502,7 +514,8 @@ impl GraphSlam {
                 continue;
             };
             // Refined with every point.
-            let start = refine(&s.wide, all, &m.pose, &m.pose, (0.0, 0.0)).pose;
+            let wide = refine(&s.wide, all, &m.pose, &m.pose, (0.0, 0.0)).pose;
+            let start = refine(&s.mid, all, &wide, &m.pose, (0.0, 0.0)).pose;
             let fine = refine(&s.field, all, &start, &m.pose, (0.0, 0.0));
             // The geometric check: refinement stays near the match and keeps its score.
             if fine.score < c.loop_min_score || fine.pose.distance(&m.pose) > 2.0 * c.resolution_m {

@@ -185,6 +185,8 @@ pub struct Submap {
     /// The same hits under a wider Gaussian: its basin reaches a pose further off, so
     /// refinement starts on it and ends on `field`.
     pub wide: Field,
+    /// Between the two.
+    pub mid: Field,
     /// Nodes inserted.
     pub nodes: usize,
     /// No more scans go in; loop closure may search it.
@@ -200,6 +202,7 @@ impl Submap {
             anchor,
             field: Field::new(resolution, (0.0, 0.0)),
             wide: Field::new(resolution, (0.0, 0.0)),
+            mid: Field::new(resolution, (0.0, 0.0)),
             nodes: 0,
             finished: false,
             centre: (0.0, 0.0),
@@ -212,7 +215,7 @@ impl Submap {
         &mut self,
         pose: &Pose,
         points: &[(f32, f32)],
-        sigma: (f64, f64),
+        sigma: (f64, f64, f64),
         max_cells: usize,
     ) {
         let hits: Vec<(f64, f64)> = points
@@ -224,6 +227,7 @@ impl Submap {
             .collect();
         self.field.add_hits(&hits, sigma.0, max_cells);
         self.wide.add_hits(&hits, sigma.1, max_cells);
+        self.mid.add_hits(&hits, sigma.2, max_cells);
         let n = self.nodes as f64;
         self.centre = (
             (self.centre.0 * n + pose.x) / (n + 1.0),
