@@ -1,10 +1,18 @@
 //! CARMEN logs: `FLASER`, `ROBOTLASER1` and `ODOM` lines, plain or gzip.
 //!
 //! `FLASER n r1..rn x y theta odom_x odom_y odom_theta ipc_timestamp host logger_timestamp`:
-//! beams evenly spaced over 180 degrees from -90 (right of the robot), 1 degree apart for 180
-//! beams; `x y theta` is the odometry pose at the scan. `ROBOTLASER1` carries its own start
-//! angle, field of view, resolution and maximum range. A scan's time is its `ipc_timestamp`,
-//! the time the benchmark relations refer to.
+//! beams over 180 degrees from -90 (right of the robot): an even count spaced `180 / n`
+//! degrees (180 beams 1 degree apart, 360 half a degree), an odd count `180 / (n - 1)`
+//! with both ends included (181, 361), as GMapping reads them; `x y theta` is the robot's
+//! pose as the logging robot knew it (localised, in some logs) and `odom_x odom_y
+//! odom_theta` its odometry, which is what is read, so a separate `ODOM` stream agrees
+//! with it. `ROBOTLASER1` carries its own start angle, field of view, resolution and maximum
+//! range. A scan's time is its `ipc_timestamp`, the time the benchmark relations refer to.
+//!
+//! FLASER has no maximum range: readings at or above [`CarmenConfig::max_range_m`] are "no
+//! return", and so is a log's own saturation value (a SICK in its 8 m mode reports 8.19 m
+//! for nothing): when at least 0.5 % of a log's readings (and 100) sit within 1 cm of its
+//! largest one, those readings are no returns and that is the log's maximum range.
 
 use std::io::Read;
 
@@ -70,13 +78,17 @@ pub fn decompress(bytes: &[u8], name: &str) -> Result<(String, Option<String>), 
 pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
     let mut log = Log::default();
     let mut bad = 0usize;
+    let mut flaser_lines = false;
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;
         let mut it = line.split_ascii_whitespace();
         let Some(tag) = it.next() else { continue };
         let fields: Vec<&str> = it.collect();
         let events = match tag {
-            "FLASER" => flaser(&fields, cfg).map(|(scan, odom)| vec![odom, scan]),
+            "FLASER" => {
+                flaser_lines = true;
+                flaser(&fields, cfg).map(|(scan, odom)| vec![odom, scan])
+            }
             "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom)| vec![odom, scan]),
             "ODOM" => odom(&fields).map(|o| vec![Event::Odometry(o)]),
             _ => Ok(Vec::new()), // comments, PARAM, other sensors
@@ -98,6 +110,12 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
     if bad > 5 {
         log.warnings.push(format!("{name}: {bad} bad lines in all"));
     }
+    if flaser_lines {
+        drop_saturation(&mut log);
+        if let Some(w) = log.warnings.last_mut().filter(|w| w.contains("no return")) {
+            *w = format!("{name}: {w}");
+        }
+    }
     log
 }
 
@@ -107,6 +125,56 @@ fn num<T: std::str::FromStr>(f: &[&str], i: usize, what: &str) -> Result<T, Stri
         .ok_or_else(|| format!("missing {what} (field {})", i + 2))?;
     s.parse()
         .map_err(|_| format!("{what}: `{s}` is not a number"))
+}
+
+/// The angle between FLASER beams for a count of `n`, rad.
+fn flaser_step(n: usize) -> f32 {
+    if n % 2 == 1 && n > 1 {
+        std::f32::consts::PI / (n - 1) as f32
+    } else {
+        std::f32::consts::PI / n as f32
+    }
+}
+
+/// Readings at a FLASER log's saturation value become no returns (module docs).
+fn drop_saturation(log: &mut Log) {
+    let mut top = 0.0f32;
+    let mut total = 0usize;
+    for e in &log.events {
+        if let Event::Scan(s) = e {
+            for b in &s.beams {
+                if b.range_m > 0.0 {
+                    top = top.max(b.range_m);
+                    total += 1;
+                }
+            }
+        }
+    }
+    let at_top = |r: f32| r > 0.0 && r >= top - 0.01;
+    let saturated = log
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Scan(s) => Some(s.beams.iter().filter(|b| at_top(b.range_m)).count()),
+            _ => None,
+        })
+        .sum::<usize>();
+    if saturated < 100 || (saturated as f64) < 0.005 * total as f64 {
+        return;
+    }
+    for e in &mut log.events {
+        if let Event::Scan(s) = e {
+            for b in &mut s.beams {
+                if at_top(b.range_m) {
+                    b.range_m = 0.0;
+                }
+            }
+            s.max_range_m = s.max_range_m.min(top - 0.01);
+        }
+    }
+    log.warnings.push(format!(
+        "{saturated} of {total} readings at the log's largest, {top:.2} m, taken as no return (the laser's maximum range)"
+    ));
 }
 
 fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(Event, Event), String> {
@@ -125,13 +193,20 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(Event, Event), String> {
     let ranges: Vec<f32> = (0..n)
         .map(|k| num(f, 1 + k, "range"))
         .collect::<Result<_, _>>()?;
-    let pose = check::pose(
+    // x y theta are checked as well (a line goes in whole or not at all); the odometry is
+    // what is used.
+    check::pose(
         num(f, n + 1, "x")?,
         num(f, n + 2, "y")?,
         num(f, n + 3, "theta")?,
     )?;
+    let pose = check::pose(
+        num(f, n + 4, "odom_x")?,
+        num(f, n + 5, "odom_y")?,
+        num(f, n + 6, "odom_theta")?,
+    )?;
     let t_us = check::seconds_to_us(num(f, n + 7, "ipc_timestamp")?)?;
-    let step = std::f32::consts::PI / n as f32;
+    let step = flaser_step(n);
     let beams = ranges
         .iter()
         .enumerate()
@@ -240,6 +315,105 @@ mod tests {
             log.warnings,
             vec!["t.clf:4: FLASER: beam count 3 needs 12 fields after it, found 3; line skipped"]
         );
+    }
+
+    fn flaser_line(ranges: &[f32], odom: (f64, f64, f64), t: f64) -> String {
+        let r: Vec<String> = ranges.iter().map(|r| format!("{r}")).collect();
+        format!(
+            "FLASER {} {} 9.0 9.0 1.0 {} {} {} {t} host {t}\n",
+            ranges.len(),
+            r.join(" "),
+            odom.0,
+            odom.1,
+            odom.2
+        )
+    }
+
+    #[test]
+    fn flaser_beam_counts_span_180_degrees_and_the_odometry_fields_are_read() {
+        use std::f32::consts::{FRAC_PI_2, PI};
+        for (n, step) in [
+            (180, PI / 180.0),
+            (181, PI / 180.0),
+            (360, PI / 360.0),
+            (361, PI / 360.0),
+        ] {
+            let text = flaser_line(&vec![1.0; n], (0.5, -0.25, 0.125), 3.0);
+            let log = read(&text, "t.clf", &CarmenConfig::default());
+            let Event::Scan(s) = &log.events[1] else {
+                panic!()
+            };
+            assert_eq!(s.beams.len(), n);
+            assert!(
+                (s.beams[1].angle_rad - s.beams[0].angle_rad - step).abs() < 1e-6,
+                "{n}"
+            );
+            assert!((s.beams[0].angle_rad + FRAC_PI_2).abs() < 1e-6);
+            if n % 2 == 1 {
+                assert!(
+                    (s.beams[n - 1].angle_rad - FRAC_PI_2).abs() < 1e-5,
+                    "{n}: both ends"
+                );
+            }
+            let Event::Odometry(o) = &log.events[0] else {
+                panic!()
+            };
+            assert_eq!(
+                (o.pose.x, o.pose.y, o.pose.theta),
+                (0.5, -0.25, 0.125),
+                "odom_x.."
+            );
+        }
+    }
+
+    #[test]
+    fn a_logs_saturation_reading_is_no_return_and_a_few_long_ones_are_not() {
+        // A SICK in its 8 m mode: 8.19 for nothing, on a fifth of the beams.
+        let mut text = String::new();
+        for k in 0..20 {
+            let ranges: Vec<f32> = (0..180)
+                .map(|b| {
+                    if b % 5 == 0 {
+                        8.19
+                    } else {
+                        2.0 + (b % 7) as f32 * 0.1
+                    }
+                })
+                .collect();
+            text.push_str(&flaser_line(
+                &ranges,
+                (k as f64 * 0.1, 0.0, 0.0),
+                1.0 + k as f64 * 0.2,
+            ));
+        }
+        let log = read(&text, "s.clf", &CarmenConfig::default());
+        let Event::Scan(s) = &log.events[1] else {
+            panic!()
+        };
+        assert_eq!(s.beams[0].range_m, 0.0, "8.19 is no return");
+        assert_eq!(s.beams[1].range_m, 2.1);
+        assert!(s.max_range_m < 8.19);
+        assert!(
+            log.warnings
+                .iter()
+                .any(|w| w.starts_with("s.clf: 720 of 3600 readings")),
+            "{:?}",
+            log.warnings
+        );
+        // A few long readings are hits.
+        let mut text = String::new();
+        for k in 0..20 {
+            let ranges: Vec<f32> = (0..180)
+                .map(|b| if b == 3 && k < 2 { 30.0 } else { 2.0 })
+                .collect();
+            text.push_str(&flaser_line(&ranges, (0.0, 0.0, 0.0), 1.0 + k as f64 * 0.2));
+        }
+        let log = read(&text, "s.clf", &CarmenConfig::default());
+        let Event::Scan(s) = &log.events[1] else {
+            panic!()
+        };
+        assert_eq!(s.beams[3].range_m, 30.0);
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
     }
 
     #[test]
