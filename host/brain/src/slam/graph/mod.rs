@@ -39,7 +39,8 @@ pub struct GraphConfig {
     pub sigma_wide_m: f64,
     /// Width of the field between, m.
     pub sigma_mid_m: f64,
-    /// Nodes a submap takes before the next one starts (it takes twice as many in all).
+    /// Nodes a submap takes before the next one starts (it takes twice as many in all;
+    /// Cartographer's 90: 35 drifted more on generated office worlds).
     pub nodes_per_submap: usize,
     /// Beams shorter than this are dropped, m.
     pub min_range_m: f32,
@@ -106,7 +107,7 @@ impl Default for GraphConfig {
             sigma_m: 0.02,
             sigma_wide_m: 0.15,
             sigma_mid_m: 0.08,
-            nodes_per_submap: 35,
+            nodes_per_submap: 90,
             min_range_m: 0.15,
             max_range_m: 30.0,
             node_every: (0.1, 0.1, 5_000_000),
