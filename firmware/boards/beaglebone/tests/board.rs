@@ -102,21 +102,29 @@ fn ticks_in_the_counter_files_come_back_as_odometry_across_the_wrap() {
     handshake(&mut host);
     let first = host.telemetry(Duration::from_secs(5), |_| true);
     assert_eq!(first.ticks, [0, 0]);
-    // One wheel revolution forward on both, through the counters' 2^32 wrap.
+    // One wheel revolution forward on both, through the counters' 2^32 wrap, in small
+    // steps: the board reads one counter file and then the other, so a step written
+    // between its two reads shows as one wheel ahead for a loop (a jump of a whole
+    // revolution there would curve the odometry, more so under emulation).
     let rev = Params::default().ticks_per_rev.round() as u64;
-    tree.set_count(0, (4_294_967_000 + rev) % (1 << 32));
-    tree.set_count(1, (4_294_967_000 + rev) % (1 << 32));
-    let t = host.telemetry(Duration::from_secs(5), |t| t.ticks == [rev as i32; 2]);
+    let base = 4_294_967_000u64;
+    for k in 1..=50u64 {
+        let c = (base + rev * k / 50) % (1 << 32);
+        tree.set_count(0, c);
+        tree.set_count(1, c);
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let circumference = 2.0 * std::f32::consts::PI * Params::default().wheel_radius_m;
-    let t = if (t.pose.x_m - circumference).abs() < 1e-3 {
+    let t = host.telemetry(Duration::from_secs(10), |t| t.ticks == [rev as i32; 2]);
+    let t = if (t.pose.x_m - circumference).abs() < 5e-3 {
         t
     } else {
-        host.telemetry(Duration::from_secs(2), |t| {
-            (t.pose.x_m - circumference).abs() < 1e-3
+        host.telemetry(Duration::from_secs(10), |t| {
+            (t.pose.x_m - circumference).abs() < 5e-3
         })
     };
     assert!(
-        t.pose.y_m.abs() < 1e-3 && t.pose.theta_rad.abs() < 1e-3,
+        t.pose.y_m.abs() < 5e-3 && t.pose.theta_rad.abs() < 1e-2,
         "{:?}",
         t.pose
     );

@@ -91,12 +91,16 @@ impl Tree {
         self.read(&format!("pwmchip0/pwm{ch}/{attr}"))
     }
 
+    /// Writes a counter's value in place, padded to a fixed width: one `pwrite` that the
+    /// board's `pread` sees whole (truncating and rewriting would let it read an empty
+    /// file, as sysfs never shows one).
     pub fn set_count(&self, counter: u32, v: u64) {
-        std::fs::write(
-            self.root.join(format!("counter{counter}/count0/count")),
-            v.to_string(),
-        )
-        .unwrap();
+        use std::os::unix::fs::FileExt;
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(self.root.join(format!("counter{counter}/count0/count")))
+            .unwrap();
+        f.write_all_at(format!("{v:<11}\n").as_bytes(), 0).unwrap();
     }
 }
 

@@ -22,7 +22,7 @@ use super::mapping::{Mapper, MappingConfig};
 use super::scan::{deskewed_endpoints, LaserScan};
 use super::Input;
 use crate::geometry::{pose_at, Pose, Stamped};
-use matcher::{covariance, levels_for, refine, search, Window};
+use matcher::{levels_for, refine, search, Window};
 use optimizer::{Edge, Kernel, Optimizer};
 use submap::{Pooled, Submap};
 
@@ -522,7 +522,6 @@ impl GraphSlam {
             if fine.score < c.loop_min_score || fine.pose.distance(&m.pose) > 2.0 * c.resolution_m {
                 continue;
             }
-            let _ = covariance;
             self.edges.push(Edge {
                 from: s.anchor,
                 to: id,
