@@ -19,6 +19,27 @@ fn config(particles: usize, seed: u64) -> SlamConfig {
     c
 }
 
+/// The first 2500 scans of Intel (about 9 minutes of the robot's run) and the relations
+/// that fall within them.
+fn intel_start(dir: &std::path::Path) -> (Vec<Event>, Vec<relations::Relation>) {
+    let log = logs::read(&dir.join("carmen/intel.clf.gz"), &LcmConfig::default()).unwrap();
+    let scans: Vec<i64> = log.scans().map(|s| s.t_us).collect();
+    let end = scans[2499];
+    let events = log
+        .events
+        .iter()
+        .filter(|e| e.t_us() <= end)
+        .cloned()
+        .collect();
+    let text = std::fs::read_to_string(dir.join("carmen/intel.relations")).unwrap();
+    let rel = relations::read(&text, "intel.relations")
+        .unwrap()
+        .into_iter()
+        .filter(|r| r.t2_us <= end && r.t1_us <= end)
+        .collect();
+    (events, rel)
+}
+
 fn run(events: &[Event], cfg: SlamConfig) -> Slam {
     let mut s = Slam::new(cfg, None, None);
     for e in events {
@@ -71,24 +92,8 @@ fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
     let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
         return;
     };
-    let log = logs::read(&dir.join("carmen/intel.clf.gz"), &LcmConfig::default()).unwrap();
-    // The first 2500 scans (about 9 minutes of the robot's run), and the relations that
-    // fall within them.
-    let scans: Vec<i64> = log.scans().map(|s| s.t_us).collect();
-    let end = scans[2499];
-    let events: Vec<Event> = log
-        .events
-        .iter()
-        .filter(|e| e.t_us() <= end)
-        .cloned()
-        .collect();
+    let (events, rel) = intel_start(&dir);
     let slam = run(&events, config(300, 1));
-    let text = std::fs::read_to_string(dir.join("carmen/intel.relations")).unwrap();
-    let rel: Vec<_> = relations::read(&text, "intel.relations")
-        .unwrap()
-        .into_iter()
-        .filter(|r| r.t2_us <= end && r.t1_us <= end)
-        .collect();
     let r = relations::evaluate(&slam.trajectory, &rel, relations::DEFAULT_TOLERANCE_US);
     println!(
         "Intel, first 2500 scans: translational {:.4} +- {:.4} m over {} relations",
@@ -109,15 +114,7 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
     let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
         return;
     };
-    let log = logs::read(&dir.join("carmen/intel.clf.gz"), &LcmConfig::default()).unwrap();
-    let scans: Vec<i64> = log.scans().map(|s| s.t_us).collect();
-    let end = scans[2499];
-    let events: Vec<Event> = log
-        .events
-        .iter()
-        .filter(|e| e.t_us() <= end)
-        .cloned()
-        .collect();
+    let (events, rel) = intel_start(&dir);
     let graph = || {
         let mut g = GraphSlam::new(GraphConfig::default(), None);
         for e in &events {
@@ -128,12 +125,6 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
     };
     let a = graph();
     assert!(a.stats.loop_closures > 100, "{:?}", a.stats);
-    let text = std::fs::read_to_string(dir.join("carmen/intel.relations")).unwrap();
-    let rel: Vec<_> = relations::read(&text, "intel.relations")
-        .unwrap()
-        .into_iter()
-        .filter(|r| r.t2_us <= end && r.t1_us <= end)
-        .collect();
     let r = relations::evaluate(&a.trajectory(), &rel, relations::DEFAULT_TOLERANCE_US);
     println!(
         "Intel, first 2500 scans, graph SLAM: translational {:.4} +- {:.4} m over {} relations; {:?}",

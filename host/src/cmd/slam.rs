@@ -206,36 +206,11 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     )?;
     super::write_file(&a.out, "run.mcap", &rec.finish())?;
     if let Some(g) = slam.map() {
-        super::write_map(&a.out, g)?;
-        let name = a.log.file_name().map_or_else(
-            || a.log.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        let reference = log.reference();
-        let pic = super::Picture {
-            title: format!("slam on {name}: {} scans", slam.stats.scans),
-            slam: &slam.trajectory,
-            reference: Some((&reference, "the log's reference")),
-            frontiers: None,
-            home: None,
-        };
-        super::write_file(&a.out, "map.png", &super::map_png(g, &pic))?;
+        let title = format!("{} scans", slam.stats.scans);
+        write_map_and_picture(&a, &log, g, &slam.trajectory, &title)?;
     }
-    // The readers bound every time, so the span is small and the difference exact.
-    let span_s = match (log.events.first(), log.events.last()) {
-        (Some(f), Some(l)) => l.t_us().saturating_sub(f.t_us()).max(0) as f64 * 1e-6,
-        _ => 0.0,
-    };
-    let reference = log.reference();
-    let vs_reference = (!reference.is_empty())
-        .then(|| truth::evaluate(&slam.trajectory, &reference, 1.0))
-        .filter(|r| r.poses > 0);
-    if !reference.is_empty() && vs_reference.is_none() {
-        eprintln!(
-            "botlab: warning: {}: no pose of the trajectory falls within the reference's time span; nothing to compare",
-            a.log.display()
-        );
-    }
+    let span_s = span_s(&log);
+    let vs_reference = vs_reference(&a, &log, &slam.trajectory);
     let summary = serde_json::json!({
         "log": a.log.display().to_string(),
         "mode": format!("{:?}", a.mode).to_lowercase(),
@@ -277,6 +252,50 @@ fn span_s(log: &logs::Log) -> f64 {
         (Some(f), Some(l)) => l.t_us().saturating_sub(f.t_us()).max(0) as f64 * 1e-6,
         _ => 0.0,
     }
+}
+
+/// The map files and `map.png` with the trajectory over the log's reference.
+fn write_map_and_picture(
+    a: &SlamArgs,
+    log: &logs::Log,
+    grid: &botlab::map::OccupancyGrid,
+    trajectory: &[botlab::geometry::Stamped],
+    what: &str,
+) -> Result<()> {
+    super::write_map(&a.out, grid)?;
+    let name = a.log.file_name().map_or_else(
+        || a.log.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let reference = log.reference();
+    let pic = super::Picture {
+        title: format!("slam on {name}: {what}"),
+        slam: trajectory,
+        reference: Some((&reference, "the log's reference")),
+        frontiers: None,
+        home: None,
+    };
+    super::write_file(&a.out, "map.png", &super::map_png(grid, &pic))
+}
+
+/// The trajectory against the log's reference, if it has one that overlaps (a warning if
+/// it has one that does not).
+fn vs_reference(
+    a: &SlamArgs,
+    log: &logs::Log,
+    trajectory: &[botlab::geometry::Stamped],
+) -> Option<truth::TruthResult> {
+    let reference = log.reference();
+    let r = (!reference.is_empty())
+        .then(|| truth::evaluate(trajectory, &reference, 1.0))
+        .filter(|r| r.poses > 0);
+    if !reference.is_empty() && r.is_none() {
+        eprintln!(
+            "botlab: warning: {}: no pose of the trajectory falls within the reference's time span; nothing to compare",
+            a.log.display()
+        );
+    }
+    r
 }
 
 /// `--mode full`: graph SLAM.
@@ -325,29 +344,14 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     super::write_file(&a.out, "trajectory.tum", tum::write(&trajectory).as_bytes())?;
     super::write_file(&a.out, "run.mcap", &rec.finish())?;
     if let Some(g) = slam.map() {
-        super::write_map(&a.out, &g)?;
-        let name = a.log.file_name().map_or_else(
-            || a.log.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
+        let title = format!(
+            "{} scans, {} nodes, {} loop closures",
+            slam.stats.scans, slam.stats.nodes, slam.stats.loop_closures
         );
-        let reference = log.reference();
-        let pic = super::Picture {
-            title: format!(
-                "slam on {name}: {} scans, {} nodes, {} loop closures",
-                slam.stats.scans, slam.stats.nodes, slam.stats.loop_closures
-            ),
-            slam: &trajectory,
-            reference: Some((&reference, "the log's reference")),
-            frontiers: None,
-            home: None,
-        };
-        super::write_file(&a.out, "map.png", &super::map_png(&g, &pic))?;
+        write_map_and_picture(a, log, &g, &trajectory, &title)?;
     }
     let span = span_s(log);
-    let reference = log.reference();
-    let vs_reference = (!reference.is_empty())
-        .then(|| truth::evaluate(&trajectory, &reference, 1.0))
-        .filter(|r| r.poses > 0);
+    let vs_reference = vs_reference(a, log, &trajectory);
     let solve = &slam.stats.solve_us;
     let solve_mean_ms = solve.iter().sum::<u64>() as f64 / solve.len().max(1) as f64 * 1e-3;
     let solve_max_ms = solve.iter().copied().max().unwrap_or(0) as f64 * 1e-3;

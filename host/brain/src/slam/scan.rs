@@ -1,7 +1,7 @@
 //! Laser scans as SLAM sees them: beams in the robot's frame with their own times, whatever
 //! the source (a BotLab log's clockwise RPLidar, a CARMEN log's SICK, the simulator).
 
-use crate::geometry::Pose;
+use crate::geometry::{pose_at, Pose, Stamped};
 
 /// One beam.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +36,16 @@ impl LaserScan {
             _ => (self.t_us, self.t_us),
         }
     }
+}
+
+/// The poses along `traj` at the scan's first and last beam; `None` until `traj` has a
+/// pose at or before the last beam (a scan before the first pose cannot be placed).
+pub fn span_poses(traj: &[Stamped], scan: &LaserScan) -> Option<(Pose, Pose)> {
+    let (t0, t1) = scan.span_us();
+    if traj.first().is_none_or(|p| p.t_us > t1) {
+        return None;
+    }
+    Some((pose_at(traj, t0)?, pose_at(traj, t1)?))
 }
 
 /// A beam placed in the world: where it starts, where it ends, and whether the end is a hit.

@@ -15,7 +15,7 @@ use super::mapping::{Mapper, MappingConfig};
 use super::mcl::{
     FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
 };
-use super::scan::{deskewed_endpoints, LaserScan};
+use super::scan::{deskewed_endpoints, span_poses, LaserScan};
 use super::scan_match::{search, ScanMatchConfig};
 use crate::geometry::{pose_at, Pose, Stamped};
 use crate::rng::Rng;
@@ -263,32 +263,22 @@ impl Slam {
     }
 
     fn scan(&mut self, scan: &LaserScan) {
-        let (t0, t1) = scan.span_us();
+        let t1 = scan.span_us().1;
         let mode = self.config.mode;
         if mode == Mode::Map {
-            let (Some(a), Some(b)) = (pose_at(&self.reference, t0), pose_at(&self.reference, t1))
-            else {
+            let Some((a, b)) = span_poses(&self.reference, scan) else {
                 self.stats.skipped += 1;
                 return;
             };
-            if self.reference.first().is_none_or(|r| r.t_us > t1) {
-                self.stats.skipped += 1;
-                return;
-            }
             let pose = pose_at(&self.reference, scan.t_us).unwrap_or(b);
             self.map_scan(scan, &a, &b);
             self.push(scan.t_us, pose);
             return;
         }
-        let (Some(o0), Some(o1)) = (pose_at(&self.odometry, t0), pose_at(&self.odometry, t1))
-        else {
+        let Some((o0, o1)) = span_poses(&self.odometry, scan) else {
             self.stats.skipped += 1;
             return;
         };
-        if self.odometry.first().is_none_or(|o| o.t_us > t1) {
-            self.stats.skipped += 1;
-            return;
-        }
         // `start` is the pose at the first odometry sample (from the reference, when the log
         // has one): the robot may already have moved by the first scan.
         let first_odom = self.odometry[0];

@@ -41,6 +41,11 @@ pub fn angle_step(range_m: f64, resolution: f64) -> f64 {
     c.clamp(-1.0, 1.0).acos().clamp(1e-4, 0.1)
 }
 
+/// The farthest point's range, m.
+fn farthest(points: &[(f64, f64)]) -> f64 {
+    points.iter().map(|p| p.0.hypot(p.1)).fold(0.0f64, f64::max)
+}
+
 /// Levels of pooling a window of `xy_m` needs: enough that one top-level block covers it.
 pub fn levels_for(xy_m: f64, resolution: f64) -> usize {
     let cells = (2.0 * (xy_m / resolution).ceil() + 1.0) as usize;
@@ -73,7 +78,7 @@ pub fn search(
         return None;
     }
     let r = field.resolution;
-    let range = points.iter().map(|p| p.0.hypot(p.1)).fold(0.0f64, f64::max);
+    let range = farthest(points);
     let step = angle_step(range, r);
     let na = (window.theta_rad / step).ceil() as i64;
     let n = (window.xy_m / r).ceil() as i64;
@@ -304,7 +309,7 @@ pub fn covariance(
     temperature: f64,
 ) -> [[f64; 3]; 3] {
     let r = field.resolution;
-    let range = points.iter().map(|p| p.0.hypot(p.1)).fold(0.0f64, f64::max);
+    let range = farthest(points);
     let da = angle_step(range, r);
     let n = points.len() as f64;
     let mut m = [[0.0f64; 3]; 3];

@@ -19,7 +19,7 @@ pub mod submap;
 use botlab_map::OccupancyGrid;
 
 use super::mapping::{Mapper, MappingConfig};
-use super::scan::{deskewed_endpoints, LaserScan};
+use super::scan::{deskewed_endpoints, span_poses, LaserScan};
 use super::Input;
 use crate::geometry::{pose_at, Pose, Stamped};
 use matcher::{levels_for, refine, search, Window};
@@ -269,16 +269,11 @@ impl GraphSlam {
     }
 
     fn scan(&mut self, scan: &LaserScan) {
-        let (t0, t1) = scan.span_us();
-        let (Some(o0), Some(o1)) = (pose_at(&self.odometry, t0), pose_at(&self.odometry, t1))
-        else {
+        let t1 = scan.span_us().1;
+        let Some((o0, o1)) = span_poses(&self.odometry, scan) else {
             self.stats.skipped += 1;
             return;
         };
-        if self.odometry.first().is_none_or(|o| o.t_us > t1) {
-            self.stats.skipped += 1;
-            return;
-        }
         let c = self.config;
         let points: Vec<(f64, f64)> =
             deskewed_endpoints(scan, &o0, &o1, c.min_range_m, c.mapping.surface_depth_m)
