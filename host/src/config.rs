@@ -136,6 +136,11 @@ pub struct TaskSection {
     pub kind: String,
     /// The goal of `goto`: x m, y m, theta rad, in the frame whose origin is the start.
     pub goal: Option<[f64; 3]>,
+    /// The block tasks' drop zone: x m, y m, radius m, in the start's frame.
+    pub drop_zone: Option<[f64; 3]>,
+    /// How many blocks there are to deliver (the task ends when they are); unset: every
+    /// block found.
+    pub blocks: Option<usize>,
 }
 
 impl Default for TaskSection {
@@ -143,8 +148,135 @@ impl Default for TaskSection {
         Self {
             kind: "idle".into(),
             goal: None,
+            drop_zone: None,
+            blocks: None,
         }
     }
+}
+
+/// The arm: its Dynamixel servos and its geometry.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSection {
+    /// The servo bus's serial device (a U2D2 or another USB-to-TTL adapter).
+    pub port: PathBuf,
+    /// Its baud rate (the XL-320's default is 1 Mbps).
+    #[serde(default = "default_arm_baud")]
+    pub baud: u32,
+    /// `xl320` or `xl430` (the servos' control table).
+    #[serde(default = "default_servo")]
+    pub servo: String,
+    /// Servo ids: base, shoulder, elbow, wrist, gripper.
+    #[serde(default = "default_ids")]
+    pub ids: [u8; 5],
+    /// TABLE III: base to shoulder, upper arm, forearm, wrist to fingertips, m.
+    #[serde(default = "default_lengths")]
+    pub lengths_m: [f64; 4],
+    /// The arm's base in the robot frame: x ahead of the axle, y left, z above the floor, m.
+    #[serde(default = "default_arm_mount")]
+    pub mount: [f64; 3],
+    /// The gripper servo's open angle, rad.
+    #[serde(default = "default_open")]
+    pub gripper_open_rad: f64,
+    /// ... and closed on a block, rad.
+    #[serde(default = "default_closed")]
+    pub gripper_closed_rad: f64,
+    /// Joint speed, rad/s.
+    #[serde(default = "default_arm_speed")]
+    pub speed_rad_s: f64,
+}
+
+fn default_arm_baud() -> u32 {
+    1_000_000
+}
+fn default_servo() -> String {
+    "xl320".into()
+}
+fn default_ids() -> [u8; 5] {
+    crate::brain::arm::ServoMap::default().ids
+}
+fn default_lengths() -> [f64; 4] {
+    let g = crate::brain::arm::ArmGeometry::default();
+    [
+        g.base_to_shoulder_m,
+        g.upper_arm_m,
+        g.forearm_m,
+        g.wrist_to_grip_m,
+    ]
+}
+fn default_arm_mount() -> [f64; 3] {
+    crate::brain::arm::CameraMount::default().arm_in_robot_m
+}
+fn default_open() -> f64 {
+    crate::brain::arm::ServoMap::default().gripper_open_rad
+}
+fn default_closed() -> f64 {
+    crate::brain::arm::ServoMap::default().gripper_closed_rad
+}
+fn default_arm_speed() -> f64 {
+    crate::brain::arm::ServoMap::default().speed_rad_s
+}
+
+/// The camera at the arm's base, read from a capture command's standard output.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    /// The capture command and its arguments; it writes raw frames to its standard output.
+    pub command: Vec<String>,
+    /// `yuv420` (rpicam-vid `--codec yuv420`) or `gray` (ffmpeg `-pix_fmt gray`).
+    #[serde(default = "default_format")]
+    pub format: String,
+    /// Frame width, px.
+    #[serde(default = "default_width")]
+    pub width: u32,
+    /// Frame height, px.
+    #[serde(default = "default_height")]
+    pub height: u32,
+    /// Focal lengths fx, fy, px (from a calibration).
+    #[serde(default = "default_focal")]
+    pub focal_px: [f64; 2],
+    /// The principal point, px (default: the image's centre).
+    pub centre_px: Option<[f64; 2]>,
+    /// The lens in the arm's frame, m (TABLE III: d_c2a = 0.023 m ahead).
+    #[serde(default = "default_lens")]
+    pub offset_m: [f64; 3],
+    /// How far the camera looks below the horizontal, rad.
+    #[serde(default)]
+    pub pitch_down_rad: f64,
+    /// From exposure to the frame's last byte on the pipe, ms (a frame is stamped this
+    /// much before it arrived).
+    #[serde(default)]
+    pub latency_ms: f64,
+    /// Frames detected per second at most (the rest are skipped; detection takes 6-10 ms
+    /// a VGA frame on one core).
+    #[serde(default = "default_fps")]
+    pub max_fps: f64,
+    /// The blocks' edge, m; the tag's black square is 0.8 of it (tag36h11's 8 of 10 cells).
+    #[serde(default = "default_block")]
+    pub block_size_m: f64,
+}
+
+fn default_format() -> String {
+    "yuv420".into()
+}
+fn default_width() -> u32 {
+    640
+}
+fn default_height() -> u32 {
+    480
+}
+fn default_focal() -> [f64; 2] {
+    let i = crate::brain::arm::Intrinsics::default();
+    [i.fx, i.fy]
+}
+fn default_lens() -> [f64; 3] {
+    crate::brain::arm::CameraMount::default().camera_in_arm_m
+}
+fn default_fps() -> f64 {
+    10.0
+}
+fn default_block() -> f64 {
+    0.04
 }
 
 /// Where the run writes.
@@ -196,6 +328,10 @@ pub struct RunConfig {
     /// SLAM.
     #[serde(default)]
     pub slam: SlamSection,
+    /// The arm, if the robot has one.
+    pub arm: Option<ArmSection>,
+    /// The arm's camera, if the robot has one.
+    pub camera: Option<CameraSection>,
     /// The task.
     #[serde(default)]
     pub task: TaskSection,
@@ -218,6 +354,10 @@ pub enum TaskKind {
     DriveSquare,
     /// Go to a pose.
     Goto([f64; 3]),
+    /// Fetch the blocks in sight of the start to the drop zone (x, y, radius).
+    Pickup([f64; 3]),
+    /// Explore, then fetch every block found to the drop zone (x, y, radius).
+    Treasure([f64; 3]),
 }
 
 impl RunConfig {
@@ -325,6 +465,111 @@ impl RunConfig {
                 return Err(err("goal", "expected [x, y, theta], finite".into()));
             }
         }
+        if let Some(z) = c.task.drop_zone {
+            if !(z.iter().all(|v| v.is_finite() && v.abs() <= 1e4) && z[2] > 0.0 && z[2] <= 10.0) {
+                return Err(err(
+                    "drop_zone",
+                    "expected [x, y, radius], finite, the radius in (0, 10] m".into(),
+                ));
+            }
+        }
+        if c.task.blocks.is_some_and(|n| !(1..=1000).contains(&n)) {
+            return Err(err("blocks", "expected 1 to 1000".into()));
+        }
+        if let Some(a) = &c.arm {
+            if a.servo != "xl320" && a.servo != "xl430" {
+                return Err(err("servo", format!("`{}` is not xl320 or xl430", a.servo)));
+            }
+            if !(9600..=4_500_000).contains(&a.baud) {
+                return Err(err("baud", format!("{} is not a baud rate", a.baud)));
+            }
+            let mut ids = a.ids;
+            ids.sort_unstable();
+            if ids.windows(2).any(|w| w[0] == w[1]) || ids.iter().any(|&i| i > 252) {
+                return Err(err("ids", "expected five different ids of 0 to 252".into()));
+            }
+            if !a
+                .lengths_m
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0 && *v <= 1.0)
+            {
+                return Err(err("lengths_m", "expected four lengths in (0, 1] m".into()));
+            }
+            if !a.mount.iter().all(|v| v.is_finite() && v.abs() <= 1.0) {
+                return Err(err(
+                    "mount",
+                    "expected [x, y, z], finite and within 1 m".into(),
+                ));
+            }
+            for (k, v) in [
+                ("gripper_open_rad", a.gripper_open_rad),
+                ("gripper_closed_rad", a.gripper_closed_rad),
+            ] {
+                if !(v.is_finite() && v.abs() <= std::f64::consts::PI) {
+                    return Err(err(k, format!("{v} is outside -pi..=pi")));
+                }
+            }
+            if (a.gripper_open_rad - a.gripper_closed_rad).abs() < 0.05 {
+                return Err(err(
+                    "gripper_closed_rad",
+                    "the gripper's open and closed angles are the same".into(),
+                ));
+            }
+            if !(a.speed_rad_s.is_finite() && a.speed_rad_s > 0.0 && a.speed_rad_s <= 20.0) {
+                return Err(err("speed_rad_s", "expected (0, 20] rad/s".into()));
+            }
+        }
+        if let Some(cam) = &c.camera {
+            if cam.command.first().is_none_or(|p| p.is_empty()) {
+                return Err(err(
+                    "command",
+                    "expected [\"program\", \"arg\", ...]".into(),
+                ));
+            }
+            cam.format
+                .parse::<crate::camera::stream::PixelFormat>()
+                .map_err(|e| err("format", e))?;
+            if !(16..=4096).contains(&cam.width) || !(16..=4096).contains(&cam.height) {
+                return Err(err(
+                    "width",
+                    format!("{}x{}: each side 16 to 4096 px", cam.width, cam.height),
+                ));
+            }
+            if !cam
+                .focal_px
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0 && *v <= 1e5)
+            {
+                return Err(err("focal_px", "expected [fx, fy], positive px".into()));
+            }
+            if let Some([cx, cy]) = cam.centre_px {
+                if !(cx.is_finite()
+                    && cy.is_finite()
+                    && (0.0..=f64::from(cam.width)).contains(&cx)
+                    && (0.0..=f64::from(cam.height)).contains(&cy))
+                {
+                    return Err(err(
+                        "centre_px",
+                        "expected [cx, cy] inside the image".into(),
+                    ));
+                }
+            }
+            if !cam.offset_m.iter().all(|v| v.is_finite() && v.abs() <= 1.0) {
+                return Err(err("offset_m", "expected [x, y, z], within 1 m".into()));
+            }
+            if !(cam.pitch_down_rad.is_finite() && cam.pitch_down_rad.abs() <= 1.6) {
+                return Err(err("pitch_down_rad", "expected -1.6..=1.6 rad".into()));
+            }
+            if !(cam.latency_ms.is_finite() && (0.0..=2000.0).contains(&cam.latency_ms)) {
+                return Err(err("latency_ms", "expected 0 to 2000 ms".into()));
+            }
+            if !(cam.max_fps.is_finite() && cam.max_fps > 0.0 && cam.max_fps <= 120.0) {
+                return Err(err("max_fps", "expected (0, 120] frames per second".into()));
+            }
+            if !(cam.block_size_m.is_finite() && (0.005..=0.5).contains(&cam.block_size_m)) {
+                return Err(err("block_size_m", "expected 0.005 to 0.5 m".into()));
+            }
+        }
         if !c.viz.bind.is_empty() && c.viz.bind.parse::<std::net::SocketAddr>().is_err() {
             return Err(err(
                 "bind",
@@ -339,6 +584,9 @@ impl RunConfig {
         rel(&mut c.mcu.port);
         rel(&mut c.lidar.port);
         rel(&mut c.log.dir);
+        if let Some(a) = c.arm.as_mut() {
+            rel(&mut a.port);
+        }
         if let Some(m) = c.slam.map.as_mut() {
             rel(m);
         }
@@ -352,7 +600,82 @@ impl RunConfig {
             "explore" => TaskKind::Explore,
             "drive-square" => TaskKind::DriveSquare,
             "goto" => TaskKind::Goto(self.task.goal.ok_or("goto needs goal = [x, y, theta]")?),
-            k => return Err(format!("`{k}` is not idle, explore, drive-square or goto")),
+            k @ ("pickup" | "treasure") => {
+                let zone = self
+                    .task
+                    .drop_zone
+                    .ok_or(format!("{k} needs drop_zone = [x, y, radius]"))?;
+                if self.arm.is_none() || self.camera.is_none() {
+                    return Err(format!("{k} needs an [arm] and a [camera] section"));
+                }
+                if k == "pickup" {
+                    TaskKind::Pickup(zone)
+                } else {
+                    TaskKind::Treasure(zone)
+                }
+            }
+            k => {
+                return Err(format!(
+                    "`{k}` is not idle, explore, drive-square, goto, pickup or treasure"
+                ))
+            }
+        })
+    }
+
+    /// The arm's geometry (default joint limits), if there is an arm.
+    pub fn arm_model(&self) -> Option<crate::brain::arm::Arm> {
+        let a = self.arm.as_ref()?;
+        let [l1, l2, l3, l4] = a.lengths_m;
+        Some(crate::brain::arm::Arm {
+            geometry: crate::brain::arm::ArmGeometry {
+                base_to_shoulder_m: l1,
+                upper_arm_m: l2,
+                forearm_m: l3,
+                wrist_to_grip_m: l4,
+            },
+            ..crate::brain::arm::Arm::default()
+        })
+    }
+
+    /// Joints to servos, if there is an arm.
+    pub fn servo_map(&self) -> Option<crate::brain::arm::ServoMap> {
+        let a = self.arm.as_ref()?;
+        Some(crate::brain::arm::ServoMap {
+            ids: a.ids,
+            gripper_open_rad: a.gripper_open_rad,
+            gripper_closed_rad: a.gripper_closed_rad,
+            speed_rad_s: a.speed_rad_s,
+            ..crate::brain::arm::ServoMap::default()
+        })
+    }
+
+    /// Where the arm and its camera sit (the defaults for what the file leaves out).
+    pub fn camera_mount(&self) -> crate::brain::arm::CameraMount {
+        let mut m = crate::brain::arm::CameraMount::default();
+        if let Some(a) = &self.arm {
+            m.arm_in_robot_m = a.mount;
+        }
+        if let Some(c) = &self.camera {
+            m.camera_in_arm_m = c.offset_m;
+            m.camera_pitch_down_rad = c.pitch_down_rad;
+        }
+        m
+    }
+
+    /// The camera's lens, if there is a camera.
+    pub fn intrinsics(&self) -> Option<crate::brain::arm::Intrinsics> {
+        let c = self.camera.as_ref()?;
+        let [cx, cy] = c.centre_px.unwrap_or([
+            (f64::from(c.width) - 1.0) / 2.0,
+            (f64::from(c.height) - 1.0) / 2.0,
+        ]);
+        Some(crate::brain::arm::Intrinsics {
+            width: c.width,
+            height: c.height,
+            fx: c.focal_px[0],
+            fy: c.focal_px[1],
+            cx,
+            cy,
         })
     }
 
@@ -420,5 +743,57 @@ mod tests {
         let bad = GOOD.replace("kind = \"explore\"", "kind = \"goto\"");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
         assert!(e.what.contains("goal"), "{e}");
+    }
+
+    const ARM: &str = "[arm]\nport = \"arm\"\nids = [1, 2, 3, 4, 5]\n[camera]\ncommand = [\"rpicam-vid\", \"-o\", \"-\"]\nformat = \"yuv420\"\nfocal_px = [510.0, 505.0]\n";
+
+    #[test]
+    fn the_block_tasks_take_an_arm_a_camera_and_a_drop_zone() {
+        let good = GOOD.replace(
+            "kind = \"explore\"",
+            "kind = \"pickup\"\ndrop_zone = [-0.5, 0.0, 0.15]\nblocks = 6",
+        ) + ARM;
+        let c = RunConfig::parse(&good, "b.toml", Path::new("/etc/botlab")).unwrap();
+        assert_eq!(c.task_kind(), Ok(TaskKind::Pickup([-0.5, 0.0, 0.15])));
+        assert_eq!(c.arm.as_ref().unwrap().port, Path::new("/etc/botlab/arm"));
+        assert_eq!(c.arm.as_ref().unwrap().baud, 1_000_000);
+        let k = c.intrinsics().unwrap();
+        assert_eq!(
+            (k.width, k.fx, k.fy, k.cx, k.cy),
+            (640, 510.0, 505.0, 319.5, 239.5)
+        );
+        assert_eq!(c.arm_model().unwrap().geometry.wrist_to_grip_m, 0.112);
+        assert_eq!(c.camera_mount().camera_in_arm_m, [0.023, 0.0, 0.0]);
+        // Without the arm, without the zone, or with bad values: the key and its line.
+        let e = RunConfig::parse(&good.replace(ARM, ""), "b.toml", Path::new(".")).unwrap_err();
+        assert!(e.what.contains("needs an [arm]"), "{e}");
+        let e = RunConfig::parse(
+            &good.replace("drop_zone = [-0.5, 0.0, 0.15]\n", ""),
+            "b.toml",
+            Path::new("."),
+        )
+        .unwrap_err();
+        assert!(e.what.contains("drop_zone"), "{e}");
+        for (from, to, key) in [
+            ("[-0.5, 0.0, 0.15]", "[-0.5, 0.0, -1.0]", "drop_zone"),
+            ("ids = [1, 2, 3, 4, 5]", "ids = [1, 2, 3, 4, 4]", "ids"),
+            ("format = \"yuv420\"", "format = \"mjpeg\"", "format"),
+            (
+                "focal_px = [510.0, 505.0]",
+                "focal_px = [510.0, -1.0]",
+                "focal_px",
+            ),
+            (
+                "command = [\"rpicam-vid\", \"-o\", \"-\"]",
+                "command = []",
+                "command",
+            ),
+        ] {
+            let bad = good.replace(from, to);
+            let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+            let line = bad.lines().position(|l| l.contains(to)).unwrap() + 1;
+            assert_eq!(e.line, line, "{e}");
+            assert!(e.what.starts_with(key), "{e}");
+        }
     }
 }

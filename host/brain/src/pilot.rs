@@ -355,6 +355,10 @@ pub enum TaskPilot {
     Wander(WanderPilot),
     /// By hand.
     Teleop(TeleopPilot),
+    /// Fetching the blocks in sight to a drop zone.
+    Blocks(Box<crate::arm::task::BlockPilot>),
+    /// Exploring, then fetching every block found.
+    Treasure(Box<crate::arm::task::TreasurePilot>),
 }
 
 impl TaskPilot {
@@ -365,6 +369,8 @@ impl TaskPilot {
             Self::Square(p) => p,
             Self::Wander(p) => p,
             Self::Teleop(p) => p,
+            Self::Blocks(p) => p.as_ref(),
+            Self::Treasure(p) => p.as_ref(),
         }
     }
 
@@ -375,6 +381,8 @@ impl TaskPilot {
             Self::Square(p) => p,
             Self::Wander(p) => p,
             Self::Teleop(p) => p,
+            Self::Blocks(p) => p.as_mut(),
+            Self::Treasure(p) => p.as_mut(),
         }
     }
 }

@@ -3,6 +3,7 @@
 //! the robot.
 
 pub mod pose;
+pub mod stream;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 

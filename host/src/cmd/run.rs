@@ -11,6 +11,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Args;
 
+use botlab::brain::arm::task::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
+use botlab::camera::stream::{PixelFormat, StreamCamera};
+use botlab::camera::{DetectorConfig, TagDetector, Vision};
 use botlab::clock::WallClock;
 use botlab::config::{RunConfig, TaskKind};
 use botlab::explore::ExploreConfig;
@@ -21,7 +24,8 @@ use botlab::logs::{mcap, tum};
 use botlab::pilot::{ExplorePilot, IdlePilot, Pilot, SquarePilot, TaskPilot};
 use botlab::runtime::notify::Notifier;
 use botlab::runtime::robot::{LinkMcu, WallLoopClock};
-use botlab::runtime::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
+use botlab::runtime::robot_loop::{self, ArmRig, Brain, Devices, LoopConfig, Observer, Tick};
+use botlab::servo::{DynamixelBus, ServoBus};
 use botlab::slam::mcl::SensorKind;
 use botlab::slam::{Input, Mode, Slam, SlamConfig};
 
@@ -96,7 +100,7 @@ fn probe(c: &RunConfig) -> bool {
         }
         Ok(p) => {
             drop(p);
-            let lidar = start_lidar(c, clock);
+            let lidar = start_lidar(c, clock.clone());
             match lidar.wait_scanning(Duration::from_secs(3)) {
                 Ok(()) => {
                     let info = lidar.info();
@@ -118,6 +122,50 @@ fn probe(c: &RunConfig) -> bool {
             }
         }
     }
+    if let (Some(a), Some(map)) = (&c.arm, c.servo_map()) {
+        match open_servos(a) {
+            Err(e) => {
+                println!("arm   FAILED: {e:#}");
+                ok = false;
+            }
+            Ok(mut bus) => {
+                bus.timeout = Duration::from_millis(100);
+                for id in map.ids {
+                    match bus.ping(id) {
+                        Ok(model) => {
+                            println!("arm   {}: servo {id}: ok, model {model}", a.port.display())
+                        }
+                        Err(e) => {
+                            println!(
+                                "arm   {}: servo {id}: FAILED: {e} (at {} baud)",
+                                a.port.display(),
+                                a.baud
+                            );
+                            ok = false;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if c.camera.is_some() {
+        match open_camera(c, clock.clone()) {
+            Err(e) => {
+                println!("camera FAILED: {e:#}");
+                ok = false;
+            }
+            Ok(v) => match v.camera.wait_frame(Duration::from_secs(5)) {
+                Ok(()) => println!(
+                    "camera ok, {} frames in the first seconds",
+                    v.camera.frames()
+                ),
+                Err(e) => {
+                    println!("camera FAILED: {e}");
+                    ok = false;
+                }
+            },
+        }
+    }
     if let Some(m) = &c.slam.map {
         match botlab::map::limits::read_text(m)
             .map_err(|e| e.to_string())
@@ -133,6 +181,51 @@ fn probe(c: &RunConfig) -> bool {
         }
     }
     ok
+}
+
+/// The arm's servo bus on its serial device.
+fn open_servos(a: &botlab::config::ArmSection) -> Result<DynamixelBus<serialport::TTYPort>> {
+    let port = serialport::new(a.port.to_string_lossy(), a.baud)
+        .timeout(Duration::from_millis(2))
+        .open_native()
+        .map_err(std::io::Error::from)
+        .map_err(|e| {
+            anyhow::anyhow!("the arm's servo bus {}: {e}{}", a.port.display(), hint(&e))
+        })?;
+    let table = if a.servo == "xl430" {
+        &botlab_dynamixel::table::XL430
+    } else {
+        &botlab_dynamixel::table::XL320
+    };
+    Ok(DynamixelBus::new(port, table))
+}
+
+/// The camera's capture command, with the tag detector behind it.
+fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<Vision<StreamCamera>> {
+    let cam = c.camera.as_ref().expect("a [camera] section");
+    let format: PixelFormat = cam.format.parse().map_err(anyhow::Error::msg)?;
+    let stream = StreamCamera::spawn(
+        &cam.command,
+        cam.width,
+        cam.height,
+        format,
+        (cam.latency_ms * 1e3) as u64,
+        clock,
+    )
+    .context("the camera")?;
+    let mut stream = stream;
+    stream.min_interval_us = (1e6 / cam.max_fps) as u64;
+    Ok(Vision {
+        camera: stream,
+        detector: TagDetector::new(DetectorConfig::default())?,
+        intrinsics: c.intrinsics().expect("a [camera] section"),
+        mount: c.camera_mount(),
+        // tag36h11's black square is 8 of the 10 cells across a face.
+        tag_size_m: cam.block_size_m * 0.8,
+        frames: 0,
+        detect_ms: 0.0,
+        last: None,
+    })
 }
 
 fn start_lidar(c: &RunConfig, clock: Arc<WallClock>) -> Rplidar {
@@ -171,6 +264,7 @@ struct RunObserver {
     progress: bool,
     last_print: Instant,
     state: String,
+    camera_frames: u64,
 }
 
 impl Observer for RunObserver {
@@ -186,6 +280,25 @@ impl Observer for RunObserver {
         if let Some(v) = self.viz.as_mut() {
             v.loop_input(input, last);
         }
+    }
+
+    fn camera(
+        &mut self,
+        t_us: u64,
+        frame: Option<&botlab::brain::arm::Frame>,
+        tags: &[botlab::camera::TagSighting],
+    ) {
+        // Every frame's tags on the live view and in the recording; one frame in ten.
+        self.camera_frames += 1;
+        #[cfg(feature = "viz")]
+        if let Some(v) = self.viz.as_mut() {
+            v.tags(t_us as i64, tags);
+            if let Some(f) = frame.filter(|_| self.camera_frames % 10 == 1) {
+                v.camera(t_us as i64, f);
+            }
+        }
+        #[cfg(not(feature = "viz"))]
+        let _ = (t_us, frame, tags);
     }
 
     fn tick(&mut self, tick: &Tick) {
@@ -267,6 +380,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         eprintln!("botlab: warning: {e}; the robot waits for it");
     }
     let mut mcu = LinkMcu::new(link, c.mcu.port.display().to_string());
+    let mut arm = match (&c.arm, c.servo_map()) {
+        (Some(a), Some(map)) => Some((open_servos(a)?, map)),
+        _ => None,
+    };
+    let mut vision = match &c.camera {
+        Some(_) => Some(open_camera(&c, clock.clone())?),
+        None => None,
+    };
     let mode = match c.slam.mode.as_str() {
         "localize" => Mode::Localize,
         "map" => Mode::Map,
@@ -289,8 +410,32 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         },
         ..ExploreConfig::default()
     };
+    let block_task = |zone: [f64; 3]| BlockTaskConfig {
+        drop_zone: Zone {
+            x: zone[0],
+            y: zone[1],
+            radius_m: zone[2],
+        },
+        arm: c.arm_model().unwrap_or_default(),
+        mount: c.camera_mount(),
+        gripper_open_rad: c.servo_map().unwrap_or_default().gripper_open_rad,
+        gripper_closed_rad: c.servo_map().unwrap_or_default().gripper_closed_rad,
+        block_size_m: c.camera.as_ref().map_or(0.04, |cam| cam.block_size_m),
+        blocks_expected: c.task.blocks,
+        explore: ExploreConfig {
+            init_time_s: 0.0,
+            ..explore
+        },
+        ..BlockTaskConfig::default()
+    };
     let pilot = match task {
         TaskKind::Idle => TaskPilot::Idle(IdlePilot),
+        TaskKind::Pickup(zone) => TaskPilot::Blocks(Box::new(BlockPilot::new(block_task(zone)))),
+        TaskKind::Treasure(zone) => TaskPilot::Treasure(Box::new(TreasurePilot::new(
+            explore,
+            home,
+            block_task(zone),
+        ))),
         TaskKind::Explore => TaskPilot::Explore(Box::new(ExplorePilot::new(explore, home))),
         TaskKind::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),
         TaskKind::Goto([x, y, th]) => {
@@ -338,6 +483,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         progress: !quiet,
         last_print: Instant::now(),
         state: "Starting".into(),
+        camera_frames: 0,
     };
     let wall = Instant::now();
     let mut loop_clock = WallLoopClock(clock.clone());
@@ -347,7 +493,13 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             clock: &mut loop_clock,
             mcu: &mut mcu,
             lidar: Some(&mut lidar),
-            arm: None,
+            arm: arm.as_mut().map(|(bus, map)| ArmRig {
+                servos: bus,
+                map: *map,
+                camera: vision
+                    .as_mut()
+                    .map(|v| v as &mut dyn botlab::runtime::devices::TagCamera),
+            }),
         },
         &mut brain,
         &LoopConfig {
@@ -416,6 +568,22 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         ),
         p => (p.state(), p.finished(), None),
     };
+    let blocks_delivered = match &brain.pilot {
+        TaskPilot::Blocks(p) => Some(p.delivered()),
+        TaskPilot::Treasure(p) => Some(p.blocks.delivered()),
+        _ => None,
+    };
+    let blocks_known: Option<Vec<u16>> = match &brain.pilot {
+        TaskPilot::Blocks(p) => Some(p.blocks.keys().copied().collect()),
+        TaskPilot::Treasure(p) => Some(p.blocks.blocks.keys().copied().collect()),
+        _ => None,
+    };
+    let camera = vision.as_ref().map(|v| {
+        serde_json::json!({
+            "frames": v.frames,
+            "detect_ms_mean": v.detect_ms / v.frames.max(1) as f64,
+        })
+    });
     let distance_m: f64 = slam
         .trajectory
         .windows(2)
@@ -433,6 +601,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         "wall_time_s": wall.elapsed().as_secs_f64(),
         "scans": slam.stats.scans,
         "frontiers_left": frontiers_left,
+        "blocks_delivered": blocks_delivered,
+        "blocks_known": blocks_known,
+        "camera": camera,
         "stop_acknowledged": stopped,
         "loop": {
             "ticks": out.stats.ticks, "commands": out.stats.commands,
