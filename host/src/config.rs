@@ -796,4 +796,24 @@ mod tests {
             assert!(e.what.starts_with(key), "{e}");
         }
     }
+
+    #[test]
+    fn the_shipped_file_parses_as_it_is_and_with_its_arm_uncommented() {
+        let shipped = include_str!("../../deploy/botlab.toml");
+        RunConfig::parse(shipped, "botlab.toml", Path::new("/etc/botlab")).unwrap();
+        // Every commented `key = value` line and [section] in the arm's part, live.
+        let live: String = shipped
+            .lines()
+            .map(|l| match l.strip_prefix("# ") {
+                Some(r) if r.starts_with('[') || r.split_once(" = ").is_some() => r,
+                _ => l,
+            })
+            .map(|l| format!("{l}\n"))
+            .collect::<String>()
+            .replace("kind = \"idle\"", "kind = \"treasure\"");
+        let c = RunConfig::parse(&live, "botlab.toml", Path::new("/etc/botlab")).unwrap();
+        assert_eq!(c.task_kind(), Ok(TaskKind::Treasure([-0.5, 0.0, 0.15])));
+        assert_eq!(c.camera.unwrap().latency_ms, 60.0);
+        assert_eq!(c.arm.unwrap().port, Path::new("/dev/botlab-arm"));
+    }
 }

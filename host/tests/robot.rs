@@ -266,3 +266,81 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
     }
     assert!(!a.join("tty").exists() && !a.join("lidar").exists());
 }
+
+/// The arm's devices too: the simulator's servo bus on a pseudo-terminal and a camera
+/// command that writes raw frames (a rendered view of a block, over and over, as
+/// `rpicam-vid` would write live ones). `--check` finds the five servos and a frame; the
+/// pickup task then runs on them, and the block the camera sees is in the pilot's map.
+#[test]
+fn the_arm_and_the_camera_as_the_robot_has_them() {
+    use botlab::brain::arm::camera::robot_to_map;
+    use botlab::brain::arm::CameraMount;
+    use botlab_sim::blocks::Block;
+    use botlab_sim::camera::{render, CameraConfig};
+    use nalgebra::Point3;
+
+    let d = dir("arm");
+    let mut sim = serve(&d, &["--servos", d.join("servos").to_str().unwrap()]);
+    let start = Instant::now();
+    while !d.join("servos").exists() {
+        assert!(start.elapsed() < Duration::from_secs(20), "no servo bus");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // A block 0.3 m ahead of the lens, its tag 17 towards the camera.
+    let robot = botlab::geometry::Pose::default();
+    let cam = robot_to_map(&robot) * CameraMount::default().camera_to_robot();
+    let p = cam * Point3::new(0.0, 0.0, 0.3);
+    let block = Block::on_floor(p.x, p.y, std::f64::consts::PI, 17);
+    let frame = render(
+        &CameraConfig::default(),
+        &cam,
+        &[block],
+        &mut botlab::rng::Rng::new(1),
+    );
+    std::fs::write(d.join("frame.gray"), &frame.pixels).unwrap();
+    let camera = format!(
+        "while cat '{}'; do sleep 0.05; done",
+        d.join("frame.gray").display()
+    );
+    let cfg = d.join("arm.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmount = [0.0, 0.0, 3.141592653589793]\n\
+             [arm]\nport = \"servos\"\n[camera]\ncommand = [\"sh\", \"-c\", \"{camera}\"]\nformat = \"gray\"\n\
+             [task]\nkind = \"pickup\"\ndrop_zone = [-0.5, 0.0, 0.15]\nblocks = 1\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n"
+        ),
+    )
+    .unwrap();
+    let out = botlab()
+        .args(["run", "--check", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    for id in 1..=5 {
+        assert!(text.contains(&format!("servo {id}: ok, model 350")), "{text}");
+    }
+    assert!(text.contains("camera ok"), "{text}");
+    let mut run = botlab()
+        .args(["run", "--quiet", "--max-seconds", "6", "--config"])
+        .arg(&cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = wait(&mut run, Duration::from_secs(60));
+    let mut err = String::new();
+    std::io::Read::read_to_string(run.stderr.as_mut().unwrap(), &mut err).unwrap();
+    // Not completed (the block is not delivered in 6 s): exit 2, not a failure.
+    assert_eq!(status.code(), Some(2), "{err}");
+    let s = summary(&d);
+    let frames = s["camera"]["frames"].as_u64().unwrap();
+    assert!((20..=70).contains(&frames), "{frames} frames: {s}");
+    assert_eq!(s["blocks_known"], serde_json::json!([17]), "{s}");
+    assert_eq!(s["loop"]["mcu_errors"], 0, "{s}");
+    kill(&mut sim, "TERM");
+    wait(&mut sim, Duration::from_secs(10));
+    let _ = std::fs::remove_dir_all(&d);
+}
