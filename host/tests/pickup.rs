@@ -33,6 +33,7 @@ const OPTS: RunOptions = RunOptions {
     max_sim_s: 120.0,
     record: false,
     approach: botlab::brain::arm::task::ApproachMode::Direct,
+    search: botlab::brain::arm::task::SearchMode::Nearest,
 };
 
 #[test]

@@ -320,7 +320,10 @@ fn the_arm_and_the_camera_as_the_robot_has_them() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
     for id in 1..=5 {
-        assert!(text.contains(&format!("servo {id}: ok, model 350")), "{text}");
+        assert!(
+            text.contains(&format!("servo {id}: ok, model 350")),
+            "{text}"
+        );
     }
     assert!(text.contains("camera ok"), "{text}");
     let mut run = botlab()

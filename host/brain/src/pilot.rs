@@ -22,7 +22,8 @@ pub struct PilotInput<'a> {
     pub pose: Pose,
     /// The map so far, if the loop runs SLAM.
     pub map: Option<&'a OccupancyGrid>,
-    /// The latest scan, if any (beam angles in the robot's frame).
+    /// The latest scan, if any, each beam moved into the robot's frame now by the odometry
+    /// since it was measured.
     pub scan: Option<&'a LaserScan>,
     /// The tags of the camera's latest frame, in the robot frame (empty without a camera).
     pub tags: &'a [crate::arm::TagSighting],
@@ -114,7 +115,13 @@ impl Pilot for ExplorePilot {
         }
         let (v, w) = self.explorer.command(&input.pose, input.dt_s);
         let guard = self.explorer.config.guard;
-        Command::drive((crate::control::limit_speed(v, input.scan, &guard), w))
+        Command::drive(crate::control::limit_twist(
+            v,
+            w,
+            input.scan,
+            input.map.map(|m| (m, &input.pose)),
+            &guard,
+        ))
     }
 
     fn state(&self) -> String {

@@ -116,6 +116,11 @@ pub struct BlockArgs {
     /// 0.05 m moves, stopping to look between).
     #[arg(long, default_value = "direct", value_parser = ["direct", "servo"])]
     approach: String,
+    /// Where to look when no block is in sight: `nearest` (the nearest free place not yet
+    /// looked from) or `pockets` (the report's candidate places first: pockets of the map
+    /// walled on three sides, looked into once each).
+    #[arg(long, default_value = "nearest", value_parser = ["nearest", "pockets"])]
+    search: String,
 }
 
 fn shipped_scenario(name: &str) -> PathBuf {
@@ -239,6 +244,11 @@ fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> Result<Exit
                     botlab::brain::arm::task::ApproachMode::VisualServo
                 } else {
                     botlab::brain::arm::task::ApproachMode::Direct
+                },
+                search: if a.search == "pockets" {
+                    botlab::brain::arm::task::SearchMode::Pockets
+                } else {
+                    botlab::brain::arm::task::SearchMode::Nearest
                 },
             },
         );

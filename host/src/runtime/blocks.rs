@@ -438,6 +438,8 @@ pub struct RunOptions {
     pub record: bool,
     /// The last stretch to each block.
     pub approach: crate::brain::arm::task::ApproachMode,
+    /// Where to look when nothing is in sight.
+    pub search: crate::brain::arm::task::SearchMode,
 }
 
 /// Runs a scenario's task.
@@ -468,6 +470,7 @@ pub fn run(scenario: &Scenario, task: BlockTask, opts: &RunOptions) -> BlockOutc
                 .count(),
         ),
         approach: opts.approach,
+        search: opts.search,
         ..BlockTaskConfig::default()
     };
     let home = scenario.world.start;

@@ -71,6 +71,8 @@ pub struct BlockTaskConfig {
     pub blocks_expected: Option<usize>,
     /// The last stretch to the block.
     pub approach: ApproachMode,
+    /// Where to look next when nothing is in sight.
+    pub search: SearchMode,
 }
 
 impl Default for BlockTaskConfig {
@@ -98,6 +100,7 @@ impl Default for BlockTaskConfig {
             },
             blocks_expected: None,
             approach: ApproachMode::Direct,
+            search: SearchMode::Nearest,
         }
     }
 }
@@ -112,6 +115,19 @@ pub enum ApproachMode {
     /// 0.08 rad while the tag is off the image's centre or a move of 0.05 m while the block
     /// is out of reach, and again.
     VisualServo,
+}
+
+/// Where the robot looks next when nothing is in sight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SearchMode {
+    /// The nearest free place with room for the robot that is farther than a spacing from
+    /// every place it has looked all round from (the default: it scores better, see the
+    /// block task's note).
+    Nearest,
+    /// The BotLab report's candidate places first: pockets of the map walled in on three
+    /// sides ([`candidate_places`]), nearest first, each looked into once from a survey
+    /// distance; then as [`SearchMode::Nearest`].
+    Pockets,
 }
 
 /// A block as the pilot knows it.
@@ -178,6 +194,8 @@ pub struct BlockPilot {
     since_us: u64,
     nav: Option<ExplorePilot>,
     leg_goal: Option<Pose>,
+    /// The nearest the robot has come to `leg_goal`, m.
+    leg_nearest_m: f64,
     /// The face (its normal's heading) the current docking aims at.
     face_lock: Option<f64>,
     /// A visual-servoing step under way: where it started, and (turn rad, move m).
@@ -188,6 +206,10 @@ pub struct BlockPilot {
     reapproaches: u32,
     /// Where full surveys were made (or a search found no way).
     looked_from: Vec<(f64, f64)>,
+    /// Candidate places driven to (the pocket, not the pose looked from).
+    candidates_done: Vec<(f64, f64)>,
+    /// The heading to look in once the search leg to a candidate place ends.
+    look_into: Option<f64>,
     /// The map-frame grasp (or release) pose of the current target.
     target: Option<Pose>,
     arm_cmd: ArmCommand,
@@ -268,11 +290,14 @@ impl BlockPilot {
             since_us: 0,
             nav: None,
             leg_goal: None,
+            leg_nearest_m: f64::INFINITY,
             face_lock: None,
             servo_goal: None,
             servo_steps: 0,
             reapproaches: 0,
             looked_from: Vec::new(),
+            candidates_done: Vec::new(),
+            look_into: None,
             target: None,
             arm_cmd: ArmCommand {
                 joints: stow,
@@ -462,6 +487,7 @@ impl BlockPilot {
 
     fn go(&mut self, goal: Pose) {
         self.leg_goal = Some(goal);
+        self.leg_nearest_m = f64::INFINITY;
         self.nav = Some(ExplorePilot::go_to(self.config.explore, goal));
     }
 
@@ -579,9 +605,14 @@ impl BlockPilot {
             return Leg::Idle;
         };
         let c = nav.step(input);
-        let there = self
+        // There: within the tolerance, or past the goal after coming within a few cm of it
+        // (the follower swings round to a goal it just missed, in a dead end into a wall).
+        let d = self
             .leg_goal
-            .is_some_and(|g| g.distance(&input.pose) < tolerance_m);
+            .map_or(f64::INFINITY, |g| g.distance(&input.pose));
+        self.leg_nearest_m = self.leg_nearest_m.min(d);
+        let there = d < tolerance_m
+            || (self.leg_nearest_m < tolerance_m + LEG_PASSED_M && d > self.leg_nearest_m + 0.02);
         if !(nav.finished() || there) {
             return Leg::Driving(c);
         }
@@ -666,11 +697,19 @@ impl Pilot for BlockPilot {
                     if let Some(id) = self.next_block(&pose) {
                         self.start_approach(now, id, &pose, input.map);
                     } else if step >= 7 {
-                        // All round and nothing: look from the nearest place not looked from.
+                        // All round (or into a candidate place) and nothing: the next
+                        // candidate place, or the nearest place not looked from.
                         self.looked_from.push((pose.x, pose.y));
-                        match input.map.and_then(|m| self.next_viewpoint(m, &pose)) {
-                            Some(v) => {
+                        let next = input.map.and_then(|m| {
+                            let pocket = (self.config.search == SearchMode::Pockets)
+                                .then(|| self.next_candidate(m, &pose))
+                                .flatten();
+                            pocket.or_else(|| self.next_viewpoint(m, &pose).map(|v| (v, None)))
+                        });
+                        match next {
+                            Some((v, look)) => {
                                 self.go(v);
+                                self.look_into = look;
                                 self.set(now, BlockState::Search);
                             }
                             None => self.set(now, BlockState::Done),
@@ -705,7 +744,17 @@ impl Pilot for BlockPilot {
                             self.looked_from.push((g.x, g.y));
                         }
                     }
-                    self.set(now, BlockState::survey());
+                    // At a candidate place one look into it (the last survey step), else
+                    // all round.
+                    let survey = match self.look_into.take() {
+                        Some(heading) => BlockState::Survey {
+                            step: 7,
+                            until_us: 0,
+                            heading,
+                        },
+                        None => BlockState::survey(),
+                    };
+                    self.set(now, survey);
                     Command::Stop
                 }
             },
@@ -1007,11 +1056,151 @@ impl Pilot for BlockPilot {
     }
 }
 
+/// A leg that came this much farther than its tolerance from its goal and then drew away
+/// from it is over, m.
+const LEG_PASSED_M: f64 = 0.05;
+
+/// A candidate place is looked into from this far out along its opening, m (the report's
+/// survey distance is 0.2 m from the block; this is the robot's centre, 0.1 m behind the
+/// camera).
+const CANDIDATE_SURVEY_M: f64 = 0.35;
+
+/// Places walled in on three sides, the BotLab report's candidate block places (its
+/// "local maxima of a potential map along three directions"): free cells from which 6 or 7
+/// of 8 rays meet a wall within 0.45 m and the open ones are neighbours (a pocket, not a
+/// corridor), one per pocket (the most enclosed cell, then the farthest from walls), each
+/// with the heading of its opening; the pose [`CANDIDATE_SURVEY_M`] out along it must have
+/// `clearance_m`. Only walls close a direction (unknown space may open onto more).
+pub fn candidate_places(map: &crate::map::OccupancyGrid, clearance_m: f64) -> Vec<(f64, f64, f64)> {
+    use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
+    let dist = ObstacleDistanceGrid::new(
+        map,
+        DistanceConfig {
+            robot_radius_m: 0.0,
+            unknown: UnknownCells::Obstacle,
+        },
+    );
+    let res = map.resolution_m;
+    // How far a ray runs through free or unknown space, up to `r`.
+    let free_along = |x: f64, y: f64, a: f64, r: f64| {
+        let mut d = res / 2.0;
+        while d <= r {
+            if map.get(map.world_to_cell(x + d * a.cos(), y + d * a.sin())) > 0 {
+                return d;
+            }
+            d += res / 2.0;
+        }
+        r
+    };
+    let wall_within = |x: f64, y: f64, a: f64, r: f64| free_along(x, y, a, r) < r;
+    let mut found: Vec<(f64, f64, f64, usize, f64)> = Vec::new();
+    for cy in 0..map.height {
+        for cx in 0..map.width {
+            let c = (cx as i32, cy as i32);
+            if map.get(c) >= 0 {
+                continue;
+            }
+            let clear = f64::from(dist.distance_m(c));
+            if !(0.08..=0.4).contains(&clear) {
+                continue;
+            }
+            let (x, y) = map.cell_center(c);
+            let blocked: [bool; 8] = std::array::from_fn(|k| {
+                wall_within(x, y, k as f64 * std::f64::consts::FRAC_PI_4, 0.45)
+            });
+            let open: Vec<usize> = (0..8).filter(|&k| !blocked[k]).collect();
+            let neighbours = match open[..] {
+                [_] => true,
+                [a, b] => b - a == 1 || (a == 0 && b == 7),
+                _ => false,
+            };
+            if !neighbours {
+                continue;
+            }
+            let (sx, sy) = open.iter().fold((0.0, 0.0), |(sx, sy), &k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                (sx + a.cos(), sy + a.sin())
+            });
+            // The opening's heading, finer than the eight rays: rays every 5.6 degrees
+            // within 45 of it, weighted by how far each runs (up to 1 m).
+            let coarse = sy.atan2(sx);
+            let (sx, sy) = (-8..=8).fold((0.0, 0.0), |(sx, sy), k| {
+                let a = coarse + f64::from(k) * std::f64::consts::PI / 32.0;
+                let w = free_along(x, y, a, 1.0);
+                (sx + w * a.cos(), sy + w * a.sin())
+            });
+            let heading = sy.atan2(sx);
+            let (px, py) = (
+                x + CANDIDATE_SURVEY_M * heading.cos(),
+                y + CANDIDATE_SURVEY_M * heading.sin(),
+            );
+            if f64::from(dist.distance_m(map.world_to_cell(px, py))) < clearance_m {
+                continue;
+            }
+            found.push((x, y, heading, 8 - open.len(), clear));
+        }
+    }
+    // The potential's maximum in each pocket: the most enclosed, then farthest from walls.
+    found.sort_by(|a, b| b.3.cmp(&a.3).then(b.4.total_cmp(&a.4)));
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    for (x, y, h, _, _) in found {
+        if out.iter().all(|(ox, oy, _)| (ox - x).hypot(oy - y) > 0.4) {
+            out.push((x, y, h));
+        }
+    }
+    out
+}
+
 /// Places to look from are at least this far apart, m (the camera finds a tag out to about
 /// 1 m).
 const VIEWPOINT_SPACING_M: f64 = 0.7;
 
 impl BlockPilot {
+    /// The nearest candidate place not yet driven to whose survey pose is reachable: the
+    /// pose, and the heading to look in from it.
+    fn next_candidate(
+        &mut self,
+        map: &crate::map::OccupancyGrid,
+        pose: &Pose,
+    ) -> Option<(Pose, Option<f64>)> {
+        use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
+        let clearance = self.config.explore.clearance_m;
+        let safe = ObstacleDistanceGrid::new(
+            map,
+            DistanceConfig {
+                robot_radius_m: clearance,
+                unknown: UnknownCells::Obstacle,
+            },
+        );
+        let here = safe.component(map.world_to_cell(pose.x, pose.y));
+        let mut places: Vec<(f64, Pose, f64, (f64, f64))> = candidate_places(map, clearance)
+            .into_iter()
+            .filter(|(x, y, _)| {
+                self.candidates_done
+                    .iter()
+                    .all(|(dx, dy)| (dx - x).hypot(dy - y) > 0.3)
+            })
+            .filter_map(|(x, y, opening)| {
+                let d = CANDIDATE_SURVEY_M;
+                let (sx, sy) = (x + d * opening.cos(), y + d * opening.sin());
+                let c = map.world_to_cell(sx, sy);
+                (safe.is_safe(c) && (here == 0 || safe.component(c) == here)).then(|| {
+                    let look = wrap(opening + std::f64::consts::PI);
+                    (
+                        (sx - pose.x).hypot(sy - pose.y),
+                        Pose::new(sx, sy, look),
+                        look,
+                        (x, y),
+                    )
+                })
+            })
+            .collect();
+        places.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (_, p, look, pocket) = places.into_iter().next()?;
+        self.candidates_done.push(pocket);
+        Some((p, Some(look)))
+    }
+
     /// The nearest cell of the map's known free space, with room for the robot (the
     /// explorer's clearance), that is more than a spacing from every place the robot has
     /// looked all round from.
@@ -1079,18 +1268,24 @@ impl BlockPilot {
         let clear = |x: f64, y: f64| f64::from(dist.distance_m(map.world_to_cell(x, y)));
         // Each face as estimated, then turned a little either way (the estimate may be a few
         // degrees off; the docking turns onto the face as seen from close by).
+        // With no face roomy enough, the one with the most room (as a share of what it needs).
+        let mut roomiest = (f64::NEG_INFINITY, faces[0]);
         for f in faces.iter().copied() {
             for turn in [0.0, 0.1, -0.1, 0.2, -0.2, 0.3, -0.3] {
                 let g = self.grasp_pose_facing_exactly(b, wrap(f + turn));
                 let back = self.config.standoff_m;
                 let (ax, ay) = (g.x - back * g.theta.cos(), g.y - back * g.theta.sin());
                 // The block's own cells are 0.19 m from the grasp pose.
-                if clear(g.x, g.y) >= 0.12 && clear(ax, ay) >= 0.17 {
+                let room = (clear(g.x, g.y) / 0.12).min(clear(ax, ay) / 0.17);
+                if room >= 1.0 {
                     return wrap(f + turn);
+                }
+                if room > roomiest.0 {
+                    roomiest = (room, wrap(f + turn));
                 }
             }
         }
-        faces[0]
+        roomiest.1
     }
 
     fn start_approach(
@@ -1240,5 +1435,74 @@ impl Pilot for TreasurePilot {
 
     fn arm_command(&self) -> Option<ArmCommand> {
         self.blocks.arm_command()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::OccupancyGrid;
+
+    /// A 0.6 m corridor running east from a dead end at x = 0, in a 3 m grid.
+    fn dead_end() -> OccupancyGrid {
+        let mut g = OccupancyGrid::new(60, 30, 0.05, -0.5, -0.75);
+        for cy in 0..30 {
+            for cx in 0..60 {
+                let (x, y) = g.cell_center((cx, cy));
+                let inside = x > 0.0 && x < 2.4 && y.abs() < 0.3;
+                g.cells[cy as usize * 60 + cx as usize] = if inside { -50 } else { 50 };
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn a_dead_end_is_a_candidate_place_and_the_corridor_is_not() {
+        let places = candidate_places(&dead_end(), 0.2);
+        // The dead end at x = 0 opens east; the corridor's far end at 2.4 m opens west.
+        assert_eq!(places.len(), 2, "{places:?}");
+        let (x, y, h) = places.iter().copied().find(|p| p.0 < 1.0).unwrap();
+        assert!(x < 0.45 && y.abs() < 0.1, "{x} {y}");
+        assert!(h.abs() < 0.3, "opens east: {h}");
+        let (x, _, h) = places.iter().copied().find(|p| p.0 > 1.0).unwrap();
+        assert!(
+            x > 1.95 && wrap(h - std::f64::consts::PI).abs() < 0.3,
+            "{x} {h}"
+        );
+    }
+
+    #[test]
+    fn the_pocket_search_drives_to_the_nearest_candidate_and_looks_into_it() {
+        let mut p = BlockPilot::new(BlockTaskConfig {
+            search: SearchMode::Pockets,
+            ..BlockTaskConfig::default()
+        });
+        let map = dead_end();
+        let (pose, look) = p.next_candidate(&map, &Pose::new(0.8, 0.0, 0.0)).unwrap();
+        // The survey distance out from the pocket's deepest open cell.
+        assert!((pose.x - 0.6).abs() < 0.1 && pose.y.abs() < 0.1, "{pose:?}");
+        assert!(wrap(look.unwrap() - std::f64::consts::PI).abs() < 0.3);
+        // Then the other one, then none.
+        let (pose, _) = p.next_candidate(&map, &Pose::new(0.8, 0.0, 0.0)).unwrap();
+        assert!(pose.x > 1.5, "{pose:?}");
+        assert!(p.next_candidate(&map, &Pose::new(0.8, 0.0, 0.0)).is_none());
+    }
+
+    #[test]
+    fn the_grasp_face_has_room_on_the_map() {
+        let p = BlockPilot::new(BlockTaskConfig::default());
+        // A block 0.15 m from the dead end's wall, faces along the axes: only the east face
+        // has room in front of it for the robot.
+        let b = KnownBlock {
+            id: 1,
+            x: 0.15,
+            y: 0.0,
+            face_rad: 0.0,
+            delivered: false,
+            attempts: 0,
+            failed: false,
+        };
+        let f = p.choose_face(&b, &Pose::new(1.5, 0.2, 3.0), Some(&dead_end()));
+        assert!(f.abs() < 0.35, "{f}");
     }
 }
