@@ -16,6 +16,11 @@ pub struct GuardConfig {
     pub margin_m: f64,
     /// The speed allowed is what stops in this time before contact, s.
     pub horizon_s: f64,
+    /// Also keep off the map's occupied cells near the robot (what the lidar is too near to
+    /// see). Off by default: on a 5 cm grid a cell's near edge is up to a cell short of the
+    /// wall, and in 0.35-0.5 m corridors the robot then stalls beside walls it would clear
+    /// (`sim explore --worlds gen:maze:1-50`: 42 of 50 met the targets with it, 48 without).
+    pub use_map: bool,
 }
 
 impl Default for GuardConfig {
@@ -24,6 +29,7 @@ impl Default for GuardConfig {
             body_radius_m: 0.1,
             margin_m: 0.02,
             horizon_s: 0.3,
+            use_map: false,
         }
     }
 }
