@@ -22,8 +22,7 @@ pub struct PilotInput<'a> {
     pub pose: Pose,
     /// The map so far, if the loop runs SLAM.
     pub map: Option<&'a OccupancyGrid>,
-    /// The latest scan, if any, each beam moved into the robot's frame now by the odometry
-    /// since it was measured.
+    /// The latest scan, if any (beam angles in the robot's frame).
     pub scan: Option<&'a LaserScan>,
     /// The tags of the camera's latest frame, in the robot frame (empty without a camera).
     pub tags: &'a [crate::arm::TagSighting],

@@ -206,45 +206,6 @@ fn estimate(slam: Option<&Slam>, odometry: &[Stamped]) -> Option<Pose> {
     Some(est.pose.compose(&odo_then.between(&odo_now.pose)))
 }
 
-/// `scan` with each beam moved into the robot's frame at the newest odometry, by the
-/// odometry since the beam was measured (a scan is up to two revolutions old by the time a
-/// pilot sees it: at 0.3 m/s and 2 rad/s that is 6 cm and 0.4 rad).
-fn in_frame_now(scan: &LaserScan, odometry: &[Stamped]) -> LaserScan {
-    let Some(now) = odometry.last() else {
-        return scan.clone();
-    };
-    let inv = now.pose;
-    let sensor = scan.sensor;
-    let beams = scan
-        .beams
-        .iter()
-        .map(|b| {
-            let r = f64::from(b.range_m);
-            if !(r > 0.0 && r.is_finite()) {
-                return *b;
-            }
-            let Some(then) = pose_at(odometry, b.t_us) else {
-                return *b;
-            };
-            let rel = inv.between(&then);
-            let (s, c) = f64::from(b.angle_rad).sin_cos();
-            let (px, py) = (sensor.x + r * c, sensor.y + r * s);
-            let (ct, st) = (rel.theta.cos(), rel.theta.sin());
-            let (x, y) = (rel.x + ct * px - st * py, rel.y + st * px + ct * py);
-            let (dx, dy) = (x - sensor.x, y - sensor.y);
-            crate::slam::Beam {
-                t_us: b.t_us,
-                angle_rad: dy.atan2(dx) as f32,
-                range_m: dx.hypot(dy) as f32,
-            }
-        })
-        .collect();
-    LaserScan {
-        beams,
-        ..scan.clone()
-    }
-}
-
 fn to_msg(c: Command) -> HostMsg {
     match c {
         Command::Drive { v_m_s, omega_rad_s } => HostMsg::Twist(Twist {
@@ -369,13 +330,12 @@ pub fn run<P: Pilot + 'static>(
                     }
                     None => None,
                 };
-                let scan_now = last_scan.as_ref().map(|s| in_frame_now(s, &odometry));
                 let input = PilotInput {
                     now_us: now,
                     dt_s: config.control_us as f64 * 1e-6,
                     pose,
                     map: brain.slam.as_ref().and_then(Slam::map),
-                    scan: scan_now.as_ref(),
+                    scan: last_scan.as_ref(),
                     tags: &tags,
                     arm: reading,
                 };

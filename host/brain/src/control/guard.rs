@@ -35,8 +35,7 @@ impl Default for GuardConfig {
 }
 
 /// `v` (m/s, forward positive) limited so that driving the arc of `v` and `w` (rad/s) for
-/// `horizon_s` keeps the disc `margin_m` clear of every return of `scan` (beams in the
-/// robot's frame now) and of every occupied cell of `map` near `pose` (a lidar sees nothing
+/// `horizon_s` keeps the disc `margin_m` clear of every return of `scan` and of every occupied cell of `map` near `pose` (a lidar sees nothing
 /// nearer than its minimum range, 0.15 m for an RPLidar: a wall beside the robot is only
 /// in the map); `w` is kept, so a slower command is a tighter arc, and turning on the spot
 /// (a disc about its own axis) is never limited. A return already closer than the margin
