@@ -114,14 +114,7 @@ impl Pilot for ExplorePilot {
         }
         let (v, w) = self.explorer.command(&input.pose, input.dt_s);
         let guard = self.explorer.config.guard;
-        let map = guard.use_map.then_some(()).and(input.map);
-        Command::drive(crate::control::limit_twist(
-            v,
-            w,
-            input.scan,
-            map.map(|m| (m, &input.pose)),
-            &guard,
-        ))
+        Command::drive((crate::control::limit_speed(v, input.scan, &guard), w))
     }
 
     fn state(&self) -> String {

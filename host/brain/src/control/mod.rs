@@ -5,4 +5,4 @@ pub mod follower;
 pub mod guard;
 
 pub use follower::{Follower, FollowerConfig, FollowerState, PathType};
-pub use guard::{limit_twist, GuardConfig};
+pub use guard::{limit_speed, GuardConfig};
