@@ -78,7 +78,14 @@ pub trait Pilot {
 pub struct ExplorePilot {
     explorer: Explorer,
     next_update_us: u64,
+    /// Returns of the last second's scans near the robot, in the map frame, by scan time: a
+    /// corner the lidar saw on the way in is still kept off when it is nearer than the
+    /// lidar's minimum range (0.15 m for an RPLidar).
+    recent: std::collections::VecDeque<(i64, Vec<(f64, f64)>)>,
 }
+
+/// How long [`ExplorePilot`] remembers a scan's returns, us.
+const GUARD_MEMORY_US: i64 = 1_000_000;
 
 impl ExplorePilot {
     /// Exploring from `home`, where it returns.
@@ -86,6 +93,7 @@ impl ExplorePilot {
         Self {
             explorer: Explorer::new(config, home),
             next_update_us: 1_000_000,
+            recent: Default::default(),
         }
     }
 
@@ -94,6 +102,7 @@ impl ExplorePilot {
         Self {
             explorer: Explorer::go_to(config, goal),
             next_update_us: 1_000_000,
+            recent: Default::default(),
         }
     }
 
@@ -114,7 +123,35 @@ impl Pilot for ExplorePilot {
         }
         let (v, w) = self.explorer.command(&input.pose, input.dt_s);
         let guard = self.explorer.config.guard;
-        Command::drive((crate::control::limit_speed(v, input.scan, &guard), w))
+        let p = input.pose;
+        let (cos, sin) = (p.theta.cos(), p.theta.sin());
+        let mut points: Vec<(f64, f64)> = Vec::new();
+        if let Some(scan) = input.scan {
+            points.extend(crate::control::scan_points(scan));
+            if self.recent.back().is_none_or(|(t, _)| *t != scan.t_us) {
+                let near: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|(x, y)| x.hypot(*y) < 0.5)
+                    .map(|&(x, y)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y))
+                    .collect();
+                self.recent.push_back((scan.t_us, near));
+            }
+            while self
+                .recent
+                .front()
+                .is_some_and(|(t, _)| scan.t_us - *t > GUARD_MEMORY_US)
+            {
+                self.recent.pop_front();
+            }
+        }
+        // The remembered returns near the robot, back in its frame.
+        for (_, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
+            points.extend(pts.iter().filter_map(|&(mx, my)| {
+                let (dx, dy) = (mx - p.x, my - p.y);
+                (dx.hypot(dy) < 0.35).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
+            }));
+        }
+        Command::drive((crate::control::limit_speed_among(v, &points, &guard), w))
     }
 
     fn state(&self) -> String {

@@ -30,28 +30,46 @@ impl Default for GuardConfig {
 /// disc `margin_m` clear of every return of `scan`; turning on the spot is never limited.
 pub fn limit_speed(v: f64, scan: Option<&LaserScan>, cfg: &GuardConfig) -> f64 {
     let Some(scan) = scan else { return v };
-    if v == 0.0 {
-        return v;
-    }
-    let reach = cfg.body_radius_m + cfg.margin_m;
-    let sign = v.signum();
-    let mut free = f64::INFINITY;
+    let points: Vec<(f64, f64)> = scan_points(scan).collect();
+    limit_speed_among(v, &points, cfg)
+}
+
+/// A scan's returns as points in the robot's frame (no-returns and maximum-range readings
+/// left out).
+pub fn scan_points(scan: &LaserScan) -> impl Iterator<Item = (f64, f64)> + '_ {
     let max = f64::from(scan.max_range_m);
-    for b in &scan.beams {
+    scan.beams.iter().filter_map(move |b| {
         let r = f64::from(b.range_m);
         if !(r > 0.0 && r.is_finite()) || (max > 0.0 && r >= max) {
-            continue;
+            return None;
         }
         let (s, c) = f64::from(b.angle_rad).sin_cos();
-        // The point (the sensor sits at `scan.sensor` in the robot's frame) in the direction
-        // of travel, and off the line of travel.
-        let (x, y) = (scan.sensor.x + r * c, scan.sensor.y + r * s);
+        Some((scan.sensor.x + r * c, scan.sensor.y + r * s))
+    })
+}
+
+/// As [`limit_speed`], among points in the robot's frame. When something is already nearer
+/// than the margin, the disc may move while it comes no nearer to the nearest point than it
+/// is (along a wall it is close to, or away), not only away.
+pub fn limit_speed_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    let nearest = points
+        .iter()
+        .map(|(x, y)| x.hypot(*y))
+        .fold(f64::INFINITY, f64::min);
+    let keep = (cfg.body_radius_m + cfg.margin_m).min(nearest);
+    let sign = v.signum();
+    let mut free = f64::INFINITY;
+    for &(x, y) in points {
+        // In the direction of travel, and off the line of travel.
         let (ahead, side) = (sign * x, y);
-        if side.abs() >= reach || ahead <= 0.0 {
+        if side.abs() >= keep || ahead <= 0.0 {
             continue;
         }
-        // How far the disc can move before it is `margin_m` from the point.
-        let d = ahead - (reach * reach - side * side).sqrt();
+        // How far the disc can move before it is `keep` from the point.
+        let d = ahead - (keep * keep - side * side).sqrt();
         free = free.min(d.max(0.0));
     }
     let allowed = free / cfg.horizon_s;
@@ -95,5 +113,18 @@ mod tests {
         assert_eq!(limit_speed(0.25, Some(&scan(&[(1.57, 0.3)])), &cfg), 0.25);
         // No scan: nothing to limit by.
         assert_eq!(limit_speed(0.25, None, &cfg), 0.25);
+    }
+
+    #[test]
+    fn close_beside_a_wall_it_may_slide_along_it_but_not_into_it() {
+        let cfg = GuardConfig::default();
+        // A wall 0.11 m to the left, inside the margin, as points every 1 cm.
+        let wall: Vec<(f64, f64)> = (-30..=30).map(|k| (f64::from(k) * 0.01, 0.11)).collect();
+        assert_eq!(limit_speed_among(0.3, &wall, &cfg), 0.3);
+        // A corner ahead of it, in the line of travel: stopped short of it.
+        let mut corner = wall.clone();
+        corner.push((0.12, 0.05));
+        let v = limit_speed_among(0.3, &corner, &cfg);
+        assert!(v > 0.0 && v < 0.3, "{v}");
     }
 }
