@@ -331,6 +331,13 @@ fn with_one_byte_in_a_thousand_corrupted_no_bad_command_runs() {
             std::thread::sleep(Duration::from_micros(200));
         }
     }
+    // Every command written before the Stop (the link's thread may lag the sender on a
+    // loaded machine; what is measured is the wire, not the scheduler).
+    let start = std::time::Instant::now();
+    while r.link.stats().frames_tx < sent.len() as u64 && start.elapsed() < Duration::from_secs(30)
+    {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     r.hold(HostMsg::Stop, 200);
     let (executed, mcu_dec) = r
         .server
