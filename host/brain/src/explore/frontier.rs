@@ -183,6 +183,19 @@ pub fn find(
             }
         }
     }
+    // Whether the straight line between two cells' centres crosses no wall cell.
+    let sees = |a: Cell, b: Cell| -> bool {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let steps = 2 * dx.abs().max(dy.abs());
+        (1..steps).all(|k| {
+            let t = f64::from(k) / f64::from(steps);
+            let c = (
+                (f64::from(a.0) + t * f64::from(dx)).round() as i32,
+                (f64::from(a.1) + t * f64::from(dy)).round() as i32,
+            );
+            !occupied(c)
+        })
+    };
     // Each frontier's goal: the reachable cell nearest its centroid, within `reach_cells`
     // of it, so the robot drives up to the middle of the frontier and looks into it (the
     // nearest reachable cell would often see the frontier only at a grazing angle).
@@ -199,7 +212,9 @@ pub fn find(
         });
         let centroid = (sx / cells.len() as f64, sy / cells.len() as f64);
         let cc = grid.world_to_cell(centroid.0, centroid.1);
-        // The reachable cell nearest `to` within `r` cells, by distance then by path length.
+        // The reachable cell nearest `to` within `r` cells that sees it (no wall between: a
+        // cell behind a wall is near the frontier but shows nothing of it), by distance then
+        // by path length.
         let nearest = |to: Cell| -> Option<(i32, u32, Cell)> {
             let mut best: Option<(i32, u32, Cell)> = None;
             for y in to.1 - r..=to.1 + r {
@@ -209,7 +224,10 @@ pub fn find(
                         continue;
                     }
                     let e = (x - to.0).pow(2) + (y - to.1).pow(2);
-                    if e <= r * r && best.is_none_or(|(be, bd, _)| (e, dist[j]) < (be, bd)) {
+                    if e <= r * r
+                        && best.is_none_or(|(be, bd, _)| (e, dist[j]) < (be, bd))
+                        && sees((x, y), to)
+                    {
                         best = Some((e, dist[j], (x, y)));
                     }
                 }
@@ -328,6 +346,36 @@ mod tests {
         let f = find(&g, &safe(&g), (30, 20), &FrontierConfig::default());
         assert_eq!(f.len(), 1, "{f:?}");
         assert!(f[0].goal.0 < 60, "{:?}", f[0].goal);
+    }
+
+    #[test]
+    fn a_frontier_behind_a_wall_is_looked_into_from_its_own_side() {
+        // A corridor (x < 21) beside a walled box whose way in is at the bottom (y < 7);
+        // inside, a sliver along the wall and the bottom are seen, the rest is unknown. The
+        // corridor is nearer the frontier's middle, but the wall hides it from there.
+        let (w, h) = (41, 40);
+        let mut g = OccupancyGrid::new(w, h, 0.05, 0.0, 0.0);
+        for y in 0..h {
+            for x in 0..w {
+                let border = x == 0 || y == 0 || x == w - 1 || y == h - 1;
+                let wall = border || (x == 21 && y >= 7);
+                let inside = x > 21 && (y < 7 || (x < 24 && y <= 30));
+                g.cells[y * w + x] = if wall {
+                    127
+                } else if x <= 21 || inside {
+                    -128
+                } else {
+                    0
+                };
+            }
+        }
+        let f = find(&g, &safe(&g), (10, 20), &FrontierConfig::default());
+        assert_eq!(f.len(), 1, "{f:?}");
+        assert!(
+            f[0].goal.0 > 21,
+            "the goal is inside the box: {:?}",
+            f[0].goal
+        );
     }
 
     #[test]
