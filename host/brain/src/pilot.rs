@@ -84,8 +84,22 @@ pub struct ExplorePilot {
     recent: std::collections::VecDeque<(i64, Vec<(f64, f64)>)>,
 }
 
-/// How long [`ExplorePilot`] remembers a scan's returns, us.
+/// How long [`ExplorePilot`] keeps a scan's returns near the robot, us.
 const GUARD_MEMORY_US: i64 = 1_000_000;
+
+/// How long it keeps the returns that are still within [`GUARD_BLIND_M`] of the robot, us:
+/// the lidar cannot see them again from there, however long the robot turns on the spot.
+const GUARD_BLIND_MEMORY_US: i64 = 10_000_000;
+
+/// [`ExplorePilot`] turns away from what holds its speed back at this rate, rad/s.
+const GUARD_TURN_RAD_S: f64 = 0.5;
+
+/// ... when that is more than this to one side of the line of travel, m.
+const GUARD_SIDE_M: f64 = 0.02;
+
+/// Nearer than this the lidar sees nothing (an RPLidar's 0.15 m minimum range, and a little
+/// for the disc's motion between scans), m.
+const GUARD_BLIND_M: f64 = 0.2;
 
 impl ExplorePilot {
     /// Exploring from `home`, where it returns.
@@ -139,19 +153,39 @@ impl Pilot for ExplorePilot {
             while self
                 .recent
                 .front()
-                .is_some_and(|(t, _)| scan.t_us - *t > GUARD_MEMORY_US)
+                .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
             {
                 self.recent.pop_front();
             }
         }
-        // The remembered returns near the robot, back in its frame.
-        for (_, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
+        // The remembered returns near the robot, back in its frame: the last second's within
+        // 0.35 m, older ones only where the lidar is blind.
+        let newest = self.recent.back().map_or(0, |(t, _)| *t);
+        for (t, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
+            let within = if newest - t > GUARD_MEMORY_US {
+                GUARD_BLIND_M
+            } else {
+                0.35
+            };
             points.extend(pts.iter().filter_map(|&(mx, my)| {
                 let (dx, dy) = (mx - p.x, my - p.y);
-                (dx.hypot(dy) < 0.35).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
+                (dx.hypot(dy) < within).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
             }));
         }
-        Command::drive((crate::control::limit_speed_among(v, &points, &guard), w))
+        let (vv, limited_by) = crate::control::guard_among(v, &points, &guard);
+        // Held to under half the speed by something to one side: turn away from it at least
+        // at GUARD_TURN_RAD_S, so that the follower's straight line to its next waypoint (which
+        // may pass a corner closer than the planner's path) swings clear instead of stalling.
+        let mut w = w;
+        if let Some(side) = limited_by.filter(|s| s.abs() > GUARD_SIDE_M) {
+            if vv.abs() < 0.5 * v.abs() {
+                let away = -v.signum() * side.signum();
+                if w * away < GUARD_TURN_RAD_S {
+                    w = away * GUARD_TURN_RAD_S;
+                }
+            }
+        }
+        Command::drive((vv, w))
     }
 
     fn state(&self) -> String {

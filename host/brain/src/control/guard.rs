@@ -52,8 +52,14 @@ pub fn scan_points(scan: &LaserScan) -> impl Iterator<Item = (f64, f64)> + '_ {
 /// than the margin, the disc may move while it comes no nearer to the nearest point than it
 /// is (along a wall it is close to, or away), not only away.
 pub fn limit_speed_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
+    guard_among(v, points, cfg).0
+}
+
+/// As [`limit_speed_among`], with the side of the point that limits the speed (its y in the
+/// robot's frame; `None` when nothing does): turning away from it widens the way past it.
+pub fn guard_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> (f64, Option<f64>) {
     if v == 0.0 || !v.is_finite() {
-        return v;
+        return (v, None);
     }
     let nearest = points
         .iter()
@@ -62,6 +68,7 @@ pub fn limit_speed_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f6
     let keep = (cfg.body_radius_m + cfg.margin_m).min(nearest);
     let sign = v.signum();
     let mut free = f64::INFINITY;
+    let mut side_of = None;
     for &(x, y) in points {
         // In the direction of travel, and off the line of travel.
         let (ahead, side) = (sign * x, y);
@@ -69,11 +76,17 @@ pub fn limit_speed_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f6
             continue;
         }
         // How far the disc can move before it is `keep` from the point.
-        let d = ahead - (keep * keep - side * side).sqrt();
-        free = free.min(d.max(0.0));
+        let d = (ahead - (keep * keep - side * side).sqrt()).max(0.0);
+        if d < free {
+            free = d;
+            side_of = Some(side);
+        }
     }
     let allowed = free / cfg.horizon_s;
-    sign * v.abs().min(allowed)
+    if v.abs() <= allowed {
+        return (v, None);
+    }
+    (sign * allowed, side_of)
 }
 
 #[cfg(test)]
@@ -113,6 +126,22 @@ mod tests {
         assert_eq!(limit_speed(0.25, Some(&scan(&[(1.57, 0.3)])), &cfg), 0.25);
         // No scan: nothing to limit by.
         assert_eq!(limit_speed(0.25, None, &cfg), 0.25);
+    }
+
+    #[test]
+    fn it_names_the_side_of_what_holds_it_back() {
+        let cfg = GuardConfig::default();
+        // A corner 0.15 m ahead and 5 cm to the left: held back, by something on the left.
+        let (v, side) = guard_among(0.25, &[(0.15, 0.05)], &cfg);
+        assert!(v < 0.25 && side.is_some_and(|s| s > 0.0), "{v} {side:?}");
+        // Backing towards one on the right.
+        let (v, side) = guard_among(-0.25, &[(-0.12, -0.05)], &cfg);
+        assert!(v > -0.25 && side.is_some_and(|s| s < 0.0), "{v} {side:?}");
+        // Nothing in the way: the speed asked for, and no side.
+        assert_eq!(
+            guard_among(0.25, &[(1.0, 0.0), (0.0, 0.3)], &cfg),
+            (0.25, None)
+        );
     }
 
     #[test]
