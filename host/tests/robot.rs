@@ -343,6 +343,13 @@ fn the_arm_and_the_camera_as_the_robot_has_them() {
     assert!((20..=70).contains(&frames), "{frames} frames: {s}");
     assert_eq!(s["blocks_known"], serde_json::json!([17]), "{s}");
     assert_eq!(s["loop"]["mcu_errors"], 0, "{s}");
+    // The servo bus answers within its 20 ms timeout, but a loaded machine can be late on a
+    // pseudo-terminal now and then: most reads, not every one.
+    let (arm_errors, commands) = (
+        s["loop"]["arm_errors"].as_u64().unwrap(),
+        s["loop"]["commands"].as_u64().unwrap(),
+    );
+    assert!(commands > 0 && arm_errors * 5 < commands, "{s}");
     kill(&mut sim, "TERM");
     wait(&mut sim, Duration::from_secs(10));
     let _ = std::fs::remove_dir_all(&d);

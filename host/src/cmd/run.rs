@@ -608,6 +608,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         "loop": {
             "ticks": out.stats.ticks, "commands": out.stats.commands,
             "mcu_errors": out.stats.mcu_errors, "lidar_errors": out.stats.lidar_errors,
+            "arm_errors": out.stats.arm_errors,
             "lidar_holds": out.stats.lidar_holds, "last_error": out.stats.last_error,
         },
         "link": mcu.link().stats(),

@@ -166,18 +166,28 @@ pub struct LoopStats {
     pub mcu_errors: u64,
     /// Lidar errors.
     pub lidar_errors: u64,
+    /// Arm errors: the servo bus (a read, a command) and the camera.
+    pub arm_errors: u64,
     /// Control periods in which the wheels were held because the lidar was away.
     pub lidar_holds: u64,
     /// The last device error, in words.
     pub last_error: Option<String>,
 }
 
+/// Which device an error came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Device {
+    Mcu,
+    Lidar,
+    Arm,
+}
+
 impl LoopStats {
-    fn error(&mut self, e: &DeviceError, lidar: bool) {
-        if lidar {
-            self.lidar_errors += 1;
-        } else {
-            self.mcu_errors += 1;
+    fn error(&mut self, e: &DeviceError, device: Device) {
+        match device {
+            Device::Mcu => self.mcu_errors += 1,
+            Device::Lidar => self.lidar_errors += 1,
+            Device::Arm => self.arm_errors += 1,
         }
         self.last_error = Some(e.to_string());
     }
@@ -240,7 +250,7 @@ pub fn run<P: Pilot + 'static>(
     if let Some(a) = arm.as_mut() {
         let ids = a.map.ids;
         if let Err(e) = a.servos.torque(&ids, true) {
-            stats.error(&e, false);
+            stats.error(&e, Device::Mcu);
         }
     }
     let mut finished_at: Option<u64> = None;
@@ -263,7 +273,7 @@ pub fn run<P: Pilot + 'static>(
         stats.ticks += 1;
         readings.clear();
         if let Err(e) = mcu.poll(&mut readings) {
-            stats.error(&e, false);
+            stats.error(&e, Device::Mcu);
         }
         for r in &readings {
             odometry.push(r.odometry);
@@ -278,7 +288,7 @@ pub fn run<P: Pilot + 'static>(
             lidar_away = match l.poll(&mut scans) {
                 Ok(()) => false,
                 Err(e) => {
-                    stats.error(&e, true);
+                    stats.error(&e, Device::Lidar);
                     true
                 }
             };
@@ -303,7 +313,7 @@ pub fn run<P: Pilot + 'static>(
                     observer.camera(t, cam.last_frame().map(|(_, f)| f), &tags);
                 }
                 Ok(false) => {}
-                Err(e) => stats.error(&e, false),
+                Err(e) => stats.error(&e, Device::Arm),
             }
         }
         let mut control = None;
@@ -319,13 +329,13 @@ pub fn run<P: Pilot + 'static>(
                 stats.lidar_holds += 1;
                 match mcu.send(&HostMsg::Stop) {
                     Ok(()) => stats.commands += 1,
-                    Err(e) => stats.error(&e, false),
+                    Err(e) => stats.error(&e, Device::Mcu),
                 }
             } else if let Some(pose) = estimate(brain.slam.as_ref(), &odometry) {
                 let reading = match arm.as_mut().map(ArmRig::read) {
                     Some(Ok(r)) => Some(r),
                     Some(Err(e)) => {
-                        stats.error(&e, false);
+                        stats.error(&e, Device::Arm);
                         None
                     }
                     None => None,
@@ -344,7 +354,7 @@ pub fn run<P: Pilot + 'static>(
                     if arm_sent != Some(c) {
                         match a.send(&c) {
                             Ok(()) => arm_sent = Some(c),
-                            Err(e) => stats.error(&e, false),
+                            Err(e) => stats.error(&e, Device::Arm),
                         }
                     }
                 }
@@ -358,7 +368,7 @@ pub fn run<P: Pilot + 'static>(
                 };
                 match mcu.send(&to_msg(sent)) {
                     Ok(()) => stats.commands += 1,
-                    Err(e) => stats.error(&e, false),
+                    Err(e) => stats.error(&e, Device::Mcu),
                 }
                 control = Some((pose, sent));
                 pilot_state = Some(brain.pilot.state());
@@ -374,7 +384,7 @@ pub fn run<P: Pilot + 'static>(
         });
     };
     if let Err(e) = mcu.send(&HostMsg::Stop) {
-        stats.error(&e, false);
+        stats.error(&e, Device::Mcu);
     }
     LoopOutcome {
         end,
