@@ -14,14 +14,17 @@ use crate::brain::arm::{CameraMount, Frame, Intrinsics};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectorConfig {
     /// Quads are found on the image shrunk by this factor (the edges are refined on the
-    /// full image). 1 with `sigma` 0.8 finds 95 % of the tags out to 0.9 m in 6.5 ms per
-    /// VGA frame here; 2 with the blur loses the small ones (65 %), 2 without it is as
-    /// slow (9 ms) on noisy frames (`botlab bench apriltag`).
+    /// full image; the C library has a dedicated 1.5). On `botlab bench apriltag`'s VGA
+    /// frames, one thread: 1.5 with `sigma` 0.6 takes 4.2 ms per frame and finds 93.8 % of
+    /// the tags (all within 0.5 m, 99.4 % at 0.5-0.7 m, 89.7 % at 0.7-1 m); 1 with 0.8
+    /// takes twice as long (8-9 ms, close to the 10 ms budget) for 96.0 %; 2 with the blur
+    /// loses the small ones (65 %), 2 without it is slower still on noisy frames.
     pub decimation: f32,
     /// Gaussian blur of the decimated image before the quads are found, px (0: none). The
     /// AprilTag authors suggest 0.8 for noisy images; on frames with 2 grey levels of
     /// sensor noise it cuts the time per frame from 9.8 to 1.8 ms (nothing in view), as the
-    /// noise no longer splits the flat background into thousands of tiny regions.
+    /// noise no longer splits the flat background into thousands of tiny regions. Below
+    /// about 0.5 the library's kernel is too small to do that (16 ms per frame at 0.4).
     pub sigma: f32,
     /// Threads of the C library (1: the robot loop's own).
     pub threads: u8,
@@ -34,8 +37,8 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
-            decimation: 1.0,
-            sigma: 0.8,
+            decimation: 1.5,
+            sigma: 0.6,
             threads: 1,
             max_hamming: 1,
             min_margin: 20.0,
