@@ -183,18 +183,14 @@ pub fn find(
             }
         }
     }
-    // Whether the straight line between two cells' centres crosses no wall cell.
+    // Whether the straight line between two cells' centres crosses no wall cell (the two
+    // cells themselves aside).
     let sees = |a: Cell, b: Cell| -> bool {
-        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-        let steps = 2 * dx.abs().max(dy.abs());
-        (1..steps).all(|k| {
-            let t = f64::from(k) / f64::from(steps);
-            let c = (
-                (f64::from(a.0) + t * f64::from(dx)).round() as i32,
-                (f64::from(a.1) + t * f64::from(dy)).round() as i32,
-            );
-            !occupied(c)
-        })
+        let line = crate::planning::path::segment_cells(a, b);
+        line.iter()
+            .skip(1)
+            .take(line.len().saturating_sub(2))
+            .all(|&c| !occupied(c))
     };
     // Each frontier's goal: the reachable cell nearest its centroid, within `reach_cells`
     // of it, so the robot drives up to the middle of the frontier and looks into it (the
