@@ -78,9 +78,9 @@ pub trait Pilot {
 pub struct ExplorePilot {
     explorer: Explorer,
     next_update_us: u64,
-    /// Returns of the last second's scans near the robot, in the map frame, by scan time: a
-    /// corner the lidar saw on the way in is still kept off when it is nearer than the
-    /// lidar's minimum range (0.15 m for an RPLidar).
+    /// Returns of the recent scans near the robot (the last [`GUARD_BLIND_MEMORY_US`]), in
+    /// the map frame, by scan time: a corner the lidar saw on the way in is still kept off
+    /// when it is nearer than the lidar's minimum range (0.15 m for an RPLidar).
     recent: std::collections::VecDeque<(i64, Vec<(f64, f64)>)>,
 }
 

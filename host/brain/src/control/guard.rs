@@ -31,7 +31,7 @@ impl Default for GuardConfig {
 pub fn limit_speed(v: f64, scan: Option<&LaserScan>, cfg: &GuardConfig) -> f64 {
     let Some(scan) = scan else { return v };
     let points: Vec<(f64, f64)> = scan_points(scan).collect();
-    limit_speed_among(v, &points, cfg)
+    guard_among(v, &points, cfg).0
 }
 
 /// A scan's returns as points in the robot's frame (no-returns and maximum-range readings
@@ -48,15 +48,11 @@ pub fn scan_points(scan: &LaserScan) -> impl Iterator<Item = (f64, f64)> + '_ {
     })
 }
 
-/// As [`limit_speed`], among points in the robot's frame. When something is already nearer
-/// than the margin, the disc may move while it comes no nearer to the nearest point than it
-/// is (along a wall it is close to, or away), not only away.
-pub fn limit_speed_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
-    guard_among(v, points, cfg).0
-}
-
-/// As [`limit_speed_among`], with the side of the point that limits the speed (its y in the
-/// robot's frame; `None` when nothing does): turning away from it widens the way past it.
+/// As [`limit_speed`], among points in the robot's frame, with the side of the point that
+/// limits the speed (its y in the robot's frame; `None` when nothing does): turning away from
+/// it widens the way past it. When something is already nearer than the margin, the disc may
+/// move while it comes no nearer to the nearest point than it is (along a wall it is close
+/// to, or away), not only away.
 pub fn guard_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> (f64, Option<f64>) {
     if v == 0.0 || !v.is_finite() {
         return (v, None);
@@ -149,11 +145,11 @@ mod tests {
         let cfg = GuardConfig::default();
         // A wall 0.11 m to the left, inside the margin, as points every 1 cm.
         let wall: Vec<(f64, f64)> = (-30..=30).map(|k| (f64::from(k) * 0.01, 0.11)).collect();
-        assert_eq!(limit_speed_among(0.3, &wall, &cfg), 0.3);
+        assert_eq!(guard_among(0.3, &wall, &cfg).0, 0.3);
         // A corner ahead of it, in the line of travel: stopped short of it.
         let mut corner = wall.clone();
         corner.push((0.12, 0.05));
-        let v = limit_speed_among(0.3, &corner, &cfg);
+        let v = guard_among(0.3, &corner, &cfg).0;
         assert!(v > 0.0 && v < 0.3, "{v}");
     }
 }
