@@ -1070,16 +1070,13 @@ const CANDIDATE_SURVEY_M: f64 = 0.35;
 /// of 8 rays meet a wall within 0.45 m and the open ones are neighbours (a pocket, not a
 /// corridor), one per pocket (the most enclosed cell, then the farthest from walls), each
 /// with the heading of its opening; the pose [`CANDIDATE_SURVEY_M`] out along it must have
-/// `clearance_m`. Only walls close a direction (unknown space may open onto more).
-pub fn candidate_places(map: &crate::map::OccupancyGrid, clearance_m: f64) -> Vec<(f64, f64, f64)> {
-    use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
-    let dist = ObstacleDistanceGrid::new(
-        map,
-        DistanceConfig {
-            robot_radius_m: 0.0,
-            unknown: UnknownCells::Obstacle,
-        },
-    );
+/// `clearance_m`. Only walls close a direction (unknown space may open onto more). `dist` is
+/// `map`'s distance grid with unknown cells as obstacles (its robot radius does not matter).
+pub fn candidate_places(
+    map: &crate::map::OccupancyGrid,
+    dist: &crate::planning::distance::ObstacleDistanceGrid,
+    clearance_m: f64,
+) -> Vec<(f64, f64, f64)> {
     let res = map.resolution_m;
     // How far a ray runs through free or unknown space, up to `r`.
     let free_along = |x: f64, y: f64, a: f64, r: f64| {
@@ -1173,7 +1170,7 @@ impl BlockPilot {
             },
         );
         let here = safe.component(map.world_to_cell(pose.x, pose.y));
-        let mut places: Vec<(f64, Pose, f64, (f64, f64))> = candidate_places(map, clearance)
+        let mut places: Vec<(f64, Pose, f64, (f64, f64))> = candidate_places(map, &safe, clearance)
             .into_iter()
             .filter(|(x, y, _)| {
                 self.candidates_done
@@ -1458,7 +1455,16 @@ mod tests {
 
     #[test]
     fn a_dead_end_is_a_candidate_place_and_the_corridor_is_not() {
-        let places = candidate_places(&dead_end(), 0.2);
+        use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
+        let map = dead_end();
+        let dist = ObstacleDistanceGrid::new(
+            &map,
+            DistanceConfig {
+                robot_radius_m: 0.2,
+                unknown: UnknownCells::Obstacle,
+            },
+        );
+        let places = candidate_places(&map, &dist, 0.2);
         // The dead end at x = 0 opens east; the corridor's far end at 2.4 m opens west.
         assert_eq!(places.len(), 2, "{places:?}");
         let (x, y, h) = places.iter().copied().find(|p| p.0 < 1.0).unwrap();
