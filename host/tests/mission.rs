@@ -166,3 +166,22 @@ fn explores_generated_worlds_completely() {
         assert_eq!(r.frontiers_left, 0, "{spec}: {r:?}");
     }
 }
+
+#[test]
+fn comes_home_to_the_true_start_when_the_map_has_drifted() {
+    // In this generated maze the filter's pose drifts 5-6 cm at the end of a long corridor in
+    // the first 15 s and keeps that bend for the rest of the run: the map's start is no
+    // longer the true one. The view from home finds the start again from the scans of it.
+    let world = World::open("gen:maze:32", WorldConfig::default()).unwrap();
+    let cfg = MissionConfig {
+        seed: 1,
+        record: false,
+        ..MissionConfig::default()
+    };
+    let r = run(world, Task::Explore, &cfg, |_, _, _| {}).report;
+    println!("{r:?}");
+    assert!(r.completed && r.collisions == 0, "{r:?}");
+    let moved = r.home_moved_m.expect("the view from home placed the start");
+    assert!(moved >= 0.03, "the map had drifted: {r:?}");
+    assert!(r.home_error_m <= 0.02, "{r:?}");
+}

@@ -28,6 +28,9 @@ pub struct PilotInput<'a> {
     pub tags: &'a [crate::arm::TagSighting],
     /// The arm as its servos report it, if the robot has one.
     pub arm: Option<crate::arm::ArmReading>,
+    /// Where the start is on the map now, when SLAM's view from home last placed it
+    /// ([`crate::slam::Slam::home_in_map`]); `None` before it has.
+    pub home: Option<Pose>,
 }
 
 /// What a pilot asks for.
@@ -77,6 +80,8 @@ pub trait Pilot {
 /// seconds of the loop's clock.
 pub struct ExplorePilot {
     explorer: Explorer,
+    /// Its goal is the start (a new exploration), which [`PilotInput::home`] corrects.
+    homing: bool,
     next_update_us: u64,
     /// Returns of the recent scans near the robot (the last [`GUARD_BLIND_MEMORY_US`]), in
     /// the map frame, by scan time: a corner the lidar saw on the way in is still kept off
@@ -106,6 +111,7 @@ impl ExplorePilot {
     pub fn new(config: ExploreConfig, home: Pose) -> Self {
         Self {
             explorer: Explorer::new(config, home),
+            homing: true,
             next_update_us: 1_000_000,
             recent: Default::default(),
         }
@@ -115,6 +121,7 @@ impl ExplorePilot {
     pub fn go_to(config: ExploreConfig, goal: Pose) -> Self {
         Self {
             explorer: Explorer::go_to(config, goal),
+            homing: false,
             next_update_us: 1_000_000,
             recent: Default::default(),
         }
@@ -128,6 +135,9 @@ impl ExplorePilot {
 
 impl Pilot for ExplorePilot {
     fn step(&mut self, input: &PilotInput) -> Command {
+        if let (true, Some(home)) = (self.homing, input.home) {
+            self.explorer.set_home(home, &input.pose);
+        }
         if input.now_us >= self.next_update_us {
             self.next_update_us = (input.now_us / 1_000_000 + 1) * 1_000_000;
             if let Some(map) = input.map {
@@ -498,6 +508,7 @@ mod tests {
             scan,
             tags: &[],
             arm: None,
+            home: None,
         }
     }
 

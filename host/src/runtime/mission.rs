@@ -83,6 +83,9 @@ pub struct Report {
     pub home_error_m: f64,
     /// Heading of the final true pose against the start's, degrees.
     pub home_heading_error_deg: f64,
+    /// How far SLAM's view from home moved the start on the map (the drift the way home
+    /// took out), m; `None` when it never placed the start.
+    pub home_moved_m: Option<f64>,
     /// Collisions with walls.
     pub collisions: u32,
     /// Where each collision happened: the true pose, and where the robot believed it was.
@@ -373,6 +376,7 @@ pub fn run(
         unreachable_frontiers: survey.given_up,
         home_error_m: home_error,
         home_heading_error_deg: heading_err,
+        home_moved_m: slam.home_in_map().map(|h| h.distance(&home)),
         collisions: sim.robot.collisions,
         collisions_at: s.collisions_at.clone(),
         sim_time_s: sim.time_us() as f64 * 1e-6,

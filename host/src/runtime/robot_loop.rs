@@ -348,6 +348,7 @@ pub fn run<P: Pilot + 'static>(
                     scan: last_scan.as_ref(),
                     tags: &tags,
                     arm: reading,
+                    home: brain.slam.as_ref().and_then(Slam::home_in_map),
                 };
                 let asked = brain.pilot.step(&input);
                 if let (Some(a), Some(c)) = (arm.as_mut(), brain.pilot.arm_command()) {

@@ -123,6 +123,38 @@ impl Follower {
         };
     }
 
+    /// Moves the path's last point to `goal` and its final heading to `final_heading`,
+    /// keeping the waypoints passed; a follower that had arrived (or was turning on the
+    /// goal) drives on when the robot, at `pose`, is beyond its tolerance of the new goal.
+    pub fn retarget(&mut self, goal: (f64, f64), final_heading: Option<f64>, pose: &Pose) {
+        let valid =
+            goal.0.is_finite() && goal.1.is_finite() && final_heading.is_none_or(f64::is_finite);
+        let Some(last) = self.path.last_mut() else {
+            return;
+        };
+        if !valid {
+            return;
+        }
+        *last = goal;
+        let far = (pose.x - goal.0).hypot(pose.y - goal.1);
+        if final_heading.is_some() {
+            self.final_heading = final_heading;
+        }
+        if !matches!(self.state, FollowerState::Done | FollowerState::Turning) {
+            return;
+        }
+        if far > self.config.goal_tolerance_m {
+            self.next = self.path.len() - 1;
+            self.state = FollowerState::Following;
+        } else if self.kind == PathType::ForwardFinalHeading
+            && self
+                .final_heading
+                .is_some_and(|h| wrap(h - pose.theta).abs() >= self.config.heading_tolerance_rad)
+        {
+            self.state = FollowerState::Turning;
+        }
+    }
+
     /// Stops and forgets the path.
     pub fn clear(&mut self) {
         self.path.clear();
@@ -293,6 +325,38 @@ mod tests {
         }
         assert_eq!(f.state(), FollowerState::Done);
         assert!(p.x.abs() < 0.02 && (p.y - 0.5).abs() < 0.03, "{p:?}");
+    }
+
+    #[test]
+    fn a_goal_moved_after_arrival_is_driven_to() {
+        let mut f = Follower::new(FollowerConfig {
+            goal_tolerance_m: 0.01,
+            ..FollowerConfig::default()
+        });
+        f.set_path(
+            vec![(0.5, 0.0), (0.5, 0.3)],
+            PathType::ForwardFinalHeading,
+            Some(0.0),
+        );
+        let (p, _) = drive(&mut f, Pose::default(), 600);
+        assert_eq!(f.state(), FollowerState::Done);
+        // A few millimetres: still there, nothing to do.
+        f.retarget((p.x + 0.004, p.y), Some(p.theta), &p);
+        assert_eq!(f.state(), FollowerState::Done);
+        // There, but facing another way: it turns on the spot.
+        f.retarget((p.x + 0.004, p.y), Some(p.theta + 0.2), &p);
+        assert_eq!(f.state(), FollowerState::Turning);
+        // Five centimetres and a turn: it drives on, from the last point only.
+        f.retarget((0.55, 0.32), Some(0.5), &p);
+        assert_eq!(f.state(), FollowerState::Following);
+        assert_eq!(f.path(), &[(0.5, 0.0), (0.55, 0.32)]);
+        let (q, _) = drive(&mut f, p, 600);
+        assert_eq!(f.state(), FollowerState::Done);
+        assert!((q.x - 0.55).hypot(q.y - 0.32) < 0.015, "{q:?}");
+        assert!(wrap(q.theta - 0.5).abs() < 0.05, "{q:?}");
+        // Not a number: the goal stays.
+        f.retarget((f64::NAN, 0.0), None, &q);
+        assert_eq!(f.path(), &[(0.5, 0.0), (0.55, 0.32)]);
     }
 
     #[test]

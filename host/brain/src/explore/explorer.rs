@@ -136,6 +136,11 @@ pub struct Explorer {
     goto_only: bool,
 }
 
+/// [`Explorer::set_home`] moves home when the new one is further than this, m ...
+const HOME_MOVE_M: f64 = 0.003;
+/// ... or turned by more than this, rad.
+const HOME_TURN_RAD: f64 = 0.01;
+
 /// Known cells within this many cells of a goal ...
 const AROUND_CELLS: i32 = 10;
 /// ... that must change for a goal given up to be tried again.
@@ -516,6 +521,27 @@ impl Explorer {
         self.follower.set_path(path, kind, final_heading);
     }
 
+    /// Home, where the explorer returns (map frame).
+    pub fn home(&self) -> Pose {
+        self.home
+    }
+
+    /// Moves home to `home` (the start as SLAM finds it again near the end of a run, when
+    /// the map has drifted from it), the robot being at `pose`. A way home being followed
+    /// keeps its course and ends on the new point, facing the new heading.
+    pub fn set_home(&mut self, home: Pose, pose: &Pose) {
+        let moved = home.distance(&self.home) > HOME_MOVE_M
+            || crate::geometry::wrap(home.theta - self.home.theta).abs() > HOME_TURN_RAD;
+        if !moved || !home.x.is_finite() || !home.y.is_finite() || !home.theta.is_finite() {
+            return;
+        }
+        self.home = home;
+        if self.state == ExploreState::ReturningHome && self.unchecked_last {
+            self.follower
+                .retarget((home.x, home.y), Some(home.theta), pose);
+        }
+    }
+
     /// The command (v, omega) for the robot at `pose`, `dt` s after the last.
     pub fn command(&mut self, pose: &Pose, dt: f64) -> (f64, f64) {
         self.follower.step(pose, dt)
@@ -557,6 +583,29 @@ mod tests {
         x.update(2.0, &near, &g);
         assert_eq!(x.path(), &path[..]);
         assert_eq!(x.state(), ExploreState::ReturningHome);
+    }
+
+    #[test]
+    fn home_moved_on_the_way_home_ends_the_path_there() {
+        let mut x = Explorer::new(ExploreConfig::default(), Pose::default());
+        let g = room();
+        let far = Pose::new(0.8, 0.6, 0.0);
+        x.update(0.0, &far, &g);
+        x.update(1.0, &far, &g);
+        assert_eq!(x.state(), ExploreState::ReturningHome);
+        let before = x.path().to_vec();
+        // SLAM finds the start again 4 cm off where the map had it.
+        let found = Pose::new(0.03, -0.027, 0.02);
+        x.set_home(found, &far);
+        assert_eq!(x.home(), found);
+        let after = x.path();
+        assert_eq!(after.len(), before.len(), "the same course");
+        assert_eq!(after[..after.len() - 1], before[..before.len() - 1]);
+        assert_eq!(after.last(), Some(&(0.03, -0.027)));
+        // A millimetre is not worth a change; nor is a home that is not a number.
+        x.set_home(Pose::new(0.031, -0.027, 0.02), &far);
+        x.set_home(Pose::new(f64::NAN, 0.0, 0.0), &far);
+        assert_eq!(x.home(), found);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! II-B), with lidar odometry and global localisation.
 
 pub mod graph;
+pub mod home;
 pub mod mapping;
 pub mod mcl;
 pub mod scan;
@@ -10,6 +11,7 @@ pub mod system;
 
 pub use crate::geometry::{Pose, Stamped};
 pub use graph::{GraphConfig, GraphSlam, GraphStats};
+pub use home::{HomeConfig, HomeFix, HomeView};
 pub use mapping::{Mapper, MappingConfig};
 pub use scan::{Beam, LaserScan};
 pub use system::{Mode, Slam, SlamConfig, SlamStats};

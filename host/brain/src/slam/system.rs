@@ -11,6 +11,7 @@ use botlab_map::OccupancyGrid;
 
 use super::Input as Event;
 
+use super::home::{HomeConfig, HomeFix, HomeView};
 use super::mapping::{Mapper, MappingConfig};
 use super::mcl::{
     FilterConfig, Motion, ParticleFilter, PreparedScan, ScoreMap, SensorConfig, SensorKind,
@@ -111,6 +112,9 @@ pub struct SlamConfig {
     pub update_min: (f64, f64),
     /// Global localisation.
     pub global: GlobalConfig,
+    /// The view from home (`full` mode), which finds the start again when the robot comes
+    /// back; `None` keeps no view.
+    pub home: Option<HomeConfig>,
     /// The seed.
     pub seed: u64,
 }
@@ -128,6 +132,7 @@ impl Default for SlamConfig {
             rebuild_every: 1,
             update_min: (0.02, 0.02),
             global: GlobalConfig::default(),
+            home: Some(HomeConfig::default()),
             seed: 1,
         }
     }
@@ -197,6 +202,8 @@ pub struct Slam {
     global: bool,
     /// The pose the first scan was mapped at (the filter starts there).
     first_pose: Option<Pose>,
+    home: Option<HomeView>,
+    home_fix: Option<HomeFix>,
     /// One pose per processed scan, at the scan's own time.
     pub trajectory: Vec<Stamped>,
     /// What happened.
@@ -227,6 +234,8 @@ impl Slam {
             lost_for: 0,
             global: false,
             first_pose: None,
+            home: None,
+            home_fix: None,
             trajectory: Vec::new(),
             stats: SlamStats::default(),
             scores: Vec::new(),
@@ -241,6 +250,17 @@ impl Slam {
     /// Whether global localisation is running (mapping paused).
     pub fn is_relocalizing(&self) -> bool {
         self.global
+    }
+
+    /// The latest fix of the view from home: where the start is on the map now, as the
+    /// scans of the start place it (`full` mode, near home, after a good match).
+    pub fn home_fix(&self) -> Option<&HomeFix> {
+        self.home_fix.as_ref()
+    }
+
+    /// The start on the map now (see [`Slam::home_fix`]).
+    pub fn home_in_map(&self) -> Option<Pose> {
+        self.home_fix.map(|f| f.home)
     }
 
     /// The particles, for display.
@@ -295,6 +315,20 @@ impl Slam {
             return;
         }
         let cfg = self.config;
+        if let (Mode::Full, Some(hc)) = (mode, cfg.home) {
+            let view = self.home.get_or_insert_with(|| HomeView::new(hc, start));
+            if view.is_open() {
+                let moved = origin.between(&o1);
+                let endpoints = deskewed_endpoints(
+                    scan,
+                    &o0,
+                    &o1,
+                    cfg.mapping.min_range_m,
+                    cfg.mapping.surface_depth_m,
+                );
+                view.offer(&moved, &start.compose(&moved), &endpoints);
+            }
+        }
         let (prev_t, prev_odom) = self.last_odom.unwrap_or((t1, o1));
         if let (Some(f), true) = (&self.filter, self.last_odom.is_some()) {
             let d = prev_odom.between(&o1);
@@ -383,6 +417,13 @@ impl Slam {
         }
         self.watch(best);
         if mode == Mode::Full && !self.global {
+            if let Some(fix) = self
+                .home
+                .as_mut()
+                .and_then(|v| v.locate(scan.t_us, &pose, &endpoints))
+            {
+                self.home_fix = Some(fix);
+            }
             let d = o1.between(&o0);
             self.map_scan(scan, &pose.compose(&d), &pose);
         }
