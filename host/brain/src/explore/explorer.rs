@@ -137,9 +137,9 @@ pub struct Explorer {
 }
 
 /// [`Explorer::set_home`] moves home when the new one is further than this, m ...
-const HOME_MOVE_M: f64 = 0.003;
+const HOME_MOVE_M: f64 = 0.005;
 /// ... or turned by more than this, rad.
-const HOME_TURN_RAD: f64 = 0.01;
+const HOME_TURN_RAD: f64 = 0.02;
 
 /// Known cells within this many cells of a goal ...
 const AROUND_CELLS: i32 = 10;

@@ -39,6 +39,11 @@ pub struct HomeConfig {
     /// A match is kept only when its standard deviation is at most this in x and in y
     /// (m), from the volume of poses around it.
     pub max_sd_m: f64,
+    /// The start is the mean of the last this many fixes (one fix scatters by a centimetre
+    /// or two while the robot turns: a goal that jumped with each would be chased round).
+    pub average: usize,
+    /// A fix further than this from that mean starts the mean again (the drift changed), m.
+    pub jump_m: f64,
     /// ... and when the scan's surfaces face every way: the smaller eigenvalue of the sum
     /// of `n n^T` over the surface normals, per point, is at least this (a straight
     /// corridor gives 0: the scan cannot say how far along it the robot stands; a corridor's
@@ -64,6 +69,8 @@ impl Default for HomeConfig {
             min_points: 40,
             max_sd_m: 0.01,
             min_constraint: 0.04,
+            average: 10,
+            jump_m: 0.05,
         }
     }
 }
@@ -95,6 +102,8 @@ pub struct HomeView {
     scans: usize,
     /// No more scans go in: the robot has left the start.
     closed: bool,
+    /// The start as the latest fixes place it (at most `average`).
+    fixes: std::collections::VecDeque<Pose>,
 }
 
 impl HomeView {
@@ -107,6 +116,7 @@ impl HomeView {
             pooled: None,
             scans: 0,
             closed: false,
+            fixes: Default::default(),
         }
     }
 
@@ -201,13 +211,38 @@ impl HomeView {
             return None;
         }
         let to_map = estimate.compose(&fine.pose.inverse());
+        let home = to_map.compose(&self.start);
+        if self.home().is_some_and(|h| h.distance(&home) > c.jump_m) {
+            self.fixes.clear();
+        }
+        self.fixes.push_back(home);
+        while self.fixes.len() > c.average.max(1) {
+            self.fixes.pop_front();
+        }
         Some(HomeFix {
             t_us,
             estimate: *estimate,
             matched: fine.pose,
             score: fine.score,
-            home: to_map.compose(&self.start),
+            home,
         })
+    }
+
+    /// The start in the map's frame now: the mean of the latest fixes; `None` before one.
+    pub fn home(&self) -> Option<Pose> {
+        let n = self.fixes.len();
+        if n == 0 {
+            return None;
+        }
+        let k = 1.0 / n as f64;
+        let (mut x, mut y, mut s, mut c) = (0.0, 0.0, 0.0, 0.0);
+        for p in &self.fixes {
+            x += p.x * k;
+            y += p.y * k;
+            s += p.theta.sin();
+            c += p.theta.cos();
+        }
+        Some(Pose::new(x, y, s.atan2(c)))
     }
 
     /// Whether the match pins the position down: the largest axis of its covariance (from
@@ -321,9 +356,17 @@ mod tests {
         let want = drift.compose(&v.start());
         assert!(fix.home.distance(&want) < 0.005, "{fix:?} against {want:?}");
         assert!(wrap(fix.home.theta - want.theta).abs() < 0.005, "{fix:?}");
-        // Without drift the start stays where it is.
+        // Without drift the start stays where it is; the start is the mean of the fixes.
+        let drifted = fix.home;
         let fix = v.locate(8, &truth, &scan(&truth)).expect("a fix");
         assert!(fix.home.distance(&v.start()) < 0.005, "{fix:?}");
+        let mean = v.home().unwrap();
+        let want = drifted.lerp(&fix.home, 0.5);
+        assert!(mean.distance(&want) < 1e-9, "{mean:?} against {want:?}");
+        // A fix 8 cm off that mean: the drift changed, the mean starts again from it.
+        let far = Pose::new(0.08, 0.0, 0.0).compose(&truth);
+        let jump = v.locate(9, &far, &scan(&truth)).expect("a fix");
+        assert_eq!(v.home(), Some(jump.home));
     }
 
     #[test]

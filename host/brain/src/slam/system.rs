@@ -258,9 +258,10 @@ impl Slam {
         self.home_fix.as_ref()
     }
 
-    /// The start on the map now (see [`Slam::home_fix`]).
+    /// The start on the map now: the mean of the view from home's latest fixes (see
+    /// [`Slam::home_fix`]).
     pub fn home_in_map(&self) -> Option<Pose> {
-        self.home_fix.map(|f| f.home)
+        self.home.as_ref().and_then(HomeView::home)
     }
 
     /// The particles, for display.
