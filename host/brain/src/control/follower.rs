@@ -232,9 +232,14 @@ impl Follower {
             (1.0 - (err.abs() - c.slow_above_rad) / span).max(0.0)
         };
         let mut v = c.max_speed_m_s * slow;
-        if last {
-            v = v.min(c.distance_gain * d);
-        }
+        // Slow down on the path still to go, not only on its last segment: a waypoint just
+        // short of the goal is otherwise passed at speed, and the robot slides past the goal
+        // it stops for.
+        let rest: f64 = self.path[self.next..]
+            .windows(2)
+            .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+            .sum();
+        v = v.min(c.distance_gain * (d + rest));
         let mut w = (c.heading_gain * err).clamp(-c.max_turn_rad_s, c.max_turn_rad_s);
         if last && self.kind == PathType::BackwardAllowed {
             // Reversing onto a goal: close to it the bearing swings wildly, so steer less
@@ -325,6 +330,27 @@ mod tests {
         }
         assert_eq!(f.state(), FollowerState::Done);
         assert!(p.x.abs() < 0.02 && (p.y - 0.5).abs() < 0.03, "{p:?}");
+    }
+
+    #[test]
+    fn a_waypoint_just_beyond_the_goal_does_not_carry_it_past() {
+        // The explorer's settings.
+        let mut f = Follower::new(FollowerConfig {
+            max_speed_m_s: 0.25,
+            waypoint_tolerance_m: 0.04,
+            goal_tolerance_m: 0.01,
+            distance_gain: 1.0,
+            ..FollowerConfig::default()
+        });
+        // The planner's last cell centre 2 cm beyond the exact goal on the line of travel.
+        f.set_path(
+            vec![(1.0, 0.0), (1.52, 0.0), (1.5, 0.0)],
+            PathType::ForwardFinalHeading,
+            Some(std::f64::consts::FRAC_PI_2),
+        );
+        let (p, _) = drive(&mut f, Pose::default(), 800);
+        assert_eq!(f.state(), FollowerState::Done);
+        assert!((p.x - 1.5).hypot(p.y) < 0.012, "{p:?}");
     }
 
     #[test]
