@@ -107,10 +107,7 @@ pub fn search(
         }
     };
     let score = |level: usize, a: usize, ox: i64, oy: i64| -> f64 {
-        let mut sum = 0u64;
-        for &(i, j) in &cells[a] {
-            sum += u64::from(pooled.at(level, i + ox, j + oy));
-        }
+        let sum = pooled.sum(level, &cells[a], ox, oy);
         let w = 1i64 << level;
         let d = (nearest(ox, w) as f64).hypot(nearest(oy, w) as f64) * r;
         let turn = wrap(angles[a] - guess.theta).abs();
@@ -224,31 +221,19 @@ pub fn refine(
     prior: (f64, f64),
 ) -> Match {
     let inv_n = 1.0 / points.len().max(1) as f64;
-    let cost = |p: &Pose| -> f64 {
+    let pr = [prior.0, prior.0, prior.1];
+    // The cost at `p`, with the normal equations' H and g there: one pass over the field
+    // serves both (the cost of an accepted step is the next iteration's linearisation).
+    let linearise = |p: &Pose| -> (f64, [[f64; 3]; 3], [f64; 3]) {
         let (s, c) = p.theta.sin_cos();
         let mut e = 0.0;
-        for &(x, y) in points {
-            let v = field
-                .interpolate(p.x + c * x - s * y, p.y + s * x + c * y)
-                .0;
-            e += (1.0 - v).powi(2);
-        }
-        e * inv_n
-            + (prior.0 * (p.x - target.x)).powi(2)
-            + (prior.0 * (p.y - target.y)).powi(2)
-            + (prior.1 * wrap(p.theta - target.theta)).powi(2)
-    };
-    let mut pose = *start;
-    let mut e = cost(&pose);
-    let mut lambda = 1e-3;
-    for _ in 0..20 {
-        let (s, c) = pose.theta.sin_cos();
         let mut h = [[0.0f64; 3]; 3];
         let mut g = [0.0f64; 3];
         for &(x, y) in points {
-            let (wx, wy) = (pose.x + c * x - s * y, pose.y + s * x + c * y);
+            let (wx, wy) = (p.x + c * x - s * y, p.y + s * x + c * y);
             let (v, dx, dy) = field.interpolate(wx, wy);
             let res = 1.0 - v;
+            e += res.powi(2);
             // d(res)/d(pose) = -grad . d(world point)/d(pose)
             let j = [-dx, -dy, -(dx * (-s * x - c * y) + dy * (c * x - s * y))];
             for a in 0..3 {
@@ -258,16 +243,21 @@ pub fn refine(
                 }
             }
         }
-        let pr = [prior.0, prior.0, prior.1];
-        let dev = [
-            pose.x - target.x,
-            pose.y - target.y,
-            wrap(pose.theta - target.theta),
-        ];
+        let cost = e * inv_n
+            + (prior.0 * (p.x - target.x)).powi(2)
+            + (prior.0 * (p.y - target.y)).powi(2)
+            + (prior.1 * wrap(p.theta - target.theta)).powi(2);
+        let dev = [p.x - target.x, p.y - target.y, wrap(p.theta - target.theta)];
         for a in 0..3 {
             h[a][a] += pr[a] * pr[a];
             g[a] += pr[a] * pr[a] * dev[a];
         }
+        (cost, h, g)
+    };
+    let mut pose = *start;
+    let (mut e, mut h, mut g) = linearise(&pose);
+    let mut lambda = 1e-3;
+    for _ in 0..20 {
         let mut improved = false;
         for _ in 0..6 {
             let mut hd = h;
@@ -278,11 +268,11 @@ pub fn refine(
                 break;
             };
             let next = Pose::new(pose.x + d[0], pose.y + d[1], wrap(pose.theta + d[2]));
-            let en = cost(&next);
+            let (en, hn, gn) = linearise(&next);
             if en < e {
                 let small = d[0].abs() < 1e-5 && d[1].abs() < 1e-5 && d[2].abs() < 1e-6;
                 pose = next;
-                e = en;
+                (e, h, g) = (en, hn, gn);
                 lambda = (lambda * 0.3).max(1e-7);
                 improved = !small;
                 break;

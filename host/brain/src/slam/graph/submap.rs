@@ -312,12 +312,50 @@ impl Pooled {
         }
         self.levels[l][v as usize * self.size.0 + u as usize]
     }
+
+    /// The sum of level `l` over `cells` each moved by `(ox, oy)` (as [`Pooled::at`], 0
+    /// outside): the branch and bound's score, with the level and the bounds hoisted out of
+    /// the loop.
+    #[inline]
+    pub fn sum(&self, l: usize, cells: &[(i64, i64)], ox: i64, oy: i64) -> u64 {
+        let level = &self.levels[l][..];
+        let (w, h) = (self.size.0 as u64, self.size.1 as u64);
+        let (dx, dy) = (ox + self.pad, oy + self.pad);
+        let mut sum = 0u64;
+        for &(i, j) in cells {
+            // Negative offsets wrap to huge values and fail the bound.
+            let (u, v) = ((i + dx) as u64, (j + dy) as u64);
+            if u < w && v < h {
+                sum += u64::from(level[(v * w + u) as usize]);
+            }
+        }
+        sum
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_pooled_sum_is_the_sum_of_its_cells_with_zero_outside() {
+        let mut f = Field::new(0.05, (0.0, 0.0));
+        f.add_hits(&[(0.1, 0.2), (-0.4, 0.3), (0.9, -0.9)], 0.05, 1 << 20);
+        let p = Pooled::new(&f, 4);
+        let cells: Vec<(i64, i64)> = (-3..45)
+            .flat_map(|i| (-3..45).map(move |j| (i, j)))
+            .collect();
+        for l in 0..4 {
+            for (ox, oy) in [(0, 0), (-7, 3), (12, -40), (-100, 0)] {
+                let want: u64 = cells
+                    .iter()
+                    .map(|&(i, j)| u64::from(p.at(l, i + ox, j + oy)))
+                    .sum();
+                assert_eq!(p.sum(l, &cells, ox, oy), want, "level {l} offset {ox},{oy}");
+            }
+        }
+        assert!(p.sum(0, &cells, 0, 0) > 0);
+    }
     #[test]
     fn the_field_peaks_at_a_hit_and_grows_to_hold_far_ones() {
         let mut f = Field::new(0.05, (0.0, 0.0));
