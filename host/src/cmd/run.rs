@@ -584,7 +584,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             "detect_ms_mean": v.detect_ms / v.frames.max(1) as f64,
         })
     });
-    let found_home = slam.home_in_map().unwrap_or(home);
+    let found = slam.home_in_map();
+    let found_home = found.unwrap_or(home);
     let distance_m: f64 = slam
         .trajectory
         .windows(2)
@@ -599,7 +600,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         // Against the start where the view from home last found it on the map, when it has.
         "home_error_m": last.map(|p| p.distance(&found_home)),
         "home_heading_error_deg": last.map(|p| botlab::geometry::wrap(p.theta - found_home.theta).abs().to_degrees()),
-        "home_moved_m": slam.home_in_map().map(|h| h.distance(&home)),
+        "home_moved_m": found.map(|h| h.distance(&home)),
         "distance_m": distance_m,
         "wall_time_s": wall.elapsed().as_secs_f64(),
         "scans": slam.stats.scans,

@@ -250,7 +250,7 @@ pub fn run<P: Pilot + 'static>(
     if let Some(a) = arm.as_mut() {
         let ids = a.map.ids;
         if let Err(e) = a.servos.torque(&ids, true) {
-            stats.error(&e, Device::Mcu);
+            stats.error(&e, Device::Arm);
         }
     }
     let mut finished_at: Option<u64> = None;

@@ -567,15 +567,21 @@ mod tests {
         g
     }
 
+    /// An explorer of the known `room` (nothing to explore) with home at the origin, the
+    /// robot at `far`: after the first map, it is returning home.
+    fn returning_home(g: &OccupancyGrid, far: &Pose) -> Explorer {
+        let mut x = Explorer::new(ExploreConfig::default(), Pose::default());
+        x.update(0.0, far, g);
+        x.update(1.0, far, g);
+        assert_eq!(x.state(), ExploreState::ReturningHome);
+        x
+    }
+
     #[test]
     fn the_last_metres_home_are_not_restarted_every_second() {
-        let home = Pose::default();
-        let mut x = Explorer::new(ExploreConfig::default(), home);
         let g = room();
         let far = Pose::new(0.8, 0.6, 0.0);
-        x.update(0.0, &far, &g);
-        x.update(1.0, &far, &g);
-        assert_eq!(x.state(), ExploreState::ReturningHome);
+        let mut x = returning_home(&g, &far);
         let path = x.path().to_vec();
         assert_eq!(path.last(), Some(&(0.0, 0.0)), "ends on home: {path:?}");
         // Nearly home: the approach goes on, it is not planned again from a safe cell.
@@ -587,12 +593,9 @@ mod tests {
 
     #[test]
     fn home_moved_on_the_way_home_ends_the_path_there() {
-        let mut x = Explorer::new(ExploreConfig::default(), Pose::default());
         let g = room();
         let far = Pose::new(0.8, 0.6, 0.0);
-        x.update(0.0, &far, &g);
-        x.update(1.0, &far, &g);
-        assert_eq!(x.state(), ExploreState::ReturningHome);
+        let mut x = returning_home(&g, &far);
         let before = x.path().to_vec();
         // SLAM finds the start again 4 cm off where the map had it.
         let found = Pose::new(0.03, -0.027, 0.02);

@@ -9,7 +9,7 @@
 //! the goal a pilot drives to so that the robot comes home, not to where the map thinks
 //! home is (a docking approach: the dock is found by what the lidar sees of it).
 
-use super::graph::matcher::{covariance, levels_for, refine, search, Match, Window};
+use super::graph::matcher::{covariance, levels_for, search, Match, Window};
 use super::graph::submap::{Pooled, Submap};
 use crate::geometry::{wrap, Pose};
 
@@ -199,9 +199,7 @@ impl HomeView {
             Pooled::new(&s.field, levels_for(c.window.xy_m, c.resolution_m))
         });
         let m = search(&s.field, pooled, &points, estimate, &c.window, c.min_score)?;
-        let wide = refine(&s.wide, &points, &m.pose, &m.pose, (0.0, 0.0)).pose;
-        let mid = refine(&s.mid, &points, &wide, &m.pose, (0.0, 0.0)).pose;
-        let fine = refine(&s.field, &points, &mid, &m.pose, (0.0, 0.0));
+        let fine = s.refine(&points, &m.pose, &m.pose, (0.0, 0.0));
         let fine = if fine.score >= m.score { fine } else { m };
         let off = fine.pose.distance(estimate);
         if fine.score < c.min_score || off > c.window.xy_m * std::f64::consts::SQRT_2 {

@@ -316,18 +316,24 @@ impl Slam {
             return;
         }
         let cfg = self.config;
+        let deskew = || {
+            deskewed_endpoints(
+                scan,
+                &o0,
+                &o1,
+                cfg.mapping.min_range_m,
+                cfg.mapping.surface_depth_m,
+            )
+        };
+        // Deskewed here only while the view from home takes scans (the robot still at its
+        // start, where most scans are too still for an update), and then kept for it.
+        let mut deskewed = None;
         if let (Mode::Full, Some(hc)) = (mode, cfg.home) {
             let view = self.home.get_or_insert_with(|| HomeView::new(hc, start));
             if view.is_open() {
                 let moved = origin.between(&o1);
-                let endpoints = deskewed_endpoints(
-                    scan,
-                    &o0,
-                    &o1,
-                    cfg.mapping.min_range_m,
-                    cfg.mapping.surface_depth_m,
-                );
-                view.offer(&moved, &start.compose(&moved), &endpoints);
+                let endpoints = deskewed.insert(deskew());
+                view.offer(&moved, &start.compose(&moved), endpoints);
             }
         }
         let (prev_t, prev_odom) = self.last_odom.unwrap_or((t1, o1));
@@ -342,13 +348,7 @@ impl Slam {
             }
         }
         self.last_odom = Some((t1, o1));
-        let endpoints = deskewed_endpoints(
-            scan,
-            &o0,
-            &o1,
-            cfg.mapping.min_range_m,
-            cfg.mapping.surface_depth_m,
-        );
+        let endpoints = deskewed.unwrap_or_else(deskew);
         // The first scan in full SLAM only starts the map.
         if self.score_map.is_none() {
             if mode == Mode::Full {

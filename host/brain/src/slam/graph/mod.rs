@@ -22,7 +22,7 @@ use super::mapping::{Mapper, MappingConfig};
 use super::scan::{deskewed_endpoints, span_poses, LaserScan};
 use super::Input;
 use crate::geometry::{pose_at, Pose, Stamped};
-use matcher::{levels_for, refine, search, Window};
+use matcher::{levels_for, search, Window};
 use optimizer::{Edge, Kernel, Optimizer};
 use submap::{Pooled, Submap};
 
@@ -367,10 +367,7 @@ impl GraphSlam {
         let Some(m) = search(&s.field, pooled, points, &guess, window, 0.0) else {
             return (prediction, 0.0);
         };
-        // Wide, then mid, then narrow: each basin catches the pose the one before left.
-        let wide = refine(&s.wide, points, &m.pose, &guess, c.local_prior).pose;
-        let mid = refine(&s.mid, points, &wide, &guess, c.local_prior).pose;
-        let fine = refine(&s.field, points, &mid, &guess, c.local_prior);
+        let fine = s.refine(points, &m.pose, &guess, c.local_prior);
         (anchor.compose(&fine.pose), fine.score)
     }
 
@@ -510,9 +507,7 @@ impl GraphSlam {
                 continue;
             };
             // Refined with every point.
-            let wide = refine(&s.wide, all, &m.pose, &m.pose, (0.0, 0.0)).pose;
-            let start = refine(&s.mid, all, &wide, &m.pose, (0.0, 0.0)).pose;
-            let fine = refine(&s.field, all, &start, &m.pose, (0.0, 0.0));
+            let fine = s.refine(all, &m.pose, &m.pose, (0.0, 0.0));
             // The geometric check: refinement stays near the match and keeps its score.
             if fine.score < c.loop_min_score || fine.pose.distance(&m.pose) > 2.0 * c.resolution_m {
                 continue;

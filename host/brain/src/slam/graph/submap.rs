@@ -235,6 +235,22 @@ impl Submap {
         );
         self.nodes += 1;
     }
+
+    /// Refines a match of `points` at `start` (this submap's frame) on the wide, then the
+    /// middle, then the narrow field, each basin catching the pose the one before left;
+    /// `target` and `prior` as in [`super::matcher::refine`].
+    pub fn refine(
+        &self,
+        points: &[(f64, f64)],
+        start: &Pose,
+        target: &Pose,
+        prior: (f64, f64),
+    ) -> super::matcher::Match {
+        use super::matcher::refine;
+        let wide = refine(&self.wide, points, start, target, prior).pose;
+        let mid = refine(&self.mid, points, &wide, target, prior).pose;
+        refine(&self.field, points, &mid, target, prior)
+    }
 }
 
 /// Max-pooled copies of a field: level `h` holds, at each cell, the largest value of the
