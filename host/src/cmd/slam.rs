@@ -373,8 +373,8 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     } else {
         let st = &slam.stats;
         println!(
-            "{} scans in {:.2} s ({:.0}x real time); {} nodes, {} submaps, {} loop closures of {} searches; {} optimisations, {:.1} ms each on average (max {:.1}); wrote {}",
-            st.scans, wall_s, span / wall_s.max(1e-9), st.nodes, st.submaps, st.loop_closures, st.loop_searches, st.optimisations, solve_mean_ms, solve_max_ms, a.out.display()
+            "{} scans in {:.2} s ({:.0}x real time); {} nodes, {} submaps, {} loop closures of {} searches ({} too far from the estimate); {} optimisations, {:.1} ms each on average (max {:.1}); wrote {}",
+            st.scans, wall_s, span / wall_s.max(1e-9), st.nodes, st.submaps, st.loop_closures, st.loop_searches, st.loop_too_far, st.optimisations, solve_mean_ms, solve_max_ms, a.out.display()
         );
         if let Some(r) = vs_reference {
             println!(

@@ -77,6 +77,14 @@ pub struct GraphConfig {
     pub loop_min_score: f64,
     /// Loop closure: the fewest points a scan must have.
     pub loop_min_points: usize,
+    /// Loop closure: a match further from the node's estimate than this many times the
+    /// narrowest window widened by the drift distance (see [`drift_distances`]) is dropped.
+    /// The search window grows with the distance travelled since the submap, but where
+    /// loop closures since then already tie the node to the submap's place, the estimate
+    /// cannot be metres off: a match that far is the room next door, which looks the same.
+    /// (2 and less dropped true closures on the Intel log; 6 let most false ones through
+    /// on a generated office.)
+    pub loop_max_offset: f64,
     /// Loop closure: search every this many nodes.
     pub loop_every: usize,
     /// Optimise every this many nodes (when there are new loop closures).
@@ -141,6 +149,7 @@ impl Default for GraphConfig {
             loop_min_score: 0.55,
             loop_min_points: 40,
             loop_every: 3,
+            loop_max_offset: 3.0,
             optimise_every: 30,
             iterations: 10,
             local_information: [1e4, 1e4, 1e5],
@@ -169,6 +178,8 @@ pub struct GraphStats {
     pub loop_searches: usize,
     /// Loop closures accepted.
     pub loop_closures: usize,
+    /// Loop-closure matches dropped as further from the estimate than the drift allows.
+    pub loop_too_far: usize,
     /// Optimisations run.
     pub optimisations: usize,
     /// Time each optimisation took, us (from the injected clock; empty without one).
@@ -207,6 +218,12 @@ pub struct GraphSlam {
     pooled: Vec<(usize, Pooled)>,
     /// Per submap: its last node.
     submap_last_node: Vec<usize>,
+    /// Per node: the nodes loop closures tie it to, each with its cost as a drift distance
+    /// (m): what the optimised graph still disagrees with the closure by, over the window's
+    /// growth.
+    ties: Vec<Vec<(usize, f64)>>,
+    /// Ties of loop closures not yet optimised: the nodes and the closure's edge.
+    ties_pending: Vec<(usize, usize, usize)>,
     local_pooled: Option<(usize, usize, Pooled)>,
     edges: Vec<Edge>,
     loops_pending: usize,
@@ -240,6 +257,8 @@ impl GraphSlam {
             submaps: Vec::new(),
             pooled: Vec::new(),
             submap_last_node: Vec::new(),
+            ties: Vec::new(),
+            ties_pending: Vec::new(),
             local_pooled: None,
             edges: Vec::new(),
             loops_pending: 0,
@@ -392,6 +411,7 @@ impl GraphSlam {
             scan: scan.clone(),
             skew,
         });
+        self.ties.push(Vec::new());
         self.stats.nodes = self.nodes.len();
         self.trajectory.push(TrajectoryEntry {
             t_us: scan.t_us,
@@ -466,10 +486,26 @@ impl GraphSlam {
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         near.truncate(c.loop_submaps_per_node.max(1));
+        // Beyond this drift distance no offset is too far.
+        let widest = (c.loop_window.xy_m * std::f64::consts::SQRT_2 / c.loop_max_offset
+            - c.loop_window_min.xy_m)
+            / c.loop_window_growth.0;
+        let drift = if near.is_empty() {
+            Vec::new()
+        } else {
+            let travelled = |i: usize| self.nodes[i].travelled;
+            drift_distances(&travelled, &self.ties, id, widest)
+        };
         for (_, k) in near {
             let s = &self.submaps[k];
             let anchor = self.nodes[s.anchor].pose;
             let since = self.nodes[id].travelled - self.nodes[self.submap_last_node[k]].travelled;
+            let tied = drift[s.anchor..=self.submap_last_node[k]]
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+            let max_offset =
+                c.loop_max_offset * (c.loop_window_min.xy_m + c.loop_window_growth.0 * tied);
             let window = Window {
                 penalty: c.loop_window.penalty,
                 xy_m: (c.loop_window_min.xy_m + c.loop_window_growth.0 * since)
@@ -512,6 +548,10 @@ impl GraphSlam {
             if fine.score < c.loop_min_score || fine.pose.distance(&m.pose) > 2.0 * c.resolution_m {
                 continue;
             }
+            if guess.distance(&fine.pose) > max_offset {
+                self.stats.loop_too_far += 1;
+                continue;
+            }
             self.edges.push(Edge {
                 from: s.anchor,
                 to: id,
@@ -521,6 +561,15 @@ impl GraphSlam {
             });
             self.stats.loop_closures += 1;
             self.loops_pending += 1;
+            // The tie goes to the submap's node nearest to where the match puts this one.
+            let tied = (s.anchor..=self.submap_last_node[k])
+                .min_by(|&a, &b| {
+                    let da = anchor.between(&self.nodes[a].pose).distance(&fine.pose);
+                    let db = anchor.between(&self.nodes[b].pose).distance(&fine.pose);
+                    da.total_cmp(&db).then(a.cmp(&b))
+                })
+                .unwrap_or(s.anchor);
+            self.ties_pending.push((tied, id, self.edges.len() - 1));
         }
     }
 
@@ -537,6 +586,19 @@ impl GraphSlam {
             last.0 = a.compose(&b.between(&last.0));
         }
         self.loops_pending = 0;
+        let growth = self.config.loop_window_growth;
+        for (a, b, e) in std::mem::take(&mut self.ties_pending) {
+            // The closure as the graph now holds it: what it still disagrees by is drift the
+            // next search must allow for.
+            let edge = &self.edges[e];
+            let held = self.nodes[edge.from]
+                .pose
+                .between(&self.nodes[edge.to].pose);
+            let off = held.between(&edge.measured);
+            let cost = (off.x.hypot(off.y) / growth.0).max(off.theta.abs() / growth.1);
+            self.ties[a].push((b, cost));
+            self.ties[b].push((a, cost));
+        }
         self.stats.optimisations += 1;
         if let (Some(t0), Some(c)) = (t0, self.clock.as_mut()) {
             self.stats.solve_us.push(c().saturating_sub(t0));
@@ -597,6 +659,50 @@ impl GraphSlam {
     }
 }
 
+/// Per node, how far the drift between it and node `from` has had to grow, m (up to `limit`;
+/// beyond it, infinite): the shortest way through the graph (Dijkstra's algorithm), where a
+/// step along the trajectory costs the distance travelled (`travelled(i)` from the first
+/// node) and a loop closure, in `ties` of both its nodes, costs what it carries. Without loop
+/// closures it is the distance travelled between the two nodes; after a closure to a place,
+/// the distance travelled since the closure, plus the closure's own cost.
+pub fn drift_distances(
+    travelled: &dyn Fn(usize) -> f64,
+    ties: &[Vec<(usize, f64)>],
+    from: usize,
+    limit: f64,
+) -> Vec<f64> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let n = ties.len();
+    let mut dist = vec![f64::INFINITY; n];
+    if from >= n {
+        return dist;
+    }
+    let mut heap = BinaryHeap::new();
+    // The distances are finite and non-negative, so their bits order as they do.
+    dist[from] = 0.0;
+    heap.push(Reverse((0.0f64.to_bits(), from)));
+    while let Some(Reverse((bits, i))) = heap.pop() {
+        let d = f64::from_bits(bits);
+        if d > dist[i] {
+            continue;
+        }
+        let along = [i.checked_sub(1), (i + 1 < n).then_some(i + 1)];
+        let steps = along
+            .into_iter()
+            .flatten()
+            .map(|j| (j, (travelled(i) - travelled(j)).abs()));
+        for (j, w) in steps.chain(ties[i].iter().copied()) {
+            let nd = d + w.max(0.0);
+            if nd < dist[j] && nd <= limit {
+                dist[j] = nd;
+                heap.push(Reverse((nd.to_bits(), j)));
+            }
+        }
+    }
+    dist
+}
+
 /// Points at least `spacing` apart in firing order and within `max_range` of the robot.
 fn thin(points: &[(f64, f64)], spacing: f64, max_range: f64) -> Vec<(f64, f64)> {
     let mut out: Vec<(f64, f64)> = Vec::with_capacity(points.len());
@@ -612,4 +718,48 @@ fn thin(points: &[(f64, f64)], spacing: f64, max_range: f64) -> Vec<(f64, f64)> 
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ten nodes 1 m apart along the trajectory.
+    fn along(i: usize) -> f64 {
+        i as f64
+    }
+
+    #[test]
+    fn without_loop_closures_the_drift_distance_is_the_distance_travelled() {
+        let ties = vec![Vec::new(); 10];
+        let d = drift_distances(&along, &ties, 9, 100.0);
+        for (i, v) in d.iter().enumerate() {
+            assert_eq!(*v, (9 - i) as f64, "node {i}");
+        }
+        // Beyond the limit: infinite.
+        let d = drift_distances(&along, &ties, 9, 4.5);
+        assert_eq!(d[5], 4.0);
+        assert!(d[4].is_infinite() && d[0].is_infinite());
+    }
+
+    #[test]
+    fn a_loop_closure_shortens_the_way_back_by_what_it_cost() {
+        // Node 8 was closed to node 1 with a cost of 0.5 m.
+        let mut ties = vec![Vec::new(); 10];
+        ties[8].push((1, 0.5));
+        ties[1].push((8, 0.5));
+        let d = drift_distances(&along, &ties, 9, 100.0);
+        // From node 9: 1 m to node 8, 0.5 m across the closure, then along the old way.
+        assert_eq!(d[1], 1.5);
+        assert_eq!(d[0], 2.5);
+        assert_eq!(d[2], 2.5);
+        // A node between is reached the cheaper way: along the trajectory (4 m), not across
+        // the closure (1.5 + 4 m).
+        assert_eq!(d[5], 4.0);
+        assert_eq!(d[4], 4.5);
+        // From a node out of range: nothing reached.
+        assert!(drift_distances(&along, &ties, 10, 100.0)
+            .iter()
+            .all(|v| v.is_infinite()));
+    }
 }
