@@ -108,6 +108,9 @@ pub fn search(
     };
     let score = |level: usize, a: usize, ox: i64, oy: i64| -> f64 {
         let sum = pooled.sum(level, &cells[a], ox, oy);
+        if window.penalty == (0.0, 0.0) {
+            return sum as f64 * norm;
+        }
         let w = 1i64 << level;
         let d = (nearest(ox, w) as f64).hypot(nearest(oy, w) as f64) * r;
         let turn = wrap(angles[a] - guess.theta).abs();

@@ -278,33 +278,30 @@ impl Pooled {
                 .copy_from_slice(&field.cells[j * field.size.0..(j + 1) * field.size.0]);
         }
         let mut out = vec![base];
+        // Each level from the one below: the max of each cell and the cell `step` to its
+        // right, then of that and the same `step` rows up (0 beyond the edge). Written over
+        // whole rows so that the compiler vectorises it.
+        let mut row_max = vec![0u16; w * h];
         for l in 1..levels {
             let step = 1usize << (l - 1);
             let prev = &out[l - 1];
-            let mut row_max = vec![0u16; w * h];
-            for j in 0..h {
-                for i in 0..w {
-                    let a = prev[j * w + i];
-                    let b = if i + step < w {
-                        prev[j * w + i + step]
-                    } else {
-                        0
-                    };
-                    row_max[j * w + i] = a.max(b);
+            for (dst, src) in row_max.chunks_exact_mut(w).zip(prev.chunks_exact(w)) {
+                let keep = w.saturating_sub(step);
+                for ((d, &a), &b) in dst[..keep].iter_mut().zip(&src[..keep]).zip(&src[step..]) {
+                    *d = a.max(b);
                 }
+                dst[keep..].copy_from_slice(&src[keep..]);
             }
             let mut next = vec![0u16; w * h];
-            for j in 0..h {
-                for i in 0..w {
-                    let a = row_max[j * w + i];
-                    let b = if j + step < h {
-                        row_max[(j + step) * w + i]
-                    } else {
-                        0
-                    };
-                    next[j * w + i] = a.max(b);
-                }
+            let keep = h.saturating_sub(step) * w;
+            for ((d, &a), &b) in next[..keep]
+                .iter_mut()
+                .zip(&row_max[..keep])
+                .zip(&row_max[step * w..])
+            {
+                *d = a.max(b);
             }
+            next[keep..].copy_from_slice(&row_max[keep..]);
             out.push(next);
         }
         Self {
