@@ -48,8 +48,8 @@ impl Field {
     #[inline]
     pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
         (
-            ((x - self.origin.0) / self.resolution).floor() as i64,
-            ((y - self.origin.1) / self.resolution).floor() as i64,
+            floor((x - self.origin.0) / self.resolution) as i64,
+            floor((y - self.origin.1) / self.resolution) as i64,
         )
     }
 
@@ -60,7 +60,7 @@ impl Field {
     pub fn interpolate(&self, x: f64, y: f64) -> (f64, f64, f64) {
         let u = (x - self.origin.0) / self.resolution - 0.5;
         let v = (y - self.origin.1) / self.resolution - 0.5;
-        let (i, j) = (u.floor(), v.floor());
+        let (i, j) = (floor(u), floor(v));
         let (tu, tv) = (u - i, v - j);
         let (i, j) = (i as i64, j as i64);
         let weights = |t: f64| {
@@ -172,6 +172,20 @@ impl Field {
             }
         }
         true
+    }
+}
+
+/// `x.floor()` within i64's range (beyond it, the same index once cast; a NaN gives 0),
+/// without the library
+/// call that `f64::floor` is on x86-64 without SSE 4.1: the matcher takes a floor for every
+/// point it places.
+#[inline]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
     }
 }
 
@@ -349,6 +363,20 @@ impl Pooled {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_is_the_floor() {
+        for x in [
+            0.0f64, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999, -2.999, 1e-300, -1e-300, 4.5e15, -4.5e15,
+            1e300, -1e300,
+        ] {
+            // Exact within i64's range, and the same index beyond it (casts saturate).
+            if x.abs() < 9e18 {
+                assert_eq!(floor(x), x.floor(), "{x}");
+            }
+            assert_eq!(floor(x) as i64, x.floor() as i64, "{x}");
+        }
+    }
 
     #[test]
     fn a_pooled_sum_is_the_sum_of_its_cells_with_zero_outside() {
