@@ -158,6 +158,29 @@ fn sim_serve_refuses_nan_zero_or_negative_speed_and_bad_fault_rates() {
 }
 
 #[test]
+fn slam_graph_settings_out_of_range_or_nan_are_refused() {
+    for (flag, value) in [
+        ("--loop-max-offset", "-1"),
+        ("--loop-max-offset", "nan"),
+        ("--loop-max-offset", "1e9"),
+        ("--loop-min-score", "1.5"),
+        ("--loop-window", "0"),
+    ] {
+        fails_with(
+            &[
+                "slam",
+                "--log",
+                "/nonexistent.mcap",
+                "--out",
+                "/nonexistent-out",
+                &format!("{flag}={value}"),
+            ],
+            flag,
+        );
+    }
+}
+
+#[test]
 fn link_stats_seconds_negative_nan_or_infinite_are_refused() {
     for value in ["-1", "nan", "inf"] {
         fails_with(

@@ -110,6 +110,11 @@ pub struct SlamArgs {
     /// 0 to 1).
     #[arg(long, value_parser = |s: &str| super::num::in_range(s, 0.0, 1.0))]
     loop_min_score: Option<f64>,
+    /// Graph SLAM: a loop closure further from the estimate than this many times the window
+    /// the drift since the last closure to the place allows is dropped (0 to 100; 0 drops
+    /// none) [default: 3].
+    #[arg(long, value_parser = |s: &str| super::num::in_range(s, 0.0, 100.0))]
+    loop_max_offset: Option<f64>,
     /// Graph SLAM: the loop-closure search's half-width, m (0.1 to 20).
     #[arg(long, value_parser = |s: &str| super::num::in_range(s, 0.1, 20.0))]
     loop_window: Option<f64>,
@@ -311,6 +316,9 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     let mut config = config;
     if a.no_loop_closure {
         config.loop_every = usize::MAX;
+    }
+    if let Some(v) = a.loop_max_offset {
+        config.loop_max_offset = if v == 0.0 { f64::INFINITY } else { v };
     }
     if let Some(v) = a.loop_min_score {
         config.loop_min_score = v;
