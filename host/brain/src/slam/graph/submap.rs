@@ -83,16 +83,34 @@ impl Field {
         let (wu, du) = weights(tu);
         let (wv, dv) = weights(tv);
         let (mut val, mut gu, mut gv) = (0.0, 0.0, 0.0);
-        for b in 0..4 {
-            let (mut row, mut drow) = (0.0, 0.0);
-            for a in 0..4 {
-                let q = f64::from(self.at(i + a as i64 - 1, j + b as i64 - 1));
-                row += wu[a] * q;
-                drow += du[a] * q;
+        let (w, h) = (self.size.0 as i64, self.size.1 as i64);
+        if i >= 1 && j >= 1 && i + 2 < w && j + 2 < h {
+            // All 16 cells inside: read them without a bounds test each.
+            for b in 0..4 {
+                let start = (j + b as i64 - 1) as usize * self.size.0 + (i - 1) as usize;
+                let cells = &self.cells[start..start + 4];
+                let (mut row, mut drow) = (0.0, 0.0);
+                for a in 0..4 {
+                    let q = f64::from(cells[a]);
+                    row += wu[a] * q;
+                    drow += du[a] * q;
+                }
+                val += wv[b] * row;
+                gu += wv[b] * drow;
+                gv += dv[b] * row;
             }
-            val += wv[b] * row;
-            gu += wv[b] * drow;
-            gv += dv[b] * row;
+        } else {
+            for b in 0..4 {
+                let (mut row, mut drow) = (0.0, 0.0);
+                for a in 0..4 {
+                    let q = f64::from(self.at(i + a as i64 - 1, j + b as i64 - 1));
+                    row += wu[a] * q;
+                    drow += du[a] * q;
+                }
+                val += wv[b] * row;
+                gu += wv[b] * drow;
+                gv += dv[b] * row;
+            }
         }
         let s = 1.0 / f64::from(FIELD_MAX);
         (val * s, gu * s / self.resolution, gv * s / self.resolution)
@@ -306,16 +324,15 @@ impl Pooled {
                 }
                 dst[keep..].copy_from_slice(&src[keep..]);
             }
-            let mut next = vec![0u16; w * h];
             let keep = h.saturating_sub(step) * w;
-            for ((d, &a), &b) in next[..keep]
-                .iter_mut()
-                .zip(&row_max[..keep])
-                .zip(&row_max[step * w..])
-            {
-                *d = a.max(b);
-            }
-            next[keep..].copy_from_slice(&row_max[keep..]);
+            let mut next = Vec::with_capacity(w * h);
+            next.extend(
+                row_max[..keep]
+                    .iter()
+                    .zip(&row_max[(step * w).min(row_max.len())..])
+                    .map(|(&a, &b)| a.max(b)),
+            );
+            next.extend_from_slice(&row_max[keep..]);
             out.push(next);
         }
         Self {
@@ -363,6 +380,76 @@ impl Pooled {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `Field::interpolate` as it reads with every cell bounds-tested.
+    fn interpolate_slowly(f: &Field, x: f64, y: f64) -> (f64, f64, f64) {
+        let u = (x - f.origin.0) / f.resolution - 0.5;
+        let v = (y - f.origin.1) / f.resolution - 0.5;
+        let (i, j) = (u.floor(), v.floor());
+        let (tu, tv) = (u - i, v - j);
+        let (i, j) = (i as i64, j as i64);
+        let weights = |t: f64| {
+            let (t2, t3) = (t * t, t * t * t);
+            (
+                [
+                    0.5 * (-t + 2.0 * t2 - t3),
+                    0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
+                    0.5 * (t + 4.0 * t2 - 3.0 * t3),
+                    0.5 * (-t2 + t3),
+                ],
+                [
+                    0.5 * (-1.0 + 4.0 * t - 3.0 * t2),
+                    0.5 * (-10.0 * t + 9.0 * t2),
+                    0.5 * (1.0 + 8.0 * t - 9.0 * t2),
+                    0.5 * (-2.0 * t + 3.0 * t2),
+                ],
+            )
+        };
+        let (wu, du) = weights(tu);
+        let (wv, dv) = weights(tv);
+        let (mut val, mut gu, mut gv) = (0.0, 0.0, 0.0);
+        for b in 0..4 {
+            let (mut row, mut drow) = (0.0, 0.0);
+            for a in 0..4 {
+                let q = f64::from(f.at(i + a as i64 - 1, j + b as i64 - 1));
+                row += wu[a] * q;
+                drow += du[a] * q;
+            }
+            val += wv[b] * row;
+            gu += wv[b] * drow;
+            gv += dv[b] * row;
+        }
+        let s = 1.0 / f64::from(FIELD_MAX);
+        (val * s, gu * s / f.resolution, gv * s / f.resolution)
+    }
+
+    #[test]
+    fn interpolation_reads_the_same_inside_and_at_the_edges() {
+        let mut f = Field::new(0.05, (0.0, 0.0));
+        let hits: Vec<(f64, f64)> = (0..40)
+            .map(|k| {
+                let a = k as f64 * 0.37;
+                (a.cos() * (0.3 + 0.02 * k as f64), a.sin() * 0.8)
+            })
+            .collect();
+        f.add_hits(&hits, 0.05, 1 << 20);
+        let (x0, y0) = f.origin;
+        let (x1, y1) = (
+            x0 + f.size.0 as f64 * f.resolution,
+            y0 + f.size.1 as f64 * f.resolution,
+        );
+        let mut inside = 0;
+        for a in -10..=110 {
+            for b in -10..=110 {
+                let x = x0 + (x1 - x0) * a as f64 / 100.0 + 0.0013;
+                let y = y0 + (y1 - y0) * b as f64 / 100.0 - 0.0021;
+                let fast = f.interpolate(x, y);
+                assert_eq!(fast, interpolate_slowly(&f, x, y), "at ({x}, {y})");
+                inside += usize::from(fast.0 > 0.0);
+            }
+        }
+        assert!(inside > 1000, "{inside}");
+    }
 
     #[test]
     fn floor_is_the_floor() {
