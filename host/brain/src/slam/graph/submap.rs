@@ -173,18 +173,27 @@ impl Field {
         let k = (reach / self.resolution).ceil() as i64;
         let inv = 1.0 / (2.0 * sigma * sigma);
         let r = self.resolution;
+        // The Gaussian is separable: per hit, one exp per column and one per row of its
+        // square, not one per cell.
+        let mut across: Vec<(f64, f64)> = Vec::with_capacity(2 * k as usize + 1);
         for &(x, y) in hits {
             let (ci, cj) = self.cell_of(x, y);
+            let (i0, i1) = ((ci - k).max(0), (ci + k).min(self.size.0 as i64 - 1));
+            across.clear();
+            across.extend((i0..=i1).map(|i| {
+                let dx2 = (self.origin.0 + (i as f64 + 0.5) * r - x).powi(2);
+                (dx2, (-dx2 * inv).exp() * f64::from(FIELD_MAX))
+            }));
             for j in (cj - k).max(0)..=(cj + k).min(self.size.1 as i64 - 1) {
-                let cy = self.origin.1 + (j as f64 + 0.5) * r;
-                for i in (ci - k).max(0)..=(ci + k).min(self.size.0 as i64 - 1) {
-                    let cx = self.origin.0 + (i as f64 + 0.5) * r;
-                    let d2 = (cx - x).powi(2) + (cy - y).powi(2);
-                    if d2 > reach * reach {
+                let dy2 = (self.origin.1 + (j as f64 + 0.5) * r - y).powi(2);
+                let down = (-dy2 * inv).exp();
+                let row = j as usize * self.size.0;
+                for (i, &(dx2, gx)) in (i0..=i1).zip(&across) {
+                    if dx2 + dy2 > reach * reach {
                         continue;
                     }
-                    let v = ((-d2 * inv).exp() * f64::from(FIELD_MAX)) as u16;
-                    let c = &mut self.cells[j as usize * self.size.0 + i as usize];
+                    let v = (gx * down) as u16;
+                    let c = &mut self.cells[row + i as usize];
                     *c = (*c).max(v);
                 }
             }
