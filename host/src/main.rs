@@ -48,6 +48,16 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if ends_with_its_reader(&cli.command) {
+        // SAFETY: restores the default action of SIGPIPE before any thread starts; no handler
+        // runs, so nothing in this process can observe a half-done state.
+        let _ = unsafe {
+            nix::sys::signal::signal(
+                nix::sys::signal::Signal::SIGPIPE,
+                nix::sys::signal::SigHandler::SigDfl,
+            )
+        };
+    }
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -55,6 +65,22 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Whether the command ends quietly when the reader of its output goes away
+/// (`botlab slam ... | head -1`), as Unix tools do, instead of panicking on the failed
+/// print. The robot (`run`), the link to a motor controller and the simulated device server
+/// keep SIGPIPE ignored: a journal stream that closes must not end a robot loop (its own
+/// SIGTERM path stops the wheels).
+fn ends_with_its_reader(command: &Command) -> bool {
+    !matches!(
+        command,
+        Command::Run(_)
+            | Command::Link { .. }
+            | Command::Sim {
+                what: cmd::sim::SimCmd::Serve(_)
+            }
+    )
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {

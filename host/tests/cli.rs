@@ -181,6 +181,31 @@ fn slam_graph_settings_out_of_range_or_nan_are_refused() {
 }
 
 #[test]
+fn output_into_a_closed_pipe_ends_quietly_without_a_panic() {
+    let d = scratch("closed-pipe");
+    let out = d.join("w.map");
+    let mut child = botlab()
+        .args(["sim", "world", "--kind", "maze", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run botlab");
+    // The reader goes away before the command prints its line.
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    // Killed by SIGPIPE (no exit code) or, had it printed first, a clean exit.
+    assert!(
+        done.status.code().is_none() || done.status.success(),
+        "{:?}: {err}",
+        done.status
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn link_stats_seconds_negative_nan_or_infinite_are_refused() {
     for value in ["-1", "nan", "inf"] {
         fails_with(
