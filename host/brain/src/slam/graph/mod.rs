@@ -82,8 +82,8 @@ pub struct GraphConfig {
     /// The search window grows with the distance travelled since the submap, but where
     /// loop closures since then already tie the node to the submap's place, the estimate
     /// cannot be metres off: a match that far is the room next door, which looks the same.
-    /// (6 let most false ones through on a generated office; a search window cut down to
-    /// 1x lost true closures on the Intel log.)
+    /// (6 let most false ones through on a generated office; a search window sized by the
+    /// drift distance itself lost true closures on the Intel log.)
     pub loop_max_offset: f64,
     /// Loop closure: search every this many nodes.
     pub loop_every: usize,
