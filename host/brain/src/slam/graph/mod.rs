@@ -562,14 +562,14 @@ impl GraphSlam {
             self.stats.loop_closures += 1;
             self.loops_pending += 1;
             // The tie goes to the submap's node nearest to where the match puts this one.
-            let tied = (s.anchor..=self.submap_last_node[k])
+            let member = (s.anchor..=self.submap_last_node[k])
                 .min_by(|&a, &b| {
                     let da = anchor.between(&self.nodes[a].pose).distance(&fine.pose);
                     let db = anchor.between(&self.nodes[b].pose).distance(&fine.pose);
                     da.total_cmp(&db).then(a.cmp(&b))
                 })
                 .unwrap_or(s.anchor);
-            self.ties_pending.push((tied, id, self.edges.len() - 1));
+            self.ties_pending.push((member, id, self.edges.len() - 1));
         }
     }
 

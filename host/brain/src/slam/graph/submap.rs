@@ -44,6 +44,24 @@ impl Field {
         self.cells[j as usize * self.size.0 + i as usize]
     }
 
+    /// The 4 by 4 cells from (i - 1, j - 1), by row, 0 outside: read without a bounds test
+    /// each when all are inside.
+    #[inline]
+    fn block(&self, i: i64, j: i64) -> [[u16; 4]; 4] {
+        let (w, h) = (self.size.0 as i64, self.size.1 as i64);
+        if i >= 1 && j >= 1 && i + 2 < w && j + 2 < h {
+            std::array::from_fn(|b| {
+                let start = (j + b as i64 - 1) as usize * self.size.0 + (i - 1) as usize;
+                let row = &self.cells[start..start + 4];
+                [row[0], row[1], row[2], row[3]]
+            })
+        } else {
+            std::array::from_fn(|b| {
+                std::array::from_fn(|a| self.at(i + a as i64 - 1, j + b as i64 - 1))
+            })
+        }
+    }
+
     /// The cell holding point (x, y), as signed indices.
     #[inline]
     pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
@@ -82,35 +100,18 @@ impl Field {
         };
         let (wu, du) = weights(tu);
         let (wv, dv) = weights(tv);
+        let cells = self.block(i, j);
         let (mut val, mut gu, mut gv) = (0.0, 0.0, 0.0);
-        let (w, h) = (self.size.0 as i64, self.size.1 as i64);
-        if i >= 1 && j >= 1 && i + 2 < w && j + 2 < h {
-            // All 16 cells inside: read them without a bounds test each.
-            for b in 0..4 {
-                let start = (j + b as i64 - 1) as usize * self.size.0 + (i - 1) as usize;
-                let cells = &self.cells[start..start + 4];
-                let (mut row, mut drow) = (0.0, 0.0);
-                for a in 0..4 {
-                    let q = f64::from(cells[a]);
-                    row += wu[a] * q;
-                    drow += du[a] * q;
-                }
-                val += wv[b] * row;
-                gu += wv[b] * drow;
-                gv += dv[b] * row;
+        for b in 0..4 {
+            let (mut row, mut drow) = (0.0, 0.0);
+            for a in 0..4 {
+                let q = f64::from(cells[b][a]);
+                row += wu[a] * q;
+                drow += du[a] * q;
             }
-        } else {
-            for b in 0..4 {
-                let (mut row, mut drow) = (0.0, 0.0);
-                for a in 0..4 {
-                    let q = f64::from(self.at(i + a as i64 - 1, j + b as i64 - 1));
-                    row += wu[a] * q;
-                    drow += du[a] * q;
-                }
-                val += wv[b] * row;
-                gu += wv[b] * drow;
-                gv += dv[b] * row;
-            }
+            val += wv[b] * row;
+            gu += wv[b] * drow;
+            gv += dv[b] * row;
         }
         let s = 1.0 / f64::from(FIELD_MAX);
         (val * s, gu * s / self.resolution, gv * s / self.resolution)
@@ -203,9 +204,8 @@ impl Field {
 }
 
 /// `x.floor()` within i64's range (beyond it, the same index once cast; a NaN gives 0),
-/// without the library
-/// call that `f64::floor` is on x86-64 without SSE 4.1: the matcher takes a floor for every
-/// point it places.
+/// without the library call that `f64::floor` is on x86-64 without SSE 4.1: the matcher
+/// takes a floor for every point it places.
 #[inline]
 fn floor(x: f64) -> f64 {
     let t = x as i64 as f64;
@@ -390,50 +390,8 @@ impl Pooled {
 mod tests {
     use super::*;
 
-    /// `Field::interpolate` as it reads with every cell bounds-tested.
-    fn interpolate_slowly(f: &Field, x: f64, y: f64) -> (f64, f64, f64) {
-        let u = (x - f.origin.0) / f.resolution - 0.5;
-        let v = (y - f.origin.1) / f.resolution - 0.5;
-        let (i, j) = (u.floor(), v.floor());
-        let (tu, tv) = (u - i, v - j);
-        let (i, j) = (i as i64, j as i64);
-        let weights = |t: f64| {
-            let (t2, t3) = (t * t, t * t * t);
-            (
-                [
-                    0.5 * (-t + 2.0 * t2 - t3),
-                    0.5 * (2.0 - 5.0 * t2 + 3.0 * t3),
-                    0.5 * (t + 4.0 * t2 - 3.0 * t3),
-                    0.5 * (-t2 + t3),
-                ],
-                [
-                    0.5 * (-1.0 + 4.0 * t - 3.0 * t2),
-                    0.5 * (-10.0 * t + 9.0 * t2),
-                    0.5 * (1.0 + 8.0 * t - 9.0 * t2),
-                    0.5 * (-2.0 * t + 3.0 * t2),
-                ],
-            )
-        };
-        let (wu, du) = weights(tu);
-        let (wv, dv) = weights(tv);
-        let (mut val, mut gu, mut gv) = (0.0, 0.0, 0.0);
-        for b in 0..4 {
-            let (mut row, mut drow) = (0.0, 0.0);
-            for a in 0..4 {
-                let q = f64::from(f.at(i + a as i64 - 1, j + b as i64 - 1));
-                row += wu[a] * q;
-                drow += du[a] * q;
-            }
-            val += wv[b] * row;
-            gu += wv[b] * drow;
-            gv += dv[b] * row;
-        }
-        let s = 1.0 / f64::from(FIELD_MAX);
-        (val * s, gu * s / f.resolution, gv * s / f.resolution)
-    }
-
     #[test]
-    fn interpolation_reads_the_same_inside_and_at_the_edges() {
+    fn a_block_reads_the_same_inside_and_at_the_edges() {
         let mut f = Field::new(0.05, (0.0, 0.0));
         let hits: Vec<(f64, f64)> = (0..40)
             .map(|k| {
@@ -442,19 +400,16 @@ mod tests {
             })
             .collect();
         f.add_hits(&hits, 0.05, 1 << 20);
-        let (x0, y0) = f.origin;
-        let (x1, y1) = (
-            x0 + f.size.0 as f64 * f.resolution,
-            y0 + f.size.1 as f64 * f.resolution,
-        );
+        let (w, h) = (f.size.0 as i64, f.size.1 as i64);
         let mut inside = 0;
-        for a in -10..=110 {
-            for b in -10..=110 {
-                let x = x0 + (x1 - x0) * a as f64 / 100.0 + 0.0013;
-                let y = y0 + (y1 - y0) * b as f64 / 100.0 - 0.0021;
-                let fast = f.interpolate(x, y);
-                assert_eq!(fast, interpolate_slowly(&f, x, y), "at ({x}, {y})");
-                inside += usize::from(fast.0 > 0.0);
+        for i in -5..w + 5 {
+            for j in -5..h + 5 {
+                let want: [[u16; 4]; 4] = std::array::from_fn(|b| {
+                    std::array::from_fn(|a| f.at(i + a as i64 - 1, j + b as i64 - 1))
+                });
+                let got = f.block(i, j);
+                assert_eq!(got, want, "at ({i}, {j})");
+                inside += usize::from(got.iter().flatten().any(|&v| v > 0));
             }
         }
         assert!(inside > 1000, "{inside}");
