@@ -359,6 +359,7 @@ pub fn solve3(a: &[[f64; 3]; 3], b: &[f64; 3]) -> Option<[f64; 3]> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::submap::Submap;
     use super::*;
 
     /// An L-shaped room's walls seen from `pose` as robot-frame points.
@@ -407,6 +408,49 @@ mod tests {
         assert!(cov[0][0] > 0.0 && cov[2][2] > 0.0);
         // Nothing above an impossible score.
         assert!(search(&f, &pooled, &pts, &Pose::default(), &win, 1.01).is_none());
+    }
+
+    #[test]
+    fn along_a_corridor_the_prior_decides_and_across_it_the_scan_does() {
+        // Two walls 1.2 m apart and 10 m long; the scan sees 4 m of them, no end.
+        let walls: Vec<(f64, f64)> = (0..=500)
+            .flat_map(|k| {
+                let x = k as f64 * 0.02 - 5.0;
+                [(x, -0.6), (x, 0.6)]
+            })
+            .collect();
+        let mut submap = Submap::new(0, 0.05);
+        let hits: Vec<(f32, f32)> = walls.iter().map(|&(x, y)| (x as f32, y as f32)).collect();
+        submap.insert(&Pose::default(), &hits, (0.02, 0.15, 0.08), 1 << 22);
+        let truth = Pose::new(0.0, 0.0, 0.0);
+        let seen: Vec<(f64, f64)> = walls.iter().filter(|p| p.0.abs() <= 2.0).copied().collect();
+        let pts = seen_from(&seen, &truth);
+        // The prediction is 5 cm along and 3 cm across; the search slid 20 cm further along.
+        let prediction = Pose::new(0.05, 0.03, 0.0);
+        let slid = Pose::new(0.25, 0.03, 0.0);
+        let pulled = submap.refine(&pts, &slid, &prediction, (1.0, 0.0));
+        assert!(
+            (pulled.pose.x - prediction.x).abs() < 0.005,
+            "{:?}",
+            pulled.pose
+        );
+        assert!(pulled.pose.y.abs() < 0.002, "{:?}", pulled.pose);
+        // Without the pull, nothing brings it back.
+        let free = submap.refine(&pts, &slid, &prediction, (0.0, 0.0));
+        assert!((free.pose.x - slid.x).abs() < 0.005, "{:?}", free.pose);
+        assert!(free.pose.y.abs() < 0.002, "{:?}", free.pose);
+        // Where walls constrain the pose, the pull moves a match by a few percent of what
+        // the prediction disagrees by.
+        let world = room();
+        let mut g = Field::new(0.05, (0.0, 0.0));
+        g.add_hits(&world, 0.02, 1 << 22);
+        let truth = Pose::new(0.03, -0.02, 0.01);
+        let pts = seen_from(&world, &truth);
+        let off = Pose::new(0.05, 0.0, 0.01);
+        let pulled = refine(&g, &pts, &truth, &off, (1.0, 0.0)).pose;
+        let free = refine(&g, &pts, &truth, &off, (0.0, 0.0)).pose;
+        let moved = pulled.distance(&free);
+        assert!(moved < 0.05 * off.distance(&truth), "{moved}");
     }
 
     #[test]

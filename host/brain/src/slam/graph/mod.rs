@@ -54,8 +54,13 @@ pub struct GraphConfig {
     pub max_gap_us: i64,
     /// Local matching's window when the odometry jumped.
     pub glitch_window: Window,
-    /// Local refinement's pull towards the odometry's prediction (per m, per rad; on the
-    /// Intel log any pull made the front end drift more).
+    /// Local refinement's pull towards the odometry's prediction (per m, per rad; the
+    /// points' mean squared misfit is the cost it is added to). Where walls constrain the
+    /// pose, the points' curvature on its weaker axis is 10 to 40 per m^2 (ACES, the 1st to
+    /// the 90th percentile), so 1 moves the match by a few percent of what the odometry
+    /// disagrees by; along a corridor, where the scan says nothing, the odometry decides. (1
+    /// per m: Intel 0.017 to 0.015 m and ACES 0.042 to 0.038 m, each the mean over five
+    /// optimiser rhythms; 10 bent ACES; a pull on the heading made ACES worse.)
     pub local_prior: (f64, f64),
     /// Loop closure: submaps whose centre is within this of the node, m.
     pub loop_radius_m: f64,
@@ -130,7 +135,7 @@ impl Default for GraphConfig {
                 theta_rad: std::f64::consts::PI,
                 penalty: (0.0, 0.2),
             },
-            local_prior: (0.0, 0.0),
+            local_prior: (1.0, 0.0),
             loop_radius_m: 7.0,
             loop_window: Window {
                 xy_m: 4.0,
