@@ -106,8 +106,8 @@ pub fn search(
             o.abs().min((o + w - 1).abs())
         }
     };
-    let score = |level: usize, a: usize, ox: i64, oy: i64| -> f64 {
-        let sum = pooled.sum(level, &cells[a], ox, oy);
+    // A block's bound from its pooled sum: weighed by the window's penalty at its nearest.
+    let weigh = |level: usize, a: usize, ox: i64, oy: i64, sum: u64| -> f64 {
         if window.penalty == (0.0, 0.0) {
             return sum as f64 * norm;
         }
@@ -116,6 +116,18 @@ pub fn search(
         let turn = wrap(angles[a] - guess.theta).abs();
         let k = window.penalty.0 * d + window.penalty.1 * turn;
         sum as f64 * norm * (-k * k).exp()
+    };
+    let score = |level: usize, a: usize, ox: i64, oy: i64| -> f64 {
+        weigh(level, a, ox, oy, pooled.sum(level, &cells[a], ox, oy))
+    };
+    // The four blocks a block of `level + 1` at (ox, oy) splits into, in one pass.
+    let split = |level: usize, a: usize, ox: i64, oy: i64| -> [f64; 4] {
+        let half = 1i64 << level;
+        let sums = pooled.sum4(level, &cells[a], ox, oy, half);
+        std::array::from_fn(|q| {
+            let (dx, dy) = QUARTERS[q];
+            weigh(level, a, ox + dx * half, oy + dy * half, sums[q])
+        })
     };
     let w = 1i64 << top;
     let mut first = Vec::new();
@@ -142,7 +154,22 @@ pub fn search(
         score: min_score,
     };
     let mut found = false;
-    descend(first, top, n, &score, &mut best, &mut found);
+    // The guess's own position at each angle is a candidate: starting from the best of them
+    // prunes more blocks before the descent finds a better one (a fifth fewer on the Intel
+    // log), and the best in the window stays the same.
+    for a in 0..angles.len() {
+        let s = score(0, a, 0, 0);
+        if s > best.score {
+            best = Candidate {
+                angle: a,
+                ox: 0,
+                oy: 0,
+                score: s,
+            };
+            found = true;
+        }
+    }
+    descend(first, top, n, &split, &mut best, &mut found);
     found.then(|| Match {
         pose: Pose::new(
             guess.x + best.ox as f64 * r,
@@ -153,11 +180,14 @@ pub fn search(
     })
 }
 
+/// The offsets, in halves of a block, of the quarters [`Pooled::sum4`] sums.
+const QUARTERS: [(i64, i64); 4] = [(0, 0), (0, 1), (1, 0), (1, 1)];
+
 fn descend(
     mut cands: Vec<Candidate>,
     level: usize,
     n: i64,
-    score: &dyn Fn(usize, usize, i64, i64) -> f64,
+    split: &dyn Fn(usize, usize, i64, i64) -> [f64; 4],
     best: &mut Candidate,
     found: &mut bool,
 ) {
@@ -177,22 +207,19 @@ fn descend(
             continue;
         }
         let half = 1i64 << (level - 1);
-        let mut kids = Vec::with_capacity(4);
-        for dx in [0, half] {
-            for dy in [0, half] {
-                let (ox, oy) = (c.ox + dx, c.oy + dy);
-                if ox > n || oy > n {
-                    continue;
-                }
-                kids.push(Candidate {
-                    angle: c.angle,
-                    ox,
-                    oy,
-                    score: score(level - 1, c.angle, ox, oy),
-                });
-            }
-        }
-        descend(kids, level - 1, n, score, best, found);
+        let scores = split(level - 1, c.angle, c.ox, c.oy);
+        let kids = QUARTERS
+            .iter()
+            .zip(scores)
+            .map(|(&(dx, dy), score)| Candidate {
+                angle: c.angle,
+                ox: c.ox + dx * half,
+                oy: c.oy + dy * half,
+                score,
+            })
+            .filter(|k| k.ox <= n && k.oy <= n)
+            .collect();
+        descend(kids, level - 1, n, split, best, found);
     }
 }
 

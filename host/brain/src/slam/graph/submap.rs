@@ -384,6 +384,42 @@ impl Pooled {
         }
         sum
     }
+
+    /// [`Pooled::sum`] at the four offsets `(ox, oy)`, `(ox, oy + half)`, `(ox + half, oy)`
+    /// and `(ox + half, oy + half)` in one pass: a block's quarters in branch and bound,
+    /// each point's four cells read together.
+    #[inline]
+    pub fn sum4(&self, l: usize, cells: &[(i64, i64)], ox: i64, oy: i64, half: i64) -> [u64; 4] {
+        let level = &self.levels[l][..];
+        let (w, h) = (self.size.0 as i64, self.size.1 as i64);
+        let (dx, dy) = (ox + self.pad, oy + self.pad);
+        let at = |u: i64, v: i64| -> u64 {
+            if u >= 0 && v >= 0 && u < w && v < h {
+                u64::from(level[(v * w + u) as usize])
+            } else {
+                0
+            }
+        };
+        let mut sums = [0u64; 4];
+        for &(i, j) in cells {
+            let (u, v) = (i + dx, j + dy);
+            let (u1, v1) = (u + half, v + half);
+            if u >= 0 && v >= 0 && u1 < w && v1 < h && half >= 0 {
+                let (r0, r1) = ((v * w) as usize, (v1 * w) as usize);
+                let (u, u1) = (u as usize, u1 as usize);
+                sums[0] += u64::from(level[r0 + u]);
+                sums[1] += u64::from(level[r1 + u]);
+                sums[2] += u64::from(level[r0 + u1]);
+                sums[3] += u64::from(level[r1 + u1]);
+            } else {
+                sums[0] += at(u, v);
+                sums[1] += at(u, v1);
+                sums[2] += at(u1, v);
+                sums[3] += at(u1, v1);
+            }
+        }
+        sums
+    }
 }
 
 #[cfg(test)]
@@ -447,6 +483,29 @@ mod tests {
             }
         }
         assert!(p.sum(0, &cells, 0, 0) > 0);
+    }
+
+    #[test]
+    fn four_sums_in_one_pass_are_the_four_sums() {
+        let mut f = Field::new(0.05, (0.0, 0.0));
+        f.add_hits(&[(0.1, 0.2), (-0.4, 0.3), (0.9, -0.9)], 0.05, 1 << 20);
+        let p = Pooled::new(&f, 4);
+        let cells: Vec<(i64, i64)> = (-3..45)
+            .flat_map(|i| (-3..45).map(move |j| (i, j)))
+            .collect();
+        for l in 0..4 {
+            for (ox, oy) in [(0, 0), (-7, 3), (12, -40), (-100, 0), (-50, -47), (30, 31)] {
+                for half in [0, 1, 4] {
+                    let want = [(0, 0), (0, half), (half, 0), (half, half)]
+                        .map(|(a, b)| p.sum(l, &cells, ox + a, oy + b));
+                    assert_eq!(
+                        p.sum4(l, &cells, ox, oy, half),
+                        want,
+                        "{l} {ox},{oy} {half}"
+                    );
+                }
+            }
+        }
     }
     #[test]
     fn the_field_peaks_at_a_hit_and_grows_to_hold_far_ones() {
