@@ -132,7 +132,39 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
     );
     assert_eq!(r.relations_missing, 0);
     assert!(r.translational_error_m.mean < 0.025, "{r:?}");
-    // Byte-identical on a second run.
-    let b = graph();
+    // Byte-identical on a second run, even when the back end is held up: its first
+    // optimisation waits (in its clock) until `process`, which started it, has returned.
+    use std::sync::atomic::{AtomicU8, Ordering};
+    use std::sync::{mpsc, Arc};
+    use std::time::{Duration, Instant};
+    let state = Arc::new(AtomicU8::new(0)); // 1: the first solve waits; 2: it has gone on.
+    let (go, wait) = mpsc::channel::<()>();
+    let seen = state.clone();
+    let clock = move || {
+        if std::thread::current().name() == Some("graph-solve") && seen.load(Ordering::SeqCst) == 0
+        {
+            seen.store(1, Ordering::SeqCst);
+            let _ = wait.recv_timeout(Duration::from_secs(30));
+            seen.store(2, Ordering::SeqCst);
+        }
+        0
+    };
+    let mut b = GraphSlam::new(GraphConfig::default(), None).with_clock(clock);
+    let mut held = false;
+    for e in &events {
+        b.process(e);
+        if b.solving() && !held {
+            // `process` is back while the solve has not got past its first clock reading.
+            let until = Instant::now() + Duration::from_secs(30);
+            while state.load(Ordering::SeqCst) == 0 && Instant::now() < until {
+                std::thread::yield_now();
+            }
+            assert_eq!(state.load(Ordering::SeqCst), 1, "the solve runs aside");
+            go.send(()).unwrap();
+            held = true;
+        }
+    }
+    assert!(held, "an optimisation ran");
+    b.finish();
     assert_eq!(tum::write(&a.trajectory()), tum::write(&b.trajectory()));
 }

@@ -7,10 +7,12 @@
 //! - **loop closure**: nodes are searched against finished submaps within a radius by
 //!   branch and bound over a wide window; a match scoring above a threshold becomes an edge;
 //! - **the back end**: sparse pose adjustment ([`optimizer`]) every few nodes, loop closures
-//!   under a Huber kernel; the map is rebuilt from the optimised nodes at the end.
+//!   under a Huber kernel, on a thread of its own while the front end goes on matching; the
+//!   map is rebuilt from the optimised nodes at the end.
 //!
-//! Deterministic: no randomness, no threads; the same events and configuration give the
-//! same trajectory, bit for bit.
+//! Deterministic: no randomness, and an optimisation's result is taken in at the next node
+//! (waiting for it if need be), never when the thread happens to finish; the same events
+//! and configuration give the same trajectory, bit for bit.
 
 pub mod matcher;
 pub mod optimizer;
@@ -210,6 +212,45 @@ struct TrajectoryEntry {
     relative: Pose,
 }
 
+/// The clock the back end is timed by, shared with its thread.
+type Clock = std::sync::Arc<std::sync::Mutex<Box<dyn FnMut() -> u64 + Send>>>;
+
+/// An optimisation under way on its own thread, over the graph as it stood at its start.
+struct Solving {
+    /// The loop closures' ties it holds (as `GraphSlam::ties_pending`).
+    ties: Vec<(usize, usize, usize)>,
+    /// The thread; or, when none could be had, the result of the same solve run in line.
+    result: Result<std::thread::JoinHandle<Solved>, Solved>,
+}
+
+/// What an optimisation gives back.
+struct Solved {
+    optimizer: Optimizer,
+    /// The nodes it held, optimised.
+    poses: Vec<Pose>,
+    /// How long it took, us (with a clock).
+    solve_us: Option<u64>,
+}
+
+/// Optimises `poses` over `edges` (timed by `clock`).
+fn solve(
+    mut optimizer: Optimizer,
+    mut poses: Vec<Pose>,
+    edges: &[Edge],
+    iterations: usize,
+    clock: Option<&Clock>,
+) -> Solved {
+    let now = || clock.and_then(|c| c.lock().ok().map(|mut c| c()));
+    let t0 = now();
+    optimizer.optimise(&mut poses, edges, iterations);
+    let solve_us = t0.zip(now()).map(|(t0, t1)| t1.saturating_sub(t0));
+    Solved {
+        optimizer,
+        poses,
+        solve_us,
+    }
+}
+
 /// Graph SLAM over a stream of [`Input`]s.
 pub struct GraphSlam {
     /// Configuration.
@@ -238,7 +279,8 @@ pub struct GraphSlam {
     start: Option<Pose>,
     origin: Option<Pose>,
     trajectory: Vec<TrajectoryEntry>,
-    clock: Option<Box<dyn FnMut() -> u64>>,
+    clock: Option<Clock>,
+    solving: Option<Solving>,
 }
 
 impl std::fmt::Debug for GraphSlam {
@@ -273,13 +315,14 @@ impl GraphSlam {
             origin: None,
             trajectory: Vec::new(),
             clock: None,
+            solving: None,
         }
     }
 
     /// Times the back end with `clock` (microseconds, monotonic): the figures go to
     /// [`GraphStats::solve_us`] and change nothing else.
-    pub fn with_clock(mut self, clock: impl FnMut() -> u64 + 'static) -> Self {
-        self.clock = Some(Box::new(clock));
+    pub fn with_clock(mut self, clock: impl FnMut() -> u64 + Send + 'static) -> Self {
+        self.clock = Some(std::sync::Arc::new(std::sync::Mutex::new(Box::new(clock))));
         self
     }
 
@@ -403,6 +446,11 @@ impl GraphSlam {
         stamp: Pose,
         points: &[(f64, f64)],
     ) {
+        // The optimisation started at the last node: its result moves this pose too.
+        let pose = match self.settle() {
+            Some((before, after)) => after.compose(&before.between(&pose)),
+            None => pose,
+        };
         let c = self.config;
         let id = self.nodes.len();
         let travelled = self
@@ -578,21 +626,56 @@ impl GraphSlam {
         }
     }
 
+    /// Starts an optimisation of the graph as it stands, on its own thread (or here, when no
+    /// thread can be had); [`GraphSlam::settle`] takes its result in.
     fn optimise(&mut self, iterations: usize) {
-        let t0 = self.clock.as_mut().map(|c| c());
-        let mut poses: Vec<Pose> = self.nodes.iter().map(|n| n.pose).collect();
-        let before = poses.last().copied();
-        self.optimizer.optimise(&mut poses, &self.edges, iterations);
-        for (n, p) in self.nodes.iter_mut().zip(&poses) {
+        self.settle();
+        let poses: Vec<Pose> = self.nodes.iter().map(|n| n.pose).collect();
+        let edges = self.edges.clone();
+        let optimizer = std::mem::take(&mut self.optimizer);
+        let clock = self.clock.clone();
+        let ties = std::mem::take(&mut self.ties_pending);
+        self.loops_pending = 0;
+        let thread = std::thread::Builder::new()
+            .name("graph-solve".into())
+            .spawn(move || solve(optimizer, poses, &edges, iterations, clock.as_ref()));
+        // Without a thread, the same solve here (its symbolic factorisation done afresh).
+        let result = thread.map_err(|_| {
+            let poses: Vec<Pose> = self.nodes.iter().map(|n| n.pose).collect();
+            let clock = self.clock.as_ref();
+            solve(Optimizer::default(), poses, &self.edges, iterations, clock)
+        });
+        self.solving = Some(Solving { ties, result });
+    }
+
+    /// Takes in the optimisation under way, waiting for it: the nodes it held move to their
+    /// optimised poses, later ones and the estimate with the last of them. Gives that last
+    /// node's pose before and after.
+    fn settle(&mut self) -> Option<(Pose, Pose)> {
+        let Solving { ties, result } = self.solving.take()?;
+        let Ok(solved) = result.map_or_else(Ok, |thread| thread.join()) else {
+            // The solve panicked: the graph stays as it was, its closures wait for the next.
+            self.loops_pending += ties.len();
+            self.ties_pending.extend(ties);
+            return None;
+        };
+        self.optimizer = solved.optimizer;
+        let held = solved.poses.len();
+        let (Some(&after), Some(before)) = (solved.poses.last(), held.checked_sub(1)) else {
+            return None;
+        };
+        let before = self.nodes[before].pose;
+        for (n, p) in self.nodes.iter_mut().zip(&solved.poses) {
             n.pose = *p;
         }
-        // The estimate moves with the last node.
-        if let (Some(b), Some(a), Some(last)) = (before, poses.last(), self.last.as_mut()) {
-            last.0 = a.compose(&b.between(&last.0));
+        for n in &mut self.nodes[held..] {
+            n.pose = after.compose(&before.between(&n.pose));
         }
-        self.loops_pending = 0;
+        if let Some(last) = self.last.as_mut() {
+            last.0 = after.compose(&before.between(&last.0));
+        }
         let growth = self.config.loop_window_growth;
-        for (a, b, e) in std::mem::take(&mut self.ties_pending) {
+        for (a, b, e) in ties {
             // The closure as the graph now holds it: what it still disagrees by is drift the
             // next search must allow for.
             let edge = &self.edges[e];
@@ -605,15 +688,17 @@ impl GraphSlam {
             self.ties[b].push((a, cost));
         }
         self.stats.optimisations += 1;
-        if let (Some(t0), Some(c)) = (t0, self.clock.as_mut()) {
-            self.stats.solve_us.push(c().saturating_sub(t0));
-        }
+        self.stats.solve_us.extend(solved.solve_us);
+        Some((before, after))
     }
 
-    /// Ends the run: a last optimisation if loop closures came since the previous one.
+    /// Ends the run: takes in the optimisation under way, then a last one if loop closures
+    /// came since.
     pub fn finish(&mut self) {
+        self.settle();
         if self.loops_pending > 0 {
             self.optimise(self.config.iterations * 3);
+            self.settle();
         }
     }
 
@@ -626,6 +711,11 @@ impl GraphSlam {
                 pose: self.nodes[e.node].pose.compose(&e.relative),
             })
             .collect()
+    }
+
+    /// Whether an optimisation is under way (its result comes in at the next node).
+    pub fn solving(&self) -> bool {
+        self.solving.is_some()
     }
 
     /// The estimate at the last scan.
