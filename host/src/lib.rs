@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![forbid(unsafe_code)]
 
+pub mod background;
 pub mod bench;
 pub mod camera;
 pub mod clock;

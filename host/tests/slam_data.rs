@@ -141,7 +141,8 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
     let (go, wait) = mpsc::channel::<()>();
     let seen = state.clone();
     let clock = move || {
-        if std::thread::current().name() == Some("graph-solve") && seen.load(Ordering::SeqCst) == 0
+        if std::thread::current().name() == Some(botlab::background::SOLVE_THREAD)
+            && seen.load(Ordering::SeqCst) == 0
         {
             seen.store(1, Ordering::SeqCst);
             let _ = wait.recv_timeout(Duration::from_secs(30));
@@ -149,7 +150,9 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
         }
         0
     };
-    let mut b = GraphSlam::new(GraphConfig::default(), None).with_clock(clock);
+    let mut b = GraphSlam::new(GraphConfig::default(), None)
+        .with_clock(clock)
+        .with_executor(botlab::background::solve_on_a_thread);
     let mut held = false;
     for e in &events {
         b.process(e);

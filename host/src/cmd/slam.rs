@@ -330,8 +330,9 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
         config.nodes_per_submap = usize::from(v);
     }
     let started = Instant::now();
-    let mut slam =
-        GraphSlam::new(config, None).with_clock(move || started.elapsed().as_micros() as u64);
+    let mut slam = GraphSlam::new(config, None)
+        .with_clock(move || started.elapsed().as_micros() as u64)
+        .with_executor(botlab::background::solve_on_a_thread);
     let mut rec = botlab::logs::recorder::Recorder::new();
     let start = Instant::now();
     for e in &log.events {

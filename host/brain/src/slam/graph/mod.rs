@@ -7,12 +7,14 @@
 //! - **loop closure**: nodes are searched against finished submaps within a radius by
 //!   branch and bound over a wide window; a match scoring above a threshold becomes an edge;
 //! - **the back end**: sparse pose adjustment ([`optimizer`]) every few nodes, loop closures
-//!   under a Huber kernel, on a thread of its own while the front end goes on matching; the
-//!   map is rebuilt from the optimised nodes at the end.
+//!   under a Huber kernel, handed out as a [`SolveJob`] that the caller may run aside (the
+//!   host runs it on a thread) while the front end goes on matching; the map is rebuilt from
+//!   the optimised nodes at the end.
 //!
 //! Deterministic: no randomness, and an optimisation's result is taken in at the next node
-//! (waiting for it if need be), never when the thread happens to finish; the same events
-//! and configuration give the same trajectory, bit for bit.
+//! (waiting for it if need be), never when it happens to finish, so where and how fast it
+//! runs changes nothing; the same events and configuration give the same trajectory, bit for
+//! bit.
 
 pub mod matcher;
 pub mod optimizer;
@@ -212,19 +214,48 @@ struct TrajectoryEntry {
     relative: Pose,
 }
 
-/// The clock the back end is timed by, shared with its thread.
+/// The clock the back end is timed by, shared with wherever its jobs run.
 type Clock = std::sync::Arc<std::sync::Mutex<Box<dyn FnMut() -> u64 + Send>>>;
 
-/// An optimisation under way on its own thread, over the graph as it stood at its start.
-struct Solving {
-    /// The loop closures' ties it holds (as `GraphSlam::ties_pending`).
-    ties: Vec<(usize, usize, usize)>,
-    /// The thread; or, when none could be had, the result of the same solve run in line.
-    result: Result<std::thread::JoinHandle<Solved>, Solved>,
+/// One optimisation of the graph as it stood, handed to the executor of
+/// [`GraphSlam::with_executor`] to run wherever it likes; [`SolveJob::run`] does it.
+pub struct SolveJob {
+    optimizer: Optimizer,
+    poses: Vec<Pose>,
+    edges: Vec<Edge>,
+    iterations: usize,
+    clock: Option<Clock>,
 }
 
-/// What an optimisation gives back.
-struct Solved {
+impl std::fmt::Debug for SolveJob {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SolveJob")
+            .field("nodes", &self.poses.len())
+            .field("edges", &self.edges.len())
+            .field("iterations", &self.iterations)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SolveJob {
+    /// Runs the optimisation (timed by the graph's clock, if it has one).
+    pub fn run(mut self) -> Solved {
+        let clock = self.clock.as_ref();
+        let now = || clock.and_then(|c| c.lock().ok().map(|mut c| c()));
+        let t0 = now();
+        self.optimizer
+            .optimise(&mut self.poses, &self.edges, self.iterations);
+        let solve_us = t0.zip(now()).map(|(t0, t1)| t1.saturating_sub(t0));
+        Solved {
+            optimizer: self.optimizer,
+            poses: self.poses,
+            solve_us,
+        }
+    }
+}
+
+/// A finished [`SolveJob`], to be handed back.
+pub struct Solved {
     optimizer: Optimizer,
     /// The nodes it held, optimised.
     poses: Vec<Pose>,
@@ -232,23 +263,24 @@ struct Solved {
     solve_us: Option<u64>,
 }
 
-/// Optimises `poses` over `edges` (timed by `clock`).
-fn solve(
-    mut optimizer: Optimizer,
-    mut poses: Vec<Pose>,
-    edges: &[Edge],
-    iterations: usize,
-    clock: Option<&Clock>,
-) -> Solved {
-    let now = || clock.and_then(|c| c.lock().ok().map(|mut c| c()));
-    let t0 = now();
-    optimizer.optimise(&mut poses, edges, iterations);
-    let solve_us = t0.zip(now()).map(|(t0, t1)| t1.saturating_sub(t0));
-    Solved {
-        optimizer,
-        poses,
-        solve_us,
+impl std::fmt::Debug for Solved {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Solved")
+            .field("nodes", &self.poses.len())
+            .field("solve_us", &self.solve_us)
+            .finish_non_exhaustive()
     }
+}
+
+/// Waits for a job's result, as an executor hands it back (`None`: the job was lost, as
+/// when the thread it ran on panicked).
+pub type Pending = Box<dyn FnOnce() -> Option<Solved>>;
+
+/// An optimisation under way, over the graph as it stood at its start.
+struct Solving {
+    /// The loop closures' ties it holds (as `GraphSlam::ties_pending`).
+    ties: Vec<(usize, usize, usize)>,
+    pending: Pending,
 }
 
 /// Graph SLAM over a stream of [`Input`]s.
@@ -280,6 +312,7 @@ pub struct GraphSlam {
     origin: Option<Pose>,
     trajectory: Vec<TrajectoryEntry>,
     clock: Option<Clock>,
+    executor: Option<Box<dyn FnMut(SolveJob) -> Pending>>,
     solving: Option<Solving>,
 }
 
@@ -315,6 +348,7 @@ impl GraphSlam {
             origin: None,
             trajectory: Vec::new(),
             clock: None,
+            executor: None,
             solving: None,
         }
     }
@@ -323,6 +357,14 @@ impl GraphSlam {
     /// [`GraphStats::solve_us`] and change nothing else.
     pub fn with_clock(mut self, clock: impl FnMut() -> u64 + Send + 'static) -> Self {
         self.clock = Some(std::sync::Arc::new(std::sync::Mutex::new(Box::new(clock))));
+        self
+    }
+
+    /// Hands each optimisation to `executor`, which may run it aside (on a thread, say) and
+    /// gives back what waits for its result. Without one, each runs where it starts. Its
+    /// result is taken in at the next node either way, so the trajectory is the same.
+    pub fn with_executor(mut self, executor: impl FnMut(SolveJob) -> Pending + 'static) -> Self {
+        self.executor = Some(Box::new(executor));
         self
     }
 
@@ -626,35 +668,36 @@ impl GraphSlam {
         }
     }
 
-    /// Starts an optimisation of the graph as it stands, on its own thread (or here, when no
-    /// thread can be had); [`GraphSlam::settle`] takes its result in.
+    /// Starts an optimisation of the graph as it stands, through the executor (or here,
+    /// without one); [`GraphSlam::settle`] takes its result in.
     fn optimise(&mut self, iterations: usize) {
         self.settle();
-        let poses: Vec<Pose> = self.nodes.iter().map(|n| n.pose).collect();
-        let edges = self.edges.clone();
-        let optimizer = std::mem::take(&mut self.optimizer);
-        let clock = self.clock.clone();
+        let job = SolveJob {
+            optimizer: std::mem::take(&mut self.optimizer),
+            poses: self.nodes.iter().map(|n| n.pose).collect(),
+            edges: self.edges.clone(),
+            iterations,
+            clock: self.clock.clone(),
+        };
+        let pending = match self.executor.as_mut() {
+            Some(run) => run(job),
+            None => {
+                let solved = job.run();
+                Box::new(move || Some(solved))
+            }
+        };
         let ties = std::mem::take(&mut self.ties_pending);
         self.loops_pending = 0;
-        let thread = std::thread::Builder::new()
-            .name("graph-solve".into())
-            .spawn(move || solve(optimizer, poses, &edges, iterations, clock.as_ref()));
-        // Without a thread, the same solve here (its symbolic factorisation done afresh).
-        let result = thread.map_err(|_| {
-            let poses: Vec<Pose> = self.nodes.iter().map(|n| n.pose).collect();
-            let clock = self.clock.as_ref();
-            solve(Optimizer::default(), poses, &self.edges, iterations, clock)
-        });
-        self.solving = Some(Solving { ties, result });
+        self.solving = Some(Solving { ties, pending });
     }
 
     /// Takes in the optimisation under way, waiting for it: the nodes it held move to their
     /// optimised poses, later ones and the estimate with the last of them. Gives that last
     /// node's pose before and after.
     fn settle(&mut self) -> Option<(Pose, Pose)> {
-        let Solving { ties, result } = self.solving.take()?;
-        let Ok(solved) = result.map_or_else(Ok, |thread| thread.join()) else {
-            // The solve panicked: the graph stays as it was, its closures wait for the next.
+        let Solving { ties, pending } = self.solving.take()?;
+        let Some(solved) = pending() else {
+            // The job was lost: the graph stays as it was, its closures wait for the next.
             self.loops_pending += ties.len();
             self.ties_pending.extend(ties);
             return None;
