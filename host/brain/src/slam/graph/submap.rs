@@ -465,14 +465,19 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_pooled_sum_is_the_sum_of_its_cells_with_zero_outside() {
+    /// Four levels over three hits, and a square of cells reaching past the field's edges.
+    fn three_hits() -> (Pooled, Vec<(i64, i64)>) {
         let mut f = Field::new(0.05, (0.0, 0.0));
         f.add_hits(&[(0.1, 0.2), (-0.4, 0.3), (0.9, -0.9)], 0.05, 1 << 20);
-        let p = Pooled::new(&f, 4);
-        let cells: Vec<(i64, i64)> = (-3..45)
+        let cells = (-3..45)
             .flat_map(|i| (-3..45).map(move |j| (i, j)))
             .collect();
+        (Pooled::new(&f, 4), cells)
+    }
+
+    #[test]
+    fn a_pooled_sum_is_the_sum_of_its_cells_with_zero_outside() {
+        let (p, cells) = three_hits();
         for l in 0..4 {
             for (ox, oy) in [(0, 0), (-7, 3), (12, -40), (-100, 0)] {
                 let want: u64 = cells
@@ -487,12 +492,7 @@ mod tests {
 
     #[test]
     fn four_sums_in_one_pass_are_the_four_sums() {
-        let mut f = Field::new(0.05, (0.0, 0.0));
-        f.add_hits(&[(0.1, 0.2), (-0.4, 0.3), (0.9, -0.9)], 0.05, 1 << 20);
-        let p = Pooled::new(&f, 4);
-        let cells: Vec<(i64, i64)> = (-3..45)
-            .flat_map(|i| (-3..45).map(move |j| (i, j)))
-            .collect();
+        let (p, cells) = three_hits();
         for l in 0..4 {
             for (ox, oy) in [(0, 0), (-7, 3), (12, -40), (-100, 0), (-50, -47), (30, 31)] {
                 for half in [0, 1, 4] {
