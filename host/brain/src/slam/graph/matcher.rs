@@ -49,7 +49,7 @@ fn farthest(points: &[(f64, f64)]) -> f64 {
 /// The most levels of pooling: the top blocks are 64 cells wide (3.2 m at 5 cm). A block
 /// wider than that bounds nearly every offset at the best score, so branch and bound
 /// expands it whole anyway; a wider window starts from more top blocks instead (on the
-/// Intel log, 7 % fewer blocks scored than with one block over a 4 m window, and a
+/// Intel log, 8 % fewer blocks scored than with one block over a 4 m window, and a
 /// pyramid of 7 levels where it had 9).
 pub const MAX_LEVELS: usize = 7;
 
@@ -488,44 +488,45 @@ mod tests {
         assert!(moved < 0.05 * off.distance(&truth), "{moved}");
     }
 
-    #[test]
-    fn the_search_equals_brute_force() {
+    /// The room seen from `truth` (every `stride`-th point), searched in `win` around the
+    /// origin by branch and bound and by brute force (level 0 alone): the same best score.
+    fn search_equals_brute_force(truth: &Pose, stride: usize, win: &Window) -> Match {
         let world = room();
         let mut f = Field::new(0.05, (0.0, 0.0));
         f.add_hits(&world, 0.05, 1 << 22);
-        let truth = Pose::new(-0.11, 0.08, -0.05);
-        let pts = seen_from(&world, &truth);
+        let pts: Vec<(f64, f64)> = seen_from(&world, truth)
+            .into_iter()
+            .step_by(stride)
+            .collect();
+        let pooled = Pooled::new(&f, levels_for(win.xy_m, 0.05));
+        let m = search(&f, &pooled, &pts, &Pose::default(), win, 0.0).unwrap();
+        let level0 = Pooled::new(&f, 1);
+        let brute = search(&f, &level0, &pts, &Pose::default(), win, 0.0).unwrap();
+        assert!((m.score - brute.score).abs() < 1e-12);
+        m
+    }
+
+    #[test]
+    fn the_search_equals_brute_force() {
         let win = Window {
             xy_m: 0.2,
             theta_rad: 0.06,
             penalty: (0.5, 0.5),
         };
-        let pooled = Pooled::new(&f, levels_for(win.xy_m, 0.05));
-        let m = search(&f, &pooled, &pts, &Pose::default(), &win, 0.0).unwrap();
-        let level0 = Pooled::new(&f, 1);
-        let brute = search(&f, &level0, &pts, &Pose::default(), &win, 0.0).unwrap();
-        assert!((m.score - brute.score).abs() < 1e-12);
+        search_equals_brute_force(&Pose::new(-0.11, 0.08, -0.05), 1, &win);
     }
 
     #[test]
     fn a_window_wider_than_the_top_blocks_is_searched_whole() {
         // 3.5 m each way is 141 cells: three top blocks of 64 across.
-        let world = room();
-        let mut f = Field::new(0.05, (0.0, 0.0));
-        f.add_hits(&world, 0.05, 1 << 22);
         let truth = Pose::new(1.9, -2.3, 0.01);
-        let pts: Vec<(f64, f64)> = seen_from(&world, &truth).into_iter().step_by(4).collect();
         let win = Window {
             xy_m: 3.5,
             theta_rad: 0.02,
             penalty: (0.0, 0.0),
         };
         assert_eq!(levels_for(win.xy_m, 0.05), MAX_LEVELS);
-        let pooled = Pooled::new(&f, levels_for(win.xy_m, 0.05));
-        let m = search(&f, &pooled, &pts, &Pose::default(), &win, 0.0).unwrap();
-        let level0 = Pooled::new(&f, 1);
-        let brute = search(&f, &level0, &pts, &Pose::default(), &win, 0.0).unwrap();
-        assert!((m.score - brute.score).abs() < 1e-12);
+        let m = search_equals_brute_force(&truth, 4, &win);
         assert!(m.pose.distance(&truth) < 0.05, "{:?}", m.pose);
     }
 }

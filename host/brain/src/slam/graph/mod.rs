@@ -704,10 +704,8 @@ impl GraphSlam {
         };
         self.optimizer = solved.optimizer;
         let held = solved.poses.len();
-        let (Some(&after), Some(before)) = (solved.poses.last(), held.checked_sub(1)) else {
-            return None;
-        };
-        let before = self.nodes[before].pose;
+        let &after = solved.poses.last()?;
+        let before = self.nodes[held - 1].pose;
         for (n, p) in self.nodes.iter_mut().zip(&solved.poses) {
             n.pose = *p;
         }
