@@ -545,7 +545,7 @@ impl GraphSlam {
                 });
             }
             if self.submaps[k].nodes >= 2 * c.nodes_per_submap {
-                self.submaps[k].finished = true;
+                self.submaps[k].finish();
             }
         }
         if id.is_multiple_of(c.loop_every.max(1)) {

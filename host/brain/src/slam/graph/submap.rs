@@ -11,6 +11,12 @@ use crate::geometry::Pose;
 /// The field's largest value (a point exactly on a hit).
 pub const FIELD_MAX: u16 = u16::MAX;
 
+/// Side of the square tiles a compacted field keeps, cells.
+const TILE: usize = 8;
+
+/// A tile index that holds no tile: all its cells are 0.
+const EMPTY: u32 = u32::MAX;
+
 /// A grid of field values, growing as hits land outside it.
 #[derive(Debug, Clone)]
 pub struct Field {
@@ -20,8 +26,25 @@ pub struct Field {
     pub origin: (f64, f64),
     /// Cells along x and y.
     pub size: (usize, usize),
-    /// Row-major values, 0 (nothing near) to [`FIELD_MAX`] (on a hit).
-    pub cells: Vec<u16>,
+    /// Values, 0 (nothing near) to [`FIELD_MAX`] (on a hit).
+    cells: Cells,
+}
+
+/// How a field holds its values.
+#[derive(Debug, Clone)]
+enum Cells {
+    /// Every cell, row-major: a field still taking hits.
+    Dense(Vec<u16>),
+    /// Only the [`TILE`] by [`TILE`] tiles with a value above 0: a finished submap's field
+    /// (its narrow field is 1 to 2 % nonzero on the Intel and ACES logs, its wide one under
+    /// 15 %), kept for loop closure.
+    Tiled {
+        /// Per tile, row-major over the tiles, where its cells start in `tiles` (over
+        /// `TILE * TILE`), or [`EMPTY`].
+        index: Vec<u32>,
+        /// The stored tiles, each row-major.
+        tiles: Vec<u16>,
+    },
 }
 
 impl Field {
@@ -31,8 +54,13 @@ impl Field {
             resolution,
             origin: (centre.0 - 1.0, centre.1 - 1.0),
             size: ((2.0 / resolution) as usize, (2.0 / resolution) as usize),
-            cells: vec![0; ((2.0 / resolution) as usize).pow(2)],
+            cells: Cells::Dense(vec![0; ((2.0 / resolution) as usize).pow(2)]),
         }
+    }
+
+    /// Tiles along x.
+    fn tiles_across(&self) -> usize {
+        self.size.0.div_ceil(TILE)
     }
 
     /// The value of cell (i, j), 0 outside.
@@ -41,7 +69,88 @@ impl Field {
         if i < 0 || j < 0 || i >= self.size.0 as i64 || j >= self.size.1 as i64 {
             return 0;
         }
-        self.cells[j as usize * self.size.0 + i as usize]
+        let (i, j) = (i as usize, j as usize);
+        match &self.cells {
+            Cells::Dense(cells) => cells[j * self.size.0 + i],
+            Cells::Tiled { index, tiles } => {
+                let at = index[(j / TILE) * self.tiles_across() + i / TILE];
+                if at == EMPTY {
+                    0
+                } else {
+                    tiles[at as usize + (j % TILE) * TILE + i % TILE]
+                }
+            }
+        }
+    }
+
+    /// Row `j` into `out` (`size.0` long).
+    fn copy_row(&self, j: usize, out: &mut [u16]) {
+        let w = self.size.0;
+        match &self.cells {
+            Cells::Dense(cells) => out.copy_from_slice(&cells[j * w..(j + 1) * w]),
+            Cells::Tiled { index, tiles } => {
+                let across = self.tiles_across();
+                for (t, chunk) in out.chunks_mut(TILE).enumerate() {
+                    let at = index[(j / TILE) * across + t];
+                    if at == EMPTY {
+                        chunk.fill(0);
+                    } else {
+                        let start = at as usize + (j % TILE) * TILE;
+                        chunk.copy_from_slice(&tiles[start..start + chunk.len()]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Keeps only the tiles with a value above 0: for a field that takes no more hits
+    /// (one that does is made whole again first). The values read are the same.
+    pub fn compact(&mut self) {
+        let Cells::Dense(cells) = &self.cells else {
+            return;
+        };
+        let (w, h) = self.size;
+        let (across, down) = (w.div_ceil(TILE), h.div_ceil(TILE));
+        let mut index = vec![EMPTY; across * down];
+        let mut tiles = Vec::new();
+        let mut tile = [0u16; TILE * TILE];
+        for tj in 0..down {
+            for ti in 0..across {
+                tile.fill(0);
+                for b in 0..TILE.min(h - tj * TILE) {
+                    let j = tj * TILE + b;
+                    let (i0, i1) = (ti * TILE, (ti * TILE + TILE).min(w));
+                    tile[b * TILE..b * TILE + (i1 - i0)]
+                        .copy_from_slice(&cells[j * w + i0..j * w + i1]);
+                }
+                if tile.iter().any(|&v| v > 0) {
+                    index[tj * across + ti] = tiles.len() as u32;
+                    tiles.extend_from_slice(&tile);
+                }
+            }
+        }
+        tiles.shrink_to_fit();
+        self.cells = Cells::Tiled { index, tiles };
+    }
+
+    /// Every cell stored again, so that hits can be added.
+    fn expand(&mut self) {
+        if let Cells::Tiled { .. } = self.cells {
+            let w = self.size.0;
+            let mut cells = vec![0u16; w * self.size.1];
+            for (j, row) in cells.chunks_exact_mut(w).enumerate() {
+                self.copy_row(j, row);
+            }
+            self.cells = Cells::Dense(cells);
+        }
+    }
+
+    /// Bytes its values take.
+    pub fn bytes(&self) -> usize {
+        match &self.cells {
+            Cells::Dense(cells) => 2 * cells.len(),
+            Cells::Tiled { index, tiles } => 4 * index.len() + 2 * tiles.len(),
+        }
     }
 
     /// The 4 by 4 cells from (i - 1, j - 1), by row, 0 outside: read without a bounds test
@@ -49,13 +158,16 @@ impl Field {
     #[inline]
     fn block(&self, i: i64, j: i64) -> [[u16; 4]; 4] {
         let (w, h) = (self.size.0 as i64, self.size.1 as i64);
-        if i >= 1 && j >= 1 && i + 2 < w && j + 2 < h {
-            std::array::from_fn(|b| {
-                let start = (j + b as i64 - 1) as usize * self.size.0 + (i - 1) as usize;
-                let row = &self.cells[start..start + 4];
-                [row[0], row[1], row[2], row[3]]
-            })
-        } else {
+        if let Cells::Dense(cells) = &self.cells {
+            if i >= 1 && j >= 1 && i + 2 < w && j + 2 < h {
+                return std::array::from_fn(|b| {
+                    let start = (j + b as i64 - 1) as usize * self.size.0 + (i - 1) as usize;
+                    let row = &cells[start..start + 4];
+                    [row[0], row[1], row[2], row[3]]
+                });
+            }
+        }
+        {
             std::array::from_fn(|b| {
                 std::array::from_fn(|a| self.at(i + a as i64 - 1, j + b as i64 - 1))
             })
@@ -65,10 +177,7 @@ impl Field {
     /// The cell holding point (x, y), as signed indices.
     #[inline]
     pub fn cell_of(&self, x: f64, y: f64) -> (i64, i64) {
-        (
-            floor((x - self.origin.0) / self.resolution) as i64,
-            floor((y - self.origin.1) / self.resolution) as i64,
-        )
+        cell_index(self.origin, self.resolution, x, y)
     }
 
     /// The field at (x, y) by bicubic (Catmull-Rom) interpolation between cell centres,
@@ -139,16 +248,15 @@ impl Field {
         let mut cells = vec![0u16; w * h];
         let (di, dj) = ((-ni0) as usize, (-nj0) as usize);
         for j in 0..self.size.1 {
-            let src = &self.cells[j * self.size.0..(j + 1) * self.size.0];
             let at = (j + dj) * w + di;
-            cells[at..at + self.size.0].copy_from_slice(src);
+            self.copy_row(j, &mut cells[at..at + self.size.0]);
         }
         self.origin = (
             self.origin.0 + ni0 as f64 * self.resolution,
             self.origin.1 + nj0 as f64 * self.resolution,
         );
         self.size = (w, h);
-        self.cells = cells;
+        self.cells = Cells::Dense(cells);
         true
     }
 
@@ -158,6 +266,7 @@ impl Field {
         if hits.is_empty() {
             return true;
         }
+        self.expand();
         let reach = 3.0 * sigma;
         let (mut lo, mut hi) = (hits[0], hits[0]);
         for &(x, y) in hits {
@@ -177,30 +286,43 @@ impl Field {
         // The Gaussian is separable: per hit, one exp per column and one per row of its
         // square, not one per cell.
         let mut across: Vec<(f64, f64)> = Vec::with_capacity(2 * k as usize + 1);
+        let (origin, size) = (self.origin, self.size);
+        let Cells::Dense(cells) = &mut self.cells else {
+            return false;
+        };
         for &(x, y) in hits {
-            let (ci, cj) = self.cell_of(x, y);
-            let (i0, i1) = ((ci - k).max(0), (ci + k).min(self.size.0 as i64 - 1));
+            let (ci, cj) = cell_index(origin, r, x, y);
+            let (i0, i1) = ((ci - k).max(0), (ci + k).min(size.0 as i64 - 1));
             across.clear();
             across.extend((i0..=i1).map(|i| {
-                let dx2 = (self.origin.0 + (i as f64 + 0.5) * r - x).powi(2);
+                let dx2 = (origin.0 + (i as f64 + 0.5) * r - x).powi(2);
                 (dx2, (-dx2 * inv).exp() * f64::from(FIELD_MAX))
             }));
-            for j in (cj - k).max(0)..=(cj + k).min(self.size.1 as i64 - 1) {
-                let dy2 = (self.origin.1 + (j as f64 + 0.5) * r - y).powi(2);
+            for j in (cj - k).max(0)..=(cj + k).min(size.1 as i64 - 1) {
+                let dy2 = (origin.1 + (j as f64 + 0.5) * r - y).powi(2);
                 let down = (-dy2 * inv).exp();
-                let row = j as usize * self.size.0;
+                let row = j as usize * size.0;
                 for (i, &(dx2, gx)) in (i0..=i1).zip(&across) {
                     if dx2 + dy2 > reach * reach {
                         continue;
                     }
                     let v = (gx * down) as u16;
-                    let c = &mut self.cells[row + i as usize];
+                    let c = &mut cells[row + i as usize];
                     *c = (*c).max(v);
                 }
             }
         }
         true
     }
+}
+
+/// The cell holding point (x, y) on a grid of `resolution` cells from `origin`.
+#[inline]
+fn cell_index(origin: (f64, f64), resolution: f64, x: f64, y: f64) -> (i64, i64) {
+    (
+        floor((x - origin.0) / resolution) as i64,
+        floor((y - origin.1) / resolution) as i64,
+    )
 }
 
 /// `x.floor()` within i64's range (beyond it, the same index once cast; a NaN gives 0),
@@ -277,6 +399,20 @@ impl Submap {
         self.nodes += 1;
     }
 
+    /// Takes no more scans, so that loop closure may search it; its fields keep only their
+    /// nonzero tiles ([`Field::compact`]).
+    pub fn finish(&mut self) {
+        self.finished = true;
+        self.field.compact();
+        self.wide.compact();
+        self.mid.compact();
+    }
+
+    /// Bytes its fields take.
+    pub fn bytes(&self) -> usize {
+        self.field.bytes() + self.wide.bytes() + self.mid.bytes()
+    }
+
     /// Refines a match of `points` at `start` (this submap's frame) on the wide, then the
     /// middle, then the narrow field, each basin catching the pose the one before left;
     /// `target` and `prior` as in [`super::matcher::refine`].
@@ -315,8 +451,7 @@ impl Pooled {
         let mut base = vec![0u16; w * h];
         for j in 0..field.size.1 {
             let at = (j + pad as usize) * w + pad as usize;
-            base[at..at + field.size.0]
-                .copy_from_slice(&field.cells[j * field.size.0..(j + 1) * field.size.0]);
+            field.copy_row(j, &mut base[at..at + field.size.0]);
         }
         let mut out = vec![base];
         // Each level from the one below: the max of each cell and the cell `step` to its
@@ -449,6 +584,50 @@ mod tests {
             }
         }
         assert!(inside > 1000, "{inside}");
+    }
+
+    #[test]
+    fn a_compacted_field_reads_the_same_takes_hits_the_same_and_is_smaller() {
+        let mut f = Field::new(0.05, (0.0, 0.0));
+        // A wall 4 m long and a far hit: the field grows to about 6 m square, mostly empty.
+        let wall: Vec<(f64, f64)> = (0..80).map(|k| (k as f64 * 0.05, 1.0)).collect();
+        f.add_hits(&wall, 0.05, 1 << 22);
+        f.add_hits(&[(-1.3, -3.7)], 0.05, 1 << 22);
+        let mut tiled = f.clone();
+        tiled.compact();
+        assert!(
+            tiled.bytes() * 4 < f.bytes(),
+            "{} of {}",
+            tiled.bytes(),
+            f.bytes()
+        );
+        let (w, h) = (f.size.0 as i64, f.size.1 as i64);
+        for j in -3..h + 3 {
+            for i in -3..w + 3 {
+                assert_eq!(tiled.at(i, j), f.at(i, j), "at ({i}, {j})");
+                assert_eq!(tiled.block(i, j), f.block(i, j), "block at ({i}, {j})");
+            }
+        }
+        for k in 0..500 {
+            let (x, y) = (-2.0 + k as f64 * 0.0137, 1.0 - k as f64 * 0.0091);
+            assert_eq!(
+                tiled.interpolate(x, y),
+                f.interpolate(x, y),
+                "at ({x}, {y})"
+            );
+        }
+        let (a, b) = (Pooled::new(&f, 5), Pooled::new(&tiled, 5));
+        assert_eq!(a.levels, b.levels);
+        // New hits, one outside the grid so that it grows, go in as into the whole field.
+        let more = [(2.0, 0.5), (7.5, 2.0)];
+        f.add_hits(&more, 0.05, 1 << 22);
+        tiled.add_hits(&more, 0.05, 1 << 22);
+        assert_eq!((tiled.size, tiled.origin), (f.size, f.origin));
+        for j in 0..f.size.1 as i64 {
+            for i in 0..f.size.0 as i64 {
+                assert_eq!(tiled.at(i, j), f.at(i, j), "after more hits at ({i}, {j})");
+            }
+        }
     }
 
     #[test]
