@@ -34,6 +34,15 @@ impl Default for CarmenConfig {
     }
 }
 
+/// The farthest a ROBOTLASER1 laser may sit from the robot's centre to be its mount, m.
+pub const MAX_MOUNT_M: f64 = 1.0;
+
+/// How far (m, rad) the mount of one ROBOTLASER1 line may be from the median of all.
+pub const MOUNT_TOLERANCE: (f64, f64) = (0.05, 0.05);
+
+/// The share of ROBOTLASER1 lines that must agree on the mount.
+pub const MOUNT_AGREEMENT: f64 = 0.9;
+
 /// How much larger than its gzip file a log's text may be. Real logs compress 6 to 8
 /// times; a stream that inflates far beyond this is a decompression bomb, not a log.
 pub const MAX_INFLATION: u64 = 40;
@@ -79,6 +88,8 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
     let mut log = Log::default();
     let mut bad = 0usize;
     let mut flaser_lines = false;
+    // Per ROBOTLASER1 line, its scan's place in the events and its laser's mount.
+    let mut mounts: Vec<(usize, Pose)> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;
         let mut it = line.split_ascii_whitespace();
@@ -89,7 +100,10 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
                 flaser_lines = true;
                 flaser(&fields, cfg).map(|(scan, odom)| vec![odom, scan])
             }
-            "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom)| vec![odom, scan]),
+            "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom, mount)| {
+                mounts.push((log.events.len() + 1, mount));
+                vec![odom, scan]
+            }),
             "ODOM" => odom(&fields).map(|o| vec![Event::Odometry(o)]),
             _ => Ok(Vec::new()), // comments, PARAM, other sensors
         };
@@ -100,6 +114,9 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
             Ok(())
         });
         if let Err(what) = parsed {
+            if tag == "ROBOTLASER1" && mounts.last().is_some_and(|m| m.0 >= log.events.len()) {
+                mounts.pop();
+            }
             bad += 1;
             if bad <= 5 {
                 log.warnings
@@ -109,6 +126,9 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
     }
     if bad > 5 {
         log.warnings.push(format!("{name}: {bad} bad lines in all"));
+    }
+    if let Some(w) = mount_lasers(&mut log, &mounts) {
+        log.warnings.push(format!("{name}: {w}"));
     }
     if flaser_lines {
         drop_saturation(&mut log);
@@ -134,6 +154,44 @@ fn flaser_step(n: usize) -> f32 {
     } else {
         std::f32::consts::PI / n as f32
     }
+}
+
+/// Moves the ROBOTLASER1 scans (`mounts`: each one's place in the events and its laser's
+/// mount) to their laser's mount when all lines agree on it (module docs); the warning when
+/// they do not.
+fn mount_lasers(log: &mut Log, mounts: &[(usize, Pose)]) -> Option<String> {
+    if mounts.is_empty() {
+        return None;
+    }
+    // The median of each coordinate, so that a few lines logged a moment apart do not move it.
+    let median = |f: fn(&Pose) -> f64| {
+        let mut v: Vec<f64> = mounts.iter().map(|(_, m)| f(m)).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let mount = Pose::new(median(|m| m.x), median(|m| m.y), median(|m| m.theta));
+    let near = |m: &Pose| {
+        m.distance(&mount) <= MOUNT_TOLERANCE.0
+            && crate::geometry::wrap(m.theta - mount.theta).abs() <= MOUNT_TOLERANCE.1
+    };
+    let agree = mounts.iter().filter(|(_, m)| near(m)).count();
+    let off = mount.x.hypot(mount.y);
+    if off > MAX_MOUNT_M || (agree as f64) < MOUNT_AGREEMENT * mounts.len() as f64 {
+        return Some(format!(
+            "the ROBOTLASER1 lines' laser poses put the laser {off:.2} m from the robot's centre, and {agree} of {} lines agree on where, so the laser is taken to sit at the robot's centre",
+            mounts.len()
+        ));
+    }
+    let turn = crate::geometry::wrap(mount.theta) as f32;
+    for &(at, _) in mounts {
+        if let Some(Event::Scan(s)) = log.events.get_mut(at) {
+            s.sensor = Pose::new(mount.x, mount.y, 0.0);
+            for b in &mut s.beams {
+                b.angle_rad += turn;
+            }
+        }
+    }
+    None
 }
 
 /// Readings at a FLASER log's saturation value become no returns (module docs).
@@ -234,7 +292,7 @@ fn flaser(f: &[&str], cfg: &CarmenConfig) -> Result<(Event, Event), String> {
 /// `ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r1..rn
 /// m remissions.. laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
 /// forward_safety side_safety turn_axis ipc_timestamp host logger_timestamp`.
-fn robotlaser(f: &[&str]) -> Result<(Event, Event), String> {
+fn robotlaser(f: &[&str]) -> Result<(Event, Event, Pose), String> {
     let start: f32 = num(f, 1, "start_angle")?;
     let res: f32 = num(f, 3, "resolution")?;
     let max: f32 = num(f, 4, "max_range")?;
@@ -258,6 +316,11 @@ fn robotlaser(f: &[&str]) -> Result<(Event, Event), String> {
             f.len()
         ));
     }
+    let laser = check::pose(
+        num(f, base, "laser_x")?,
+        num(f, base + 1, "laser_y")?,
+        num(f, base + 2, "laser_theta")?,
+    )?;
     let robot = check::pose(
         num(f, base + 3, "robot_x")?,
         num(f, base + 4, "robot_y")?,
@@ -286,6 +349,7 @@ fn robotlaser(f: &[&str]) -> Result<(Event, Event), String> {
             max_range_m: max,
         }),
         Event::Odometry(Stamped { t_us, pose: robot }),
+        robot.between(&laser),
     ))
 }
 
@@ -364,6 +428,78 @@ mod tests {
                 "odom_x.."
             );
         }
+    }
+
+    /// A ROBOTLASER1 line of three beams from -1.5 rad, 1.5 rad apart, the robot at `robot`, the laser
+    /// at `laser` (both x, y, theta in the odometry frame), at time `t`.
+    fn robotlaser_line(robot: (f64, f64, f64), laser: (f64, f64, f64), t: f64) -> String {
+        format!(
+            "ROBOTLASER1 0 -1.5 3.0 1.5 80 0.01 0 3 1.0 2.0 3.0 0 {} {} {} {} {} {} 0 0 0.5 0.5 1 {t} host {t}\n",
+            laser.0, laser.1, laser.2, robot.0, robot.1, robot.2
+        )
+    }
+
+    #[test]
+    fn a_robotlaser_scan_is_taken_from_its_lasers_mount_when_every_line_agrees_on_it() {
+        use std::f64::consts::FRAC_PI_2;
+        // The laser 0.2 m ahead of the robot's centre, turned a quarter left, wherever the
+        // robot goes.
+        let mount = Pose::new(0.2, 0.0, FRAC_PI_2);
+        let mut text = String::new();
+        for (k, robot) in [Pose::new(1.0, 2.0, FRAC_PI_2), Pose::new(1.5, 2.5, -0.3)]
+            .iter()
+            .enumerate()
+        {
+            let l = robot.compose(&mount);
+            text += &robotlaser_line(
+                (robot.x, robot.y, robot.theta),
+                (l.x, l.y, l.theta),
+                10.0 + k as f64,
+            );
+        }
+        let log = read(&text, "t.clf", &CarmenConfig::default());
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        let scans: Vec<&LaserScan> = log.scans().collect();
+        assert_eq!(scans.len(), 2);
+        for s in scans {
+            assert!(
+                s.sensor.distance(&Pose::new(0.2, 0.0, 0.0)) < 1e-6,
+                "{:?}",
+                s.sensor
+            );
+            // The beams turn with the laser: -1.5 rad on the laser is a quarter turn more on
+            // the robot.
+            let on_robot = |a: f64| (a + FRAC_PI_2) as f32;
+            assert!((s.beams[0].angle_rad - on_robot(-1.5)).abs() < 1e-6);
+            assert!((s.beams[2].angle_rad - on_robot(1.5)).abs() < 1e-6);
+        }
+        let Event::Odometry(o) = &log.events[0] else {
+            panic!()
+        };
+        assert_eq!(
+            (o.pose.x, o.pose.y),
+            (1.0, 2.0),
+            "the robot's pose is the odometry"
+        );
+
+        // A log that leaves the laser pose at zero: no mount, and a warning.
+        let text = robotlaser_line((1.0, 2.0, 0.5), (0.0, 0.0, 0.0), 10.0)
+            + &robotlaser_line((1.5, 2.0, 0.5), (0.0, 0.0, 0.0), 11.0);
+        let log = read(&text, "t.clf", &CarmenConfig::default());
+        assert!(log.scans().all(|s| s.sensor == Pose::default()));
+        assert_eq!(log.scans().next().unwrap().beams[0].angle_rad, -1.5);
+        assert_eq!(log.warnings.len(), 1, "{:?}", log.warnings);
+        assert!(log.warnings[0].starts_with("t.clf: "), "{:?}", log.warnings);
+        // Lines that disagree on where the laser sits: the same.
+        let text = robotlaser_line((1.0, 2.0, 0.0), (1.2, 2.0, 0.0), 10.0)
+            + &robotlaser_line((1.5, 2.0, 0.0), (1.5, 2.3, 0.0), 11.0);
+        let log = read(&text, "t.clf", &CarmenConfig::default());
+        assert!(log.scans().all(|s| s.sensor == Pose::default()));
+        assert!(
+            log.warnings[0].contains("0 of 2 lines agree"),
+            "{:?}",
+            log.warnings
+        );
     }
 
     #[test]
