@@ -1,4 +1,5 @@
-//! SLAM on the real logs under `BOTLAB_DATA` (the BotLab LCM log, the CARMEN Intel log).
+//! SLAM on the real logs under `BOTLAB_DATA` (the BotLab LCM log, the CARMEN Intel log, and
+//! Intel written again in the other CARMEN forms).
 //! Under CI these must not skip.
 
 mod common;
@@ -6,7 +7,7 @@ mod common;
 use botlab::eval::{relations, truth};
 use botlab::logs::{self, lcm::LcmConfig, tum, Event};
 use botlab::slam::mcl::SensorKind;
-use botlab::slam::{Mode, Slam, SlamConfig};
+use botlab::slam::{Mode, Pose, Slam, SlamConfig};
 use common::data_dir;
 
 fn config(particles: usize, seed: u64) -> SlamConfig {
@@ -170,4 +171,198 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
     assert!(held, "an optimisation ran");
     b.finish();
     assert_eq!(tum::write(&a.trajectory()), tum::write(&b.trajectory()));
+}
+
+/// Graph SLAM's mean translational error on `rel` over the events read back from `text`
+/// (written to a `.clf` file, read as any log is), its poses moved by `mount` first (the
+/// relations are the laser's); and the reader's warnings.
+fn graph_on_text(
+    name: &str,
+    text: &str,
+    rel: &[relations::Relation],
+    mount: Pose,
+) -> (f64, Vec<String>) {
+    use botlab::slam::{GraphConfig, GraphSlam, Stamped};
+    let dir = std::env::temp_dir().join(format!("botlab-variant-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{name}.clf"));
+    std::fs::write(&path, text).unwrap();
+    let log = logs::read(&path, &LcmConfig::default());
+    std::fs::remove_file(&path).unwrap();
+    std::fs::remove_dir(&dir).unwrap();
+    let log = log.unwrap();
+    let mut g = GraphSlam::new(GraphConfig::default(), None);
+    for e in &log.events {
+        g.process(e);
+    }
+    g.finish();
+    let traj: Vec<Stamped> = g
+        .trajectory()
+        .iter()
+        .map(|s| Stamped {
+            t_us: s.t_us,
+            pose: s.pose.compose(&mount),
+        })
+        .collect();
+    let r = relations::evaluate(&traj, rel, relations::DEFAULT_TOLERANCE_US);
+    assert_eq!(r.relations_missing, 0, "{name}: {r:?}");
+    println!(
+        "{name}: translational {:.4} m over {} relations; {:?}; warnings {:?}",
+        r.translational_error_m.mean, r.relations_used, g.stats, log.warnings
+    );
+    (r.translational_error_m.mean, log.warnings)
+}
+
+/// Intel's start written out again as the other forms a CARMEN log takes (item 5 of the
+/// loop-closing SLAM issue) and read back: 360 half-degree FLASER beams at epoch times;
+/// ROBOTLASER1 lines from a laser mounted off the robot's centre, with a separate ODOM stream
+/// at twice the scan rate and times from zero; and a laser that saturates at 8.19 m (a SICK
+/// in its 8 m mode). Each must come out as well as the log itself: a beam angle, a mount, a
+/// clock or a range read wrong shows in the relations (with the mount ignored, 0.102 m against 0.016).
+#[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
+fn graph_slam_reads_intels_start_as_well_in_every_carmen_form() {
+    use botlab::geometry::pose_at;
+    use botlab::slam::{LaserScan, Stamped};
+    use std::fmt::Write;
+    let Some(dir) = data_dir(&["carmen"]) else {
+        return;
+    };
+    let (events, rel) = intel_start(&dir);
+    let scans: Vec<&LaserScan> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Scan(s) => Some(s),
+            _ => None,
+        })
+        .collect();
+    let odometry: Vec<Stamped> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Odometry(s) => Some(*s),
+            _ => None,
+        })
+        .collect();
+    let odom_at = |t: i64| pose_at(&odometry, t).unwrap_or(odometry[0].pose);
+    let shifted = |by: i64| -> Vec<relations::Relation> {
+        rel.iter()
+            .map(|r| relations::Relation {
+                t1_us: r.t1_us + by,
+                t2_us: r.t2_us + by,
+                ..*r
+            })
+            .collect()
+    };
+    let range = |r: f32| if r > 0.0 { r } else { 81.91 };
+    let secs = |t: i64| format!("{}.{:06}", t.div_euclid(1_000_000), t.rem_euclid(1_000_000));
+    let flaser = |s: &LaserScan, ranges: &[f32], t: i64| {
+        let o = odom_at(s.t_us);
+        let mut line = format!("FLASER {}", ranges.len());
+        for r in ranges {
+            write!(line, " {r:.2}").unwrap();
+        }
+        let t = secs(t);
+        writeln!(
+            line,
+            " {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {t} host {t}",
+            o.x, o.y, o.theta, o.x, o.y, o.theta
+        )
+        .unwrap();
+        line
+    };
+
+    let original: String = scans
+        .iter()
+        .map(|s| {
+            let r: Vec<f32> = s.beams.iter().map(|b| range(b.range_m)).collect();
+            flaser(s, &r, s.t_us)
+        })
+        .collect();
+    let (base, _) = graph_on_text("flaser-180", &original, &rel, Pose::default());
+    assert!(base < 0.025, "{base}");
+
+    // 360 beams half a degree apart, every other one a no return, at epoch times.
+    let epoch = 1_100_000_000_000_000i64;
+    let half: String = scans
+        .iter()
+        .map(|s| {
+            let r: Vec<f32> = s
+                .beams
+                .iter()
+                .flat_map(|b| [range(b.range_m), 81.91])
+                .collect();
+            flaser(s, &r, s.t_us + epoch)
+        })
+        .collect();
+    let (e360, _) = graph_on_text("flaser-360", &half, &shifted(epoch), Pose::default());
+
+    // ROBOTLASER1 from a laser 0.3 m ahead and 0.1 m left of the robot's centre, turned 0.2
+    // rad, the robot's pose and a separate ODOM stream at twice the scan rate, times from 0.
+    let mount = Pose::new(0.3, 0.1, 0.2);
+    let t0 = scans[0].t_us - 1_000_000;
+    let robot_at = |t: i64| odom_at(t).compose(&mount.inverse());
+    let mut robotlaser = String::new();
+    for (k, s) in scans.iter().enumerate() {
+        let (l, r) = (odom_at(s.t_us), robot_at(s.t_us));
+        write!(
+            robotlaser,
+            "ROBOTLASER1 0 {} {} {} 81.9 0.01 0 {}",
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::PI,
+            std::f64::consts::PI / 180.0,
+            s.beams.len()
+        )
+        .unwrap();
+        for b in &s.beams {
+            write!(robotlaser, " {:.2}", range(b.range_m)).unwrap();
+        }
+        let t = secs(s.t_us - t0);
+        writeln!(
+            robotlaser,
+            " 0 {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} 0 0 0.5 0.5 1 {t} host {t}",
+            l.x, l.y, l.theta, r.x, r.y, r.theta
+        )
+        .unwrap();
+        if let Some(next) = scans.get(k + 1) {
+            let mid = (s.t_us + next.t_us) / 2;
+            let o = robot_at(mid);
+            let t = secs(mid - t0);
+            writeln!(
+                robotlaser,
+                "ODOM {:.6} {:.6} {:.6} 0 0 0 {t} host {t}",
+                o.x, o.y, o.theta
+            )
+            .unwrap();
+        }
+    }
+    let (emount, warnings) = graph_on_text("robotlaser", &robotlaser, &shifted(-t0), mount);
+    assert!(warnings.is_empty(), "{warnings:?}");
+
+    // Saturating at 8.19 m: those readings are no returns, not a wall.
+    let saturated: String = scans
+        .iter()
+        .map(|s| {
+            let r: Vec<f32> = s.beams.iter().map(|b| range(b.range_m).min(8.19)).collect();
+            flaser(s, &r, s.t_us)
+        })
+        .collect();
+    let (e8, warnings) = graph_on_text("saturated", &saturated, &rel, Pose::default());
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("8.19 m, taken as no return")),
+        "{warnings:?}"
+    );
+
+    for (name, e) in [("360 beams", e360), ("ROBOTLASER1", emount)] {
+        assert!(
+            e < base + 0.003,
+            "{name}: {e:.4} m against the log's own {base:.4} m"
+        );
+    }
+    // A shorter view costs some precision (0.020 m against 0.016 when this was written).
+    assert!(e8 < 0.025, "8.19 m: {e8:.4} m");
 }
