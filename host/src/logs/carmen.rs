@@ -9,6 +9,9 @@
 //! with it. `ROBOTLASER1` carries its own start angle, field of view, resolution and maximum
 //! range. A scan's time is its `ipc_timestamp`, the time the benchmark relations refer to.
 //!
+//! A log with an ODOM stream whose laser lines carry other odometry (in another frame, or
+//! zeros) gets the ODOM stream alone ([`MAX_ODOMETRY_DISAGREEMENT_M`]).
+//!
 //! FLASER has no maximum range: readings at or above [`CarmenConfig::max_range_m`] are "no
 //! return", and so is a log's own saturation value (a SICK in its 8 m mode reports 8.19 m
 //! for nothing): when at least 0.5 % of a log's readings (and 100) sit within 1 cm of its
@@ -33,6 +36,11 @@ impl Default for CarmenConfig {
         Self { max_range_m: 40.0 }
     }
 }
+
+/// How far a log's FLASER or ROBOTLASER1 odometry may be from its ODOM stream's (the
+/// median over the lines), m. Both come from the same wheels, but not at quite the same
+/// moments: 0.002 m on Intel, 0.016 m on ACES.
+pub const MAX_ODOMETRY_DISAGREEMENT_M: f64 = 0.25;
 
 /// The farthest a ROBOTLASER1 laser may sit from the robot's centre to be its mount, m.
 pub const MAX_MOUNT_M: f64 = 1.0;
@@ -90,6 +98,8 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
     let mut flaser_lines = false;
     // Per ROBOTLASER1 line, its scan's place in the events and its laser's mount.
     let mut mounts: Vec<(usize, Pose)> = Vec::new();
+    // The places of the odometry that FLASER and ROBOTLASER1 lines carry.
+    let mut laser_odometry: Vec<usize> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;
         let mut it = line.split_ascii_whitespace();
@@ -110,6 +120,9 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
         // The shared checks too (angles, times), so a line goes in whole or not at all.
         let parsed = events.and_then(|ev| {
             ev.iter().try_for_each(check::event)?;
+            if tag != "ODOM" && !ev.is_empty() {
+                laser_odometry.push(log.events.len());
+            }
             log.events.extend(ev);
             Ok(())
         });
@@ -128,6 +141,9 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
         log.warnings.push(format!("{name}: {bad} bad lines in all"));
     }
     if let Some(w) = mount_lasers(&mut log, &mounts) {
+        log.warnings.push(format!("{name}: {w}"));
+    }
+    if let Some(w) = one_odometry(&mut log, &laser_odometry) {
         log.warnings.push(format!("{name}: {w}"));
     }
     if flaser_lines {
@@ -154,6 +170,51 @@ fn flaser_step(n: usize) -> f32 {
     } else {
         std::f32::consts::PI / n as f32
     }
+}
+
+/// Drops the odometry of the laser lines (at `laser_odometry` in the events) when it is
+/// more than [`MAX_ODOMETRY_DISAGREEMENT_M`] (the median over the lines) from the ODOM
+/// stream's at the same times: in another frame, or never filled in. The warning then.
+fn one_odometry(log: &mut Log, laser_odometry: &[usize]) -> Option<String> {
+    let mut laser = vec![false; log.events.len()];
+    for &k in laser_odometry {
+        laser[k] = true;
+    }
+    let mut stream: Vec<Stamped> = log
+        .events
+        .iter()
+        .zip(&laser)
+        .filter_map(|(e, &l)| match e {
+            Event::Odometry(o) if !l => Some(*o),
+            _ => None,
+        })
+        .collect();
+    stream.sort_by_key(|o| o.t_us);
+    let mut apart: Vec<f64> = laser_odometry
+        .iter()
+        .filter_map(|&k| match &log.events[k] {
+            Event::Odometry(o) => {
+                crate::geometry::pose_at(&stream, o.t_us).map(|p| p.distance(&o.pose))
+            }
+            _ => None,
+        })
+        .collect();
+    if apart.len() < 10 {
+        return None;
+    }
+    apart.sort_by(f64::total_cmp);
+    let median = apart[apart.len() / 2];
+    if median <= MAX_ODOMETRY_DISAGREEMENT_M {
+        return None;
+    }
+    let mut k = 0;
+    log.events.retain(|_| {
+        k += 1;
+        !laser[k - 1]
+    });
+    Some(format!(
+        "the laser lines' odometry is {median:.2} m (the median) from the ODOM stream's at the same times, so it is in another frame or was never filled in: the ODOM stream alone is used"
+    ))
 }
 
 /// Moves the ROBOTLASER1 scans (`mounts`: each one's place in the events and its laser's
@@ -497,6 +558,57 @@ mod tests {
         assert!(log.scans().all(|s| s.sensor == Pose::default()));
         assert!(
             log.warnings[0].contains("0 of 2 lines agree"),
+            "{:?}",
+            log.warnings
+        );
+    }
+
+    #[test]
+    fn laser_odometry_far_from_the_odom_stream_is_dropped_and_near_it_kept() {
+        // The robot drives along x at 0.5 m/s; ODOM every 0.1 s, a scan every 0.2 s.
+        let ranges: Vec<f32> = (0..180).map(|k| 1.0 + k as f32 * 0.01).collect();
+        let text = |laser_odom: &dyn Fn(f64) -> (f64, f64, f64)| {
+            let mut t = String::new();
+            for k in 0..40 {
+                let s = k as f64 * 0.1;
+                t += &format!("ODOM {} 0 0 0 0 0 {s} host {s}\n", 0.5 * s);
+                if k % 2 == 1 {
+                    t += &flaser_line(&ranges, laser_odom(s + 0.01), s + 0.01);
+                }
+            }
+            t
+        };
+        let odometry = |log: &Log| -> Vec<Stamped> {
+            log.events
+                .iter()
+                .filter_map(|e| match e {
+                    Event::Odometry(o) => Some(*o),
+                    _ => None,
+                })
+                .collect()
+        };
+        // The same wheels: both streams kept.
+        let log = read(
+            &text(&|s| (0.5 * s, 0.0, 0.0)),
+            "t.clf",
+            &CarmenConfig::default(),
+        );
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        assert_eq!(odometry(&log).len(), 60);
+        // FLASER odometry left at zero: the ODOM stream alone.
+        let log = read(
+            &text(&|_| (0.0, 0.0, 0.0)),
+            "t.clf",
+            &CarmenConfig::default(),
+        );
+        assert_eq!(odometry(&log).len(), 40);
+        assert!(odometry(&log)
+            .iter()
+            .all(|o| (o.pose.x - 0.5e-6 * o.t_us as f64).abs() < 1e-9));
+        assert_eq!(log.scans().count(), 20, "the scans stay");
+        assert_eq!(log.warnings.len(), 1, "{:?}", log.warnings);
+        assert!(
+            log.warnings[0].starts_with("t.clf: the laser lines' odometry is 1.0"),
             "{:?}",
             log.warnings
         );
