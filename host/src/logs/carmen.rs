@@ -578,15 +578,7 @@ mod tests {
             }
             t
         };
-        let odometry = |log: &Log| -> Vec<Stamped> {
-            log.events
-                .iter()
-                .filter_map(|e| match e {
-                    Event::Odometry(o) => Some(*o),
-                    _ => None,
-                })
-                .collect()
-        };
+        let odometry = |log: &Log| log.odometry();
         // The same wheels: both streams kept.
         let log = read(
             &text(&|s| (0.5 * s, 0.0, 0.0)),
