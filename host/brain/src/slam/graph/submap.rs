@@ -408,11 +408,6 @@ impl Submap {
         self.mid.compact();
     }
 
-    /// Bytes its fields take.
-    pub fn bytes(&self) -> usize {
-        self.field.bytes() + self.wide.bytes() + self.mid.bytes()
-    }
-
     /// Refines a match of `points` at `start` (this submap's frame) on the wide, then the
     /// middle, then the narrow field, each basin catching the pose the one before left;
     /// `target` and `prior` as in [`super::matcher::refine`].
