@@ -48,6 +48,14 @@ impl Stats {
     }
 }
 
+/// The sample in the middle of `v` once sorted: for an even count the upper of the two
+/// middles, so it is always one of the samples (0 for none).
+pub fn middle(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s.get(s.len() / 2).copied().unwrap_or(0.0)
+}
+
 /// Mean and standard deviation.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct MeanStd {
@@ -97,7 +105,7 @@ impl From<Summary> for MeanStd {
 
 #[cfg(test)]
 mod tests {
-    use super::Stats;
+    use super::{middle, Stats};
 
     #[test]
     fn stats_of_known_samples() {
@@ -105,5 +113,12 @@ mod tests {
         assert_eq!((s.min, s.max, s.median, s.mean), (1.0, 4.0, 2.5, 2.5));
         assert!((s.std - 1.25f64.sqrt()).abs() < 1e-12);
         assert_eq!(Stats::of(&[]).max, 0.0);
+    }
+
+    #[test]
+    fn the_middle_is_a_sample() {
+        assert_eq!(middle(&[4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert_eq!(middle(&[5.0, -1.0, 2.0]), 2.0);
+        assert_eq!(middle(&[]), 0.0);
     }
 }

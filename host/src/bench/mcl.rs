@@ -37,11 +37,6 @@ pub struct McLBench {
     pub scans_mapped: usize,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Runs on `log` (which needs scans and a reference trajectory).
 pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
     let reference: Vec<Stamped> = log.reference();
@@ -108,7 +103,7 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
                     SensorKind::LikelihoodField => "field".into(),
                     SensorKind::Endpoint => "endpoint".into(),
                 },
-                update_ms: median(times),
+                update_ms: crate::stats::middle(&times),
             });
         }
     }

@@ -20,6 +20,7 @@
 use std::io::Read;
 
 use crate::slam::{Beam, LaserScan, Pose, Stamped};
+use crate::stats::middle;
 
 use super::check;
 use super::{Event, Log};
@@ -105,13 +106,15 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
         let mut it = line.split_ascii_whitespace();
         let Some(tag) = it.next() else { continue };
         let fields: Vec<&str> = it.collect();
+        // A ROBOTLASER1 line's laser mount.
+        let mut mount = None;
         let events = match tag {
             "FLASER" => {
                 flaser_lines = true;
                 flaser(&fields, cfg).map(|(scan, odom)| vec![odom, scan])
             }
-            "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom, mount)| {
-                mounts.push((log.events.len() + 1, mount));
+            "ROBOTLASER1" => robotlaser(&fields).map(|(scan, odom, m)| {
+                mount = Some(m);
                 vec![odom, scan]
             }),
             "ODOM" => odom(&fields).map(|o| vec![Event::Odometry(o)]),
@@ -123,13 +126,13 @@ pub fn read(text: &str, name: &str, cfg: &CarmenConfig) -> Log {
             if tag != "ODOM" && !ev.is_empty() {
                 laser_odometry.push(log.events.len());
             }
+            if let Some(m) = mount {
+                mounts.push((log.events.len() + 1, m));
+            }
             log.events.extend(ev);
             Ok(())
         });
         if let Err(what) = parsed {
-            if tag == "ROBOTLASER1" && mounts.last().is_some_and(|m| m.0 >= log.events.len()) {
-                mounts.pop();
-            }
             bad += 1;
             if bad <= 5 {
                 log.warnings
@@ -190,7 +193,7 @@ fn one_odometry(log: &mut Log, laser_odometry: &[usize]) -> Option<String> {
         })
         .collect();
     stream.sort_by_key(|o| o.t_us);
-    let mut apart: Vec<f64> = laser_odometry
+    let apart: Vec<f64> = laser_odometry
         .iter()
         .filter_map(|&k| match &log.events[k] {
             Event::Odometry(o) => {
@@ -202,8 +205,7 @@ fn one_odometry(log: &mut Log, laser_odometry: &[usize]) -> Option<String> {
     if apart.len() < 10 {
         return None;
     }
-    apart.sort_by(f64::total_cmp);
-    let median = apart[apart.len() / 2];
+    let median = middle(&apart);
     if median <= MAX_ODOMETRY_DISAGREEMENT_M {
         return None;
     }
@@ -226,9 +228,8 @@ fn mount_lasers(log: &mut Log, mounts: &[(usize, Pose)]) -> Option<String> {
     }
     // The median of each coordinate, so that a few lines logged a moment apart do not move it.
     let median = |f: fn(&Pose) -> f64| {
-        let mut v: Vec<f64> = mounts.iter().map(|(_, m)| f(m)).collect();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        let v: Vec<f64> = mounts.iter().map(|(_, m)| f(m)).collect();
+        middle(&v)
     };
     let mount = Pose::new(median(|m| m.x), median(|m| m.y), median(|m| m.theta));
     let near = |m: &Pose| {
