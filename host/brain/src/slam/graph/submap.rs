@@ -167,11 +167,9 @@ impl Field {
                 });
             }
         }
-        {
-            std::array::from_fn(|b| {
-                std::array::from_fn(|a| self.at(i + a as i64 - 1, j + b as i64 - 1))
-            })
-        }
+        std::array::from_fn(|b| {
+            std::array::from_fn(|a| self.at(i + a as i64 - 1, j + b as i64 - 1))
+        })
     }
 
     /// The cell holding point (x, y), as signed indices.
