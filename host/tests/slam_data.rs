@@ -226,26 +226,18 @@ fn graph_on_text(
 )]
 fn graph_slam_reads_intels_start_as_well_in_every_carmen_form() {
     use botlab::geometry::pose_at;
-    use botlab::slam::{LaserScan, Stamped};
+    use botlab::slam::LaserScan;
     use std::fmt::Write;
     let Some(dir) = data_dir(&["carmen"]) else {
         return;
     };
     let (events, rel) = intel_start(&dir);
-    let scans: Vec<&LaserScan> = events
-        .iter()
-        .filter_map(|e| match e {
-            Event::Scan(s) => Some(s),
-            _ => None,
-        })
-        .collect();
-    let odometry: Vec<Stamped> = events
-        .iter()
-        .filter_map(|e| match e {
-            Event::Odometry(s) => Some(*s),
-            _ => None,
-        })
-        .collect();
+    let start = logs::Log {
+        events,
+        ..Default::default()
+    };
+    let scans: Vec<&LaserScan> = start.scans().collect();
+    let odometry = start.odometry();
     let odom_at = |t: i64| pose_at(&odometry, t).unwrap_or(odometry[0].pose);
     let shifted = |by: i64| -> Vec<relations::Relation> {
         rel.iter()
