@@ -116,15 +116,7 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
         return;
     };
     let (events, rel) = intel_start(&dir);
-    let graph = || {
-        let mut g = GraphSlam::new(GraphConfig::default(), None);
-        for e in &events {
-            g.process(e);
-        }
-        g.finish();
-        g
-    };
-    let a = graph();
+    let a = graph_slam(&events);
     assert!(a.stats.loop_closures > 100, "{:?}", a.stats);
     let r = relations::evaluate(&a.trajectory(), &rel, relations::DEFAULT_TOLERANCE_US);
     println!(
@@ -173,6 +165,17 @@ fn graph_slam_on_the_start_of_intel_beats_the_filter_and_repeats_exactly() {
     assert_eq!(tum::write(&a.trajectory()), tum::write(&b.trajectory()));
 }
 
+/// Graph SLAM with the default configuration over `events`, finished.
+fn graph_slam(events: &[Event]) -> botlab::slam::GraphSlam {
+    use botlab::slam::{GraphConfig, GraphSlam};
+    let mut g = GraphSlam::new(GraphConfig::default(), None);
+    for e in events {
+        g.process(e);
+    }
+    g.finish();
+    g
+}
+
 /// Graph SLAM's mean translational error on `rel` over the events read back from `text`
 /// (written to a `.clf` file, read as any log is), its poses moved by `mount` first (the
 /// relations are the laser's); and the reader's warnings.
@@ -182,7 +185,7 @@ fn graph_on_text(
     rel: &[relations::Relation],
     mount: Pose,
 ) -> (f64, Vec<String>) {
-    use botlab::slam::{GraphConfig, GraphSlam, Stamped};
+    use botlab::slam::Stamped;
     let dir = std::env::temp_dir().join(format!("botlab-variant-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("{name}.clf"));
@@ -191,11 +194,7 @@ fn graph_on_text(
     std::fs::remove_file(&path).unwrap();
     std::fs::remove_dir(&dir).unwrap();
     let log = log.unwrap();
-    let mut g = GraphSlam::new(GraphConfig::default(), None);
-    for e in &log.events {
-        g.process(e);
-    }
-    g.finish();
+    let g = graph_slam(&log.events);
     let traj: Vec<Stamped> = g
         .trajectory()
         .iter()

@@ -579,7 +579,6 @@ mod tests {
             }
             t
         };
-        let odometry = |log: &Log| log.odometry();
         // The same wheels: both streams kept.
         let log = read(
             &text(&|s| (0.5 * s, 0.0, 0.0)),
@@ -587,15 +586,16 @@ mod tests {
             &CarmenConfig::default(),
         );
         assert!(log.warnings.is_empty(), "{:?}", log.warnings);
-        assert_eq!(odometry(&log).len(), 60);
+        assert_eq!(log.odometry().len(), 60);
         // FLASER odometry left at zero: the ODOM stream alone.
         let log = read(
             &text(&|_| (0.0, 0.0, 0.0)),
             "t.clf",
             &CarmenConfig::default(),
         );
-        assert_eq!(odometry(&log).len(), 40);
-        assert!(odometry(&log)
+        assert_eq!(log.odometry().len(), 40);
+        assert!(log
+            .odometry()
             .iter()
             .all(|o| (o.pose.x - 0.5e-6 * o.t_us as f64).abs() < 1e-9));
         assert_eq!(log.scans().count(), 20, "the scans stay");
