@@ -10,6 +10,7 @@ use botlab_protocol::{
 };
 
 use crate::calibration::{Calibration, CalibrationConfig, CalibrationError};
+use crate::fault::{Fault, FaultConfig, FaultDetector, FaultKind};
 use crate::motor::{Duty, Motor, MotorConfig};
 use crate::odometry::Odometry;
 use crate::params::{validate, ParamStore};
@@ -73,6 +74,10 @@ pub struct Controller<L, R> {
     last_calibration: Option<Result<(), CalibrationError>>,
     /// The parameters changed since they were last stored.
     unsaved: bool,
+    faults: FaultDetector,
+    fault_config: FaultConfig,
+    /// The latched fault: outputs off until the host sends `ClearFault`.
+    fault: Option<Fault>,
 }
 
 fn limits(p: &Params) -> PidLimits {
@@ -148,6 +153,9 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             calibration_config: CalibrationConfig::default(),
             last_calibration: None,
             unsaved: false,
+            faults: FaultDetector::new(FaultConfig::default(), nm_per_tick(m_per_tick(&params))),
+            fault_config: FaultConfig::default(),
+            fault: None,
         };
         c.configure_motors();
         c.left.brake();
@@ -179,6 +187,18 @@ impl<L: Motor, R: Motor> Controller<L, R> {
     /// Sets the timing and levels used by the next `StartCalibration`.
     pub fn set_calibration_config(&mut self, cfg: CalibrationConfig) {
         self.calibration_config = cfg;
+    }
+
+    /// Sets the fault detector's thresholds (a board's motors may need others than the
+    /// MBot's).
+    pub fn set_fault_config(&mut self, cfg: FaultConfig) {
+        self.fault_config = cfg;
+        self.faults = FaultDetector::new(cfg, nm_per_tick(m_per_tick(&self.params)));
+    }
+
+    /// The latched fault, if any (also in the status bits).
+    pub fn fault(&self) -> Option<Fault> {
+        self.fault
     }
 
     /// How the last calibration ended (`None` while one runs or before the first).
@@ -246,6 +266,26 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             return nack(NackReason::NotConnected);
         }
         let finite = |a: f32, b: f32| a.is_finite() && b.is_finite();
+        if self.fault.is_some() {
+            // Faulted: the outputs stay off until the host clears the fault; nothing that
+            // would drive a wheel is taken.
+            match msg {
+                HostMsg::Twist(_)
+                | HostMsg::WheelSpeeds(_)
+                | HostMsg::Pwm(_)
+                | HostMsg::StartCalibration => return nack(NackReason::Faulted),
+                HostMsg::ClearFault => {
+                    self.fault = None;
+                    self.faults.reset();
+                    self.pid.iter_mut().for_each(SpeedPid::reset);
+                    self.mode = Mode::Speed([0; 2]);
+                    self.status.set(Status::FAULT_BITS, false);
+                    self.watchdog.feed(now_us);
+                    return ack;
+                }
+                _ => {}
+            }
+        }
         if let Some(cal) = &mut self.calibration {
             // Calibrating: the host keeps the watchdog fed and may stop it; anything that
             // moves the wheels or changes parameters waits.
@@ -322,7 +362,24 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 self.watchdog.feed(now_us);
                 ack
             }
-            HostMsg::TimeSync(_) => ack,
+            HostMsg::TimeSync(_) | HostMsg::ClearFault => ack,
+        }
+    }
+
+    /// Latches `f`: the command is dropped, a calibration under way ends, the status says
+    /// why (the outputs go off in the same step).
+    fn latch(&mut self, f: Fault) {
+        self.fault = Some(f);
+        self.status.set(Status::FAULT_BITS, false);
+        self.status.set(f.status_bits(), true);
+        self.mode = Mode::Speed([0; 2]);
+        self.pid.iter_mut().for_each(SpeedPid::reset);
+        if let Some(mut cal) = self.calibration.take() {
+            cal.abort();
+            self.last_calibration = Some(Err(match f.kind {
+                FaultKind::Stall => CalibrationError::EncoderSilent(f.wheel),
+                _ => CalibrationError::Aborted,
+            }));
         }
     }
 
@@ -348,6 +405,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.odom
             .configure(p.wheel_base_m, m_per_tick(&p), p.gyro_threshold_rad_s);
         self.watchdog.set_timeout_ms(p.cmd_timeout_ms);
+        self.faults.set_nm_per_tick(nm);
         self.configure_motors();
     }
 
@@ -383,6 +441,26 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             self.telemetry_counts = counts;
         }
         self.last_counts = Some(counts);
+        let mut delta = [0, 1].map(|i| counts[i].wrapping_sub(prev[i]));
+        if self.fault.is_none() {
+            // The duties applied through the period that gave these counts.
+            let found = self.faults.check(
+                dt_us,
+                self.last_duty,
+                delta,
+                self.wheel_speed,
+                self.calibration.is_none(),
+            );
+            if let Some(f) = found {
+                self.latch(f);
+            }
+        }
+        if let Some(f) = self.fault {
+            if f.kind == FaultKind::CountJump {
+                // The jump is not travel: the odometry does not take it.
+                delta[usize::from(f.wheel)] = 0;
+            }
+        }
         for ((v, est), &c) in self
             .wheel_speed
             .iter_mut()
@@ -395,7 +473,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.battery_mv = battery_mv;
         let w = &mut self.odo_acc;
         for i in 0..2 {
-            w.ticks[i] = w.ticks[i].wrapping_add(counts[i].wrapping_sub(prev[i]));
+            w.ticks[i] = w.ticks[i].wrapping_add(delta[i]);
         }
         match imu {
             Some(s) if w.gyro_ok => w.gyro_sum += s.gyro_z_rad_s,
@@ -413,6 +491,18 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         }
 
         let tripped = self.watchdog.check(now_us);
+        if self.fault.is_some() {
+            // Outputs off, whatever was commanded, until `ClearFault`.
+            self.left.coast();
+            self.right.coast();
+            self.last_duty = [Duty::ZERO; 2];
+            self.status.set(Status::WATCHDOG_TRIPPED, tripped);
+            self.status.set(Status::MOTORS_ENABLED, false);
+            self.status.set(Status::OPEN_LOOP, false);
+            self.status.set(Status::CALIBRATING, false);
+            self.status.set(Status::IMU_MISSING, imu.is_none());
+            return;
+        }
         if let Some(cal) = &mut self.calibration {
             if tripped {
                 cal.abort();

@@ -6,6 +6,7 @@
 pub mod calibration;
 pub mod controller;
 pub mod encoder;
+pub mod fault;
 pub mod float;
 pub mod imu;
 pub mod led;

@@ -54,6 +54,8 @@ pub const ALL: &[Check] = &[
     ("stop_from_saturation", stop_from_saturation),
     ("least_squares_fit", least_squares_fit),
     ("param_record", param_record),
+    ("dead_encoder_faults", dead_encoder_faults),
+    ("reversed_encoder_faults", reversed_encoder_faults),
 ];
 
 /// Frames through COBS, CRC and postcard and back, with garbage between them; one frame
@@ -356,11 +358,13 @@ pub fn watchdog_stops_wheels() -> Outcome {
 }
 
 /// A command far beyond what the motors can do (1e30 m/s), then `Stop`: the wheels are at
-/// rest within the ramp time from their real speed (0.6 m/s at 2 m/s^2: 0.3 s) plus their
-/// lag, and so after a watchdog trip.
+/// rest within the ramp time from their real speed (at most 0.6 m/s at 2 m/s^2: 0.3 s) plus
+/// their lag, and so after a watchdog trip.
 pub fn stop_from_saturation() -> Outcome {
     let (top, rest) = drive_and_halt(1e30, Halt::Stop);
-    expect(top > 0.55, "driving flat out", top)?;
+    // Flat out is the default duty limit, 0.8: 0.48 m/s.
+    expect(top > 0.45, "driving flat out", top)?;
+    expect(top < 0.49, "held at the duty limit", top)?;
     expect(
         rest <= 300_000 + 100_000,
         "wheels at rest after Stop in time",
@@ -372,6 +376,103 @@ pub fn stop_from_saturation() -> Outcome {
         "wheels at rest after the watchdog in time",
         rest as f32 / 1000.0,
     )
+}
+
+/// How the left wheel's encoder misbehaves in [`drive_with_bad_encoder`].
+#[derive(Clone, Copy, PartialEq)]
+enum BadEncoder {
+    /// Never counts (unplugged, dead, or a stalled motor).
+    Dead,
+    /// Counts backwards (wired the wrong way round, not calibrated).
+    Reversed,
+}
+
+/// Drives at 0.3 m/s with heartbeats against the plant of [`drive_and_halt`] whose left
+/// encoder is `bad`; returns when the fault latched (µs, `u64::MAX`: never in 3 s), the
+/// largest left duty seen, the status then, and whether the outputs stayed off afterwards.
+fn drive_with_bad_encoder(bad: BadEncoder) -> (u64, f32, Status, bool) {
+    let (l, r) = (Cell::new(Duty::ZERO), Cell::new(Duty::ZERO));
+    let mut c = Controller::new(CellMotor(&l), CellMotor(&r), None, 1, "selftest");
+    let hello = HostMsg::Hello(botlab_protocol::handshake::host_hello());
+    host_frame(1, &hello, &mut c, 0);
+    let twist = HostMsg::Twist(Twist {
+        v_m_s: 0.3,
+        omega_rad_s: 0.0,
+    });
+    let (mut travel, mut v) = ([0.0f32; 2], [0.0f32; 2]);
+    let m_per_tick = 2.0 * core::f32::consts::PI * 0.042 / 979.62;
+    let (mut at, mut top, mut status, mut off) = (u64::MAX, 0.0f32, Status(0), true);
+    for i in 0..1500u64 {
+        let t = i * 2000;
+        if i % 50 == 0 {
+            // The host keeps commanding: a fault must hold against it.
+            host_frame(2 + i as u16, &twist, &mut c, t);
+        }
+        let mut counts = travel.map(|x| libm::floorf(x / m_per_tick) as i32);
+        counts[0] = match bad {
+            BadEncoder::Dead => 0,
+            BadEncoder::Reversed => -counts[0],
+        };
+        c.step(t, counts, Some(ImuSample::default()), 7400);
+        let _ = c.telemetry(t);
+        let d = [l.get(), r.get()].map(Duty::to_f32);
+        if at == u64::MAX {
+            top = top.max(d[0].abs());
+            if c.status().contains(Status::FAULT) {
+                at = t;
+                status = c.status();
+            }
+        } else {
+            off &= d == [0.0; 2];
+        }
+        for (w, d) in d.into_iter().enumerate() {
+            for _ in 0..20 {
+                v[w] += (0.6 * d - v[w]) / 0.05 * 1e-4;
+                travel[w] += v[w] * 1e-4;
+            }
+        }
+    }
+    (at, top, status, off)
+}
+
+/// A dead left encoder while driving: the speed loop winds up toward its duty limit, the
+/// stall detector latches a fault within 0.5 s of the duty passing 30 %, the outputs go off
+/// and stay off while the host goes on commanding, and the status names the stall and the
+/// wheel.
+pub fn dead_encoder_faults() -> Outcome {
+    let (at, top, status, off) = drive_with_bad_encoder(BadEncoder::Dead);
+    expect(
+        at <= 800_000,
+        "stall fault within 0.8 s",
+        at as f32 / 1000.0,
+    )?;
+    expect(top <= 0.801, "duty within the default limit", top)?;
+    let bits = Status::FAULT | Status::FAULT_STALL | Status::FAULT_LEFT;
+    expect(
+        status.contains(bits),
+        "FAULT, stall, left",
+        f32::from(status.0),
+    )?;
+    expect(!status.contains(Status::MOTORS_ENABLED), "motors off", 0.0)?;
+    expect(off, "outputs off until cleared", 0.0)
+}
+
+/// A left encoder counting backwards: the wheel turns forward, the loop sees it go backwards
+/// and would drive harder; the reversal latches a fault.
+pub fn reversed_encoder_faults() -> Outcome {
+    let (at, _, status, off) = drive_with_bad_encoder(BadEncoder::Reversed);
+    expect(
+        at <= 1_000_000,
+        "reversed fault within 1 s",
+        at as f32 / 1000.0,
+    )?;
+    let bits = Status::FAULT | Status::FAULT_REVERSED | Status::FAULT_LEFT;
+    expect(
+        status.contains(bits),
+        "FAULT, reversed, left",
+        f32::from(status.0),
+    )?;
+    expect(off, "outputs off until cleared", 0.0)
 }
 
 /// The least-squares line behind calibration.

@@ -40,6 +40,8 @@ struct Rig {
     t_us: u64,
     seq: u16,
     decoder: HostDecoder,
+    /// Encoders that never count (unplugged), left and right.
+    dead_encoder: [bool; 2],
 }
 
 impl Rig {
@@ -56,6 +58,7 @@ impl Rig {
             t_us: 0,
             seq: 0,
             decoder: HostDecoder::new(),
+            dead_encoder: [false; 2],
         }
     }
 
@@ -77,7 +80,13 @@ impl Rig {
     fn run_ms(&mut self, ms: u64) -> Vec<(u64, [f64; 2], Status)> {
         let mut out = Vec::new();
         for _ in 0..ms / 2 {
-            let counts = [0, 1].map(|i| (self.wheels[i].travel_m / M_PER_TICK).floor() as i32);
+            let counts = [0, 1].map(|i| {
+                if self.dead_encoder[i] {
+                    0
+                } else {
+                    (self.wheels[i].travel_m / M_PER_TICK).floor() as i32
+                }
+            });
             self.c.step(self.t_us, counts, None, 7400);
             // Copy the controller's motor commands onto the plant.
             let duties = self.c_duties();
@@ -343,4 +352,70 @@ fn telemetry_reports_loop_jitter() {
     let odd: Vec<u16> = jitters.iter().copied().filter(|&j| j != 0).collect();
     assert!(odd == [2_300] || odd == [2_300, 1_700], "{jitters:?}");
     assert!(jitters.len() >= 19, "{jitters:?}");
+}
+
+#[test]
+fn a_dead_encoder_latches_a_fault_until_the_host_clears_it() {
+    let mut r = Rig::new();
+    r.send(hello());
+    r.dead_encoder = [false, true];
+    let twist = HostMsg::Twist(Twist {
+        v_m_s: 0.3,
+        omega_rad_s: 0.0,
+    });
+    r.send(twist.clone());
+    let mut faulted_at = None;
+    for step in 0..10 {
+        r.send(HostMsg::Heartbeat);
+        let out = r.run_ms(100);
+        if let Some(&(t, _, s)) = out.iter().find(|o| o.2.contains(Status::FAULT)) {
+            faulted_at.get_or_insert((step, t, s));
+        }
+    }
+    let (_, t, s) = faulted_at.expect("no fault in 1 s with a dead right encoder");
+    assert!(t <= 800_000, "fault at {t} us");
+    assert!(
+        s.contains(Status::FAULT_STALL | Status::FAULT_RIGHT),
+        "{s:?}"
+    );
+    assert_eq!(
+        s.fault_reason(),
+        Some("stall: no encoder counts (right wheel)")
+    );
+    assert_eq!(r.c.duties(), [0.0, 0.0]);
+    // Motion is refused while faulted; Stop and GetParams are still answered.
+    assert!(matches!(r.send(twist.clone()), McuMsg::Nack(n) if n.reason == NackReason::Faulted));
+    assert!(matches!(r.send(HostMsg::Stop), McuMsg::Ack(_)));
+    assert!(matches!(r.send(HostMsg::GetParams), McuMsg::Params(_)));
+    r.run_ms(100);
+    assert!(r.c.status().contains(Status::FAULT));
+    assert_eq!(r.c.duties(), [0.0, 0.0]);
+    // The encoder is plugged back in (counting from where it was) and the host clears the
+    // fault: it drives again.
+    r.dead_encoder = [false; 2];
+    r.wheels[1].travel_m = 0.0;
+    assert!(matches!(r.send(HostMsg::ClearFault), McuMsg::Ack(_)));
+    assert!(!r.c.status().contains(Status::FAULT));
+    assert!(matches!(r.send(twist), McuMsg::Ack(_)));
+    let out = r.run_ms(200);
+    let last = out.last().unwrap();
+    assert!(last.1[0] > 0.2 && last.1[1] > 0.2, "{:?}", last.1);
+    assert!(!last.2.contains(Status::FAULT));
+}
+
+#[test]
+fn the_default_duty_limit_is_well_under_full_power() {
+    let mut r = Rig::new();
+    r.send(hello());
+    r.send(HostMsg::Twist(Twist {
+        v_m_s: 5.0,
+        omega_rad_s: 0.0,
+    }));
+    for _ in 0..5 {
+        r.send(HostMsg::Heartbeat);
+        r.run_ms(100);
+        let d = r.c.duties();
+        assert!(d[0] <= 0.8 + 1e-3 && d[1] <= 0.8 + 1e-3, "{d:?}");
+    }
+    assert!(r.c.duties()[0] > 0.79, "{:?}", r.c.duties());
 }

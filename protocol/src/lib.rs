@@ -19,7 +19,7 @@ pub use message::*;
 
 /// The protocol version. Bump it on any change that is not wire compatible; the schema hash
 /// catches the changes one forgets to bump it for.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// Fingerprint of the message definitions in `message.rs`, sent in both `Hello`s.
 pub const SCHEMA_HASH: u64 = schema::source_hash(include_str!("message.rs"));

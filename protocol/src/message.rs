@@ -68,6 +68,9 @@ pub enum HostMsg {
     Heartbeat,
     /// The host's clock, for mapping MCU time to host time.
     TimeSync(TimeSync),
+    /// Clears a latched fault ([`Status::FAULT`]): the motors may be driven again. The only
+    /// way out of a fault; nothing else, not even a reset of the host, clears it.
+    ClearFault,
 }
 
 /// The MCU's introduction: who it is and which protocol it speaks.
@@ -150,7 +153,8 @@ impl Status {
     pub const MOTORS_ENABLED: u16 = 1 << 1;
     /// The calibration routine is running.
     pub const CALIBRATING: u16 = 1 << 2;
-    /// A fault (see the last `Log`); motors are off until cleared.
+    /// A fault is latched (the `FAULT_*` bits say which and on what wheel): the motor
+    /// outputs are off and motion commands are refused with `Faulted` until `ClearFault`.
     pub const FAULT: u16 = 1 << 3;
     /// The speed loop is bypassed by a raw `Pwm` command.
     pub const OPEN_LOOP: u16 = 1 << 4;
@@ -158,10 +162,63 @@ impl Status {
     pub const IMU_MISSING: u16 = 1 << 5;
     /// The parameters are defaults: no calibration is stored.
     pub const UNCALIBRATED: u16 = 1 << 6;
+    /// Fault reason: a wheel driven hard gave no encoder count for too long (a stalled
+    /// motor, an unplugged or dead encoder).
+    pub const FAULT_STALL: u16 = 1 << 7;
+    /// Fault reason: a wheel driven hard turned against its command for too long (a motor
+    /// or encoder wired backwards: the speed loop would run away).
+    pub const FAULT_REVERSED: u16 = 1 << 8;
+    /// Fault reason: a wheel's count changed more in one control period than any wheel can
+    /// (a noisy or miswired encoder line, a counter reset).
+    pub const FAULT_COUNT_JUMP: u16 = 1 << 9;
+    /// The fault is on the left wheel.
+    pub const FAULT_LEFT: u16 = 1 << 10;
+    /// The fault is on the right wheel.
+    pub const FAULT_RIGHT: u16 = 1 << 11;
+    /// Every fault bit: [`Status::FAULT`], the reasons and the wheels.
+    pub const FAULT_BITS: u16 = Self::FAULT
+        | Self::FAULT_STALL
+        | Self::FAULT_REVERSED
+        | Self::FAULT_COUNT_JUMP
+        | Self::FAULT_LEFT
+        | Self::FAULT_RIGHT;
 
     /// True when every bit of `mask` is set.
     pub const fn contains(self, mask: u16) -> bool {
         self.0 & mask == mask
+    }
+
+    /// What the fault bits say, in words (`None` when no fault is latched): `"stall (left
+    /// wheel)"`.
+    pub const fn fault_reason(self) -> Option<&'static str> {
+        if !self.contains(Self::FAULT) {
+            return None;
+        }
+        let (l, r) = (
+            self.contains(Self::FAULT_LEFT),
+            self.contains(Self::FAULT_RIGHT),
+        );
+        Some(if self.contains(Self::FAULT_STALL) {
+            match (l, r) {
+                (true, false) => "stall: no encoder counts (left wheel)",
+                (false, true) => "stall: no encoder counts (right wheel)",
+                _ => "stall: no encoder counts",
+            }
+        } else if self.contains(Self::FAULT_REVERSED) {
+            match (l, r) {
+                (true, false) => "reversed: wheel turns against its command (left wheel)",
+                (false, true) => "reversed: wheel turns against its command (right wheel)",
+                _ => "reversed: wheel turns against its command",
+            }
+        } else if self.contains(Self::FAULT_COUNT_JUMP) {
+            match (l, r) {
+                (true, false) => "count jump: impossible encoder change (left wheel)",
+                (false, true) => "count jump: impossible encoder change (right wheel)",
+                _ => "count jump: impossible encoder change",
+            }
+        } else {
+            "fault"
+        })
     }
 
     /// Sets or clears the bits of `mask`.
@@ -253,7 +310,8 @@ pub struct Params {
     pub control_rate_hz: u16,
     /// Wheel acceleration limit, m/s^2 (also the watchdog's ramp-down rate).
     pub max_accel_m_s2: f32,
-    /// Largest duty the speed loop may command, 0..=1.
+    /// Largest duty the speed loop may command, 0..=1 (default 0.8: a runaway held at the
+    /// limit is not full power, and the MBot's top speed at 0.8 is well above the host's).
     pub max_duty: f32,
     /// Gyrodometry: trust the gyro when it and the wheels disagree on yaw rate by more, rad/s.
     /// Zero disables gyro fusion.
@@ -287,7 +345,7 @@ impl Default for Params {
             telemetry_rate_hz: 100,
             control_rate_hz: 500,
             max_accel_m_s2: 2.0,
-            max_duty: 1.0,
+            max_duty: 0.8,
             gyro_threshold_rad_s: 0.1,
         }
     }

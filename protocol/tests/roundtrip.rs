@@ -113,7 +113,7 @@ fn mcu_msg(r: &mut Rng) -> McuMsg {
 }
 
 fn host_msg(r: &mut Rng) -> HostMsg {
-    match r.below(11) {
+    match r.below(12) {
         0 => HostMsg::Hello(HostHello {
             protocol_version: r.u64() as u16,
             schema_hash: r.u64(),
@@ -136,6 +136,7 @@ fn host_msg(r: &mut Rng) -> HostMsg {
         7 => HostMsg::ResetOdometry(pose(r)),
         8 => HostMsg::StartCalibration,
         9 => HostMsg::Heartbeat,
+        10 => HostMsg::ClearFault,
         _ => HostMsg::TimeSync(TimeSync {
             host_time_us: r.u64(),
         }),

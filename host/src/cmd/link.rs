@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -18,8 +19,10 @@ use super::num;
 pub enum LinkCmd {
     /// Connect, listen for a while and print the link's statistics.
     Stats(StatsArgs),
-    /// Drive with a constant twist for a while, then stop.
+    /// Drive with a constant twist for a while, then stop (also on SIGINT, SIGTERM, SIGHUP).
     Drive(DriveArgs),
+    /// Clear a latched fault (a stalled, reversed or jumping encoder) after fixing its cause.
+    ClearFault(PortArgs),
 }
 
 #[derive(Args)]
@@ -69,10 +72,11 @@ pub fn run(cmd: LinkCmd) -> Result<ExitCode> {
     match cmd {
         LinkCmd::Stats(a) => stats(a),
         LinkCmd::Drive(a) => drive(a),
+        LinkCmd::ClearFault(p) => clear_fault(p),
     }
 }
 
-fn connect(p: &PortArgs, limits: CommandLimits) -> Result<Link> {
+fn connect(p: &PortArgs, limits: CommandLimits, cancel: &AtomicBool) -> Result<Link> {
     let opener = SerialOpener {
         path: p.port.clone(),
         baud: p.baud,
@@ -82,13 +86,13 @@ fn connect(p: &PortArgs, limits: CommandLimits) -> Result<Link> {
         ..LinkConfig::default()
     };
     let link = Link::start(Box::new(opener), config, Arc::new(WallClock::new()));
-    link.wait_connected(Duration::from_secs(3))
+    link.wait_connected_unless(Duration::from_secs(3), cancel)
         .with_context(|| format!("connecting to {}", p.port.display()))?;
     Ok(link)
 }
 
 fn stats(a: StatsArgs) -> Result<ExitCode> {
-    let link = connect(&a.port, CommandLimits::default())?;
+    let link = connect(&a.port, CommandLimits::default(), &AtomicBool::new(false))?;
     std::thread::sleep(Duration::from_secs_f64(a.seconds));
     let st = link.stats();
     let state = link.state();
@@ -163,6 +167,11 @@ fn status_words(s: botlab_protocol::Status) -> String {
         (S::MOTORS_ENABLED, "motors on"),
         (S::CALIBRATING, "calibrating"),
         (S::FAULT, "FAULT"),
+        (S::FAULT_STALL, "stall"),
+        (S::FAULT_REVERSED, "reversed"),
+        (S::FAULT_COUNT_JUMP, "count jump"),
+        (S::FAULT_LEFT, "left wheel"),
+        (S::FAULT_RIGHT, "right wheel"),
         (S::OPEN_LOOP, "open loop"),
         (S::IMU_MISSING, "no IMU"),
         (S::UNCALIBRATED, "uncalibrated: run calibration"),
@@ -196,24 +205,46 @@ fn drive(a: DriveArgs) -> Result<ExitCode> {
             a.v, a.omega, a.max_v, a.max_omega, t.v_m_s, t.omega_rad_s
         );
     }
-    let link = connect(&a.port, limits)?;
+    // Before the robot moves: a signal from here on ends the drive with a Stop.
+    let term = botlab::signals::termination_flag().context("installing signal handlers")?;
+    let link = connect(&a.port, limits, &term)?;
     let nacks = link.stats().nacks;
     let start = Instant::now();
-    while start.elapsed().as_secs_f64() < a.seconds {
+    while start.elapsed().as_secs_f64() < a.seconds && !term.load(Ordering::Relaxed) {
         link.send(limited.msg.clone())?;
         std::thread::sleep(Duration::from_millis(20));
         if link.stats().nacks > nacks {
             break;
         }
     }
-    link.send(HostMsg::Stop)?;
-    std::thread::sleep(Duration::from_millis(50));
+    let stopped = link.stop_acked(Duration::from_millis(500));
+    if term.load(Ordering::Relaxed) {
+        eprintln!(
+            "botlab: stopped by a signal after {:.2} s; {}",
+            start.elapsed().as_secs_f64(),
+            if stopped {
+                "the motor controller acknowledged Stop"
+            } else {
+                "Stop was not acknowledged: the MCU's command watchdog stops the wheels"
+            }
+        );
+        return Ok(ExitCode::from(130));
+    }
     if link.stats().nacks > nacks {
         let reason = link
             .last_nack()
             .map_or_else(|| "no reason".into(), |n| format!("{:?}", n.reason));
+        let fault = link
+            .telemetry()
+            .and_then(|t| t.telemetry.status.fault_reason())
+            .map_or_else(String::new, |f| {
+                format!(
+                    "; fault latched: {f} (fix it, then `botlab link clear-fault --port {}`)",
+                    a.port.port.display()
+                )
+            });
         anyhow::bail!(
-            "{}: the motor controller refused the command ({reason}); sent Stop",
+            "{}: the motor controller refused the command ({reason}); sent Stop{fault}",
             a.port.port.display()
         );
     }
@@ -223,6 +254,25 @@ fn drive(a: DriveArgs) -> Result<ExitCode> {
             "odometry x {:+.3} m, y {:+.3} m, heading {:+.3} rad",
             p.x_m, p.y_m, p.theta_rad
         );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn clear_fault(p: PortArgs) -> Result<ExitCode> {
+    let link = connect(&p, CommandLimits::default(), &AtomicBool::new(false))?;
+    let before = link.telemetry().map(|t| t.telemetry.status);
+    link.send(HostMsg::ClearFault)?;
+    // Telemetry comes at 100 Hz by default: a few samples after the command show the result.
+    std::thread::sleep(Duration::from_millis(100));
+    let after = link.telemetry().map(|t| t.telemetry.status);
+    match (before.and_then(|s| s.fault_reason()), after) {
+        (_, Some(s)) if s.contains(botlab_protocol::Status::FAULT) => anyhow::bail!(
+            "{}: the fault is still latched ({})",
+            p.port.display(),
+            s.fault_reason().unwrap_or("fault")
+        ),
+        (Some(was), _) => println!("{}: cleared the fault ({was})", p.port.display()),
+        (None, _) => println!("{}: no fault was latched", p.port.display()),
     }
     Ok(ExitCode::SUCCESS)
 }

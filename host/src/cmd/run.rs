@@ -373,11 +373,24 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     );
     let mut lidar = start_lidar(&c, clock.clone());
     let quiet = a.quiet || !std::io::stderr().is_terminal();
-    if let Err(e) = link.wait_connected(Duration::from_secs(5)) {
-        eprintln!("botlab: warning: {e:#}; the robot waits for it");
+    // Every wait gives up at a signal: the unit's stop timeout is shorter than the waits.
+    let signalled = || term.load(Ordering::Relaxed);
+    if let Err(e) = link.wait_connected_unless(Duration::from_secs(5), &term) {
+        if !signalled() {
+            eprintln!("botlab: warning: {e:#}; the robot waits for it");
+        }
     }
-    if let Err(e) = lidar.wait_scanning(Duration::from_secs(5)) {
-        eprintln!("botlab: warning: {e}; the robot waits for it");
+    if !signalled() {
+        if let Err(e) = lidar.wait_scanning_unless(Duration::from_secs(5), &term) {
+            if !signalled() {
+                eprintln!("botlab: warning: {e}; the robot waits for it");
+            }
+        }
+    }
+    if signalled() {
+        // Nothing moved yet; dropping the link sends Stop all the same if it connected.
+        eprintln!("botlab: stopped by a signal while waiting for the devices");
+        return Ok(ExitCode::from(130));
     }
     let mut mcu = LinkMcu::new(link, c.mcu.port.display().to_string());
     let mut arm = match (&c.arm, c.servo_map()) {

@@ -342,11 +342,24 @@ impl Rplidar {
 
     /// Waits (wall clock) until points come, or fails with the reason.
     pub fn wait_scanning(&self, timeout: Duration) -> Result<(), String> {
+        self.wait_scanning_unless(timeout, &std::sync::atomic::AtomicBool::new(false))
+    }
+
+    /// As [`Rplidar::wait_scanning`], but gives up within 10 ms of `cancel` being set (a
+    /// termination flag).
+    pub fn wait_scanning_unless(
+        &self,
+        timeout: Duration,
+        cancel: &std::sync::atomic::AtomicBool,
+    ) -> Result<(), String> {
         let start = Instant::now();
         loop {
             match self.state() {
                 LidarState::Scanning => return Ok(()),
                 LidarState::Failed(m) => return Err(m),
+                _ if cancel.load(std::sync::atomic::Ordering::Relaxed) => {
+                    return Err(format!("{}: gave up waiting: asked to stop", self.name))
+                }
                 s if start.elapsed() >= timeout => {
                     let why = self.last_error().unwrap_or_else(|| format!("still {s:?}"));
                     return Err(format!("{}: no scan in {timeout:?}: {why}", self.name));

@@ -165,6 +165,9 @@ pub enum LinkError {
         /// Where the link got to.
         state: String,
     },
+    /// The wait was given up (a signal asked the program to end).
+    #[error("gave up waiting for the MCU on {0}: asked to stop")]
+    Cancelled(String),
 }
 
 #[derive(Debug)]
@@ -335,11 +338,24 @@ impl Link {
 
     /// Waits (wall clock) until connected; a refusal is an error at once.
     pub fn wait_connected(&self, timeout: Duration) -> Result<(), LinkError> {
+        self.wait_connected_unless(timeout, &AtomicBool::new(false))
+    }
+
+    /// As [`Link::wait_connected`], but gives up within 2 ms of `cancel` being set (a
+    /// termination flag): nothing waits past a signal.
+    pub fn wait_connected_unless(
+        &self,
+        timeout: Duration,
+        cancel: &AtomicBool,
+    ) -> Result<(), LinkError> {
         let start = Instant::now();
         loop {
             match self.state() {
                 LinkState::Connected { .. } => return Ok(()),
                 LinkState::Refused(m) => return Err(LinkError::Refused(m)),
+                _ if cancel.load(Ordering::Relaxed) => {
+                    return Err(LinkError::Cancelled(self.port_name.clone()))
+                }
                 s if start.elapsed() >= timeout => {
                     let state = match (s, self.inner.lock().last_open_error.clone()) {
                         (LinkState::Connecting, Some(e)) => format!("cannot open it: {e}"),

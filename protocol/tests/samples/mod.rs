@@ -81,6 +81,7 @@ pub fn host() -> Vec<(&'static str, HostMsg)> {
                 host_time_us: 1_700_000_000_000_000,
             }),
         ),
+        ("ClearFault", HostMsg::ClearFault),
     ]
 }
 

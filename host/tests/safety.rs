@@ -1,0 +1,123 @@
+//! Safety under faults, as separate processes: every command that moves the robot stops it on
+//! every catchable signal, and no wait outlives a signal (issue "Safe under faults, round
+//! two").
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn botlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_botlab"))
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("botlab-safety-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn kill(c: &Child, signal: &str) {
+    let ok = Command::new("kill")
+        .args([format!("-{signal}"), c.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+/// Waits for `c` to end, at most `limit`; returns its status and how long it took.
+fn wait(c: &mut Child, limit: Duration) -> (std::process::ExitStatus, Duration) {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = c.try_wait().unwrap() {
+            return (s, start.elapsed());
+        }
+        if start.elapsed() > limit {
+            let _ = c.kill();
+            panic!("still running {limit:?} after the signal");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// `sim serve` with its motor controller behind `d/tty`.
+fn serve(d: &Path) -> Child {
+    let c = botlab()
+        .args(["sim", "serve", "--world", "arena", "--tty"])
+        .arg(d.join("tty"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !d.join("tty").exists() {
+        assert!(start.elapsed() < Duration::from_secs(20), "no device");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    c
+}
+
+#[test]
+fn link_drive_sends_stop_on_sigterm_sigint_and_sighup() {
+    let d = dir("drive");
+    let mut sim = serve(&d);
+    for signal in ["TERM", "INT", "HUP", "QUIT"] {
+        let mut drive = botlab()
+            .args(["link", "drive", "--v", "0.3", "--seconds", "60", "--port"])
+            .arg(d.join("tty"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Connected and driving by then.
+        std::thread::sleep(Duration::from_millis(1500));
+        kill(&drive, signal);
+        let (status, took) = wait(&mut drive, Duration::from_secs(3));
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut drive.stderr.take().unwrap(), &mut err).unwrap();
+        assert_eq!(status.code(), Some(130), "SIG{signal}: {status:?} {err}");
+        assert!(
+            err.contains("the motor controller acknowledged Stop"),
+            "SIG{signal}: {err}"
+        );
+        assert!(took < Duration::from_secs(1), "SIG{signal}: {took:?}");
+    }
+    let _ = sim.kill();
+    let _ = sim.wait();
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn run_exits_within_a_second_of_sigterm_while_waiting_for_missing_devices() {
+    let d = dir("waits");
+    let config = d.join("botlab.toml");
+    std::fs::write(
+        &config,
+        "[mcu]\nport = \"no-such-tty\"\n[lidar]\nport = \"no-such-lidar\"\n[task]\nkind = \"explore\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n",
+    )
+    .unwrap();
+    // At 0.5 s the link waits; at 5.5 s the lidar does (each waits 5 s).
+    for at_ms in [500, 5500] {
+        let mut run = botlab()
+            .arg("run")
+            .arg("--config")
+            .arg(&config)
+            .arg("--quiet")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(at_ms));
+        kill(&run, "TERM");
+        let (status, took) = wait(&mut run, Duration::from_secs(15));
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut run.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(
+            took < Duration::from_secs(1),
+            "at {at_ms} ms: {took:?} {err}"
+        );
+        assert!(!status.success(), "{status:?}");
+        assert!(err.contains("stopped by a signal"), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
