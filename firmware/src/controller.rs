@@ -472,8 +472,8 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.imu = imu;
         self.battery_mv = battery_mv;
         let w = &mut self.odo_acc;
-        for i in 0..2 {
-            w.ticks[i] = w.ticks[i].wrapping_add(delta[i]);
+        for (t, d) in w.ticks.iter_mut().zip(delta) {
+            *t = t.wrapping_add(d);
         }
         match imu {
             Some(s) if w.gyro_ok => w.gyro_sum += s.gyro_z_rad_s,

@@ -128,6 +128,90 @@ impl Devices {
         Ok((dev, [left, right]))
     }
 
+    /// Opens every device `c` names as `check` does: nothing is written (no export, no
+    /// duty, no line driven, no counter enabled). Returns what was opened, in words; an
+    /// error names the first device that could not be opened, or each attribute that is a
+    /// plain file rather than on sysfs.
+    pub fn probe(c: &BoardConfig) -> anyhow::Result<Vec<String>> {
+        let mut seen = Vec::new();
+        let mut plain = Vec::new();
+        let mut attr = |path: &Path, write: bool, what: &str| -> anyhow::Result<()> {
+            let a = if write {
+                Attr::open_write(path)
+            } else {
+                Attr::open_read(path)
+            }
+            .with_context(|| format!("opening {what}"))?;
+            if a.is_plain() {
+                plain.push(path.display().to_string());
+            }
+            Ok(())
+        };
+        drop(
+            open_serial(&c.link.port, c.link.baud, Duration::ZERO)
+                .with_context(|| format!("opening the link's UART {}", c.link.port.display()))?,
+        );
+        seen.push(format!(
+            "link {} at {} baud",
+            c.link.port.display(),
+            c.link.baud
+        ));
+        for (side, m) in [("left", &c.motors.left), ("right", &c.motors.right)] {
+            let dir = m.pwm.chip.join(format!("pwm{}", m.pwm.channel));
+            let what = format!("the {side} motor's PWM");
+            if dir.exists() {
+                for f in ["enable", "duty_cycle", "period"] {
+                    attr(&dir.join(f), true, &what)?;
+                }
+                seen.push(format!("{what} {}", dir.display()));
+            } else {
+                attr(&m.pwm.chip.join("export"), true, &what)?;
+                seen.push(format!("{what} {} (exported at run)", dir.display()));
+            }
+            let mut pins = vec![("in1", &m.in1)];
+            pins.extend(m.in2.as_ref().map(|g| ("in2", g)));
+            for (key, g) in pins {
+                probe_pin(g, &mut attr, &format!("the {side} motor's {key}"))?;
+            }
+        }
+        if let Some(g) = &c.motors.standby {
+            probe_pin(g, &mut attr, "the standby pin")?;
+        }
+        for (side, dir) in [("left", &c.encoders.left), ("right", &c.encoders.right)] {
+            let what = format!("the {side} encoder");
+            let count = dir.join("count0").join("count");
+            let position = dir.join("position");
+            if count.exists() {
+                attr(&count, false, &what)?;
+            } else if position.exists() {
+                attr(&position, false, &what)?;
+            } else {
+                anyhow::bail!(
+                    "opening {what}: {}: neither count0/count (counter subsystem) nor position \
+                     (TI eQEP driver) is there",
+                    dir.display()
+                );
+            }
+            seen.push(format!("{what} {}", dir.display()));
+        }
+        if let Some(i) = &c.imu {
+            I2cdev::new(&i.bus)
+                .with_context(|| format!("opening the IMU's bus {}", i.bus.display()))?;
+            seen.push(format!("the IMU's bus {}", i.bus.display()));
+        }
+        if let Some(b) = &c.battery {
+            attr(&b.raw, false, "the battery ADC")?;
+            seen.push(format!("the battery ADC {}", b.raw.display()));
+        }
+        if !plain.is_empty() {
+            bail!(
+                "not on sysfs (plain files, not device attributes; nothing was written): {}",
+                plain.join(", ")
+            );
+        }
+        Ok(seen)
+    }
+
     fn outputs(&mut self, on: bool) {
         // Off: PWM first, then standby; on: the reverse.
         if on {
@@ -143,6 +227,32 @@ impl Devices {
                 s.set(false);
             }
         }
+    }
+}
+
+/// Opens a GPIO line as `check` does: the chip's line looked up, not requested; a sysfs
+/// line's files opened, not written.
+fn probe_pin(
+    g: &GpioConfig,
+    attr: &mut impl FnMut(&Path, bool, &str) -> anyhow::Result<()>,
+    what: &str,
+) -> anyhow::Result<()> {
+    match (&g.chip, g.line, &g.sysfs) {
+        (Some(chip), Some(line), _) => {
+            let mut c = linux_embedded_hal::gpio_cdev::Chip::new(chip)
+                .with_context(|| format!("opening {what}: {}", chip.display()))?;
+            c.get_line(line)
+                .with_context(|| format!("opening {what}: {} line {line}", chip.display()))?;
+            Ok(())
+        }
+        (_, _, Some(dir)) => {
+            let direction = dir.join("direction");
+            if direction.exists() {
+                attr(&direction, true, what)?;
+            }
+            attr(&dir.join("value"), true, what)
+        }
+        _ => bail!("{what}: a GPIO needs chip and line, or sysfs"),
     }
 }
 
@@ -200,6 +310,37 @@ impl std::fmt::Display for Summary {
             self.baud,
             self.dropped_frames
         )
+    }
+}
+
+/// A note repeated every period while its cause lasts, printed once and then at most every
+/// 10 s, with how many times it came in between.
+#[derive(Default)]
+struct RateLimited {
+    last_print_ns: Option<u64>,
+    repeats: u64,
+}
+
+impl RateLimited {
+    const EVERY_NS: u64 = 10_000_000_000;
+
+    fn note(&mut self, now_ns: u64, what: &str) {
+        match self.last_print_ns {
+            Some(t) if now_ns.saturating_sub(t) < Self::EVERY_NS => self.repeats += 1,
+            _ => {
+                if self.repeats > 0 {
+                    eprintln!("note: {what} (and {} more times)", self.repeats);
+                } else {
+                    eprintln!("note: {what}");
+                }
+                self.last_print_ns = Some(now_ns);
+                self.repeats = 0;
+            }
+        }
+    }
+
+    fn clear(&mut self) {
+        *self = Self::default();
     }
 }
 
@@ -342,6 +483,8 @@ pub fn run(
     let mut battery_mv: u16 = 0;
     let mut outputs_on = false;
     let mut fault: Option<String> = None;
+    let mut store_failures = RateLimited::default();
+    let mut last_fault = None;
 
     let start_ns = rt::now_ns();
     let cpu0 = rt::cpu_ns();
@@ -423,9 +566,19 @@ pub fn run(
         }
         tx_bytes += uart.flush() as u64;
         if let Some(s) = &mut store {
-            if let Err(e) = controller.persist(s) {
-                eprintln!("note: storing the parameters: {e}");
+            match controller.persist(s) {
+                // Retried every period until it works: said once, then every 10 s at most.
+                Err(e) => store_failures.note(now, &format!("storing the parameters: {e}")),
+                Ok(_) => store_failures.clear(),
             }
+        }
+        let faulted = controller.fault();
+        if faulted != last_fault {
+            match faulted.map(|_| controller.status().fault_reason()) {
+                Some(Some(why)) => eprintln!("fault: {why}: outputs off until the host clears it"),
+                _ => eprintln!("fault cleared by the host"),
+            }
+            last_fault = faulted;
         }
         if let Some(f) = fault.take().or_else(crate::fault::take) {
             fault = Some(f);

@@ -213,23 +213,77 @@ pub struct BatteryConfig {
 }
 
 impl BoardConfig {
-    /// Reads and checks `path`.
+    /// Reads and checks `path`: a regular file of at most 1 MiB (counted as read, whatever
+    /// the file claims), whose devices are each named once however their paths are spelt.
     pub fn read(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let whole = |what: String| ConfigError {
-            file: file.clone(),
-            line: 0,
-            what,
+        let text = read_capped(path)?;
+        let c = Self::parse(&text, &file)?;
+        c.check_distinct(&text, &file)?;
+        Ok(c)
+    }
+
+    /// Refuses one device reached by two roles: both wheels on one counter, a GPIO line
+    /// used twice (`in1` equal to `in2`), one PWM channel named by two paths. Paths are
+    /// resolved first (symlinks, `..`), where they exist.
+    fn check_distinct(&self, text: &str, file: &str) -> Result<(), ConfigError> {
+        let err = |section: &str, key: &str, what: String| ConfigError {
+            file: file.to_string(),
+            line: line_of(text, section, key),
+            what: cut(&format!("{key}: {what}")),
         };
-        let meta = std::fs::metadata(path).map_err(|e| whole(e.to_string()))?;
-        if meta.len() > MAX_FILE_BYTES {
-            return Err(whole(format!(
-                "{} bytes is more than a configuration ({MAX_FILE_BYTES} bytes at most)",
-                meta.len()
-            )));
+        let real = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        if real(&self.encoders.left) == real(&self.encoders.right) {
+            return Err(err(
+                "encoders",
+                "right",
+                format!(
+                    "{} is also the left encoder: both wheels on one counter",
+                    self.encoders.right.display()
+                ),
+            ));
         }
-        let text = std::fs::read_to_string(path).map_err(|e| whole(e.to_string()))?;
-        Self::parse(&text, &file)
+        let pwm = |m: &MotorConfig| (real(&m.pwm.chip), m.pwm.channel);
+        if pwm(&self.motors.left) == pwm(&self.motors.right) {
+            return Err(err(
+                "motors.right",
+                "pwm",
+                "the left motor's PWM channel too (the same chip and channel)".into(),
+            ));
+        }
+        let gpio = |g: &GpioConfig| match (&g.chip, g.line, &g.sysfs) {
+            (Some(c), Some(l), _) => format!("{} line {l}", real(c).display()),
+            (_, _, Some(d)) => real(d).display().to_string(),
+            _ => String::new(),
+        };
+        let mut seen: Vec<(String, &str, &str)> = Vec::new();
+        let mut lines = vec![
+            ("motors.left", "in1", &self.motors.left.in1),
+            ("motors.right", "in1", &self.motors.right.in1),
+        ];
+        for (section, m) in [
+            ("motors.left", &self.motors.left),
+            ("motors.right", &self.motors.right),
+        ] {
+            if let Some(g) = &m.in2 {
+                lines.push((section, "in2", g));
+            }
+        }
+        if let Some(g) = &self.motors.standby {
+            lines.push(("motors", "standby", g));
+        }
+        for (section, key, g) in lines {
+            let name = gpio(g);
+            if let Some((_, s2, k2)) = seen.iter().find(|(n, _, _)| *n == name) {
+                return Err(err(
+                    section,
+                    key,
+                    format!("{name} is also [{s2}] {k2}: one line cannot be two pins"),
+                ));
+            }
+            seen.push((name, section, key));
+        }
+        Ok(())
     }
 
     /// Parses and checks `text`, named `file` in errors.
@@ -241,13 +295,24 @@ impl BoardConfig {
             ConfigError {
                 file: file.to_string(),
                 line,
-                what: e.message().trim().to_string(),
+                what: cut(e.message().trim()),
             }
         })?;
-        let err = |key: &str, what: String| ConfigError {
+        // The section a key is in gives its line: `in2` is in both motors' sections.
+        let err_in = |section: &str, key: &str, what: String| ConfigError {
             file: file.to_string(),
-            line: line_of(text, key),
-            what: format!("{key}: {what}"),
+            line: line_of(text, section, key),
+            what: cut(&format!("{key}: {what}")),
+        };
+        let err = |key: &str, what: String| {
+            let section = match key {
+                "baud" => "link",
+                "realtime_priority" => "control",
+                "address" => "imu",
+                "mv_per_count" => "battery",
+                _ => "motors",
+            };
+            err_in(section, key, what)
         };
         if !(1_200..=4_000_000).contains(&c.link.baud) {
             return Err(err("baud", format!("{} is not a baud rate", c.link.baud)));
@@ -265,30 +330,43 @@ impl BoardConfig {
                 format!("{hz} is not in 100..=1000000"),
             ));
         }
-        let mut gpios = vec![("in1", &c.motors.left.in1), ("in1", &c.motors.right.in1)];
-        for m in [&c.motors.left, &c.motors.right] {
+        let mut gpios = vec![
+            ("motors.left", "in1", &c.motors.left.in1),
+            ("motors.right", "in1", &c.motors.right.in1),
+        ];
+        for (section, m) in [
+            ("motors.left", &c.motors.left),
+            ("motors.right", &c.motors.right),
+        ] {
             match (c.motors.driver, &m.in2) {
                 (Driver::In1In2, None) => {
                     return Err(err(
                         "driver",
-                        "`in1-in2` needs in1 and in2 on each motor".into(),
+                        format!(
+                            "`in1-in2` needs in1 and in2 on each motor ([{section}] has no in2)"
+                        ),
                     ))
                 }
                 (Driver::PwmDir, Some(_)) => {
-                    return Err(err("in2", "a `pwm-dir` driver has no in2".into()))
+                    return Err(err_in(
+                        section,
+                        "in2",
+                        "a `pwm-dir` driver has no in2".into(),
+                    ))
                 }
-                (_, Some(g)) => gpios.push(("in2", g)),
+                (_, Some(g)) => gpios.push((section, "in2", g)),
                 _ => {}
             }
         }
         if let Some(s) = &c.motors.standby {
-            gpios.push(("standby", s));
+            gpios.push(("motors", "standby", s));
         }
-        for (key, g) in gpios {
+        for (section, key, g) in gpios {
             match (&g.chip, g.line, &g.sysfs) {
                 (Some(_), Some(_), None) | (None, None, Some(_)) => {}
                 _ => {
-                    return Err(err(
+                    return Err(err_in(
+                        section,
                         key,
                         "give either chip and line (GPIO character device) or sysfs".into(),
                     ))
@@ -296,7 +374,11 @@ impl BoardConfig {
             }
         }
         if c.motors.left.pwm == c.motors.right.pwm {
-            return Err(err("pwm", "left and right use the same PWM channel".into()));
+            return Err(err_in(
+                "motors.right",
+                "pwm",
+                "left and right use the same PWM channel".into(),
+            ));
         }
         if let Some(imu) = &c.imu {
             if !(0x08..=0x77).contains(&imu.address) {
@@ -323,15 +405,161 @@ impl BoardConfig {
     }
 }
 
-/// The line where `key` is set (0 if nowhere).
-fn line_of(text: &str, key: &str) -> usize {
-    text.lines()
-        .position(|l| {
-            let l = l.trim_start();
-            l.strip_prefix(key)
-                .is_some_and(|r| r.trim_start().starts_with('='))
-        })
-        .map_or(0, |i| i + 1)
+/// What `off` needs of a configuration: the PWM channels and the standby line, read
+/// leniently (a typo elsewhere, an unknown key or a value out of range does not stop the
+/// motors being turned off).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Outputs {
+    /// Each motor's PWM channel that the file names: chip directory and channel.
+    pub pwm: Vec<(PathBuf, u32)>,
+    /// The driver's standby line, if the file names one.
+    pub standby: Option<GpioConfig>,
+    /// What could not be read, in words (for a note).
+    pub skipped: Vec<String>,
+}
+
+impl Outputs {
+    /// Reads the outputs of `path`; a line TOML cannot parse is left out (and noted), up to
+    /// 100 of them.
+    pub fn read(path: &Path) -> Result<Self, ConfigError> {
+        let mut text = read_capped(path)?;
+        let mut out = Outputs::default();
+        let mut table = None;
+        for _ in 0..100 {
+            match text.parse::<toml::Table>() {
+                Ok(t) => {
+                    table = Some(t);
+                    break;
+                }
+                Err(e) => {
+                    let at = e.span().map_or(0, |s| s.start.min(text.len()));
+                    let line = text[..at].matches('\n').count();
+                    out.skipped
+                        .push(format!("line {}: {}", line + 1, cut(e.message().trim())));
+                    // Blank the line (keeping the numbering) and try again.
+                    let mut lines: Vec<&str> = text.lines().collect();
+                    if line >= lines.len() {
+                        break;
+                    }
+                    lines[line] = "";
+                    text = lines.join("\n");
+                }
+            }
+        }
+        let Some(table) = table else {
+            return Ok(out);
+        };
+        let motors = table.get("motors").and_then(|m| m.as_table());
+        for side in ["left", "right"] {
+            let pwm = motors.and_then(|m| m.get(side)).and_then(|m| m.get("pwm"));
+            let chip = pwm.and_then(|p| p.get("chip")).and_then(|c| c.as_str());
+            let channel = pwm
+                .and_then(|p| p.get("channel"))
+                .and_then(|c| c.as_integer())
+                .and_then(|c| u32::try_from(c).ok());
+            match (chip, channel) {
+                (Some(chip), Some(channel)) => out.pwm.push((PathBuf::from(chip), channel)),
+                _ => out
+                    .skipped
+                    .push(format!("[motors.{side}] pwm: no chip and channel")),
+            }
+        }
+        if let Some(g) = motors.and_then(|m| m.get("standby")) {
+            let path = |k: &str| g.get(k).and_then(|v| v.as_str()).map(PathBuf::from);
+            out.standby = Some(GpioConfig {
+                chip: path("chip"),
+                line: g
+                    .get("line")
+                    .and_then(|l| l.as_integer())
+                    .and_then(|l| u32::try_from(l).ok()),
+                sysfs: path("sysfs"),
+            });
+        }
+        Ok(out)
+    }
+}
+
+/// Reads `path` as text: a regular file (not a FIFO, a device or a directory) of at most
+/// [`MAX_FILE_BYTES`], counted as it is read.
+pub fn read_capped(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let file = path.display().to_string();
+    let whole = |what: String| ConfigError {
+        file: file.clone(),
+        line: 0,
+        what,
+    };
+    // Opened without blocking, so that a FIFO with no writer does not hang the open.
+    let f = {
+        use std::os::unix::fs::OpenOptionsExt;
+        std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(path)
+            .map_err(|e| whole(e.to_string()))?
+    };
+    let meta = f.metadata().map_err(|e| whole(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(whole(
+            "not a regular file (a configuration is a text file)".into(),
+        ));
+    }
+    let mut bytes = Vec::new();
+    f.take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| whole(e.to_string()))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(whole(format!(
+            "more than {MAX_FILE_BYTES} bytes: not a configuration"
+        )));
+    }
+    String::from_utf8(bytes).map_err(|e| whole(format!("not UTF-8 text ({e})")))
+}
+
+/// `what` cut to a few hundred bytes (a value can be megabytes long).
+pub fn cut(what: &str) -> String {
+    const MAX: usize = 300;
+    if what.len() <= MAX {
+        return what.to_string();
+    }
+    let mut end = MAX;
+    while !what.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes in all)", &what[..end], what.len())
+}
+
+/// The line where `key` is set in table `section` (`motors.left`; a key in an inline table
+/// of the section counts), or 0 if nowhere.
+fn line_of(text: &str, section: &str, key: &str) -> usize {
+    let mut current = String::new();
+    for (i, l) in text.lines().enumerate() {
+        let l = l.trim_start();
+        if let Some(h) = l.strip_prefix('[') {
+            current = h
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+            continue;
+        }
+        let sets = l
+            .strip_prefix(key)
+            .is_some_and(|r| r.trim_start().starts_with('='));
+        // A dotted key (`left.in1 = ...` under [motors]) or a key in the section itself.
+        let dotted = l.split('=').next().is_some_and(|k| {
+            let k = k.trim();
+            k.ends_with(&format!(".{key}"))
+                && format!("{current}.{}", &k[..k.len() - key.len() - 1]).trim_start_matches('.')
+                    == section
+        });
+        if (sets && current == section) || dotted {
+            return i + 1;
+        }
+    }
+    0
 }
 
 #[cfg(test)]
@@ -348,6 +576,71 @@ mod tests {
         assert_eq!(c.link.baud, 921_600);
         assert_eq!(c.motors.driver, Driver::In1In2);
         assert!(c.imu.is_some());
+    }
+
+    #[test]
+    fn a_key_in_two_sections_is_reported_at_its_own_section() {
+        // The right motor's in2 is wrong; the left's comes first in the file.
+        let bad = "in2 = { chip = \"/dev/gpiochip2\", line = 17, sysfs = \"/x\" }";
+        let text = shipped().replace("in2 = { chip = \"/dev/gpiochip2\", line = 17 }", bad);
+        let e = BoardConfig::parse(&text, "b.toml").unwrap_err();
+        assert!(e.what.starts_with("in2:"), "{e}");
+        assert_eq!(text.lines().nth(e.line - 1).unwrap().trim(), bad, "{e}");
+        // The same PWM channel on both: reported at the right motor's.
+        let text = shipped().replace("channel = 1", "channel = 0");
+        let e = BoardConfig::parse(&text, "b.toml").unwrap_err();
+        assert!(
+            text.lines()
+                .nth(e.line - 1)
+                .unwrap()
+                .contains("channel = 0")
+                && e.line
+                    > text
+                        .find("[motors.right]")
+                        .map_or(0, |i| text[..i].lines().count()),
+            "{e}"
+        );
+        assert_eq!(line_of("[a]\nk = 1\n[b]\nk = 2\n", "b", "k"), 4);
+        assert_eq!(line_of("[a]\nk = 1\n[b]\nk = 2\n", "a", "k"), 2);
+    }
+
+    #[test]
+    fn off_reads_the_outputs_through_typos_and_bad_values() {
+        let d = std::env::temp_dir().join(format!("botlab-bb-outputs-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("b.toml");
+        let text = shipped()
+            .replace("mv_per_count = 4.835", "mv_per_count = 0")
+            .replace("[link]\n", "[link]\nspeed = 3\nbroken = = =\n");
+        std::fs::write(&p, &text).unwrap();
+        assert!(BoardConfig::read(&p).is_err());
+        let o = Outputs::read(&p).unwrap();
+        assert_eq!(
+            o.pwm,
+            vec![
+                ("/sys/class/pwm/pwmchip3".into(), 0),
+                ("/sys/class/pwm/pwmchip3".into(), 1)
+            ]
+        );
+        assert_eq!(o.standby.unwrap().line, Some(20));
+        assert_eq!(o.skipped.len(), 1, "{:?}", o.skipped);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_config_that_is_not_a_regular_file_or_too_big_is_refused() {
+        for p in ["/dev/zero", "/dev/null", "/tmp"] {
+            let e = read_capped(Path::new(p)).unwrap_err();
+            assert!(e.what.contains("regular file"), "{p}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_long_bad_value_is_cut_in_the_error() {
+        let long = "x".repeat(100_000);
+        let text = shipped().replace("[link]\n", &format!("[link]\nspeed = \"{long}\"\n"));
+        let e = BoardConfig::parse(&text, "b.toml").unwrap_err();
+        assert!(e.to_string().len() < 500, "{} bytes", e.to_string().len());
     }
 
     #[test]

@@ -2,10 +2,12 @@
 //! `botlab-firmware` core, unchanged, as a Linux process. See README.md for the wiring, the
 //! pins and the service.
 //!
-//! Safety: the core's command watchdog brings the wheels to rest when the Pi goes quiet; the
-//! outputs stay off until the Pi has handshaken; SIGTERM, SIGINT and SIGHUP turn them off
-//! before the process exits, a panic turns the PWM off in its hook, and after any death the
-//! unit's `ExecStopPost` runs `botlab-mcu-beaglebone off`.
+//! Safety: the core's command watchdog brings the wheels to rest when the Pi goes quiet, and
+//! its fault detector cuts them when an encoder stalls, runs backwards or jumps; the outputs
+//! stay off until the Pi has handshaken; every catchable signal that would end the process
+//! turns them off before it exits, a panic turns the PWM off in its hook, and after any death
+//! the unit's `ExecStopPost` runs `botlab-mcu-beaglebone off`, which reads only the outputs
+//! from the configuration (a typo elsewhere does not stop it).
 
 mod board;
 mod config;
@@ -51,7 +53,7 @@ enum Command {
         #[arg(long, default_value = config::DEFAULT_PATH)]
         config: PathBuf,
     },
-    /// Reads the configuration and opens every device, outputs off, then exits.
+    /// Reads the configuration and opens every device without writing to any, then exits.
     Check {
         /// The board's configuration.
         #[arg(long, default_value = config::DEFAULT_PATH)]
@@ -78,10 +80,32 @@ fn main() -> ExitCode {
 
 /// Turns every PWM channel of `c` off; says which could not be.
 fn pwm_off(c: &BoardConfig) -> anyhow::Result<()> {
+    let channels: Vec<_> = c
+        .pwm_channels()
+        .iter()
+        .map(|p| (p.chip.clone(), p.channel))
+        .collect();
+    outputs_off(&channels, c.motors.standby.as_ref())
+}
+
+/// Disables each PWM channel, then drives the standby line low; says which could not be.
+fn outputs_off(
+    channels: &[(PathBuf, u32)],
+    standby: Option<&config::GpioConfig>,
+) -> anyhow::Result<()> {
     let mut failed = Vec::new();
-    for p in c.pwm_channels() {
-        if let Err(e) = sysfs::disable_pwm(&p.chip, p.channel) {
+    for (chip, channel) in channels {
+        if let Err(e) = sysfs::disable_pwm(chip, *channel) {
             failed.push(e.to_string());
+        }
+    }
+    if let Some(g) = standby {
+        // Opening a line drives it low.
+        if let Err(e) = gpio::BoardPin::open(g) {
+            failed.push(format!("the standby pin: {e}"));
+        }
+        if let Some(e) = fault::take() {
+            failed.push(format!("the standby pin: {e}"));
         }
     }
     if failed.is_empty() {
@@ -91,18 +115,45 @@ fn pwm_off(c: &BoardConfig) -> anyhow::Result<()> {
     }
 }
 
+/// The signals that end `run` with its outputs off: every one whose default action would
+/// end the process (SIGKILL cannot be caught: the unit's `ExecStopPost` runs `off` then;
+/// SIGPIPE is ignored by Rust's runtime).
+const STOP_SIGNALS: [i32; 9] = [
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGHUP,
+    signal_hook::consts::SIGQUIT,
+    signal_hook::consts::SIGUSR1,
+    signal_hook::consts::SIGUSR2,
+    signal_hook::consts::SIGALRM,
+    signal_hook::consts::SIGXCPU,
+    signal_hook::consts::SIGVTALRM,
+];
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Off { config } => {
-            let c = BoardConfig::read(&config)?;
-            pwm_off(&c)
+            // Only what turning the outputs off needs, leniently: a typo elsewhere in the
+            // file must not leave the motors running.
+            let o = config::Outputs::read(&config)?;
+            for s in &o.skipped {
+                eprintln!("note: {}: {s} (skipped)", config.display());
+            }
+            if o.pwm.is_empty() {
+                anyhow::bail!("{}: names no PWM channel to turn off", config.display());
+            }
+            outputs_off(&o.pwm, o.standby.as_ref())
         }
         Command::Check { config } => {
             let c = BoardConfig::read(&config)?;
-            let _devices = board::Devices::open(&c)?;
+            // Opened, never written: a check changes nothing on the board.
+            let seen = board::Devices::probe(&c)?;
+            for s in &seen {
+                println!("ok    {s}");
+            }
             println!(
-                "{}: every device opened; telemetry's longest frame is {} bytes, at most {} Hz \
-                 keeps it under half of {} baud",
+                "{}: every device opened (nothing written); telemetry's longest frame is {} \
+                 bytes, at most {} Hz keeps it under half of {} baud",
                 config.display(),
                 board::telemetry_frame_max(),
                 board::telemetry_rate_for(c.link.baud, 0.5),
@@ -120,11 +171,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 default_hook(info);
             }));
             let stop = Arc::new(AtomicBool::new(false));
-            for sig in [
-                signal_hook::consts::SIGTERM,
-                signal_hook::consts::SIGINT,
-                signal_hook::consts::SIGHUP,
-            ] {
+            for sig in STOP_SIGNALS {
                 signal_hook::flag::register(sig, Arc::clone(&stop))
                     .context("installing the signal handlers")?;
             }

@@ -63,6 +63,11 @@ impl Attr {
         &self.path
     }
 
+    /// Whether it is a plain file standing in for an attribute (not on sysfs).
+    pub fn is_plain(&self) -> bool {
+        self.plain
+    }
+
     /// Writes `value` (an attribute takes its whole value in one write).
     pub fn write(&mut self, value: &str) -> io::Result<()> {
         let n = self

@@ -40,6 +40,8 @@ fn outputs_stay_off_until_the_handshake_and_a_twist_reaches_the_pwm_files() {
         == "1"
         && tree.pwm(1, "enable") == "1"));
     assert_eq!(tree.read("gpio/stby/value"), "1");
+    // The wheels turn as driven (fixed counters would be a stalled encoder: a fault).
+    let wheels = tree.spin();
     // Forward on both wheels: IN1 high, IN2 low, a duty within the period.
     for _ in 0..10 {
         host.send(&HostMsg::Twist(Twist {
@@ -69,6 +71,11 @@ fn outputs_stay_off_until_the_handshake_and_a_twist_reaches_the_pwm_files() {
         tree.read("gpio/l1/value") == "0" && tree.read("gpio/l2/value") == "1" && forward("r")
     }));
 
+    assert!(!host
+        .telemetry(Duration::from_secs(2), |_| true)
+        .status
+        .contains(botlab_protocol::Status::FAULT));
+    drop(wheels);
     // SIGTERM: the process turns the outputs off itself and reports its loop.
     host.send(&HostMsg::Stop);
     // SAFETY: kill(2) on our own child's pid.

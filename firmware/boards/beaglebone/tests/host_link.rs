@@ -71,9 +71,13 @@ fn the_pis_link_handshakes_sets_20_hz_telemetry_and_drives() {
     let hz = f64::from(n) / t0.elapsed().as_secs_f64();
     assert!((17.0..=23.0).contains(&hz), "{hz} Hz");
 
-    // Ticks in the counters come back as the link's odometry.
-    tree.set_count(0, 4_294_967_000 + 200);
-    tree.set_count(1, 4_294_967_000 + 200);
+    // Ticks in the counters come back as the link's odometry: 200 in small steps (in one
+    // step they would be a count jump, a fault).
+    for k in 1..=50u64 {
+        tree.set_count(0, 4_294_967_000 + 4 * k);
+        tree.set_count(1, 4_294_967_000 + 4 * k);
+        std::thread::sleep(Duration::from_millis(5));
+    }
     assert!(eventually(Duration::from_secs(3), || {
         link.telemetry()
             .is_some_and(|s| s.telemetry.ticks == [200, 200])
@@ -83,7 +87,8 @@ fn the_pis_link_handshakes_sets_20_hz_telemetry_and_drives() {
         / Params::default().ticks_per_rev;
     assert!((x - want).abs() < 1e-3, "{x} vs {want}");
 
-    // A Twist through the link reaches the PWM files.
+    // A Twist through the link reaches the PWM files (and turns the wheels).
+    let _wheels = tree.spin();
     for _ in 0..10 {
         link.send(HostMsg::Twist(Twist {
             v_m_s: 0.3,

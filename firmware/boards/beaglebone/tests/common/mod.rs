@@ -104,6 +104,80 @@ impl Tree {
     }
 }
 
+/// The wheels of the fake board: a thread that turns each counter as its motor's PWM and
+/// inputs say (0.6 m/s at full duty, IN1 high and IN2 low forward), so that a drive is not
+/// taken for a stalled encoder. Stops when dropped.
+pub struct Wheels {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Tree {
+    pub fn spin(&self) -> Wheels {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let root = self.root.clone();
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let tree = Tree { root };
+            let read = |rel: &str| {
+                std::fs::read_to_string(tree.root.join(rel))
+                    .ok()
+                    .map(|s| s.trim().to_string())
+            };
+            let start: Vec<f64> = (0..2)
+                .map(|c| {
+                    read(&format!("counter{c}/count0/count"))
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(0.0)
+                })
+                .collect();
+            let mut pos = [0.0f64; 2];
+            let m_per_tick = 2.0 * std::f64::consts::PI * 0.042 / 979.62;
+            let mut last = Instant::now();
+            while !flag.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(2));
+                let dt = last.elapsed().as_secs_f64();
+                last = Instant::now();
+                for (i, side) in ["l", "r"].into_iter().enumerate() {
+                    let num = |rel: &str| read(rel).and_then(|v| v.parse::<f64>().ok());
+                    let on = read(&format!("pwmchip0/pwm{i}/enable")).as_deref() == Some("1");
+                    let duty = num(&format!("pwmchip0/pwm{i}/duty_cycle")).unwrap_or(0.0);
+                    let period = num(&format!("pwmchip0/pwm{i}/period")).unwrap_or(0.0);
+                    let dir = match (
+                        read(&format!("gpio/{side}1/value")).as_deref(),
+                        read(&format!("gpio/{side}2/value")).as_deref(),
+                    ) {
+                        (Some("1"), Some("0")) => 1.0,
+                        (Some("0"), Some("1")) => -1.0,
+                        _ => 0.0,
+                    };
+                    if on && period > 0.0 {
+                        pos[i] += dir * (duty / period).clamp(0.0, 1.0) * 0.6 * dt / m_per_tick;
+                    }
+                    let c = (start[i] + pos[i].floor()).rem_euclid(4_294_967_296.0) as u64;
+                    tree.set_count(i as u32, c);
+                }
+            }
+            // The tree is the test's: not removed here.
+            std::mem::forget(tree);
+        });
+        Wheels {
+            stop,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl Drop for Wheels {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 impl Drop for Tree {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.root);
