@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::lidar::{Model, ScanMode};
+use crate::map::limits::{cut, toml_line_of};
 
 /// Why a configuration could not be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -30,6 +31,36 @@ pub struct ConfigError {
     pub line: usize,
     /// What is wrong, with the key.
     pub what: String,
+}
+
+/// Fixed-length arrays read with their length checked: serde's own `[T; N]` takes the first
+/// N values of a longer array and drops the rest without a word.
+pub(crate) mod exact {
+    use serde::{Deserialize, Deserializer};
+
+    /// `[T; N]`, exactly N values.
+    pub fn array<'de, D, T, const N: usize>(d: D) -> Result<[T; N], D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de>,
+    {
+        let v = Vec::<T>::deserialize(d)?;
+        let n = v.len();
+        v.try_into()
+            .map_err(|_| serde::de::Error::custom(format!("expected {N} values, found {n}")))
+    }
+
+    /// `Option<[T; N]>`, exactly N values when present.
+    pub fn option<'de, D, T, const N: usize>(d: D) -> Result<Option<[T; N]>, D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de>,
+    {
+        #[derive(Deserialize)]
+        #[serde(bound = "T: Deserialize<'de>")]
+        struct Exact<T, const N: usize>(#[serde(deserialize_with = "array")] [T; N]);
+        Ok(Option::<Exact<T, N>>::deserialize(d)?.map(|e| e.0))
+    }
 }
 
 /// The motor controller.
@@ -61,7 +92,7 @@ pub struct LidarSection {
     /// `standard` or `express` (default: express where the model has it).
     pub mode: Option<String>,
     /// Where it sits: x m, y m, yaw rad of its forward, in the robot's frame.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::array")]
     pub mount: [f64; 3],
     /// Shorter readings are no return, m.
     #[serde(default = "default_min_range")]
@@ -135,8 +166,10 @@ pub struct TaskSection {
     /// `idle`, `explore`, `drive-square` or `goto`.
     pub kind: String,
     /// The goal of `goto`: x m, y m, theta rad, in the frame whose origin is the start.
+    #[serde(deserialize_with = "exact::option")]
     pub goal: Option<[f64; 3]>,
     /// The block tasks' drop zone: x m, y m, radius m, in the start's frame.
+    #[serde(deserialize_with = "exact::option")]
     pub drop_zone: Option<[f64; 3]>,
     /// How many blocks there are to deliver (the task ends when they are); unset: every
     /// block found.
@@ -167,13 +200,13 @@ pub struct ArmSection {
     #[serde(default = "default_servo")]
     pub servo: String,
     /// Servo ids: base, shoulder, elbow, wrist, gripper.
-    #[serde(default = "default_ids")]
+    #[serde(default = "default_ids", deserialize_with = "exact::array")]
     pub ids: [u8; 5],
     /// TABLE III: base to shoulder, upper arm, forearm, wrist to fingertips, m.
-    #[serde(default = "default_lengths")]
+    #[serde(default = "default_lengths", deserialize_with = "exact::array")]
     pub lengths_m: [f64; 4],
     /// The arm's base in the robot frame: x ahead of the axle, y left, z above the floor, m.
-    #[serde(default = "default_arm_mount")]
+    #[serde(default = "default_arm_mount", deserialize_with = "exact::array")]
     pub mount: [f64; 3],
     /// The gripper servo's open angle, rad.
     #[serde(default = "default_open")]
@@ -233,12 +266,13 @@ pub struct CameraSection {
     #[serde(default = "default_height")]
     pub height: u32,
     /// Focal lengths fx, fy, px (from a calibration).
-    #[serde(default = "default_focal")]
+    #[serde(default = "default_focal", deserialize_with = "exact::array")]
     pub focal_px: [f64; 2],
     /// The principal point, px (default: the image's centre).
+    #[serde(default, deserialize_with = "exact::option")]
     pub centre_px: Option<[f64; 2]>,
     /// The lens in the arm's frame, m (TABLE III: d_c2a = 0.023 m ahead).
-    #[serde(default = "default_lens")]
+    #[serde(default = "default_lens", deserialize_with = "exact::array")]
     pub offset_m: [f64; 3],
     /// How far the camera looks below the horizontal, rad.
     #[serde(default)]
@@ -364,7 +398,7 @@ impl RunConfig {
     /// Reads and checks `path`.
     pub fn read(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = crate::map::limits::read_text(path).map_err(|e| ConfigError {
+        let text = crate::map::limits::read_config(path).map_err(|e| ConfigError {
             file: file.clone(),
             line: 0,
             what: e.to_string(),
@@ -383,37 +417,47 @@ impl RunConfig {
                 .nth(line.saturating_sub(1))
                 .unwrap_or("")
                 .trim();
-            let what = e.message().trim().to_string();
+            let what = cut(e.message().trim());
             ConfigError {
                 file: file.to_string(),
                 line,
                 what: if shown.is_empty() {
                     what
                 } else {
-                    format!("`{shown}`: {what}")
+                    format!("`{}`: {what}", cut(shown))
                 },
             }
         })?;
-        let err = |key: &str, what: String| {
-            let line = line_of(text, key);
+        // `section.key`: the line is the key's in that section (`baud` is in three).
+        let err = |at: &str, what: String| {
+            let (section, key) = at.rsplit_once('.').unwrap_or(("", at));
             ConfigError {
                 file: file.to_string(),
-                line,
-                what: format!("{key}: {what}"),
+                line: toml_line_of(text, section, key),
+                what: cut(&format!("{key}: {what}")),
             }
         };
+        if !(1_200..=4_000_000).contains(&c.mcu.baud) {
+            return Err(err(
+                "mcu.baud",
+                format!("{} is not a baud rate (1200 to 4000000)", c.mcu.baud),
+            ));
+        }
         c.lidar
             .model
             .parse::<Model>()
-            .map_err(|e| err("model", e))?;
+            .map_err(|e| err("lidar.model", e))?;
         if let Some(m) = &c.lidar.mode {
             if m != "standard" && m != "express" {
-                return Err(err("mode", format!("`{m}` is not standard or express")));
+                return Err(err(
+                    "lidar.mode",
+                    format!("`{m}` is not standard or express"),
+                ));
             }
         }
         if let Some(b) = c.lidar.baud {
             if !(9600..=4_000_000).contains(&b) {
-                return Err(err("baud", format!("{b} is not a baud rate")));
+                return Err(err("lidar.baud", format!("{b} is not a baud rate")));
             }
         }
         if !c
@@ -423,14 +467,14 @@ impl RunConfig {
             .all(|v| v.is_finite() && v.abs() <= 10.0)
         {
             return Err(err(
-                "mount",
+                "lidar.mount",
                 "expected [x, y, yaw], finite and within 10".into(),
             ));
         }
         let r = (c.lidar.min_range_m, c.lidar.max_range_m);
         if !(r.0.is_finite() && r.1.is_finite() && r.0 >= 0.0 && r.0 < r.1 && r.1 <= 100.0) {
             return Err(err(
-                "max_range_m",
+                "lidar.max_range_m",
                 format!("ranges {} to {} m: need 0 <= min < max <= 100", r.0, r.1),
             ));
         }
@@ -441,63 +485,75 @@ impl RunConfig {
             ("max_omega_rad_s", f64::from(robot.max_omega_rad_s), 50.0),
         ] {
             if !(v.is_finite() && v > 0.0 && v <= hi) {
-                return Err(err(k, format!("{v} is outside 0..={hi}")));
+                return Err(err(
+                    &format!("robot.{k}"),
+                    format!("{v} is outside 0..={hi}"),
+                ));
             }
         }
         if !["full", "localize", "map", "odometry"].contains(&c.slam.mode.as_str()) {
             return Err(err(
-                "mode",
+                "slam.mode",
                 format!("`{}` is not full, localize, map or odometry", c.slam.mode),
             ));
         }
         if c.slam.mode == "localize" && c.slam.map.is_none() {
-            return Err(err("mode", "localize needs map = FILE".into()));
+            return Err(err("slam.mode", "localize needs map = FILE".into()));
         }
         if !(1..=100_000).contains(&c.slam.particles) {
             return Err(err(
-                "particles",
+                "slam.particles",
                 format!("{} is outside 1..=100000", c.slam.particles),
             ));
         }
-        c.task_kind().map_err(|e| err("kind", e))?;
+        c.task_kind().map_err(|e| err("task.kind", e))?;
         if let Some(g) = c.task.goal {
             if !g.iter().all(|v| v.is_finite() && v.abs() <= 1e4) {
-                return Err(err("goal", "expected [x, y, theta], finite".into()));
+                return Err(err("task.goal", "expected [x, y, theta], finite".into()));
             }
         }
         if let Some(z) = c.task.drop_zone {
             if !(z.iter().all(|v| v.is_finite() && v.abs() <= 1e4) && z[2] > 0.0 && z[2] <= 10.0) {
                 return Err(err(
-                    "drop_zone",
+                    "task.drop_zone",
                     "expected [x, y, radius], finite, the radius in (0, 10] m".into(),
                 ));
             }
         }
         if c.task.blocks.is_some_and(|n| !(1..=1000).contains(&n)) {
-            return Err(err("blocks", "expected 1 to 1000".into()));
+            return Err(err("task.blocks", "expected 1 to 1000".into()));
         }
         if let Some(a) = &c.arm {
             if a.servo != "xl320" && a.servo != "xl430" {
-                return Err(err("servo", format!("`{}` is not xl320 or xl430", a.servo)));
+                return Err(err(
+                    "arm.servo",
+                    format!("`{}` is not xl320 or xl430", a.servo),
+                ));
             }
             if !(9600..=4_500_000).contains(&a.baud) {
-                return Err(err("baud", format!("{} is not a baud rate", a.baud)));
+                return Err(err("arm.baud", format!("{} is not a baud rate", a.baud)));
             }
             let mut ids = a.ids;
             ids.sort_unstable();
             if ids.windows(2).any(|w| w[0] == w[1]) || ids.iter().any(|&i| i > 252) {
-                return Err(err("ids", "expected five different ids of 0 to 252".into()));
+                return Err(err(
+                    "arm.ids",
+                    "expected five different ids of 0 to 252".into(),
+                ));
             }
             if !a
                 .lengths_m
                 .iter()
                 .all(|v| v.is_finite() && *v > 0.0 && *v <= 1.0)
             {
-                return Err(err("lengths_m", "expected four lengths in (0, 1] m".into()));
+                return Err(err(
+                    "arm.lengths_m",
+                    "expected four lengths in (0, 1] m".into(),
+                ));
             }
             if !a.mount.iter().all(|v| v.is_finite() && v.abs() <= 1.0) {
                 return Err(err(
-                    "mount",
+                    "arm.mount",
                     "expected [x, y, z], finite and within 1 m".into(),
                 ));
             }
@@ -506,32 +562,32 @@ impl RunConfig {
                 ("gripper_closed_rad", a.gripper_closed_rad),
             ] {
                 if !(v.is_finite() && v.abs() <= std::f64::consts::PI) {
-                    return Err(err(k, format!("{v} is outside -pi..=pi")));
+                    return Err(err(&format!("arm.{k}"), format!("{v} is outside -pi..=pi")));
                 }
             }
             if (a.gripper_open_rad - a.gripper_closed_rad).abs() < 0.05 {
                 return Err(err(
-                    "gripper_closed_rad",
+                    "arm.gripper_closed_rad",
                     "the gripper's open and closed angles are the same".into(),
                 ));
             }
             if !(a.speed_rad_s.is_finite() && a.speed_rad_s > 0.0 && a.speed_rad_s <= 20.0) {
-                return Err(err("speed_rad_s", "expected (0, 20] rad/s".into()));
+                return Err(err("arm.speed_rad_s", "expected (0, 20] rad/s".into()));
             }
         }
         if let Some(cam) = &c.camera {
             if cam.command.first().is_none_or(|p| p.is_empty()) {
                 return Err(err(
-                    "command",
+                    "camera.command",
                     "expected [\"program\", \"arg\", ...]".into(),
                 ));
             }
             cam.format
                 .parse::<crate::camera::stream::PixelFormat>()
-                .map_err(|e| err("format", e))?;
+                .map_err(|e| err("camera.format", e))?;
             if !(16..=4096).contains(&cam.width) || !(16..=4096).contains(&cam.height) {
                 return Err(err(
-                    "width",
+                    "camera.width",
                     format!("{}x{}: each side 16 to 4096 px", cam.width, cam.height),
                 ));
             }
@@ -540,7 +596,10 @@ impl RunConfig {
                 .iter()
                 .all(|v| v.is_finite() && *v > 0.0 && *v <= 1e5)
             {
-                return Err(err("focal_px", "expected [fx, fy], positive px".into()));
+                return Err(err(
+                    "camera.focal_px",
+                    "expected [fx, fy], positive px".into(),
+                ));
             }
             if let Some([cx, cy]) = cam.centre_px {
                 if !(cx.is_finite()
@@ -549,30 +608,39 @@ impl RunConfig {
                     && (0.0..=f64::from(cam.height)).contains(&cy))
                 {
                     return Err(err(
-                        "centre_px",
+                        "camera.centre_px",
                         "expected [cx, cy] inside the image".into(),
                     ));
                 }
             }
             if !cam.offset_m.iter().all(|v| v.is_finite() && v.abs() <= 1.0) {
-                return Err(err("offset_m", "expected [x, y, z], within 1 m".into()));
+                return Err(err(
+                    "camera.offset_m",
+                    "expected [x, y, z], within 1 m".into(),
+                ));
             }
             if !(cam.pitch_down_rad.is_finite() && cam.pitch_down_rad.abs() <= 1.6) {
-                return Err(err("pitch_down_rad", "expected -1.6..=1.6 rad".into()));
+                return Err(err(
+                    "camera.pitch_down_rad",
+                    "expected -1.6..=1.6 rad".into(),
+                ));
             }
             if !(cam.latency_ms.is_finite() && (0.0..=2000.0).contains(&cam.latency_ms)) {
-                return Err(err("latency_ms", "expected 0 to 2000 ms".into()));
+                return Err(err("camera.latency_ms", "expected 0 to 2000 ms".into()));
             }
             if !(cam.max_fps.is_finite() && cam.max_fps > 0.0 && cam.max_fps <= 120.0) {
-                return Err(err("max_fps", "expected (0, 120] frames per second".into()));
+                return Err(err(
+                    "camera.max_fps",
+                    "expected (0, 120] frames per second".into(),
+                ));
             }
             if !(cam.block_size_m.is_finite() && (0.005..=0.5).contains(&cam.block_size_m)) {
-                return Err(err("block_size_m", "expected 0.005 to 0.5 m".into()));
+                return Err(err("camera.block_size_m", "expected 0.005 to 0.5 m".into()));
             }
         }
         if !c.viz.bind.is_empty() && c.viz.bind.parse::<std::net::SocketAddr>().is_err() {
             return Err(err(
-                "bind",
+                "viz.bind",
                 format!("`{}` is not an address:port", c.viz.bind),
             ));
         }
@@ -694,17 +762,6 @@ impl RunConfig {
     }
 }
 
-/// The line where `key` is set (0 if nowhere).
-fn line_of(text: &str, key: &str) -> usize {
-    text.lines()
-        .position(|l| {
-            let l = l.trim_start();
-            l.strip_prefix(key)
-                .is_some_and(|r| r.trim_start().starts_with('='))
-        })
-        .map_or(0, |i| i + 1)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -795,6 +852,95 @@ mod tests {
             assert_eq!(e.line, line, "{e}");
             assert!(e.what.starts_with(key), "{e}");
         }
+    }
+
+    #[test]
+    fn a_fixed_length_array_with_extra_values_is_refused() {
+        let good = GOOD.replace(
+            "kind = \"explore\"",
+            "kind = \"pickup\"\ndrop_zone = [-0.5, 0.0, 0.15]",
+        ) + ARM;
+        RunConfig::parse(&good, "b.toml", Path::new(".")).unwrap();
+        for (from, to) in [
+            ("ids = [1, 2, 3, 4, 5]", "ids = [1, 2, 3, 4, 5, 6, 7]"),
+            (
+                "mount = [0.0, 0.0, 3.14]",
+                "mount = [0.0, 0.0, 3.14, \"x\"]",
+            ),
+            ("[-0.5, 0.0, 0.15]", "[-0.5, 0.0, 0.15, 1.0, nan]"),
+            ("focal_px = [510.0, 505.0]", "focal_px = [510.0]"),
+        ] {
+            let bad = good.replace(from, to);
+            let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+            assert!(e.what.contains("expected"), "{to}: {e}");
+            let line = bad.lines().position(|l| l.contains(to)).unwrap() + 1;
+            assert_eq!(e.line, line, "{to}: {e}");
+        }
+    }
+
+    #[test]
+    fn an_mcu_baud_of_zero_is_refused_at_its_own_line() {
+        let bad = GOOD.replace(
+            "port = \"/dev/botlab-mcu\"\n",
+            "port = \"/dev/botlab-mcu\"\nbaud = 0\n",
+        );
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert_eq!((e.line, e.what.starts_with("baud:")), (3, true), "{e}");
+    }
+
+    #[test]
+    fn a_key_in_two_sections_is_reported_at_its_own_section() {
+        // `baud` is set in [mcu] first; the bad one is [arm]'s.
+        let good = GOOD.replace(
+            "port = \"/dev/botlab-mcu\"\n",
+            "port = \"/dev/botlab-mcu\"\nbaud = 115200\n",
+        ) + ARM;
+        let bad = good.replace(
+            "[arm]\nport = \"arm\"\n",
+            "[arm]\nport = \"arm\"\nbaud = 7\n",
+        );
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert_eq!(bad.lines().nth(e.line - 1), Some("baud = 7"), "{e}");
+        // The lidar's mount, not the arm's (which comes after it here).
+        let bad = good
+            .replace("mount = [0.0, 0.0, 3.14]", "mount = [0.0, 0.0, 99.0]")
+            .replace(
+                "[arm]\nport = \"arm\"\n",
+                "[arm]\nport = \"arm\"\nmount = [0.0, 0.0, 0.1]\n",
+            );
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert_eq!(
+            bad.lines().nth(e.line - 1),
+            Some("mount = [0.0, 0.0, 99.0]"),
+            "{e}"
+        );
+        let bad = good.replace(
+            "[arm]\nport = \"arm\"\n",
+            "[arm]\nport = \"arm\"\nmount = [0.0, 0.0, 9.0]\n",
+        );
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert_eq!(
+            bad.lines().nth(e.line - 1),
+            Some("mount = [0.0, 0.0, 9.0]"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_error_never_echoes_a_huge_value() {
+        let long = "y".repeat(1 << 19);
+        let bad = GOOD.replace("model = \"a2\"", &format!("model = \"{long}\""));
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(e.to_string().len() < 800, "{} bytes", e.to_string().len());
+        let bad = GOOD.replace("model = \"a2\"", &format!("model = {long}"));
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(e.to_string().len() < 800, "{} bytes", e.to_string().len());
+    }
+
+    #[test]
+    fn a_config_that_is_a_device_is_refused_without_reading_it() {
+        let e = RunConfig::read(Path::new("/dev/zero")).unwrap_err();
+        assert!(e.what.contains("regular file"), "{e}");
     }
 
     #[test]

@@ -56,6 +56,91 @@ pub fn read_bounded(r: impl Read, max: u64) -> io::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// The largest configuration or scenario file read, bytes (1 MiB): a TOML parser takes
+/// tens of times a file's size in memory.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// Reads a configuration or scenario file as text: a regular file (not a FIFO, a device or
+/// a directory: opened without blocking, so a FIFO with no writer cannot hang it) of at most
+/// [`MAX_CONFIG_BYTES`], counted as read, whatever the file claims.
+pub fn read_config(path: &Path) -> io::Result<String> {
+    let mut open = std::fs::OpenOptions::new();
+    open.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        // O_NONBLOCK (the same value on every Linux architecture and the BSDs' 0x4 differs;
+        // Linux is what botlab runs on).
+        open.custom_flags(if cfg!(target_os = "linux") {
+            0o4000
+        } else {
+            0x4
+        });
+    }
+    let f = open.open(path)?;
+    if !f.metadata()?.is_file() {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "not a regular file (a configuration is a text file)",
+        ));
+    }
+    let bytes = read_bounded(f, MAX_CONFIG_BYTES).map_err(|_| {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("more than {MAX_CONFIG_BYTES} bytes: not a configuration"),
+        )
+    })?;
+    String::from_utf8(bytes)
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("not UTF-8 text: {e}")))
+}
+
+/// `what` cut to at most 300 bytes (at a character boundary), saying how long it was: an
+/// error never echoes a value of megabytes.
+pub fn cut(what: &str) -> String {
+    const MAX: usize = 300;
+    if what.len() <= MAX {
+        return what.to_string();
+    }
+    let mut end = MAX;
+    while !what.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes in all)", &what[..end], what.len())
+}
+
+/// The 1-based line where `key` is set in TOML table `section` (`arm`, `motors.left`; a
+/// dotted key `left.in1` under `[motors]` counts), or 0 if nowhere: the same key in two
+/// sections is found in the right one.
+pub fn toml_line_of(text: &str, section: &str, key: &str) -> usize {
+    let mut current = String::new();
+    for (i, l) in text.lines().enumerate() {
+        let l = l.trim_start();
+        if let Some(h) = l.strip_prefix('[') {
+            current = h
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+            continue;
+        }
+        let Some((k, _)) = l.split_once('=') else {
+            continue;
+        };
+        let k = k.trim().trim_matches('"');
+        let full = if current.is_empty() {
+            k.to_string()
+        } else {
+            format!("{current}.{k}")
+        };
+        if full == format!("{section}.{key}") || (section.is_empty() && full == key) {
+            return i + 1;
+        }
+    }
+    0
+}
+
 /// [`read_file`] as text (invalid UTF-8 is an error).
 pub fn read_text(path: &Path) -> io::Result<String> {
     String::from_utf8(read_file(path)?)
@@ -111,6 +196,38 @@ pub fn check_cells(width: usize, height: usize) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_that_is_a_device_a_fifo_or_too_big_is_refused() {
+        for p in ["/dev/zero", "/dev/null", "/tmp"] {
+            let e = read_config(Path::new(p)).unwrap_err();
+            assert!(e.to_string().contains("regular file"), "{p}: {e}");
+        }
+        let d = std::env::temp_dir().join(format!("botlab-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let fifo = d.join("fifo");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if made.is_ok_and(|s| s.success()) {
+            assert!(read_config(&fifo).is_err());
+        }
+        let big = d.join("big.toml");
+        std::fs::write(&big, vec![b'#'; MAX_CONFIG_BYTES as usize + 1]).unwrap();
+        assert!(read_config(&big)
+            .unwrap_err()
+            .to_string()
+            .contains("more than"));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_key_is_found_in_its_own_section() {
+        let t = "[mcu]\nbaud = 1\n[arm]\nport = \"x\"\nbaud = 2\n[motors]\nleft.in1 = 3\n";
+        assert_eq!(toml_line_of(t, "mcu", "baud"), 2);
+        assert_eq!(toml_line_of(t, "arm", "baud"), 5);
+        assert_eq!(toml_line_of(t, "motors.left", "in1"), 7);
+        assert_eq!(toml_line_of(t, "lidar", "baud"), 0);
+        assert!(cut(&"é".repeat(1000)).len() < 340);
+    }
 
     #[test]
     fn an_endless_file_stops_at_the_limit() {

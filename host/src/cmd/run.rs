@@ -58,6 +58,20 @@ fn hint(e: &std::io::Error) -> &'static str {
     }
 }
 
+/// What to say when the live view listens beyond this machine: anyone on those networks
+/// sees the robot's map, camera and position (no authentication; Foxglove's protocol has
+/// none).
+fn exposure_warning(addr: &std::net::SocketAddr) -> Option<String> {
+    (!addr.ip().is_loopback()).then(|| {
+        format!(
+            "[viz] bind = \"{addr}\" is not loopback: anyone who can reach this machine on \
+             port {} sees the live view (map, position, camera), without a password; bind \
+             127.0.0.1 and tunnel (ssh -L {0}:127.0.0.1:{0}) to keep it private",
+            addr.port()
+        )
+    })
+}
+
 fn probe(c: &RunConfig) -> bool {
     let mut ok = true;
     let clock = Arc::new(WallClock::new());
@@ -339,6 +353,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let c = RunConfig::read(&a.config)?;
     if a.check {
         println!("{}: ok", a.config.display());
+        if let Some(w) = c
+            .viz
+            .bind
+            .parse::<std::net::SocketAddr>()
+            .ok()
+            .and_then(|a| exposure_warning(&a))
+        {
+            println!("viz   warning: {w}");
+        }
         return Ok(if probe(&c) {
             ExitCode::SUCCESS
         } else {
@@ -466,6 +489,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         if !c.viz.bind.is_empty() {
             let addr = v.serve(&c.viz.bind, "botlab").map_err(anyhow::Error::msg)?;
             eprintln!("botlab: live view on ws://{addr} (Foxglove: Open connection)");
+            if let Some(w) = exposure_warning(&addr) {
+                eprintln!("botlab: warning: {w}");
+            }
         }
         let rec = if c.log.record {
             let path = c.log.dir.join("run.mcap");
@@ -654,4 +680,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(2)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_live_view_bound_beyond_loopback_is_warned_about() {
+        let w = super::exposure_warning(&"0.0.0.0:8765".parse().unwrap()).unwrap();
+        assert!(w.contains("not loopback") && w.contains("8765"), "{w}");
+        assert!(super::exposure_warning(&"127.0.0.1:8765".parse().unwrap()).is_none());
+        assert!(super::exposure_warning(&"[::1]:8765".parse().unwrap()).is_none());
+    }
 }

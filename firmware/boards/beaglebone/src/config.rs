@@ -12,7 +12,7 @@ use serde::Deserialize;
 pub const DEFAULT_PATH: &str = "/etc/botlab/mcu-beaglebone.toml";
 
 /// The largest configuration file read, bytes.
-const MAX_FILE_BYTES: u64 = 1 << 20;
+pub const MAX_FILE_BYTES: u64 = botlab_map::limits::MAX_CONFIG_BYTES;
 
 /// A configuration that could not be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -479,88 +479,17 @@ impl Outputs {
     }
 }
 
-/// Reads `path` as text: a regular file (not a FIFO, a device or a directory) of at most
-/// [`MAX_FILE_BYTES`], counted as it is read.
+/// Reads `path` as text: a regular file of at most [`MAX_FILE_BYTES`], counted as read
+/// (`botlab_map::limits::read_config`).
 pub fn read_capped(path: &Path) -> Result<String, ConfigError> {
-    use std::io::Read;
-    let file = path.display().to_string();
-    let whole = |what: String| ConfigError {
-        file: file.clone(),
+    botlab_map::limits::read_config(path).map_err(|e| ConfigError {
+        file: path.display().to_string(),
         line: 0,
-        what,
-    };
-    // Opened without blocking, so that a FIFO with no writer does not hang the open.
-    let f = {
-        use std::os::unix::fs::OpenOptionsExt;
-        std::fs::OpenOptions::new()
-            .read(true)
-            .custom_flags(libc::O_NONBLOCK)
-            .open(path)
-            .map_err(|e| whole(e.to_string()))?
-    };
-    let meta = f.metadata().map_err(|e| whole(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(whole(
-            "not a regular file (a configuration is a text file)".into(),
-        ));
-    }
-    let mut bytes = Vec::new();
-    f.take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| whole(e.to_string()))?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(whole(format!(
-            "more than {MAX_FILE_BYTES} bytes: not a configuration"
-        )));
-    }
-    String::from_utf8(bytes).map_err(|e| whole(format!("not UTF-8 text ({e})")))
+        what: e.to_string(),
+    })
 }
 
-/// `what` cut to a few hundred bytes (a value can be megabytes long).
-pub fn cut(what: &str) -> String {
-    const MAX: usize = 300;
-    if what.len() <= MAX {
-        return what.to_string();
-    }
-    let mut end = MAX;
-    while !what.is_char_boundary(end) {
-        end -= 1;
-    }
-    format!("{}... ({} bytes in all)", &what[..end], what.len())
-}
-
-/// The line where `key` is set in table `section` (`motors.left`; a key in an inline table
-/// of the section counts), or 0 if nowhere.
-fn line_of(text: &str, section: &str, key: &str) -> usize {
-    let mut current = String::new();
-    for (i, l) in text.lines().enumerate() {
-        let l = l.trim_start();
-        if let Some(h) = l.strip_prefix('[') {
-            current = h
-                .trim_start_matches('[')
-                .split(']')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string();
-            continue;
-        }
-        let sets = l
-            .strip_prefix(key)
-            .is_some_and(|r| r.trim_start().starts_with('='));
-        // A dotted key (`left.in1 = ...` under [motors]) or a key in the section itself.
-        let dotted = l.split('=').next().is_some_and(|k| {
-            let k = k.trim();
-            k.ends_with(&format!(".{key}"))
-                && format!("{current}.{}", &k[..k.len() - key.len() - 1]).trim_start_matches('.')
-                    == section
-        });
-        if (sets && current == section) || dotted {
-            return i + 1;
-        }
-    }
-    0
-}
+use botlab_map::limits::{cut, toml_line_of as line_of};
 
 #[cfg(test)]
 mod tests {
