@@ -39,7 +39,7 @@ enum Command {
     },
     /// Run the robot: the robot loop over its devices, from a configuration file.
     Run(cmd::run::RunArgs),
-    /// Talk to a motor controller: `stats`, `drive`.
+    /// Talk to a motor controller: `stats`, `drive`, `clear-fault`.
     Link {
         #[command(subcommand)]
         what: cmd::link::LinkCmd,

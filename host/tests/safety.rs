@@ -121,3 +121,104 @@ fn run_exits_within_a_second_of_sigterm_while_waiting_for_missing_devices() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+fn run_ok(args: &[&str]) -> std::process::Output {
+    botlab().args(args).output().unwrap()
+}
+
+#[test]
+fn sim_world_never_replaces_a_file_writes_two_outputs_to_one_or_writes_beside_a_device() {
+    let d = dir("world");
+    let map = d.join("mine.map");
+    let png = d.join("mine.png");
+    std::fs::write(&map, "my own map").unwrap();
+    std::fs::write(&png, "my own picture").unwrap();
+    let s = |p: &Path| p.display().to_string();
+    let out = run_ok(&["sim", "world", "--kind", "maze", "--out", &s(&map)]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--force"));
+    assert_eq!(std::fs::read_to_string(&map).unwrap(), "my own map");
+    // A new map beside an existing picture: neither is written.
+    let fresh = d.join("fresh.map");
+    std::fs::write(d.join("fresh.png"), "mine too").unwrap();
+    assert!(
+        !run_ok(&["sim", "world", "--kind", "maze", "--out", &s(&fresh)])
+            .status
+            .success()
+    );
+    assert!(!fresh.exists());
+    // --out pic.png: the map and its picture would be one file.
+    let pic = d.join("pic.png");
+    let out = run_ok(&["sim", "world", "--kind", "maze", "--out", &s(&pic)]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("same file"),
+        "{out:?}"
+    );
+    assert!(!pic.exists());
+    // A device, and a link.
+    assert!(!run_ok(&[
+        "sim",
+        "world",
+        "--kind",
+        "maze",
+        "--out",
+        "/dev/null",
+        "--force"
+    ])
+    .status
+    .success());
+    assert!(!Path::new("/dev/null.png").exists());
+    let link = d.join("link.map");
+    std::os::unix::fs::symlink(&map, &link).unwrap();
+    assert!(!run_ok(&[
+        "sim",
+        "world",
+        "--kind",
+        "maze",
+        "--out",
+        &s(&link),
+        "--force",
+        "--no-png"
+    ])
+    .status
+    .success());
+    assert_eq!(std::fs::read_to_string(&map).unwrap(), "my own map");
+    // Asked: replaced.
+    assert!(run_ok(&[
+        "sim",
+        "world",
+        "--kind",
+        "maze",
+        "--out",
+        &s(&map),
+        "--force"
+    ])
+    .status
+    .success());
+    assert!(std::fs::read_to_string(&map).unwrap().len() > 100);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn sim_record_refuses_one_file_for_the_recording_and_the_truth() {
+    let d = dir("record");
+    let x = d.join("x");
+    let s = x.display().to_string();
+    let out = run_ok(&[
+        "sim",
+        "record",
+        "--seconds",
+        "1",
+        "--out",
+        &s,
+        "--truth",
+        &s,
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("same file"),
+        "{out:?}"
+    );
+    assert!(!x.exists());
+    let _ = std::fs::remove_dir_all(&d);
+}

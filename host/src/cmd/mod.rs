@@ -4,6 +4,7 @@ pub mod bench;
 pub mod eval;
 pub mod link;
 pub mod num;
+pub mod output;
 pub mod plan;
 pub mod run;
 pub mod sim;
@@ -29,10 +30,10 @@ pub fn writable_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Writes `bytes` to `dir/name`; the error names the file.
+/// Writes `bytes` to `dir/name` whole (never through a link; see [`output::write`]); the
+/// error names the file.
 pub fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<()> {
-    let p = dir.join(name);
-    std::fs::write(&p, bytes).with_context(|| format!("writing {}", p.display()))
+    output::write(&dir.join(name), bytes)
 }
 
 /// Writes a map into `dir` as `map.map` (BotLab) and `map.pgm` + `map.yaml` (map_server).

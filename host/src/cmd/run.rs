@@ -58,6 +58,46 @@ fn hint(e: &std::io::Error) -> &'static str {
     }
 }
 
+/// What a run writes into `[log] dir`.
+const RUN_OUTPUTS: [&str; 7] = [
+    "run.mcap",
+    "summary.json",
+    "trajectory.tum",
+    "map.map",
+    "map.pgm",
+    "map.yaml",
+    "map.png",
+];
+
+/// Moves an earlier run's outputs in `dir` into `dir/earlier-K/` (the first free K), names
+/// unchanged (so its `map.yaml` still finds its `map.pgm`): a run never replaces what an
+/// earlier one wrote. A link among them is moved, never followed.
+fn keep_earlier_run(dir: &std::path::Path) -> Result<()> {
+    let there: Vec<&str> = RUN_OUTPUTS
+        .iter()
+        .copied()
+        .filter(|n| std::fs::symlink_metadata(dir.join(n)).is_ok())
+        .collect();
+    if there.is_empty() {
+        return Ok(());
+    }
+    let k = (1u32..)
+        .find(|k| std::fs::symlink_metadata(dir.join(format!("earlier-{k}"))).is_err())
+        .unwrap_or(u32::MAX);
+    let keep = dir.join(format!("earlier-{k}"));
+    std::fs::create_dir(&keep).with_context(|| format!("creating {}", keep.display()))?;
+    for n in &there {
+        std::fs::rename(dir.join(n), keep.join(n))
+            .with_context(|| format!("moving the earlier run's {} to {}", n, keep.display()))?;
+    }
+    eprintln!(
+        "botlab: the earlier run's {} moved to {}",
+        there.join(", "),
+        keep.display()
+    );
+    Ok(())
+}
+
 /// What to say when the live view listens beyond this machine: anyone on those networks
 /// sees the robot's map, camera and position (no authentication; Foxglove's protocol has
 /// none).
@@ -370,6 +410,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     let task = c.task_kind().map_err(anyhow::Error::msg)?;
     super::writable_dir(&c.log.dir)?;
+    keep_earlier_run(&c.log.dir)?;
     let map = match &c.slam.map {
         Some(m) => {
             let t = botlab::map::limits::read_text(m).with_context(|| m.display().to_string())?;
@@ -495,15 +536,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         let rec = if c.log.record {
             let path = c.log.dir.join("run.mcap");
-            if path.exists() {
-                // Never overwrite: the earlier run's recording keeps its name.
-                let mut k = 1;
-                while c.log.dir.join(format!("run.{k}.mcap")).exists() {
-                    k += 1;
-                }
-                std::fs::rename(&path, c.log.dir.join(format!("run.{k}.mcap")))
-                    .with_context(|| format!("moving the earlier {}", path.display()))?;
-            }
             Some(v.record_file(&path).map_err(anyhow::Error::msg)?)
         } else {
             None
@@ -684,6 +716,30 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn an_earlier_runs_outputs_are_kept_not_replaced() {
+        let d = std::env::temp_dir().join(format!("botlab-keep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        super::keep_earlier_run(&d).unwrap();
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0, "nothing to keep");
+        std::fs::write(d.join("summary.json"), "first").unwrap();
+        std::fs::write(d.join("notes.txt"), "mine").unwrap();
+        std::os::unix::fs::symlink("/etc/passwd", d.join("map.png")).unwrap();
+        super::keep_earlier_run(&d).unwrap();
+        let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+        assert_eq!(read("earlier-1/summary.json"), "first");
+        assert!(std::fs::symlink_metadata(d.join("earlier-1/map.png"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(read("notes.txt"), "mine");
+        std::fs::write(d.join("summary.json"), "second").unwrap();
+        super::keep_earlier_run(&d).unwrap();
+        assert_eq!(read("earlier-2/summary.json"), "second");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
     #[test]
     fn a_live_view_bound_beyond_loopback_is_warned_about() {
         let w = super::exposure_warning(&"0.0.0.0:8765".parse().unwrap()).unwrap();

@@ -314,29 +314,44 @@ pub struct WorldGenArgs {
     /// About this many metres across (a default per kind; 2 to 40).
     #[arg(long, value_parser = |s: &str| num::in_range(s, 2.0, 40.0))]
     size: Option<f64>,
-    /// The .map file to write (a .png of it goes beside).
+    /// The .map file to write (a .png of it goes beside, unless --no-png).
     #[arg(long)]
     out: PathBuf,
+    /// Do not write the picture beside the map.
+    #[arg(long)]
+    no_png: bool,
+    /// Replace the files if they exist.
+    #[arg(long)]
+    force: bool,
 }
 
 fn world(a: WorldGenArgs) -> Result<ExitCode> {
+    // Both outputs checked before either is written.
+    let mut outputs = super::output::Outputs::new(a.force);
+    outputs.plan(&a.out, "--out")?;
+    let png = (!a.no_png)
+        .then(|| {
+            let png = a.out.with_extension("png");
+            outputs.plan(&png, "the picture beside --out").map(|_| png)
+        })
+        .transpose()?;
     let w = botlab_sim::worldgen::generate(a.kind, a.seed, a.size);
-    std::fs::write(&a.out, botlab::map::write_botlab_map(&w.grid))
-        .with_context(|| format!("writing {}", a.out.display()))?;
-    let mut img = botlab::map::png::Image::of_grid(&w.grid).scaled(2);
-    img.disc(w.start.x, w.start.y, 0.08, [250, 170, 0]);
-    let img = img.framed(&w.name, &[([250, 170, 0], "start")], 1.0);
-    let png = a.out.with_extension("png");
-    std::fs::write(&png, img.to_png()).with_context(|| format!("writing {}", png.display()))?;
+    super::output::write(&a.out, botlab::map::write_botlab_map(&w.grid).as_bytes())?;
+    if let Some(png) = &png {
+        let mut img = botlab::map::png::Image::of_grid(&w.grid).scaled(2);
+        img.disc(w.start.x, w.start.y, 0.08, [250, 170, 0]);
+        let img = img.framed(&w.name, &[([250, 170, 0], "start")], 1.0);
+        super::output::write(png, &img.to_png())?;
+    }
+    let png = png.map_or_else(String::new, |p| format!(" and {}", p.display()));
     println!(
-        "{}: {:.1} x {:.1} m, start ({:.2}, {:.2}); wrote {} and {}",
+        "{}: {:.1} x {:.1} m, start ({:.2}, {:.2}); wrote {}{png}",
         w.name,
         w.grid.width as f64 * w.grid.resolution_m,
         w.grid.height as f64 * w.grid.resolution_m,
         w.start.x,
         w.start.y,
         a.out.display(),
-        png.display()
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -752,9 +767,17 @@ pub struct RecordArgs {
     /// Also write the true trajectory as TUM here.
     #[arg(long)]
     truth: Option<PathBuf>,
+    /// Replace the files if they exist.
+    #[arg(long)]
+    force: bool,
 }
 
 fn record(a: RecordArgs) -> Result<ExitCode> {
+    let mut outputs = super::output::Outputs::new(a.force);
+    outputs.plan(&a.out, "--out")?;
+    if let Some(t) = &a.truth {
+        outputs.plan(t, "--truth")?;
+    }
     let config = SimConfig {
         seed: a.world.seed,
         ..SimConfig::default()
@@ -784,10 +807,9 @@ fn record(a: RecordArgs) -> Result<ExitCode> {
     for e in &log.events {
         w.input(e);
     }
-    std::fs::write(&a.out, w.finish()).with_context(|| format!("writing {}", a.out.display()))?;
+    super::output::write(&a.out, &w.finish())?;
     if let Some(t) = &a.truth {
-        std::fs::write(t, botlab::logs::tum::write(&log.reference()))
-            .with_context(|| format!("writing {}", t.display()))?;
+        super::output::write(t, botlab::logs::tum::write(&log.reference()).as_bytes())?;
     }
     println!(
         "recorded {} scans over {:.0} s to {}",
