@@ -4,6 +4,7 @@
 
 pub mod pose;
 pub mod stream;
+pub mod worker;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 

@@ -13,7 +13,8 @@ use clap::Args;
 
 use botlab::brain::arm::task::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
 use botlab::camera::stream::{PixelFormat, StreamCamera};
-use botlab::camera::{DetectorConfig, TagDetector, Vision};
+use botlab::camera::worker::{self, DetectorThread};
+use botlab::camera::DetectorConfig;
 use botlab::clock::WallClock;
 use botlab::config::{RunConfig, TaskKind};
 use botlab::explore::ExploreConfig;
@@ -255,7 +256,7 @@ fn open_servos(a: &botlab::config::ArmSection) -> Result<DynamixelBus<serialport
 }
 
 /// The camera's capture command, with the tag detector behind it.
-fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<Vision<StreamCamera>> {
+fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<DetectorThread<StreamCamera>> {
     let cam = c.camera.as_ref().expect("a [camera] section");
     let format: PixelFormat = cam.format.parse().map_err(anyhow::Error::msg)?;
     let stream = StreamCamera::spawn(
@@ -269,17 +270,21 @@ fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<Vision<StreamCame
     .context("the camera")?;
     let mut stream = stream;
     stream.min_interval_us = (1e6 / cam.max_fps) as u64;
-    Ok(Vision {
-        camera: stream,
-        detector: TagDetector::new(DetectorConfig::default())?,
-        intrinsics: c.intrinsics().expect("a [camera] section"),
-        mount: c.camera_mount(),
+    let mut detector = DetectorConfig::default();
+    let (decimation, warning) = worker::decimation_for(cam.width, cam.height, detector.decimation);
+    if let Some(w) = warning {
+        eprintln!("botlab: warning: {w}");
+    }
+    detector.decimation = decimation;
+    // Detection on its own thread: the loop hands it the newest frame and never waits.
+    Ok(DetectorThread::start(
+        stream,
+        detector,
+        c.intrinsics().expect("a [camera] section"),
+        c.camera_mount(),
         // tag36h11's black square is 8 of the 10 cells across a face.
-        tag_size_m: cam.block_size_m * 0.8,
-        frames: 0,
-        detect_ms: 0.0,
-        last: None,
-    })
+        cam.block_size_m * 0.8,
+    )?)
 }
 
 fn start_lidar(c: &RunConfig, clock: Arc<WallClock>) -> Rplidar {
@@ -650,9 +655,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         _ => None,
     };
     let camera = vision.as_ref().map(|v| {
+        let s = v.stats();
         serde_json::json!({
-            "frames": v.frames,
-            "detect_ms_mean": v.detect_ms / v.frames.max(1) as f64,
+            "frames": s.frames,
+            "skipped_busy": s.skipped,
+            "detect_ms_mean": s.detect_ms_mean,
         })
     });
     let found = slam.home_in_map();
