@@ -305,6 +305,48 @@ fn fuzz_tum_and_relations() {
 }
 
 #[test]
+fn fuzz_run_config() {
+    let shipped = include_str!("../../deploy/botlab.toml");
+    let arm = "[arm]\nport = \"arm\"\nids = [1, 2, 3, 4, 5]\nmount = [0.1, 0.0, 0.1]\n\
+               [camera]\ncommand = [\"cat\"]\nfocal_px = [510.0, 505.0]\ncentre_px = [320.0, 240.0]\n";
+    let pickup = shipped.replace(
+        "kind = \"explore\"",
+        "kind = \"pickup\"\ndrop_zone = [-0.5, 0.0, 0.15]",
+    );
+    let seeds = [
+        shipped.as_bytes().to_vec(),
+        format!("{pickup}{arm}").into_bytes(),
+    ];
+    let dir = std::path::Path::new("/etc/botlab");
+    fuzz("run config", &seeds, |b| {
+        match botlab::config::RunConfig::parse(&text(b), "f.toml", dir) {
+            Ok(c) => {
+                assert!(c.lidar.mount.iter().all(|v| v.is_finite()));
+                assert!(c.robot.max_v_m_s.is_finite() && c.robot.max_v_m_s > 0.0);
+                assert!(c.mcu.baud >= 1200);
+                if let Some(z) = c.task.drop_zone {
+                    assert!(z.iter().all(|v| v.is_finite()) && z[2] > 0.0);
+                }
+            }
+            // Named by line, and never an echo of megabytes.
+            Err(e) => assert!(e.to_string().len() < 1000, "{} bytes", e.to_string().len()),
+        }
+    });
+    // Through the file: anything past the byte cap is refused before it is parsed.
+    let d = std::env::temp_dir().join(format!("botlab-fuzz-config-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let big = d.join("big.toml");
+    let mut text = shipped.to_string();
+    text.push_str(&"# padding\n".repeat(110_000));
+    std::fs::write(&big, text).unwrap();
+    let e = botlab::config::RunConfig::read(&big).unwrap_err();
+    assert!(e.what.contains("more than"), "{e}");
+    let e = botlab::runtime::blocks::Scenario::open(&big).unwrap_err();
+    assert!(e.to_string().contains("more than"), "{e}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
 fn fuzz_scenario_and_servo_packets() {
     let scenario = b"world = \"room\"\nstart = [0.0, 0.0, 0.0]\ndrop_zone = { x = -0.7, y = 0.0, radius = 0.15 }\n[[block]]\nx = 0.6\ny = 0.2\nyaw = 0.3\ntag = 3\nsize = 0.04\n";
     fuzz("scenario", &[scenario.to_vec()], |b| {

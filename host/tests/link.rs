@@ -161,12 +161,13 @@ fn stop_after_driving(v: f32) -> (f64, f64) {
 
 #[test]
 fn stop_after_a_command_beyond_the_motors_rests_within_the_ramp_time() {
-    // The motors top out near 0.6 m/s; the ramp is 2 m/s^2, so 0.3 s from full speed, plus
-    // the wheels' lag (50 ms time constant) and the link's latency.
+    // At the default duty limit (0.8) the motors top out near 0.47 m/s; the ramp is 2 m/s^2,
+    // so 0.25 s from there (0.3 s from the 0.6 m/s of full duty), plus the wheels' lag (50 ms
+    // time constant) and the link's latency.
     for v in [1e30, 1.5] {
         let (took, at_stop) = stop_after_driving(v);
         println!("--v {v}: {at_stop:.3} m/s at Stop, at rest after {took:.3} s");
-        assert!(at_stop > 0.5, "not driving flat out: {at_stop}");
+        assert!(at_stop > 0.45, "not driving flat out: {at_stop}");
         assert!(
             took < 0.3 + 0.1 + 0.05,
             "--v {v}: at rest after {took:.3} s"

@@ -224,6 +224,9 @@ fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> Result<Exit
         .clone()
         .unwrap_or_else(|| shipped_scenario(&format!("{name}.toml")));
     let scenario = botlab::runtime::blocks::Scenario::open(&path)?;
+    for w in &scenario.warnings {
+        eprintln!("botlab: warning: {w}");
+    }
     let dir = a
         .out
         .clone()

@@ -27,6 +27,7 @@ use crate::slam::{Mode, Slam, SlamConfig, Stamped};
 #[serde(deny_unknown_fields)]
 struct ScenarioFile {
     world: String,
+    #[serde(default, deserialize_with = "crate::config::exact::option")]
     start: Option<[f64; 3]>,
     drop_zone: ZoneFile,
     #[serde(default, rename = "block")]
@@ -61,6 +62,8 @@ pub struct Scenario {
     pub world: World,
     /// Where blocks go.
     pub drop_zone: Zone,
+    /// What is allowed but worth saying, in words.
+    pub warnings: Vec<String>,
 }
 
 /// Why a scenario could not be read.
@@ -105,11 +108,11 @@ pub enum ScenarioError {
 impl Scenario {
     /// Reads and checks a scenario file; the world's path is relative to the file.
     pub fn open(path: &Path) -> Result<Self, ScenarioError> {
-        let bytes = botlab_map::limits::read_file(path).map_err(|source| ScenarioError::Io {
+        let text = botlab_map::limits::read_config(path).map_err(|source| ScenarioError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        Self::parse(&String::from_utf8_lossy(&bytes), path)
+        Self::parse(&text, path)
     }
 
     /// Checks a scenario's text; `path` names it in errors and anchors a relative world.
@@ -117,7 +120,7 @@ impl Scenario {
         let p = path.display().to_string();
         let f: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: p.clone(),
-            message: e.to_string().trim().replace('\n', " "),
+            message: botlab_map::limits::cut(&e.to_string().trim().replace('\n', " ")),
         })?;
         let value = |field: String, message: &str| ScenarioError::Value {
             path: p.clone(),
@@ -189,6 +192,21 @@ impl Scenario {
         if !(0.05..=2.0).contains(&drop_zone.radius_m) {
             return Err(value("drop_zone.radius".into(), "must be 0.05 to 2 m"));
         }
+        if world.collides_wall(drop_zone.x, drop_zone.y, 0.05) {
+            return Err(value(
+                "drop_zone".into(),
+                "its centre is in or against a wall: no block can be put there",
+            ));
+        }
+        let mut warnings = Vec::new();
+        if drop_zone.contains(world.start.x, world.start.y) {
+            // Allowed (the report's Treasure Race drops at the start), but said: the robot
+            // must drive out of the zone before it can put a block in it.
+            warnings.push(format!(
+                "{p}: drop_zone: the robot's start ({:.2}, {:.2}) is inside it",
+                world.start.x, world.start.y
+            ));
+        }
         if f.blocks.is_empty() {
             return Err(value(
                 "block".into(),
@@ -219,6 +237,12 @@ impl Scenario {
             );
             block.size_m = size;
             block.z = size / 2.0;
+            if drop_zone.contains(block.x, block.y) {
+                return Err(value(
+                    field("x"),
+                    "the block starts in the drop zone: there is nothing to carry",
+                ));
+            }
             if world.collides_wall(block.x, block.y, size * 0.75) {
                 return Err(value(field("x"), "the block is in or against a wall"));
             }
@@ -234,6 +258,7 @@ impl Scenario {
                 .map_or_else(|| p.clone(), |s| s.to_string_lossy().into_owned()),
             world,
             drop_zone,
+            warnings,
         })
     }
 }
@@ -628,5 +653,54 @@ fn run_with<P: BlockTaskPilot>(
             .rec
             .take()
             .map(crate::logs::recorder::Recorder::finish),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = "world = \"arena\"\nstart = [0.0, 0.0, 0.0]\n\
+        drop_zone = { x = -0.7, y = 0.0, radius = 0.15 }\n[[block]]\nx = 0.6\ny = 0.2\ntag = 3\n";
+
+    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::parse(text, Path::new("/nonexistent/s.toml"))
+    }
+
+    #[test]
+    fn a_block_in_the_drop_zone_or_a_zone_under_the_start_or_in_a_wall_is_refused() {
+        parse(GOOD).unwrap();
+        for (from, to, says) in [
+            (
+                "x = 0.6\ny = 0.2",
+                "x = -0.7\ny = 0.05",
+                "starts in the drop zone",
+            ),
+            ("x = -0.7, y = 0.0", "x = -40.0, y = 0.0", "wall"),
+        ] {
+            let bad = GOOD.replace(from, to);
+            assert_ne!(bad, GOOD);
+            let e = parse(&bad).unwrap_err().to_string();
+            assert!(e.contains(says), "{to}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_drop_zone_under_the_start_is_said() {
+        assert!(parse(GOOD).unwrap().warnings.is_empty());
+        let s = parse(&GOOD.replace("x = -0.7, y = 0.0", "x = 0.05, y = 0.0")).unwrap();
+        assert!(
+            s.warnings[0].contains("start (0.00, 0.00) is inside it"),
+            "{:?}",
+            s.warnings
+        );
+    }
+
+    #[test]
+    fn a_start_with_extra_values_is_refused() {
+        let e = parse(&GOOD.replace("[0.0, 0.0, 0.0]", "[0.0, 0.0, 0.0, nan]"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("expected 3 values"), "{e}");
     }
 }
