@@ -222,3 +222,43 @@ fn sim_record_refuses_one_file_for_the_recording_and_the_truth() {
     assert!(!x.exists());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn run_check_refuses_a_lidar_model_the_device_contradicts() {
+    let d = dir("model");
+    let mut sim = botlab()
+        .args(["sim", "serve", "--world", "arena", "--tty"])
+        .arg(d.join("tty"))
+        .arg("--lidar")
+        .arg(d.join("lidar"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !(d.join("tty").exists() && d.join("lidar").exists()) {
+        assert!(start.elapsed() < Duration::from_secs(20), "no devices");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let config = d.join("botlab.toml");
+    for (model, ok) in [("s3", false), ("a1", true)] {
+        std::fs::write(
+            &config,
+            format!("[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"{model}\"\nbaud = 115200\n[task]\nkind = \"idle\"\n"),
+        )
+        .unwrap();
+        let out = botlab()
+            .args(["run", "--check", "--config"])
+            .arg(&config)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.success(), ok, "{model}: {text}");
+        if !ok {
+            assert!(text.contains("the lidar says it is an A1"), "{text}");
+        }
+    }
+    let _ = sim.kill();
+    let _ = sim.wait();
+    let _ = std::fs::remove_dir_all(&d);
+}

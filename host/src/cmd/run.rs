@@ -159,13 +159,27 @@ fn probe(c: &RunConfig) -> bool {
             match lidar.wait_scanning(Duration::from_secs(3)) {
                 Ok(()) => {
                     let info = lidar.info();
-                    println!(
-                        "lidar {}: ok, model {:#04x}, firmware {}.{}",
-                        c.lidar.port.display(),
-                        info.map_or(0, |i| i.model),
-                        info.map_or(0, |i| i.firmware_major),
-                        info.map_or(0, |i| i.firmware_minor)
-                    );
+                    let said = info.and_then(|i| botlab::lidar::Model::from_family(i.family()));
+                    match said {
+                        Some(m) if m != c.lidar_model() => {
+                            println!(
+                                "lidar {}: FAILED: [lidar] model = \"{}\", but the lidar says \
+                                 it is an {m:?} (model {:#04x}): set model = \"{}\"",
+                                c.lidar.port.display(),
+                                c.lidar.model,
+                                info.map_or(0, |i| i.model),
+                                format!("{m:?}").to_lowercase()
+                            );
+                            ok = false;
+                        }
+                        _ => println!(
+                            "lidar {}: ok, model {:#04x}, firmware {}.{}",
+                            c.lidar.port.display(),
+                            info.map_or(0, |i| i.model),
+                            info.map_or(0, |i| i.firmware_major),
+                            info.map_or(0, |i| i.firmware_minor)
+                        ),
+                    }
                 }
                 Err(e) => {
                     println!(

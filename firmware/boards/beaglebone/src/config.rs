@@ -564,6 +564,75 @@ mod tests {
         }
     }
 
+    /// Mutations of the shipped file (bits flipped, tokens replaced by values that broke
+    /// parsers before, cuts and repeats), `BOTLAB_FUZZ_CASES` of them (2,000 by default):
+    /// `parse` and the lenient `off` reader never panic, an error is named and short, and a
+    /// file that passes has its numbers in range.
+    #[test]
+    fn fuzz_the_board_config() {
+        const NASTY: &[&str] = &[
+            "nan",
+            "inf",
+            "-1",
+            "0",
+            "1e300",
+            "4294967296",
+            "\"\"",
+            "[]",
+            "=",
+        ];
+        let cases = std::env::var("BOTLAB_FUZZ_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2_000usize);
+        let seed = shipped().into_bytes();
+        let mut x: u64 = 0x5EED_B0A2D;
+        let mut next = move |n: usize| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % n.max(1) as u64) as usize
+        };
+        let d = std::env::temp_dir().join(format!("botlab-bb-fuzz-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let file = d.join("b.toml");
+        for case in 0..cases {
+            let mut v = seed.clone();
+            for _ in 0..1 + next(3) {
+                let at = next(v.len());
+                match next(4) {
+                    0 => v[at] ^= 1 << next(8),
+                    1 => v.truncate(at),
+                    2 => {
+                        let end = (at + next(200)).min(v.len());
+                        let chunk = v[at..end].to_vec();
+                        v.splice(at..at, chunk);
+                    }
+                    _ => {
+                        let end = (at + next(8)).min(v.len());
+                        v.splice(at..end, NASTY[next(NASTY.len())].bytes());
+                    }
+                }
+            }
+            let text = String::from_utf8_lossy(&v).into_owned();
+            match BoardConfig::parse(&text, "b.toml") {
+                Ok(c) => {
+                    assert!((1_200..=4_000_000).contains(&c.link.baud), "case {case}");
+                    assert!(
+                        c.battery.is_none_or(|b| b.mv_per_count.is_finite()),
+                        "case {case}"
+                    );
+                }
+                Err(e) => assert!(e.to_string().len() < 500, "case {case}: {e}"),
+            }
+            if case % 20 == 0 {
+                std::fs::write(&file, &v).unwrap();
+                let _ = Outputs::read(&file);
+            }
+        }
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
     #[test]
     fn a_long_bad_value_is_cut_in_the_error() {
         let long = "x".repeat(100_000);
