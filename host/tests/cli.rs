@@ -457,6 +457,47 @@ fn eval_truth_unsorted_gives_zero_ate_against_itself() {
 }
 
 #[test]
+fn eval_truth_fails_when_it_scores_a_sliver_of_the_run() {
+    let d = scratch("eval-cover");
+    let pose = |k: usize| format!("{}.0 {} 0 0 0 0 0 1", 100 + k, k as f64 * 0.1);
+    let truth = file(
+        &d,
+        "r.tum",
+        &(0..599).map(pose).collect::<Vec<_>>().join("\n"),
+    );
+    // Three poses of a 599-pose run: a perfect ATE over them means nothing.
+    let short = file(
+        &d,
+        "s.tum",
+        &(0..3).map(pose).collect::<Vec<_>>().join("\n"),
+    );
+    let out = run(&["eval", "--traj", &short, "--truth", &truth]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("95 %"),
+        "{out:?}"
+    );
+    // 599 poses of which 3 are in the truth's time.
+    let late = |k: usize| format!("{}.0 0 0 0 0 0 0 1", 696 + k);
+    let traj = file(
+        &d,
+        "t.tum",
+        &(0..599).map(late).collect::<Vec<_>>().join("\n"),
+    );
+    let out = run(&["eval", "--traj", &traj, "--truth", &truth]);
+    assert!(!out.status.success(), "{out:?}");
+    // The whole run: scored.
+    let whole = file(
+        &d,
+        "w.tum",
+        &(0..599).map(pose).collect::<Vec<_>>().join("\n"),
+    );
+    assert!(run(&["eval", "--traj", &whole, "--truth", &truth])
+        .status
+        .success());
+}
+
+#[test]
 fn eval_relations_fails_when_under_95_percent_match_and_a_wider_tolerance_matches_them() {
     let d = scratch("eval-rel");
     // Poses every second; relation times 3 ms off the poses for half of them.

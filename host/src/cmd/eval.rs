@@ -66,8 +66,16 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
                 r.relations_used
             );
         }
+        if r.relations_duplicate > 0 {
+            eprintln!(
+                "botlab: warning: {} relations of {} repeat an earlier one's two times: counted once",
+                r.relations_duplicate,
+                rp.display()
+            );
+        }
         // Figures over a few relations say little about the trajectory: fail below 95 %.
-        let matched = r.relations_used as f64 / rel.len().max(1) as f64;
+        let distinct = r.relations_used + r.relations_missing;
+        let matched = r.relations_used as f64 / distinct.max(1) as f64;
         if a.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
         } else {
@@ -80,7 +88,7 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
             eprintln!(
                 "botlab: error: only {} of the {} relations ({:.1} %) matched a pose within {} ms (95 % needed); is it the right log, or do its times need a wider --tolerance-ms?",
                 r.relations_used,
-                rel.len(),
+                distinct,
                 matched * 100.0,
                 a.tolerance_ms
             );
@@ -96,6 +104,27 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
                 tp.display()
             );
         }
+        // As for relations: figures over a sliver of the run say little. The poses scored
+        // must be 95 % of the trajectory's, and span 95 % of the truth's time.
+        let span = |v: &[botlab::slam::Stamped]| {
+            let (lo, hi) = v.iter().fold((i64::MAX, i64::MIN), |(lo, hi), s| {
+                (lo.min(s.t_us), hi.max(s.t_us))
+            });
+            (lo, hi)
+        };
+        let (t0, t1) = span(&t);
+        let inside: Vec<_> = traj
+            .iter()
+            .filter(|s| (t0..=t1).contains(&s.t_us))
+            .copied()
+            .collect();
+        let (e0, e1) = span(&inside);
+        let of_traj = r.poses as f64 / traj.len() as f64;
+        let of_truth = if t1 > t0 {
+            (e1 - e0) as f64 / (t1 - t0) as f64
+        } else {
+            1.0
+        };
         if a.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
         } else {
@@ -118,6 +147,18 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
                 "RPE over {} s: {:.4} m, {:.4} rad",
                 r.rpe_interval_s, r.rpe_translation_m.mean, r.rpe_rotation_rad.mean
             );
+        }
+        if of_traj < 0.95 || of_truth < 0.95 {
+            eprintln!(
+                "botlab: error: only {} of the {} poses of {} ({:.1} %) were scored, spanning {:.1} % of the time of {} (95 % of each needed): is it the right truth?",
+                r.poses,
+                traj.len(),
+                a.traj.display(),
+                of_traj * 100.0,
+                of_truth * 100.0,
+                tp.display()
+            );
+            return Ok(ExitCode::FAILURE);
         }
     } else {
         bail!("give --relations FILE or --truth FILE");

@@ -61,6 +61,8 @@ pub struct RelationsResult {
     pub relations_used: usize,
     /// Relations with a time missing from the trajectory.
     pub relations_missing: usize,
+    /// Relations given again (the same two times): counted once, in neither figure above.
+    pub relations_duplicate: usize,
 }
 
 /// How far a relation's time may be from a pose's by default, us. The benchmark's relation
@@ -88,8 +90,13 @@ pub fn evaluate(traj: &[Stamped], relations: &[Relation], tolerance_us: i64) -> 
             .min_by_key(|s| (s.t_us - t).abs())
             .map(|s| s.pose)
     };
-    let (mut te, mut re, mut missing) = (Vec::new(), Vec::new(), 0);
+    let (mut te, mut re, mut missing, mut duplicate) = (Vec::new(), Vec::new(), 0, 0);
+    let mut seen = std::collections::HashSet::new();
     for r in relations {
+        if !seen.insert((r.t1_us, r.t2_us)) {
+            duplicate += 1;
+            continue;
+        }
         let (Some(a), Some(b)) = (find(r.t1_us), find(r.t2_us)) else {
             missing += 1;
             continue;
@@ -104,12 +111,39 @@ pub fn evaluate(traj: &[Stamped], relations: &[Relation], tolerance_us: i64) -> 
         rotational_error_rad: summary(&re).into(),
         relations_used: te.len(),
         relations_missing: missing,
+        relations_duplicate: duplicate,
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_relation_given_twice_counts_once() {
+        let traj: Vec<Stamped> = (0..3)
+            .map(|k| Stamped {
+                t_us: k * 100_000,
+                pose: Pose::new(k as f64, 0.0, 0.0),
+            })
+            .collect();
+        let good = Relation {
+            t1_us: 0,
+            t2_us: 100_000,
+            motion: Pose::new(1.0, 0.0, 0.0),
+        };
+        let bad = Relation {
+            t1_us: 100_000,
+            t2_us: 200_000,
+            motion: Pose::new(2.0, 0.0, 0.0),
+        };
+        // Forty copies of a perfect relation do not hide one wrong by a metre.
+        let mut rel = vec![good; 40];
+        rel.push(bad);
+        let r = evaluate(&traj, &rel, 0);
+        assert_eq!((r.relations_used, r.relations_duplicate), (2, 39));
+        assert!((r.translational_error_m.mean - 0.5).abs() < 1e-9, "{r:?}");
+    }
 
     #[test]
     fn a_perfect_and_a_biased_trajectory() {
