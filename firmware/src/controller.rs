@@ -63,6 +63,9 @@ pub struct Controller<L, R> {
     /// divider).
     nominal_period_us: u32,
     last_duty: [Duty; 2],
+    /// What the last duties served, for the fault detector (only the sign counts): the
+    /// ramped speed setpoints, µm/s, or the duties themselves in open loop.
+    last_command: [i32; 2],
     /// Odometry runs at 100 Hz on what the control steps accumulate (ticks, gyro turn,
     /// time): the pose is needed at the telemetry rate, and on an FPU-less M0 its
     /// trigonometry is most of a step's cost.
@@ -147,6 +150,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             jitter_us: 0,
             nominal_period_us: period_us(&params),
             last_duty: [Duty::ZERO; 2],
+            last_command: [0; 2],
             odo_acc: OdometryWindow::default(),
             odometry_updated: false,
             calibration: None,
@@ -441,26 +445,6 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             self.telemetry_counts = counts;
         }
         self.last_counts = Some(counts);
-        let mut delta = [0, 1].map(|i| counts[i].wrapping_sub(prev[i]));
-        if self.fault.is_none() {
-            // The duties applied through the period that gave these counts.
-            let found = self.faults.check(
-                dt_us,
-                self.last_duty,
-                delta,
-                self.wheel_speed,
-                self.calibration.is_none(),
-            );
-            if let Some(f) = found {
-                self.latch(f);
-            }
-        }
-        if let Some(f) = self.fault {
-            if f.kind == FaultKind::CountJump {
-                // The jump is not travel: the odometry does not take it.
-                delta[usize::from(f.wheel)] = 0;
-            }
-        }
         for ((v, est), &c) in self
             .wheel_speed
             .iter_mut()
@@ -472,8 +456,8 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         self.imu = imu;
         self.battery_mv = battery_mv;
         let w = &mut self.odo_acc;
-        for (t, d) in w.ticks.iter_mut().zip(delta) {
-            *t = t.wrapping_add(d);
+        for i in 0..2 {
+            w.ticks[i] = w.ticks[i].wrapping_add(counts[i].wrapping_sub(prev[i]));
         }
         match imu {
             Some(s) if w.gyro_ok => w.gyro_sum += s.gyro_z_rad_s,
@@ -485,8 +469,28 @@ impl<L: Motor, R: Motor> Controller<L, R> {
         if self.odometry_updated {
             // The mean yaw rate of the window's samples (the steps are evenly spaced).
             let g = w.gyro_ok.then(|| w.gyro_sum / f32::from(w.steps));
-            let (t, span) = (w.ticks, w.dt_us);
+            let (mut t, span) = (w.ticks, w.dt_us);
             *w = OdometryWindow::default();
+            // Faults are looked for once a window (100 Hz), in the step that already does
+            // the odometry, not in every step: the dearest step stays the frame's.
+            if self.fault.is_none() {
+                // The last duties, and what they served, through the window's counts.
+                let found = self.faults.check(
+                    span,
+                    self.last_duty,
+                    self.last_command,
+                    t,
+                    self.wheel_speed,
+                    self.calibration.is_none(),
+                );
+                if let Some(f) = found {
+                    self.latch(f);
+                    if f.kind == FaultKind::CountJump {
+                        // The jump is not travel: the odometry does not take it.
+                        t[usize::from(f.wheel)] = 0;
+                    }
+                }
+            }
             self.odom.update(t, g, span);
         }
 
@@ -496,6 +500,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             self.left.coast();
             self.right.coast();
             self.last_duty = [Duty::ZERO; 2];
+            self.last_command = [0; 2];
             self.status.set(Status::WATCHDOG_TRIPPED, tripped);
             self.status.set(Status::MOTORS_ENABLED, false);
             self.status.set(Status::OPEN_LOOP, false);
@@ -523,6 +528,7 @@ impl<L: Motor, R: Motor> Controller<L, R> {
                 self.left.set(duty[0]);
                 self.right.set(duty[1]);
                 self.last_duty = duty;
+                self.last_command = duty.map(|d| i32::from(d.q15()));
                 self.status.set(Status::CALIBRATING, true);
                 self.status.set(Status::WATCHDOG_TRIPPED, false);
                 self.status.set(Status::MOTORS_ENABLED, true);
@@ -552,11 +558,16 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             self.left.brake();
             self.right.brake();
             self.last_duty = [Duty::ZERO; 2];
+            self.last_command = [0; 2];
         } else {
             // Polarity and the duty limit are the drivers' own (see `motor_configs`).
             self.left.set(duty[0]);
             self.right.set(duty[1]);
             self.last_duty = duty;
+            self.last_command = match self.mode {
+                Mode::Speed(_) => [0, 1].map(|i| self.pid[i].ramped_setpoint()),
+                Mode::OpenLoop(d) => d.map(|d| i32::from(d.q15())),
+            };
         }
         self.status.set(Status::WATCHDOG_TRIPPED, tripped);
         self.status.set(Status::MOTORS_ENABLED, !at_rest);

@@ -75,6 +75,9 @@ fn known_loop(turns: u32) {
 /// what the RP2040 board's loop does each control period: the control step, the frame of the
 /// previous step's telemetry sample, and a new sample when one is due.
 struct StepCost {
+    /// The run ended with a fault latched (then the steps measured were the cheap faulted
+    /// ones, not the speed loop's).
+    faulted: bool,
     mean: f32,
     /// The dearest iteration, and its step, sample and frame.
     max: f32,
@@ -166,6 +169,7 @@ fn step_cost(steps: u32, control_rate_hz: u16) -> StepCost {
     core::hint::black_box(&frame);
     let mean = |k: usize| sums[k] / counted[k].max(1.0);
     StepCost {
+        faulted: c.fault().is_some(),
         mean: total / (steps - 1) as f32,
         max,
         dearest,
@@ -337,6 +341,10 @@ fn main() -> ! {
             s.sample as u32,
             s.frame as u32
         );
+        if s.faulted {
+            failed += 1;
+            hprintln!("FAIL step cost: the drive latched a fault, so its steps are not the loop's");
+        }
         // The budget of issue 3: a 1 kHz loop under 5 % of the RP2040. Instruction counts
         // are exact under -icount, so this is a regression check, not a timing test.
         if rate == 1000 && s.max > STEP_BUDGET {
