@@ -262,3 +262,22 @@ fn run_check_refuses_a_lidar_model_the_device_contradicts() {
     let _ = sim.wait();
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn sim_serve_refuses_one_path_for_two_devices() {
+    let d = dir("serve-same");
+    let p = d.join("dev").display().to_string();
+    let q = d.join("x/../dev").display().to_string();
+    std::fs::create_dir_all(d.join("x")).unwrap();
+    let out = botlab()
+        .args(["sim", "serve", "--seconds", "1", "--tty", &p, "--lidar", &q])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("each device needs its own"),
+        "{out:?}"
+    );
+    assert!(!d.join("dev").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}

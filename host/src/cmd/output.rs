@@ -81,6 +81,23 @@ impl Outputs {
     }
 }
 
+impl Outputs {
+    /// Adds a device link's path (`sim serve --tty`): only refused if another output of
+    /// this command is the same path (what may be at the path is the server's to check).
+    pub fn plan_link(&mut self, path: &Path, what: &str) -> Result<()> {
+        let id = identity(path);
+        if let Some((other, _)) = self.planned.iter().find(|(_, i)| *i == id) {
+            bail!(
+                "{what} {} is the same path as {}: each device needs its own",
+                path.display(),
+                other.display()
+            );
+        }
+        self.planned.push((path.to_path_buf(), id));
+        Ok(())
+    }
+}
+
 /// Writes `bytes` to `path` whole: to a new temporary file beside it, then renamed over it.
 /// A link or anything but a regular file at `path` is refused.
 pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -897,6 +897,15 @@ fn parse_outage(s: &str) -> Result<(f64, f64), String> {
 }
 
 fn serve(a: ServeArgs) -> Result<ExitCode> {
+    // One link a device: a second device on a path would take it from the first.
+    let mut links = super::output::Outputs::new(true);
+    links.plan_link(&a.tty, "--tty")?;
+    if !a.no_lidar {
+        links.plan_link(&a.lidar, "--lidar")?;
+    }
+    if let Some(s) = &a.servos {
+        links.plan_link(s, "--servos")?;
+    }
     let mut config = SimConfig {
         seed: a.world.seed,
         ..SimConfig::default()
