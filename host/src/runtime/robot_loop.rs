@@ -137,6 +137,33 @@ pub trait Observer {
     fn stop_requested(&mut self) -> bool {
         false
     }
+    /// A device was lost or came back, or the motor controller latched or cleared a fault
+    /// (once per change, not per tick).
+    fn device(&mut self, _now_us: u64, _change: &DeviceChange) {}
+}
+
+/// A change in a device's state, for [`Observer::device`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DeviceChange {
+    /// The device's first error after working (or at the start): which, and why.
+    Lost {
+        /// `motor controller`, `lidar` or `arm`.
+        device: &'static str,
+        /// The error, in words.
+        detail: String,
+    },
+    /// A tick without an error after a lost one.
+    Back {
+        /// Which.
+        device: &'static str,
+    },
+    /// The motor controller's status says a fault is latched (its outputs are off).
+    Fault {
+        /// Why, from the status bits.
+        reason: String,
+    },
+    /// The fault is no longer set.
+    FaultCleared,
 }
 
 /// An observer that watches nothing.
@@ -172,6 +199,8 @@ pub struct LoopStats {
     pub lidar_holds: u64,
     /// The last device error, in words.
     pub last_error: Option<String>,
+    /// This tick's first error of each device (for [`Observer::device`]).
+    tick_errors: [Option<String>; 3],
 }
 
 /// Which device an error came from.
@@ -182,6 +211,18 @@ enum Device {
     Arm,
 }
 
+impl Device {
+    const ALL: [Device; 3] = [Device::Mcu, Device::Lidar, Device::Arm];
+
+    fn name(self) -> &'static str {
+        match self {
+            Device::Mcu => "motor controller",
+            Device::Lidar => "lidar",
+            Device::Arm => "arm",
+        }
+    }
+}
+
 impl LoopStats {
     fn error(&mut self, e: &DeviceError, device: Device) {
         match device {
@@ -190,6 +231,59 @@ impl LoopStats {
             Device::Arm => self.arm_errors += 1,
         }
         self.last_error = Some(e.to_string());
+        self.tick_errors[device as usize].get_or_insert_with(|| e.to_string());
+    }
+}
+
+/// Each device's state as the loop last said it, to say only its changes.
+#[derive(Debug, Default)]
+struct Health {
+    lost: [bool; 3],
+    fault: Option<&'static str>,
+}
+
+impl Health {
+    /// After a tick: the changes since the last, to the observer.
+    fn update(
+        &mut self,
+        now_us: u64,
+        errors: &mut [Option<String>; 3],
+        status: Option<botlab_protocol::Status>,
+        observer: &mut dyn Observer,
+    ) {
+        for d in Device::ALL {
+            let i = d as usize;
+            match (errors[i].take(), self.lost[i]) {
+                (Some(detail), false) => {
+                    self.lost[i] = true;
+                    observer.device(
+                        now_us,
+                        &DeviceChange::Lost {
+                            device: d.name(),
+                            detail,
+                        },
+                    );
+                }
+                (None, true) => {
+                    self.lost[i] = false;
+                    observer.device(now_us, &DeviceChange::Back { device: d.name() });
+                }
+                _ => {}
+            }
+        }
+        if let Some(s) = status {
+            let fault = s.fault_reason();
+            if fault != self.fault {
+                let change = match fault {
+                    Some(r) => DeviceChange::Fault {
+                        reason: r.to_string(),
+                    },
+                    None => DeviceChange::FaultCleared,
+                };
+                self.fault = fault;
+                observer.device(now_us, &change);
+            }
+        }
     }
 }
 
@@ -255,6 +349,7 @@ pub fn run<P: Pilot + 'static>(
     }
     let mut finished_at: Option<u64> = None;
     let mut next_control = 0u64;
+    let mut health = Health::default();
     // When the lidar last gave a scan, and whether it said it is away.
     let (mut scan_at, mut lidar_away): (Option<u64>, bool) = (None, false);
     let end = loop {
@@ -375,6 +470,8 @@ pub fn run<P: Pilot + 'static>(
                 pilot_state = Some(brain.pilot.state());
             }
         }
+        let status = readings.last().map(|r| r.telemetry.status);
+        health.update(now, &mut stats.tick_errors, status, observer);
         observer.tick(&Tick {
             now_us: now,
             control,
@@ -417,6 +514,8 @@ mod tests {
         now: std::rc::Rc<std::cell::Cell<u64>>,
         gone: (u64, u64),
         sent: Vec<(u64, HostMsg)>,
+        /// From this time on its status says a stall fault on the left wheel.
+        fault_at: u64,
     }
 
     impl FakeMcu {
@@ -458,7 +557,11 @@ mod tests {
                     accel_mm_s2: [0; 3],
                     battery_mv: 7400,
                     loop_jitter_us: 0,
-                    status: Status(0),
+                    status: Status(if t >= self.fault_at {
+                        Status::FAULT | Status::FAULT_STALL | Status::FAULT_LEFT
+                    } else {
+                        0
+                    }),
                 };
                 out.push(McuReading {
                     odometry: super::super::devices::odometry_of(&telemetry, t as i64),
@@ -486,6 +589,7 @@ mod tests {
             now: now.clone(),
             gone: (200_000, 400_000),
             sent: Vec::new(),
+            fault_at: u64::MAX,
         };
         let mut teleop = TeleopPilot::new(10_000_000);
         teleop.set(0, Command::drive((0.2, 0.0)));
@@ -533,6 +637,7 @@ mod tests {
             now: std::rc::Rc::new(std::cell::Cell::new(0)),
             gone: (0, 0),
             sent: Vec::new(),
+            fault_at: u64::MAX,
         };
         let mut brain = Brain {
             slam: None,
@@ -552,5 +657,71 @@ mod tests {
         assert_eq!(out.end, LoopEnd::Stopped);
         assert_eq!(clock.0, 300_000);
         assert_eq!(mcu.sent.last().unwrap().1, HostMsg::Stop);
+    }
+
+    #[test]
+    fn a_device_lost_and_back_and_a_fault_are_each_said_once() {
+        struct Changes(std::rc::Rc<std::cell::Cell<u64>>, Vec<(u64, DeviceChange)>);
+        impl Observer for Changes {
+            fn tick(&mut self, t: &Tick) {
+                self.0.set(t.now_us + 1000);
+            }
+            fn device(&mut self, now_us: u64, change: &DeviceChange) {
+                self.1.push((now_us, change.clone()));
+            }
+        }
+        let now = std::rc::Rc::new(std::cell::Cell::new(1000));
+        let mut clock = FakeClock(0);
+        let mut mcu = FakeMcu {
+            now: now.clone(),
+            gone: (200_000, 400_000),
+            sent: Vec::new(),
+            fault_at: 600_000,
+        };
+        let mut brain = Brain {
+            slam: None,
+            pilot: IdlePilot,
+        };
+        let mut seen = Changes(now, Vec::new());
+        run(
+            Devices {
+                clock: &mut clock,
+                mcu: &mut mcu,
+                lidar: None,
+                arm: None,
+            },
+            &mut brain,
+            &LoopConfig {
+                end_us: Some(1_000_000),
+                ..LoopConfig::default()
+            },
+            &mut seen,
+        );
+        let kinds: Vec<&DeviceChange> = seen.1.iter().map(|(_, c)| c).collect();
+        assert_eq!(kinds.len(), 3, "{:?}", seen.1);
+        assert!(
+            matches!(
+                kinds[0],
+                DeviceChange::Lost {
+                    device: "motor controller",
+                    ..
+                }
+            ),
+            "{kinds:?}"
+        );
+        assert_eq!(
+            kinds[1],
+            &DeviceChange::Back {
+                device: "motor controller"
+            }
+        );
+        assert_eq!(
+            kinds[2],
+            &DeviceChange::Fault {
+                reason: "stall: no encoder counts (left wheel)".into()
+            }
+        );
+        assert!((200_000..210_000).contains(&seen.1[0].0), "{:?}", seen.1);
+        assert!((400_000..410_000).contains(&seen.1[1].0), "{:?}", seen.1);
     }
 }

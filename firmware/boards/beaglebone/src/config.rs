@@ -11,8 +11,6 @@ use serde::Deserialize;
 /// Where the configuration is read from by default.
 pub const DEFAULT_PATH: &str = "/etc/botlab/mcu-beaglebone.toml";
 
-/// The largest configuration file read, bytes.
-pub const MAX_FILE_BYTES: u64 = botlab_map::limits::MAX_CONFIG_BYTES;
 
 /// A configuration that could not be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -479,7 +477,7 @@ impl Outputs {
     }
 }
 
-/// Reads `path` as text: a regular file of at most [`MAX_FILE_BYTES`], counted as read
+/// Reads `path` as text: a regular file of at most 1 MiB, counted as read
 /// (`botlab_map::limits::read_config`).
 pub fn read_capped(path: &Path) -> Result<String, ConfigError> {
     botlab_map::limits::read_config(path).map_err(|e| ConfigError {
