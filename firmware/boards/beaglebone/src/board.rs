@@ -613,6 +613,24 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_note_repeated_every_period_is_said_once_then_every_10_s() {
+        let mut n = RateLimited::default();
+        let mut said = 0;
+        // 1149 failures in 2.3 s (one a 2 ms period): the first is said; the next after
+        // 10 s, with the count.
+        for k in 0..1149u64 {
+            let before = n.last_print_ns;
+            n.note(k * 2_000_000, "storing the parameters: gone");
+            said += usize::from(n.last_print_ns != before);
+        }
+        assert_eq!((said, n.repeats), (1, 1148));
+        n.note(10_500_000_000, "storing the parameters: gone");
+        assert_eq!(n.repeats, 0);
+        n.clear();
+        assert!(n.last_print_ns.is_none());
+    }
+
+    #[test]
     fn the_default_telemetry_rate_keeps_under_half_of_the_link() {
         let frame = telemetry_frame_max();
         for baud in [115_200, 230_400, 460_800, 921_600] {
