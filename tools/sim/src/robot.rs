@@ -25,6 +25,8 @@ pub struct MotorModel {
     pub wired_backwards: bool,
     /// The encoder counts down going forward.
     pub encoder_backwards: bool,
+    /// The encoder is unplugged or dead: its count never changes.
+    pub encoder_dead: bool,
 }
 
 impl Default for MotorModel {
@@ -36,6 +38,7 @@ impl Default for MotorModel {
             radius_error: 0.0,
             wired_backwards: false,
             encoder_backwards: false,
+            encoder_dead: false,
         }
     }
 }
@@ -183,6 +186,9 @@ impl Robot {
     pub fn encoder_counts(&self) -> [i32; 2] {
         [0, 1].map(|i| {
             let m = self.config.motors[i];
+            if m.encoder_dead {
+                return 0;
+            }
             let c = (self.wheel_angle[i] * self.config.ticks_per_rev / std::f64::consts::TAU)
                 .floor() as i64 as i32;
             if m.encoder_backwards {

@@ -216,4 +216,43 @@ mod tests {
         assert_eq!(run(5).0, p, "same seed, same run");
         assert_ne!(run(6).0, p, "another seed, other noise");
     }
+
+    #[test]
+    fn a_dead_encoder_stops_its_motor_with_a_fault_instead_of_full_power() {
+        for (dead, backwards) in [(true, false), (false, true)] {
+            let mut config = SimConfig::default();
+            config.robot.motors[1].encoder_dead = dead;
+            config.robot.motors[1].encoder_backwards = backwards;
+            let mut s = Sim::new(World::builtin("arena").unwrap(), config);
+            s.command(&HostMsg::Hello(handshake::host_hello()));
+            let twist = HostMsg::Twist(Twist {
+                v_m_s: 0.2,
+                omega_rad_s: 0.0,
+            });
+            let mut top = 0.0f32;
+            let mut status = botlab_protocol::Status(0);
+            for k in 0..30u16 {
+                s.command(&twist);
+                s.run_until(u64::from(k + 1) * 100_000);
+                top = top.max(s.mcu.motor_duties()[1].abs());
+                let mut dec = McuDecoder::new();
+                dec.feed(&s.take_tx(), |f| {
+                    if let Ok(f) = f {
+                        if let McuMsg::Telemetry(t) = f.msg {
+                            status = t.status;
+                        }
+                    }
+                });
+            }
+            // Never the old 99.9 %: at most the duty limit, and off after the fault.
+            assert!(top <= 0.8 + 1e-3, "{top}");
+            assert_eq!(s.mcu.motor_duties(), [0.0, 0.0], "dead {dead}");
+            let reason = status.fault_reason().unwrap_or("none");
+            let want = if dead { "stall" } else { "reversed" };
+            assert!(
+                reason.starts_with(want) && reason.contains("right wheel"),
+                "{reason}"
+            );
+        }
+    }
 }

@@ -11,7 +11,6 @@ use serde::Deserialize;
 /// Where the configuration is read from by default.
 pub const DEFAULT_PATH: &str = "/etc/botlab/mcu-beaglebone.toml";
 
-
 /// A configuration that could not be used.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfigError {
