@@ -7,40 +7,22 @@
 #![cfg(feature = "viz")]
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use botlab_sim::World;
 
-fn botlab() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_botlab"))
-}
+mod common;
+
+use common::{botlab, kill, wait};
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("botlab-robot-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch(&format!("robot-{name}"))
 }
 
 /// `sim serve --world maze` with its devices in `d`, and its extra arguments.
 fn serve(d: &Path, extra: &[&str]) -> Child {
-    let c = botlab()
-        .args(["sim", "serve", "--world", "maze", "--tty"])
-        .arg(d.join("tty"))
-        .arg("--lidar")
-        .arg(d.join("lidar"))
-        .args(extra)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while !(d.join("tty").exists() && d.join("lidar").exists()) {
-        assert!(start.elapsed() < Duration::from_secs(20), "no devices");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    c
+    common::serve(d, "maze", true, extra)
 }
 
 fn config(d: &Path, bind: &str) -> PathBuf {
@@ -65,20 +47,6 @@ fn run(d: &Path, bind: &str) -> Child {
         .unwrap()
 }
 
-fn wait(c: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(s) = c.try_wait().unwrap() {
-            return s;
-        }
-        if start.elapsed() > limit {
-            let _ = c.kill();
-            panic!("still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 fn summary(d: &Path) -> serde_json::Value {
     let t = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
     serde_json::from_str(&t).unwrap()
@@ -90,14 +58,6 @@ fn coverage(d: &Path) -> f64 {
     let map = botlab_map::parse_botlab_map(&text, "map.map").unwrap();
     let reachable = world.reachable_cells(0.1);
     botlab::runtime::mission::coverage(&world, &reachable, Some(&map))
-}
-
-fn kill(c: &mut Child, signal: &str) {
-    let ok = Command::new("kill")
-        .args([format!("-{signal}"), c.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(ok.success());
 }
 
 /// The wheel speeds the motor controller reports, through `botlab link stats`.
@@ -192,9 +152,9 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
 
     // The third is stopped while it drives; its wheels are at rest within 1 s.
     std::thread::sleep(Duration::from_secs(25));
-    kill(&mut rc, "TERM");
+    kill(&rc, "TERM");
     let stopped = Instant::now();
-    let status = wait(&mut rc, Duration::from_secs(5));
+    let (status, _) = wait(&mut rc, Duration::from_secs(5));
     let took = stopped.elapsed();
     assert!(took < Duration::from_secs(1), "exit took {took:?}");
     assert!(!status.success() || summary(&c)["end"] == "Stopped");
@@ -210,7 +170,7 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
     );
 
     for (d, r) in [(&a, &mut ra), (&b, &mut rb)] {
-        let status = wait(r, Duration::from_secs(420));
+        let (status, _) = wait(r, Duration::from_secs(420));
         let s = summary(d);
         let cov = coverage(d);
         println!(
@@ -333,7 +293,7 @@ fn the_arm_and_the_camera_as_the_robot_has_them() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let status = wait(&mut run, Duration::from_secs(60));
+    let (status, _) = wait(&mut run, Duration::from_secs(60));
     let mut err = String::new();
     std::io::Read::read_to_string(run.stderr.as_mut().unwrap(), &mut err).unwrap();
     // Not completed (the block is not delivered in 6 s): exit 2, not a failure.
@@ -350,7 +310,7 @@ fn the_arm_and_the_camera_as_the_robot_has_them() {
         s["loop"]["commands"].as_u64().unwrap(),
     );
     assert!(commands > 0 && arm_errors * 5 < commands, "{s}");
-    kill(&mut sim, "TERM");
+    kill(&sim, "TERM");
     wait(&mut sim, Duration::from_secs(10));
     let _ = std::fs::remove_dir_all(&d);
 }

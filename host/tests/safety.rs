@@ -3,64 +3,21 @@
 //! two").
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Stdio;
+use std::time::Duration;
 
-fn botlab() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_botlab"))
-}
+mod common;
+
+use common::{botlab, kill, scratch, serve, wait};
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("botlab-safety-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn kill(c: &Child, signal: &str) {
-    let ok = Command::new("kill")
-        .args([format!("-{signal}"), c.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(ok.success());
-}
-
-/// Waits for `c` to end, at most `limit`; returns its status and how long it took.
-fn wait(c: &mut Child, limit: Duration) -> (std::process::ExitStatus, Duration) {
-    let start = Instant::now();
-    loop {
-        if let Some(s) = c.try_wait().unwrap() {
-            return (s, start.elapsed());
-        }
-        if start.elapsed() > limit {
-            let _ = c.kill();
-            panic!("still running {limit:?} after the signal");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-/// `sim serve` with its motor controller behind `d/tty`.
-fn serve(d: &Path) -> Child {
-    let c = botlab()
-        .args(["sim", "serve", "--world", "arena", "--tty"])
-        .arg(d.join("tty"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while !d.join("tty").exists() {
-        assert!(start.elapsed() < Duration::from_secs(20), "no device");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    c
+    scratch(&format!("safety-{name}"))
 }
 
 #[test]
 fn link_drive_sends_stop_on_sigterm_sigint_and_sighup() {
     let d = dir("drive");
-    let mut sim = serve(&d);
+    let mut sim = serve(&d, "arena", false, &[]);
     for signal in ["TERM", "INT", "HUP", "QUIT"] {
         let mut drive = botlab()
             .args(["link", "drive", "--v", "0.3", "--seconds", "60", "--port"])
@@ -226,20 +183,7 @@ fn sim_record_refuses_one_file_for_the_recording_and_the_truth() {
 #[test]
 fn run_check_refuses_a_lidar_model_the_device_contradicts() {
     let d = dir("model");
-    let mut sim = botlab()
-        .args(["sim", "serve", "--world", "arena", "--tty"])
-        .arg(d.join("tty"))
-        .arg("--lidar")
-        .arg(d.join("lidar"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while !(d.join("tty").exists() && d.join("lidar").exists()) {
-        assert!(start.elapsed() < Duration::from_secs(20), "no devices");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut sim = serve(&d, "arena", true, &[]);
     let config = d.join("botlab.toml");
     for (model, ok) in [("s3", false), ("a1", true)] {
         std::fs::write(

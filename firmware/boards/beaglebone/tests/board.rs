@@ -7,7 +7,7 @@ mod common;
 use std::time::{Duration, Instant};
 
 use botlab_protocol::{HostMsg, McuMsg, Params, Twist};
-use common::{board, eventually, handshake, start, stderr_of, Guard, Tree};
+use common::{eventually, handshake, start, stderr_of, with_config, Guard, Tree};
 
 #[test]
 fn outputs_stay_off_until_the_handshake_and_a_twist_reaches_the_pwm_files() {
@@ -164,11 +164,7 @@ fn after_a_kill_the_units_stop_command_leaves_pwm_disabled() {
     child.kill();
     assert_eq!(tree.pwm(0, "enable"), "1");
     let config = tree.root.join("board.toml");
-    let out = board()
-        .args(["off", "--config"])
-        .arg(&config)
-        .output()
-        .unwrap();
+    let out = with_config("off", &config);
     assert!(
         out.status.success(),
         "{}",
@@ -184,11 +180,7 @@ fn a_missing_device_is_an_error_naming_it_and_the_outputs_stay_off() {
     let tree = Tree::new("missing");
     std::fs::remove_dir_all(tree.root.join("counter1")).unwrap();
     let config = tree.config("/dev/null", None);
-    let out = board()
-        .args(["run", "--config"])
-        .arg(&config)
-        .output()
-        .unwrap();
+    let out = with_config("run", &config);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(
@@ -204,11 +196,7 @@ fn a_missing_device_is_an_error_naming_it_and_the_outputs_stay_off() {
             .replace("baud = 115200", "baud = -3"),
     )
     .unwrap();
-    let out = board()
-        .args(["check", "--config"])
-        .arg(&config)
-        .output()
-        .unwrap();
+    let out = with_config("check", &config);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && err.contains("board.toml:3:"),

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use botlab_protocol::{HostMsg, Status, Twist};
 use serialport::SerialPort;
 
-use common::{board, eventually, handshake, start, stderr_of, Guard, Tree};
+use common::{board, eventually, handshake, start, stderr_of, with_config, Guard, Tree};
 
 fn drive(host: &mut common::Host, ms: u64) {
     let t0 = Instant::now();
@@ -118,11 +118,7 @@ fn off_after_a_kill_turns_the_outputs_off_despite_errors_elsewhere_in_the_file()
     let bad = text.replace("baud = 115200", "baud = 0\nspeeed = 3\nbroken = = =")
         + "[battery]\nraw = \"/x\"\nmv_per_count = 0\n";
     std::fs::write(&config, bad).unwrap();
-    let out = board()
-        .args(["off", "--config"])
-        .arg(&config)
-        .output()
-        .unwrap();
+    let out = with_config("off", &config);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     for ch in [0, 1] {
@@ -136,11 +132,7 @@ fn check_writes_nothing_and_says_the_plain_files_are_not_sysfs() {
     let tree = Tree::new("checkplain");
     let (_m, slave) = serialport::TTYPort::pair().unwrap();
     let config = tree.config(&slave.name().unwrap(), None);
-    let out = board()
-        .args(["check", "--config"])
-        .arg(&config)
-        .output()
-        .unwrap();
+    let out = with_config("check", &config);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");
     assert!(
@@ -195,11 +187,7 @@ fn check_refuses_one_device_in_two_roles_and_a_missing_uart() {
     for (bad, needle) in cases {
         assert_ne!(bad, text, "{needle}: the replacement did not apply");
         std::fs::write(&config, &bad).unwrap();
-        let out = board()
-            .args(["check", "--config"])
-            .arg(&config)
-            .output()
-            .unwrap();
+        let out = with_config("check", &config);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
             !out.status.success() && err.contains(needle),

@@ -28,6 +28,15 @@ pub fn board() -> Command {
     c
 }
 
+/// `botlab-mcu-beaglebone SUBCOMMAND --config CONFIG`, run to its end.
+pub fn with_config(subcommand: &str, config: &Path) -> std::process::Output {
+    board()
+        .args([subcommand, "--config"])
+        .arg(config)
+        .output()
+        .unwrap()
+}
+
 /// A fake sysfs tree with two PWM channels, five GPIO lines and two counters.
 pub struct Tree {
     pub root: PathBuf,
