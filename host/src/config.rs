@@ -428,13 +428,14 @@ impl RunConfig {
                 },
             }
         })?;
-        // `section.key`: the line is the key's in that section (`baud` is in three).
+        // `section.key`, named so in the error: the line is the key's in that section
+        // (`baud` is in three).
         let err = |at: &str, what: String| {
             let (section, key) = at.rsplit_once('.').unwrap_or(("", at));
             ConfigError {
                 file: file.to_string(),
                 line: toml_line_of(text, section, key),
-                what: cut(&format!("{key}: {what}")),
+                what: cut(&format!("{at}: {what}")),
             }
         };
         if !(1_200..=4_000_000).contains(&c.mcu.baud) {
@@ -787,13 +788,17 @@ mod tests {
         assert!(e.to_string().starts_with("b.toml:5: `modle"), "{e}");
         let bad = GOOD.replace("model = \"a2\"", "model = \"a9\"");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
-        assert_eq!((e.line, e.what.starts_with("model:")), (5, true), "{e}");
+        assert_eq!(
+            (e.line, e.what.starts_with("lidar.model:")),
+            (5, true),
+            "{e}"
+        );
         let bad = GOOD.replace("mount = [0.0, 0.0, 3.14]", "mount = [0.0, nan, 3.14]");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
         assert_eq!(e.line, 6, "{e}");
         let bad = format!("{GOOD}[robot]\nmax_v_m_s = -1\n");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
-        assert!(e.to_string().contains("b.toml:12: max_v_m_s"), "{e}");
+        assert!(e.to_string().contains("b.toml:12: robot.max_v_m_s"), "{e}");
         let bad = GOOD.replace("[mcu]\nport = \"/dev/botlab-mcu\"\n", "");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
         assert!(e.what.contains("mcu"), "{e}");
@@ -832,18 +837,18 @@ mod tests {
         .unwrap_err();
         assert!(e.what.contains("drop_zone"), "{e}");
         for (from, to, key) in [
-            ("[-0.5, 0.0, 0.15]", "[-0.5, 0.0, -1.0]", "drop_zone"),
-            ("ids = [1, 2, 3, 4, 5]", "ids = [1, 2, 3, 4, 4]", "ids"),
-            ("format = \"yuv420\"", "format = \"mjpeg\"", "format"),
+            ("[-0.5, 0.0, 0.15]", "[-0.5, 0.0, -1.0]", "task.drop_zone"),
+            ("ids = [1, 2, 3, 4, 5]", "ids = [1, 2, 3, 4, 4]", "arm.ids"),
+            ("format = \"yuv420\"", "format = \"mjpeg\"", "camera.format"),
             (
                 "focal_px = [510.0, 505.0]",
                 "focal_px = [510.0, -1.0]",
-                "focal_px",
+                "camera.focal_px",
             ),
             (
                 "command = [\"rpicam-vid\", \"-o\", \"-\"]",
                 "command = []",
-                "command",
+                "camera.command",
             ),
         ] {
             let bad = good.replace(from, to);
@@ -885,7 +890,7 @@ mod tests {
             "port = \"/dev/botlab-mcu\"\nbaud = 0\n",
         );
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
-        assert_eq!((e.line, e.what.starts_with("baud:")), (3, true), "{e}");
+        assert_eq!((e.line, e.what.starts_with("mcu.baud:")), (3, true), "{e}");
     }
 
     #[test]
