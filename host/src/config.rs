@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::camera::stream::PixelFormat;
 use crate::lidar::{Model, ScanMode};
 use crate::map::limits::{cut, toml_line_of};
 
@@ -63,6 +64,74 @@ pub(crate) mod exact {
     }
 }
 
+/// `[slam] mode`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SlamMode {
+    /// Map and localise.
+    Full,
+    /// Localise in `map`.
+    Localize,
+    /// Map on odometry poses.
+    Map,
+    /// Odometry alone.
+    Odometry,
+}
+
+/// `[arm] servo`: the servos' control table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Servo {
+    /// Dynamixel XL-320.
+    Xl320,
+    /// Dynamixel XL430-W250.
+    Xl430,
+}
+
+/// `[task] kind`, as written (what it needs besides is checked by [`RunConfig::task_kind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskName {
+    /// Stand still.
+    Idle,
+    /// Explore and come home.
+    Explore,
+    /// Four laps of a 1 m square.
+    DriveSquare,
+    /// Go to `goal`.
+    Goto,
+    /// Fetch the blocks in sight to `drop_zone`.
+    Pickup,
+    /// Explore, then fetch every block found to `drop_zone`.
+    Treasure,
+}
+
+impl TaskName {
+    /// As written in a configuration.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Idle => "idle",
+            Self::Explore => "explore",
+            Self::DriveSquare => "drive-square",
+            Self::Goto => "goto",
+            Self::Pickup => "pickup",
+            Self::Treasure => "treasure",
+        }
+    }
+}
+
+impl std::fmt::Display for TaskName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl serde::Serialize for TaskName {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
 /// The motor controller.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -84,13 +153,13 @@ fn default_mcu_baud() -> u32 {
 pub struct LidarSection {
     /// Its serial device.
     pub port: PathBuf,
-    /// The RPLidar model.
+    /// The RPLidar model: a1, a2, a3, s1, s2, s3 (any case; a1m8, a2m7, a2m8, a2m12 too).
     #[serde(default = "default_model")]
-    pub model: String,
+    pub model: Model,
     /// Baud rate (default: the model's).
     pub baud: Option<u32>,
     /// `standard` or `express` (default: express where the model has it).
-    pub mode: Option<String>,
+    pub mode: Option<ScanMode>,
     /// Where it sits: x m, y m, yaw rad of its forward, in the robot's frame.
     #[serde(default, deserialize_with = "exact::array")]
     pub mount: [f64; 3],
@@ -102,8 +171,8 @@ pub struct LidarSection {
     pub max_range_m: f32,
 }
 
-fn default_model() -> String {
-    "a1".into()
+fn default_model() -> Model {
+    Model::A1
 }
 fn default_min_range() -> f32 {
     0.15
@@ -139,7 +208,7 @@ impl Default for RobotSection {
 #[serde(deny_unknown_fields, default)]
 pub struct SlamSection {
     /// `full`, `localize`, `map` or `odometry`.
-    pub mode: String,
+    pub mode: SlamMode,
     /// A BotLab `.map` to localise in (`localize`).
     pub map: Option<PathBuf>,
     /// Particles.
@@ -151,7 +220,7 @@ pub struct SlamSection {
 impl Default for SlamSection {
     fn default() -> Self {
         Self {
-            mode: "full".into(),
+            mode: SlamMode::Full,
             map: None,
             particles: 300,
             seed: 1,
@@ -163,8 +232,8 @@ impl Default for SlamSection {
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskSection {
-    /// `idle`, `explore`, `drive-square` or `goto`.
-    pub kind: String,
+    /// `idle`, `explore`, `drive-square`, `goto`, `pickup` or `treasure`.
+    pub kind: TaskName,
     /// The goal of `goto`: x m, y m, theta rad, in the frame whose origin is the start.
     #[serde(deserialize_with = "exact::option")]
     pub goal: Option<[f64; 3]>,
@@ -179,7 +248,7 @@ pub struct TaskSection {
 impl Default for TaskSection {
     fn default() -> Self {
         Self {
-            kind: "idle".into(),
+            kind: TaskName::Idle,
             goal: None,
             drop_zone: None,
             blocks: None,
@@ -198,7 +267,7 @@ pub struct ArmSection {
     pub baud: u32,
     /// `xl320` or `xl430` (the servos' control table).
     #[serde(default = "default_servo")]
-    pub servo: String,
+    pub servo: Servo,
     /// Servo ids: base, shoulder, elbow, wrist, gripper.
     #[serde(default = "default_ids", deserialize_with = "exact::array")]
     pub ids: [u8; 5],
@@ -222,8 +291,8 @@ pub struct ArmSection {
 fn default_arm_baud() -> u32 {
     1_000_000
 }
-fn default_servo() -> String {
-    "xl320".into()
+fn default_servo() -> Servo {
+    Servo::Xl320
 }
 fn default_ids() -> [u8; 5] {
     crate::brain::arm::ServoMap::default().ids
@@ -258,7 +327,7 @@ pub struct CameraSection {
     pub command: Vec<String>,
     /// `yuv420` (rpicam-vid `--codec yuv420`) or `gray` (ffmpeg `-pix_fmt gray`).
     #[serde(default = "default_format")]
-    pub format: String,
+    pub format: PixelFormat,
     /// Frame width, px.
     #[serde(default = "default_width")]
     pub width: u32,
@@ -290,8 +359,8 @@ pub struct CameraSection {
     pub block_size_m: f64,
 }
 
-fn default_format() -> String {
-    "yuv420".into()
+fn default_format() -> PixelFormat {
+    PixelFormat::Yuv420
 }
 fn default_width() -> u32 {
     640
@@ -310,7 +379,7 @@ fn default_fps() -> f64 {
     10.0
 }
 fn default_block() -> f64 {
-    0.04
+    crate::brain::arm::BLOCK_SIZE_M
 }
 
 /// Where the run writes.
@@ -418,13 +487,15 @@ impl RunConfig {
                 .unwrap_or("")
                 .trim();
             let what = cut(e.message().trim());
+            // The parser's span gives the line; the line gives `section.key`.
+            let at = botlab_map::limits::toml_key_at(text, line);
             ConfigError {
                 file: file.to_string(),
                 line,
-                what: if shown.is_empty() {
-                    what
-                } else {
-                    format!("`{}`: {what}", cut(shown))
+                what: match (at, shown.is_empty()) {
+                    (Some(at), _) => format!("{at}: {what}"),
+                    (None, true) => what,
+                    (None, false) => format!("`{}`: {what}", cut(shown)),
                 },
             }
         })?;
@@ -443,18 +514,6 @@ impl RunConfig {
                 "mcu.baud",
                 format!("{} is not a baud rate (1200 to 4000000)", c.mcu.baud),
             ));
-        }
-        c.lidar
-            .model
-            .parse::<Model>()
-            .map_err(|e| err("lidar.model", e))?;
-        if let Some(m) = &c.lidar.mode {
-            if m != "standard" && m != "express" {
-                return Err(err(
-                    "lidar.mode",
-                    format!("`{m}` is not standard or express"),
-                ));
-            }
         }
         if let Some(b) = c.lidar.baud {
             if !(9600..=4_000_000).contains(&b) {
@@ -492,13 +551,7 @@ impl RunConfig {
                 ));
             }
         }
-        if !["full", "localize", "map", "odometry"].contains(&c.slam.mode.as_str()) {
-            return Err(err(
-                "slam.mode",
-                format!("`{}` is not full, localize, map or odometry", c.slam.mode),
-            ));
-        }
-        if c.slam.mode == "localize" && c.slam.map.is_none() {
+        if c.slam.mode == SlamMode::Localize && c.slam.map.is_none() {
             return Err(err("slam.mode", "localize needs map = FILE".into()));
         }
         if !(1..=100_000).contains(&c.slam.particles) {
@@ -525,12 +578,6 @@ impl RunConfig {
             return Err(err("task.blocks", "expected 1 to 1000".into()));
         }
         if let Some(a) = &c.arm {
-            if a.servo != "xl320" && a.servo != "xl430" {
-                return Err(err(
-                    "arm.servo",
-                    format!("`{}` is not xl320 or xl430", a.servo),
-                ));
-            }
             if !(9600..=4_500_000).contains(&a.baud) {
                 return Err(err("arm.baud", format!("{} is not a baud rate", a.baud)));
             }
@@ -583,9 +630,6 @@ impl RunConfig {
                     "expected [\"program\", \"arg\", ...]".into(),
                 ));
             }
-            cam.format
-                .parse::<crate::camera::stream::PixelFormat>()
-                .map_err(|e| err("camera.format", e))?;
             if !(16..=4096).contains(&cam.width) || !(16..=4096).contains(&cam.height) {
                 return Err(err(
                     "camera.width",
@@ -664,12 +708,14 @@ impl RunConfig {
 
     /// The task, checked.
     pub fn task_kind(&self) -> Result<TaskKind, String> {
-        Ok(match self.task.kind.as_str() {
-            "idle" => TaskKind::Idle,
-            "explore" => TaskKind::Explore,
-            "drive-square" => TaskKind::DriveSquare,
-            "goto" => TaskKind::Goto(self.task.goal.ok_or("goto needs goal = [x, y, theta]")?),
-            k @ ("pickup" | "treasure") => {
+        Ok(match self.task.kind {
+            TaskName::Idle => TaskKind::Idle,
+            TaskName::Explore => TaskKind::Explore,
+            TaskName::DriveSquare => TaskKind::DriveSquare,
+            TaskName::Goto => {
+                TaskKind::Goto(self.task.goal.ok_or("goto needs goal = [x, y, theta]")?)
+            }
+            k @ (TaskName::Pickup | TaskName::Treasure) => {
                 let zone = self
                     .task
                     .drop_zone
@@ -677,16 +723,11 @@ impl RunConfig {
                 if self.arm.is_none() || self.camera.is_none() {
                     return Err(format!("{k} needs an [arm] and a [camera] section"));
                 }
-                if k == "pickup" {
+                if k == TaskName::Pickup {
                     TaskKind::Pickup(zone)
                 } else {
                     TaskKind::Treasure(zone)
                 }
-            }
-            k => {
-                return Err(format!(
-                    "`{k}` is not idle, explore, drive-square, goto, pickup or treasure"
-                ))
             }
         })
     }
@@ -750,16 +791,12 @@ impl RunConfig {
 
     /// The lidar's model.
     pub fn lidar_model(&self) -> Model {
-        self.lidar.model.parse().unwrap_or(Model::A1)
+        self.lidar.model
     }
 
     /// The lidar's scan mode, if the file says.
     pub fn lidar_mode(&self) -> Option<ScanMode> {
-        match self.lidar.mode.as_deref() {
-            Some("standard") => Some(ScanMode::Standard),
-            Some("express") => Some(ScanMode::Express),
-            _ => None,
-        }
+        self.lidar.mode
     }
 }
 
@@ -785,7 +822,11 @@ mod tests {
         let bad = GOOD.replace("model = \"a2\"", "modle = \"a2\"");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
         assert_eq!(e.line, 5, "{e}");
-        assert!(e.to_string().starts_with("b.toml:5: `modle"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("b.toml:5: lidar.modle: unknown field"),
+            "{e}"
+        );
         let bad = GOOD.replace("model = \"a2\"", "model = \"a9\"");
         let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
         assert_eq!(
@@ -881,6 +922,39 @@ mod tests {
             let line = bad.lines().position(|l| l.contains(to)).unwrap() + 1;
             assert_eq!(e.line, line, "{to}: {e}");
         }
+    }
+
+    #[test]
+    fn a_key_in_the_wrong_section_or_an_unknown_choice_names_section_key_and_line() {
+        let bad = GOOD.replace(
+            "port = \"/dev/botlab-mcu\"\n",
+            "port = \"/dev/botlab-mcu\"\nservo = \"xl320\"\n",
+        );
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("b.toml:3: mcu.servo: unknown field `servo`"),
+            "{e}"
+        );
+        let bad = format!("{GOOD}[slam]\nmode = \"fast\"\n");
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("b.toml:12: slam.mode: unknown variant `fast`")
+                && e.what.contains("`localize`"),
+            "{e}"
+        );
+        let bad = GOOD.replace("kind = \"explore\"", "kind = \"patrol\"");
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(
+            e.what.starts_with("task.kind: unknown variant `patrol`")
+                && e.what.contains("`drive-square`"),
+            "{e}"
+        );
+        // The lidar's model in any case, as before.
+        let ok = GOOD.replace("model = \"a2\"", "model = \"A2M12\"");
+        let c = RunConfig::parse(&ok, "b.toml", Path::new(".")).unwrap();
+        assert_eq!(c.lidar_model(), Model::A2);
     }
 
     #[test]

@@ -141,6 +141,39 @@ pub fn toml_line_of(text: &str, section: &str, key: &str) -> usize {
     0
 }
 
+/// `section.key` of the TOML key set on 1-based `line` (`lidar.model`; `model` before any
+/// table), if that line sets one: what a parser's error at that line is about.
+pub fn toml_key_at(text: &str, line: usize) -> Option<String> {
+    let mut current = String::new();
+    for (i, l) in text.lines().enumerate() {
+        let l = l.trim_start();
+        if let Some(h) = l.strip_prefix('[') {
+            current = h
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+        } else if i + 1 == line {
+            let (k, _) = l.split_once('=')?;
+            let k = k.trim().trim_matches('"');
+            if k.is_empty() || k.starts_with('#') || k.len() > 100 {
+                return None;
+            }
+            return Some(if current.is_empty() {
+                k.to_string()
+            } else {
+                format!("{current}.{k}")
+            });
+        }
+        if i + 1 >= line {
+            return None;
+        }
+    }
+    None
+}
+
 /// [`read_file`] as text (invalid UTF-8 is an error).
 pub fn read_text(path: &Path) -> io::Result<String> {
     String::from_utf8(read_file(path)?)
@@ -226,6 +259,8 @@ mod tests {
         assert_eq!(toml_line_of(t, "arm", "baud"), 5);
         assert_eq!(toml_line_of(t, "motors.left", "in1"), 7);
         assert_eq!(toml_line_of(t, "lidar", "baud"), 0);
+        assert_eq!(toml_key_at(t, 5).as_deref(), Some("arm.baud"));
+        assert_eq!(toml_key_at(t, 3), None);
         assert!(cut(&"é".repeat(1000)).len() < 340);
     }
 

@@ -14,8 +14,9 @@ use crate::clock::Clock;
 use crate::runtime::devices::Camera;
 use crate::runtime::DeviceError;
 
-/// How the pixels of a raw frame are laid out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How the pixels of a raw frame are laid out (`gray`, `yuv420` in a configuration).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum PixelFormat {
     /// One byte of grey per pixel (`gray`, V4L2 `GREY`).
     Gray,

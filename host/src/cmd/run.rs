@@ -16,7 +16,7 @@ use botlab::camera::stream::{PixelFormat, StreamCamera};
 use botlab::camera::worker::{self, DetectorThread};
 use botlab::camera::DetectorConfig;
 use botlab::clock::WallClock;
-use botlab::config::{RunConfig, TaskKind};
+use botlab::config::{RunConfig, Servo, SlamMode, TaskKind};
 use botlab::explore::ExploreConfig;
 use botlab::geometry::Pose;
 use botlab::lidar::{Mount, Rplidar, RplidarConfig, SerialLidarOpener};
@@ -166,7 +166,7 @@ fn probe(c: &RunConfig) -> bool {
                                 "lidar {}: FAILED: [lidar] model = \"{}\", but the lidar says \
                                  it is an {m:?} (model {:#04x}): set model = \"{}\"",
                                 c.lidar.port.display(),
-                                c.lidar.model,
+                                format!("{:?}", c.lidar.model).to_lowercase(),
                                 info.map_or(0, |i| i.model),
                                 format!("{m:?}").to_lowercase()
                             );
@@ -261,7 +261,7 @@ fn open_servos(a: &botlab::config::ArmSection) -> Result<DynamixelBus<serialport
         .map_err(|e| {
             anyhow::anyhow!("the arm's servo bus {}: {e}{}", a.port.display(), hint(&e))
         })?;
-    let table = if a.servo == "xl430" {
+    let table = if a.servo == Servo::Xl430 {
         &botlab_dynamixel::table::XL430
     } else {
         &botlab_dynamixel::table::XL320
@@ -272,7 +272,7 @@ fn open_servos(a: &botlab::config::ArmSection) -> Result<DynamixelBus<serialport
 /// The camera's capture command, with the tag detector behind it.
 fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<DetectorThread<StreamCamera>> {
     let cam = c.camera.as_ref().expect("a [camera] section");
-    let format: PixelFormat = cam.format.parse().map_err(anyhow::Error::msg)?;
+    let format: PixelFormat = cam.format;
     let stream = StreamCamera::spawn(
         &cam.command,
         cam.width,
@@ -548,11 +548,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         Some(_) => Some(open_camera(&c, clock.clone())?),
         None => None,
     };
-    let mode = match c.slam.mode.as_str() {
-        "localize" => Mode::Localize,
-        "map" => Mode::Map,
-        "odometry" => Mode::Odometry,
-        _ => Mode::Full,
+    let mode = match c.slam.mode {
+        SlamMode::Localize => Mode::Localize,
+        SlamMode::Map => Mode::Map,
+        SlamMode::Odometry => Mode::Odometry,
+        SlamMode::Full => Mode::Full,
     };
     let mut slam_cfg = SlamConfig {
         mode,
@@ -580,7 +580,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         mount: c.camera_mount(),
         gripper_open_rad: c.servo_map().unwrap_or_default().gripper_open_rad,
         gripper_closed_rad: c.servo_map().unwrap_or_default().gripper_closed_rad,
-        block_size_m: c.camera.as_ref().map_or(0.04, |cam| cam.block_size_m),
+        block_size_m: c
+            .camera
+            .as_ref()
+            .map_or(botlab::brain::arm::BLOCK_SIZE_M, |cam| cam.block_size_m),
         blocks_expected: c.task.blocks,
         explore: ExploreConfig {
             init_time_s: 0.0,

@@ -27,8 +27,10 @@ use crate::clock::Clock;
 use crate::runtime::{DeviceError, Lidar};
 use crate::slam::LaserScan;
 
-/// The RPLidar models, by how they are driven.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The RPLidar models, by how they are driven. Read from a configuration by name, any
+/// case, with the sub-models as aliases (`a1m8`, `a2m12`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(try_from = "String")]
 pub enum Model {
     /// A1 (A1M8): the motor by DTR, 115200 baud, standard scans.
     A1,
@@ -104,8 +106,16 @@ impl std::str::FromStr for Model {
     }
 }
 
-/// Standard or express scans.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+impl TryFrom<String> for Model {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+/// Standard or express scans (`standard`, `express` in a configuration).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ScanMode {
     /// 5-byte nodes (every model).
     Standard,

@@ -25,7 +25,7 @@ pub struct Block {
 }
 
 /// The default block's edge, m (the MBot blocks).
-pub const BLOCK_SIZE_M: f64 = 0.04;
+pub use botlab_brain::arm::BLOCK_SIZE_M;
 
 impl Block {
     /// A block of the default size on the floor.

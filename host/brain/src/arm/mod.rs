@@ -7,6 +7,10 @@ pub mod kinematics;
 pub mod servos;
 pub mod task;
 
+/// The edge of the MBot's blocks, m (the course's 4 cm cubes, a tag36h11 tag on each face): the
+/// one default for the block tasks, the configuration and the simulator.
+pub const BLOCK_SIZE_M: f64 = 0.04;
+
 pub use camera::{CameraMount, Frame, Intrinsics};
 pub use grasp::{GraspConfig, GraspKind, GraspPlan};
 pub use kinematics::{Arm, ArmGeometry, GripPose, IkError, JointLimits, Joints};

@@ -88,7 +88,7 @@ impl Default for BlockTaskConfig {
             mount: CameraMount::default(),
             gripper_closed_rad: 0.1,
             gripper_open_rad: -0.6,
-            block_size_m: 0.04,
+            block_size_m: super::BLOCK_SIZE_M,
             reach_m: 0.12,
             standoff_m: 0.25,
             dwell_s: 0.8,
