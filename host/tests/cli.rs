@@ -572,3 +572,43 @@ fn help_names_every_subcommand_of_each_group() {
         }
     }
 }
+
+/// ARCHITECTURE.md's "one seed, one run": the same seed writes the same bytes, recording
+/// included (only the summary's wall time differs).
+#[test]
+fn sim_explore_twice_with_one_seed_writes_the_same_bytes() {
+    let d = scratch("one-seed");
+    let run_into = |name: &str| {
+        let out = d.join(name).display().to_string();
+        let o = run(&[
+            "sim",
+            "explore",
+            "--world",
+            "arena",
+            "--seed",
+            "3",
+            "--max-sim-s",
+            "15",
+            "--out",
+            &out,
+        ]);
+        assert!(o.status.code().is_some(), "{o:?}");
+        d.join(name)
+    };
+    let (a, b) = (run_into("a"), run_into("b"));
+    for f in ["run.mcap", "map.map", "map.pgm", "map.yaml", "map.png"] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+        );
+        assert!(x == y, "{f} differs between two runs of one seed");
+    }
+    let summary = |p: &Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p.join("summary.json")).unwrap())
+                .unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        v
+    };
+    assert_eq!(summary(&a), summary(&b));
+}
