@@ -10,6 +10,7 @@ pub mod eval;
 pub mod lidar;
 pub mod link;
 pub mod logs;
+pub mod reconnect;
 pub mod runtime;
 pub mod servo;
 pub mod signals;

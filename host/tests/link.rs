@@ -466,6 +466,24 @@ fn the_in_process_pipe_carries_the_same_link() {
 }
 
 #[test]
+fn dropping_a_link_that_waits_out_a_long_backoff_is_prompt() {
+    let link = Link::start(
+        Box::new(SerialOpener::new("/dev/botlab-no-such-tty")),
+        LinkConfig {
+            reconnect_min_ms: 5_000,
+            reconnect_max_ms: 5_000,
+            ..LinkConfig::default()
+        },
+        Arc::new(botlab::clock::WallClock::new()),
+    );
+    // In its backoff after the first failed open.
+    let _ = link.wait_connected(Duration::from_millis(100));
+    let t0 = std::time::Instant::now();
+    drop(link);
+    assert!(t0.elapsed() < Duration::from_millis(100), "{:?}", t0.elapsed());
+}
+
+#[test]
 fn a_missing_device_is_named_with_the_reason() {
     let link = Link::start(
         Box::new(SerialOpener::new("/dev/botlab-no-such-tty")),

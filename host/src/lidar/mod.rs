@@ -432,7 +432,10 @@ fn send(port: &mut dyn LidarPort, c: u8, payload: &[u8]) -> io::Result<()> {
 
 impl Worker {
     fn run(mut self) {
-        let mut backoff = self.config.reconnect_min_ms;
+        let mut backoff = crate::reconnect::Backoff::new(
+            self.config.reconnect_min_ms,
+            self.config.reconnect_max_ms,
+        );
         let mut buf = [0u8; 2048];
         loop {
             if self.inner.stop.load(Ordering::Acquire) {
@@ -441,7 +444,7 @@ impl Worker {
             }
             if self.port.is_none() {
                 match self.connect() {
-                    Ok(()) => backoff = self.config.reconnect_min_ms,
+                    Ok(()) => backoff.reset(),
                     Err(e) => {
                         self.port = None;
                         {
@@ -452,8 +455,7 @@ impl Worker {
                                 s.state = LidarState::Connecting;
                             }
                         }
-                        self.sleep_ms(backoff);
-                        backoff = (backoff * 2).min(self.config.reconnect_max_ms);
+                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.next());
                     }
                 }
                 continue;
@@ -482,10 +484,7 @@ impl Worker {
 
     /// Sleeps in short steps so a stop request is seen.
     fn sleep_ms(&self, ms: u64) {
-        let end = Instant::now() + Duration::from_millis(ms);
-        while Instant::now() < end && !self.inner.stop.load(Ordering::Acquire) {
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        crate::reconnect::sleep_unless(&self.inner.stop, Duration::from_millis(ms));
     }
 
     fn connect(&mut self) -> Result<(), String> {

@@ -422,7 +422,10 @@ fn add(a: &DecoderStats, b: &DecoderStats) -> DecoderStats {
 
 impl Worker {
     fn run(mut self) {
-        let mut backoff = self.config.reconnect_min_ms;
+        let mut backoff = crate::reconnect::Backoff::new(
+            self.config.reconnect_min_ms,
+            self.config.reconnect_max_ms,
+        );
         let mut buf = [0u8; 1024];
         loop {
             if self.inner.stop.load(Ordering::Acquire) {
@@ -435,7 +438,7 @@ impl Worker {
                 match self.opener.open() {
                     Ok(p) => {
                         self.port = Some(p);
-                        backoff = self.config.reconnect_min_ms;
+                        backoff.reset();
                         self.decoder = McuDecoder::new();
                         self.last_rx_us = self.clock.now_us();
                         {
@@ -451,8 +454,9 @@ impl Worker {
                             s.stats.open_failures += 1;
                             s.last_open_error = Some(e.to_string());
                         }
-                        std::thread::sleep(Duration::from_millis(backoff));
-                        backoff = (backoff * 2).min(self.config.reconnect_max_ms);
+                        // A stop during the wait is seen at once (the loop's top sends
+                        // nothing then: the link is not connected).
+                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.next());
                         continue;
                     }
                 }
