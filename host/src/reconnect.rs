@@ -30,7 +30,7 @@ impl Backoff {
     }
 
     /// The wait after a failure; the one after it is twice as long, up to the ceiling.
-    pub fn next(&mut self) -> Duration {
+    pub fn after_failure(&mut self) -> Duration {
         let d = Duration::from_millis(self.next_ms);
         self.next_ms = (self.next_ms * 2).min(self.max_ms);
         d
@@ -60,10 +60,10 @@ mod tests {
     #[test]
     fn the_backoff_doubles_to_its_ceiling_and_a_success_resets_it() {
         let mut b = Backoff::new(20, 250);
-        let waits: Vec<u64> = (0..6).map(|_| b.next().as_millis() as u64).collect();
+        let waits: Vec<u64> = (0..6).map(|_| b.after_failure().as_millis() as u64).collect();
         assert_eq!(waits, [20, 40, 80, 160, 250, 250]);
         b.reset();
-        assert_eq!(b.next(), Duration::from_millis(20));
+        assert_eq!(b.after_failure(), Duration::from_millis(20));
     }
 
     #[test]

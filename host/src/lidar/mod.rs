@@ -455,7 +455,7 @@ impl Worker {
                                 s.state = LidarState::Connecting;
                             }
                         }
-                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.next());
+                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.after_failure());
                     }
                 }
                 continue;

@@ -456,7 +456,7 @@ impl Worker {
                         }
                         // A stop during the wait is seen at once (the loop's top sends
                         // nothing then: the link is not connected).
-                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.next());
+                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.after_failure());
                         continue;
                     }
                 }
