@@ -60,7 +60,9 @@ mod tests {
     #[test]
     fn the_backoff_doubles_to_its_ceiling_and_a_success_resets_it() {
         let mut b = Backoff::new(20, 250);
-        let waits: Vec<u64> = (0..6).map(|_| b.after_failure().as_millis() as u64).collect();
+        let waits: Vec<u64> = (0..6)
+            .map(|_| b.after_failure().as_millis() as u64)
+            .collect();
         assert_eq!(waits, [20, 40, 80, 160, 250, 250]);
         b.reset();
         assert_eq!(b.after_failure(), Duration::from_millis(20));

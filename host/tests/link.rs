@@ -480,7 +480,11 @@ fn dropping_a_link_that_waits_out_a_long_backoff_is_prompt() {
     let _ = link.wait_connected(Duration::from_millis(100));
     let t0 = std::time::Instant::now();
     drop(link);
-    assert!(t0.elapsed() < Duration::from_millis(100), "{:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_millis(100),
+        "{:?}",
+        t0.elapsed()
+    );
 }
 
 #[test]
