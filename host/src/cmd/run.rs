@@ -27,7 +27,6 @@ use botlab::runtime::notify::Notifier;
 use botlab::runtime::robot::{LinkMcu, WallLoopClock};
 use botlab::runtime::robot_loop::{self, ArmRig, Brain, Devices, LoopConfig, Observer, Tick};
 use botlab::servo::{DynamixelBus, ServoBus};
-use botlab::slam::mcl::SensorKind;
 use botlab::slam::{Input, Mode, Slam, SlamConfig};
 
 use super::num;
@@ -554,11 +553,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         SlamMode::Odometry => Mode::Odometry,
         SlamMode::Full => Mode::Full,
     };
-    let mut slam_cfg = SlamConfig {
-        mode,
-        seed: c.slam.seed,
-        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
-    };
+    let mut slam_cfg = SlamConfig::robot(mode, c.slam.seed);
     slam_cfg.filter.particles = c.slam.particles;
     // The origin of the map's frame is the start pose.
     let home = Pose::default();

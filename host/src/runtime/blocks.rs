@@ -19,8 +19,7 @@ use crate::geometry::Pose;
 use crate::map::OccupancyGrid;
 use crate::pilot::Pilot;
 use crate::servo::DynamixelBus;
-use crate::slam::mcl::SensorKind;
-use crate::slam::{Mode, Slam, SlamConfig, Stamped};
+use crate::slam::{Slam, SlamConfig, Stamped};
 
 /// A scenario file as written.
 #[derive(Debug, Clone, serde::Deserialize)]
@@ -470,14 +469,7 @@ pub struct RunOptions {
 /// Runs a scenario's task.
 pub fn run(scenario: &Scenario, task: BlockTask, opts: &RunOptions) -> BlockOutcome {
     let RunOptions { seed, .. } = *opts;
-    let mut slam_cfg = SlamConfig {
-        mode: Mode::Full,
-        seed,
-        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
-    };
-    slam_cfg.match_below_score = None;
-    slam_cfg.rebuild_every = 2;
-    slam_cfg.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
+    let slam_cfg = SlamConfig::sim(seed);
     let arm_cfg = SimArmConfig::default();
     let config = BlockTaskConfig {
         drop_zone: scenario.drop_zone,

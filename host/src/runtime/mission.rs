@@ -12,8 +12,7 @@ use crate::geometry::wrap;
 use crate::logs::recorder::Recorder;
 use crate::map::OccupancyGrid;
 use crate::pilot::{ExplorePilot, Pilot, SquarePilot, TaskPilot};
-use crate::slam::mcl::SensorKind;
-use crate::slam::{Input, Mode, Pose, Slam, SlamConfig, Stamped};
+use crate::slam::{Input, Pose, Slam, SlamConfig, Stamped};
 
 /// Which task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -272,15 +271,8 @@ pub fn run(
             },
         ));
     }
-    let mut slam_cfg = SlamConfig {
-        mode: Mode::Full,
-        seed: cfg.seed,
-        ..SlamConfig::for_sensor(SensorKind::LikelihoodField)
-    };
-    slam_cfg.match_below_score = None;
+    let mut slam_cfg = SlamConfig::sim(cfg.seed);
     slam_cfg.filter.particles = cfg.particles;
-    slam_cfg.rebuild_every = 2;
-    slam_cfg.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
     let pilot = match task {
         Task::Explore => TaskPilot::Explore(Box::new(ExplorePilot::new(cfg.explore, home))),
         Task::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),

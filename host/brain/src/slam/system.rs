@@ -156,6 +156,42 @@ impl SlamConfig {
         c
     }
 
+    /// SLAM as the simulator's missions run it (`sim explore`, `sim drive-square`, the block
+    /// tasks), with the likelihood field. Against [`SlamConfig::robot`]:
+    /// - lidar odometry's score trigger is off (`match_below_score: None`): the simulated
+    ///   wheels slip little and the filter alone keeps up; with the trigger on, the missions
+    ///   lost seeds (the explore tuning of commit 27d2ef9, 10 of 10 seeds on the shipped
+    ///   maze and the arena);
+    /// - the field's table is rebuilt every 2 scans, not 5: a simulated run is short and its
+    ///   map grows fast;
+    /// - walls are taken as [`crate::slam::scan::SIM_SURFACE_DEPTH_M`] deep: the simulated
+    ///   lidar's returns are exact, so a hit marks the cell behind the surface too (without
+    ///   it the estimate leans 2-3 cm towards the walls in view).
+    pub fn sim(seed: u64) -> Self {
+        let mut c = Self {
+            mode: Mode::Full,
+            seed,
+            ..Self::for_sensor(SensorKind::LikelihoodField)
+        };
+        c.match_below_score = None;
+        c.rebuild_every = 2;
+        c.mapping.surface_depth_m = crate::slam::scan::SIM_SURFACE_DEPTH_M;
+        c
+    }
+
+    /// SLAM on the robot (`botlab run`) in `mode`: the likelihood field's tuned defaults
+    /// ([`SlamConfig::for_sensor`]) as the real logs measured them (lidar odometry when the
+    /// best particle scores below -1, the table rebuilt every 5 scans, surfaces 0 deep: a
+    /// real lidar's noise spreads its returns, and the simulator's depth would cost accuracy,
+    /// BotLab log 0.021 -> 0.032 m).
+    pub fn robot(mode: Mode, seed: u64) -> Self {
+        Self {
+            mode,
+            seed,
+            ..Self::for_sensor(SensorKind::LikelihoodField)
+        }
+    }
+
     /// The score below which a filter using `kind` counts as lost, for
     /// [`GlobalConfig::lost_below`].
     pub fn lost_below_for(kind: SensorKind) -> f32 {
