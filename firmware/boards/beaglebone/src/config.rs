@@ -596,6 +596,10 @@ mod tests {
         for case in 0..cases {
             let mut v = seed.clone();
             for _ in 0..1 + next(3) {
+                if v.is_empty() {
+                    // Cut to nothing by an earlier mutation: that was the case.
+                    break;
+                }
                 let at = next(v.len());
                 match next(4) {
                     0 => v[at] ^= 1 << next(8),
