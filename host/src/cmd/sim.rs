@@ -131,7 +131,7 @@ fn shipped_scenario(name: &str) -> PathBuf {
 
 fn block_line(r: &botlab::runtime::blocks::BlockReport) -> String {
     format!(
-        "{}: {}/{} blocks delivered{} in {:.1} s, {} grasps ({} missed), {} collisions, {:.1} s simulated, {:.1} s wall, detection {:.1} ms/frame{}",
+        "{}: {}/{} blocks delivered{}{}, {} grasps ({} missed), {} collisions, {:.1} s simulated, {:.1} s wall, detection {:.1} ms/frame{}",
         if r.completed { "completed" } else { "NOT completed" },
         r.blocks_delivered, r.blocks_total,
         match r.explore_time_s {
@@ -139,7 +139,9 @@ fn block_line(r: &botlab::runtime::blocks::BlockReport) -> String {
             Some(_) => String::new(),
             None => " (exploring never ended)".into(),
         },
-        r.blocks_time_s.unwrap_or(f64::NAN), r.grasp_attempts, r.grasp_failures, r.collisions,
+        // No time when nothing was delivered (never NaN).
+        r.blocks_time_s.map_or_else(String::new, |t| format!(" in {t:.1} s")),
+        r.grasp_attempts, r.grasp_failures, r.collisions,
         r.sim_time_s, r.wall_time_s, r.detect_ms_per_frame,
         if r.completed { String::new() } else { format!(" (ended {})", r.state) }
     )

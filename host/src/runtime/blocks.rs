@@ -237,9 +237,11 @@ impl Scenario {
             block.size_m = size;
             block.z = size / 2.0;
             if drop_zone.contains(block.x, block.y) {
-                return Err(value(
-                    field("x"),
-                    "the block starts in the drop zone: there is nothing to carry",
+                // Allowed (it counts as delivered already, not as part of the task), but
+                // said; a scenario of such blocks alone is refused below.
+                warnings.push(format!(
+                    "{p}: {}: the block starts in the drop zone: not part of the task",
+                    field("x")
                 ));
             }
             if world.collides_wall(block.x, block.y, size * 0.75) {
@@ -249,6 +251,12 @@ impl Scenario {
                 return Err(value(field("x"), "the block is under the robot's start"));
             }
             blocks.push(block);
+        }
+        if blocks.iter().all(|b| drop_zone.contains(b.x, b.y)) {
+            return Err(value(
+                "block".into(),
+                "every block starts in the drop zone: there is nothing to carry",
+            ));
         }
         world.blocks = blocks;
         Ok(Self {
@@ -666,7 +674,7 @@ mod tests {
             (
                 "x = 0.6\ny = 0.2",
                 "x = -0.7\ny = 0.05",
-                "starts in the drop zone",
+                "every block starts in the drop zone",
             ),
             ("x = -0.7, y = 0.0", "x = -40.0, y = 0.0", "wall"),
         ] {
@@ -675,6 +683,20 @@ mod tests {
             let e = parse(&bad).unwrap_err().to_string();
             assert!(e.contains(says), "{to}: {e}");
         }
+    }
+
+    #[test]
+    fn a_block_already_in_the_drop_zone_beside_others_is_said_not_refused() {
+        let two = format!("{GOOD}[[block]]\nx = -0.7\ny = 0.05\ntag = 4\n");
+        let s = parse(&two).unwrap();
+        assert_eq!(s.world.blocks.len(), 2);
+        assert!(
+            s.warnings
+                .iter()
+                .any(|w| w.contains("block[1].x: the block starts in the drop zone")),
+            "{:?}",
+            s.warnings
+        );
     }
 
     #[test]
