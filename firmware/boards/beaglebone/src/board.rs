@@ -1,9 +1,9 @@
 //! The board's loop: the firmware core at `control_rate_hz` on absolute deadlines, the
 //! devices read and written each period, frames to and from the Pi on the UART.
 //!
-//! Outputs stay off (PWM disabled, standby low) until the host has handshaken; a stop
-//! request, the end of `--seconds` or a device write error turns them off again before the
-//! loop returns.
+//! Outputs stay off (PWM disabled, standby low) until the host has handshaken and while the
+//! core has a fault latched; a stop request, the end of `--seconds` or a device write error
+//! turns them off again before the loop returns.
 
 use std::io::{self, Read, Write};
 use std::path::Path;
@@ -542,9 +542,15 @@ pub fn run(
         }
         let imu = dev.imu.as_mut().and_then(|m| m.read().ok());
         controller.step(now_us, last_counts, imu, battery_mv);
-        if controller.connected() && !outputs_on {
+        // On after the handshake; off again while a fault is latched (the core coasts the
+        // motors; the board also disables the PWM and drops standby), on once it is cleared.
+        let faulted = controller.fault().is_some();
+        if controller.connected() && !faulted && !outputs_on {
             dev.outputs(true);
             outputs_on = true;
+        } else if faulted && outputs_on {
+            dev.outputs(false);
+            outputs_on = false;
         }
         if let Some(t) = pending.take() {
             if controller.connected() {

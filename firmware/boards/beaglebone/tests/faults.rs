@@ -38,13 +38,22 @@ fn a_dead_encoder_on_the_board_latches_a_stall_fault_and_cuts_the_outputs() {
         "{:?}",
         t.status
     );
-    // Coasting: both inputs low, the duty zero, however the host goes on commanding.
+    // Coasting: both inputs low, the duty zero, the PWM disabled and standby low, however
+    // the host goes on commanding.
     drive(&mut host, 300);
     assert!(eventually(Duration::from_secs(2), || {
         tree.read("gpio/l1/value") == "0"
             && tree.read("gpio/l2/value") == "0"
             && tree.pwm(0, "duty_cycle") == "0"
+            && tree.pwm(0, "enable") == "0"
+            && tree.pwm(1, "enable") == "0"
+            && tree.read("gpio/stby/value") == "0"
     }));
+    // Cleared by the host: the outputs come back on.
+    host.send(&HostMsg::ClearFault);
+    assert!(eventually(Duration::from_secs(2), || tree.pwm(0, "enable")
+        == "1"
+        && tree.read("gpio/stby/value") == "1"));
     child.kill();
     let (_, err) = stderr_of(&mut child.0);
     assert!(err.contains("fault: stall"), "{err}");
