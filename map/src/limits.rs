@@ -108,12 +108,13 @@ pub fn cut(what: &str) -> String {
     format!("{}... ({} bytes in all)", &what[..end], what.len())
 }
 
-/// The 1-based line where `key` is set in TOML table `section` (`arm`, `motors.left`; a
-/// dotted key `left.in1` under `[motors]` counts), or 0 if nowhere: the same key in two
-/// sections is found in the right one.
-pub fn toml_line_of(text: &str, section: &str, key: &str) -> usize {
+/// Each line of `text` that sets a TOML key, as its 1-based line, `section.key` (the key
+/// alone before any table; a dotted key `left.in1` under `[motors]` is `motors.left.in1`)
+/// and the length of the key as written. Headers, comments and lines without `=` are
+/// skipped.
+fn toml_keys(text: &str) -> impl Iterator<Item = (usize, String, usize)> + '_ {
     let mut current = String::new();
-    for (i, l) in text.lines().enumerate() {
+    text.lines().enumerate().filter_map(move |(i, l)| {
         let l = l.trim_start();
         if let Some(h) = l.strip_prefix('[') {
             current = h
@@ -123,55 +124,45 @@ pub fn toml_line_of(text: &str, section: &str, key: &str) -> usize {
                 .unwrap_or("")
                 .trim()
                 .to_string();
-            continue;
+            return None;
         }
-        let Some((k, _)) = l.split_once('=') else {
-            continue;
-        };
+        let (k, _) = l.split_once('=')?;
         let k = k.trim().trim_matches('"');
+        if k.is_empty() || k.starts_with('#') {
+            return None;
+        }
         let full = if current.is_empty() {
             k.to_string()
         } else {
             format!("{current}.{k}")
         };
-        if full == format!("{section}.{key}") || (section.is_empty() && full == key) {
-            return i + 1;
-        }
-    }
-    0
+        Some((i + 1, full, k.len()))
+    })
+}
+
+/// The 1-based line where `key` is set in TOML table `section` (`arm`, `motors.left`; a
+/// dotted key `left.in1` under `[motors]` counts), or 0 if nowhere: the same key in two
+/// sections is found in the right one.
+pub fn toml_line_of(text: &str, section: &str, key: &str) -> usize {
+    let want = if section.is_empty() {
+        key.to_string()
+    } else {
+        format!("{section}.{key}")
+    };
+    toml_keys(text)
+        .find(|(_, k, _)| *k == want)
+        .map_or(0, |(line, _, _)| line)
 }
 
 /// `section.key` of the TOML key set on 1-based `line` (`lidar.model`; `model` before any
 /// table), if that line sets one: what a parser's error at that line is about.
 pub fn toml_key_at(text: &str, line: usize) -> Option<String> {
-    let mut current = String::new();
-    for (i, l) in text.lines().enumerate() {
-        let l = l.trim_start();
-        if let Some(h) = l.strip_prefix('[') {
-            current = h
-                .trim_start_matches('[')
-                .split(']')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string();
-        } else if i + 1 == line {
-            let (k, _) = l.split_once('=')?;
-            let k = k.trim().trim_matches('"');
-            if k.is_empty() || k.starts_with('#') || k.len() > 100 {
-                return None;
-            }
-            return Some(if current.is_empty() {
-                k.to_string()
-            } else {
-                format!("{current}.{k}")
-            });
-        }
-        if i + 1 >= line {
-            return None;
-        }
-    }
-    None
+    // A key of more than 100 bytes is no name to quote.
+    toml_keys(text)
+        .take_while(|(l, _, _)| *l <= line)
+        .find(|(l, _, _)| *l == line)
+        .filter(|(_, _, written)| *written <= 100)
+        .map(|(_, k, _)| k)
 }
 
 /// [`read_file`] as text (invalid UTF-8 is an error).
