@@ -78,7 +78,6 @@ pub struct Controller<L, R> {
     /// The parameters changed since they were last stored.
     unsaved: bool,
     faults: FaultDetector,
-    fault_config: FaultConfig,
     /// The latched fault: outputs off until the host sends `ClearFault`.
     fault: Option<Fault>,
 }
@@ -158,7 +157,6 @@ impl<L: Motor, R: Motor> Controller<L, R> {
             last_calibration: None,
             unsaved: false,
             faults: FaultDetector::new(FaultConfig::default(), nm_per_tick(m_per_tick(&params))),
-            fault_config: FaultConfig::default(),
             fault: None,
         };
         c.configure_motors();
@@ -196,7 +194,6 @@ impl<L: Motor, R: Motor> Controller<L, R> {
     /// Sets the fault detector's thresholds (a board's motors may need others than the
     /// MBot's).
     pub fn set_fault_config(&mut self, cfg: FaultConfig) {
-        self.fault_config = cfg;
         self.faults = FaultDetector::new(cfg, nm_per_tick(m_per_tick(&self.params)));
     }
 
