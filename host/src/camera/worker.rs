@@ -38,8 +38,9 @@ pub fn decimation_for(width: u32, height: u32, configured: f32) -> (f32, Option<
 
 #[derive(Default)]
 struct Slot {
-    /// The newest frame not yet taken by the detector.
-    waiting: Option<(u64, Frame)>,
+    /// The newest frame not yet taken by the detector (shared with the loop's `last`: no
+    /// frame is copied).
+    waiting: Option<(u64, Arc<Frame>)>,
     /// The newest result not yet taken by the loop: the frame's time, its tags.
     done: Option<(u64, Vec<TagSighting>)>,
     failed: Option<String>,
@@ -66,7 +67,7 @@ pub struct DetectorThread<C> {
     pub camera: C,
     shared: Arc<Shared>,
     thread: Option<JoinHandle<()>>,
-    last: Option<(u64, Frame)>,
+    last: Option<(u64, Arc<Frame>)>,
 }
 
 /// What the detector did, for the summary.
@@ -169,6 +170,7 @@ impl<C: Camera> DetectorThread<C> {
 impl<C: Camera> TagCamera for DetectorThread<C> {
     fn poll(&mut self, out: &mut Vec<TagSighting>) -> Result<bool, DeviceError> {
         if let Some((t_us, frame)) = self.camera.poll()? {
+            let frame = Arc::new(frame);
             let mut slot = self.shared.lock();
             if slot.waiting.is_some() {
                 slot.skipped += 1;
@@ -196,7 +198,7 @@ impl<C: Camera> TagCamera for DetectorThread<C> {
     }
 
     fn last_frame(&self) -> Option<(u64, &Frame)> {
-        self.last.as_ref().map(|(t, f)| (*t, f))
+        self.last.as_ref().map(|(t, f)| (*t, &**f))
     }
 }
 
