@@ -106,19 +106,17 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
         }
         // As for relations: figures over a sliver of the run say little. The poses scored
         // must be 95 % of the trajectory's, and span 95 % of the truth's time.
-        let span = |v: &[botlab::slam::Stamped]| {
-            let (lo, hi) = v.iter().fold((i64::MAX, i64::MIN), |(lo, hi), s| {
-                (lo.min(s.t_us), hi.max(s.t_us))
-            });
-            (lo, hi)
+        // The time span of the poses given (`i64::MAX..i64::MIN` for none).
+        let span = |v: &mut dyn Iterator<Item = i64>| {
+            v.fold((i64::MAX, i64::MIN), |(lo, hi), t| (lo.min(t), hi.max(t)))
         };
-        let (t0, t1) = span(&t);
-        let inside: Vec<_> = traj
-            .iter()
-            .filter(|s| (t0..=t1).contains(&s.t_us))
-            .copied()
-            .collect();
-        let (e0, e1) = span(&inside);
+        let (t0, t1) = span(&mut t.iter().map(|s| s.t_us));
+        let (e0, e1) = span(
+            &mut traj
+                .iter()
+                .map(|s| s.t_us)
+                .filter(|t_us| (t0..=t1).contains(t_us)),
+        );
         let of_traj = r.poses as f64 / traj.len() as f64;
         let of_truth = if t1 > t0 {
             (e1 - e0) as f64 / (t1 - t0) as f64
