@@ -581,10 +581,36 @@ mod tests {
         }
     }
 
+    /// Runs the loop on `mcu` alone (no lidar, no arm, no SLAM) with `pilot`, until
+    /// `end_us` if given; the outcome and the clock's time at the end.
+    fn run_fake<P: Pilot + 'static>(
+        mcu: &mut FakeMcu,
+        pilot: P,
+        end_us: Option<u64>,
+        observer: &mut dyn Observer,
+    ) -> (LoopOutcome, u64) {
+        let mut clock = FakeClock(0);
+        let mut brain = Brain { slam: None, pilot };
+        let out = run(
+            Devices {
+                clock: &mut clock,
+                mcu,
+                lidar: None,
+                arm: None,
+            },
+            &mut brain,
+            &LoopConfig {
+                end_us,
+                ..LoopConfig::default()
+            },
+            observer,
+        );
+        (out, clock.0)
+    }
+
     #[test]
     fn an_unplugged_motor_controller_is_counted_and_the_loop_goes_on_and_ends_with_stop() {
         let now = std::rc::Rc::new(std::cell::Cell::new(1000));
-        let mut clock = FakeClock(0);
         let mut mcu = FakeMcu {
             now: now.clone(),
             gone: (200_000, 400_000),
@@ -593,24 +619,7 @@ mod tests {
         };
         let mut teleop = TeleopPilot::new(10_000_000);
         teleop.set(0, Command::drive((0.2, 0.0)));
-        let mut brain = Brain {
-            slam: None,
-            pilot: teleop,
-        };
-        let out = run(
-            Devices {
-                clock: &mut clock,
-                mcu: &mut mcu,
-                lidar: None,
-                arm: None,
-            },
-            &mut brain,
-            &LoopConfig {
-                end_us: Some(1_000_000),
-                ..LoopConfig::default()
-            },
-            &mut Sync(now),
-        );
+        let (out, _) = run_fake(&mut mcu, teleop, Some(1_000_000), &mut Sync(now));
         assert_eq!(out.end, LoopEnd::TimeUp);
         assert!(out.stats.mcu_errors > 100, "{:?}", out.stats);
         // Commands before and after the unplugging, none while away, and Stop at the end.
@@ -632,30 +641,15 @@ mod tests {
                 self.1 >= self.0
             }
         }
-        let mut clock = FakeClock(0);
         let mut mcu = FakeMcu {
             now: std::rc::Rc::new(std::cell::Cell::new(0)),
             gone: (0, 0),
             sent: Vec::new(),
             fault_at: u64::MAX,
         };
-        let mut brain = Brain {
-            slam: None,
-            pilot: IdlePilot,
-        };
-        let out = run(
-            Devices {
-                clock: &mut clock,
-                mcu: &mut mcu,
-                lidar: None,
-                arm: None,
-            },
-            &mut brain,
-            &LoopConfig::default(),
-            &mut StopAt(300_000, 0),
-        );
+        let (out, end_us) = run_fake(&mut mcu, IdlePilot, None, &mut StopAt(300_000, 0));
         assert_eq!(out.end, LoopEnd::Stopped);
-        assert_eq!(clock.0, 300_000);
+        assert_eq!(end_us, 300_000);
         assert_eq!(mcu.sent.last().unwrap().1, HostMsg::Stop);
     }
 
@@ -671,32 +665,14 @@ mod tests {
             }
         }
         let now = std::rc::Rc::new(std::cell::Cell::new(1000));
-        let mut clock = FakeClock(0);
         let mut mcu = FakeMcu {
             now: now.clone(),
             gone: (200_000, 400_000),
             sent: Vec::new(),
             fault_at: 600_000,
         };
-        let mut brain = Brain {
-            slam: None,
-            pilot: IdlePilot,
-        };
         let mut seen = Changes(now, Vec::new());
-        run(
-            Devices {
-                clock: &mut clock,
-                mcu: &mut mcu,
-                lidar: None,
-                arm: None,
-            },
-            &mut brain,
-            &LoopConfig {
-                end_us: Some(1_000_000),
-                ..LoopConfig::default()
-            },
-            &mut seen,
-        );
+        run_fake(&mut mcu, IdlePilot, Some(1_000_000), &mut seen);
         let kinds: Vec<&DeviceChange> = seen.1.iter().map(|(_, c)| c).collect();
         assert_eq!(kinds.len(), 3, "{:?}", seen.1);
         assert!(
