@@ -5,6 +5,7 @@
 
 pub mod blocks;
 pub mod devices;
+pub mod health;
 pub mod mission;
 pub mod notify;
 pub mod robot;

@@ -12,6 +12,8 @@
 use botlab_protocol::{HostMsg, Twist};
 
 use super::devices::{DeviceError, Lidar, LoopClock, McuReading, MotorController};
+pub use super::health::DeviceChange;
+use super::health::{Device, Health};
 use crate::geometry::pose_at;
 use crate::pilot::{Command, Pilot, PilotInput};
 use crate::slam::{Input, LaserScan, Pose, Slam, Stamped};
@@ -142,30 +144,6 @@ pub trait Observer {
     fn device(&mut self, _now_us: u64, _change: &DeviceChange) {}
 }
 
-/// A change in a device's state, for [`Observer::device`].
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum DeviceChange {
-    /// The device's first error after working (or at the start): which, and why.
-    Lost {
-        /// `motor controller`, `lidar` or `arm`.
-        device: &'static str,
-        /// The error, in words.
-        detail: String,
-    },
-    /// A tick without an error after a lost one.
-    Back {
-        /// Which.
-        device: &'static str,
-    },
-    /// The motor controller's status says a fault is latched (its outputs are off).
-    Fault {
-        /// Why, from the status bits.
-        reason: String,
-    },
-    /// The fault is no longer set.
-    FaultCleared,
-}
-
 /// An observer that watches nothing.
 pub struct NoObserver;
 
@@ -203,26 +181,6 @@ pub struct LoopStats {
     tick_errors: [Option<String>; 3],
 }
 
-/// Which device an error came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Device {
-    Mcu,
-    Lidar,
-    Arm,
-}
-
-impl Device {
-    const ALL: [Device; 3] = [Device::Mcu, Device::Lidar, Device::Arm];
-
-    fn name(self) -> &'static str {
-        match self {
-            Device::Mcu => "motor controller",
-            Device::Lidar => "lidar",
-            Device::Arm => "arm",
-        }
-    }
-}
-
 impl LoopStats {
     fn error(&mut self, e: &DeviceError, device: Device) {
         match device {
@@ -232,58 +190,6 @@ impl LoopStats {
         }
         self.last_error = Some(e.to_string());
         self.tick_errors[device as usize].get_or_insert_with(|| e.to_string());
-    }
-}
-
-/// Each device's state as the loop last said it, to say only its changes.
-#[derive(Debug, Default)]
-struct Health {
-    lost: [bool; 3],
-    fault: Option<&'static str>,
-}
-
-impl Health {
-    /// After a tick: the changes since the last, to the observer.
-    fn update(
-        &mut self,
-        now_us: u64,
-        errors: &mut [Option<String>; 3],
-        status: Option<botlab_protocol::Status>,
-        observer: &mut dyn Observer,
-    ) {
-        for d in Device::ALL {
-            let i = d as usize;
-            match (errors[i].take(), self.lost[i]) {
-                (Some(detail), false) => {
-                    self.lost[i] = true;
-                    observer.device(
-                        now_us,
-                        &DeviceChange::Lost {
-                            device: d.name(),
-                            detail,
-                        },
-                    );
-                }
-                (None, true) => {
-                    self.lost[i] = false;
-                    observer.device(now_us, &DeviceChange::Back { device: d.name() });
-                }
-                _ => {}
-            }
-        }
-        if let Some(s) = status {
-            let fault = s.fault_reason();
-            if fault != self.fault {
-                let change = match fault {
-                    Some(r) => DeviceChange::Fault {
-                        reason: r.to_string(),
-                    },
-                    None => DeviceChange::FaultCleared,
-                };
-                self.fault = fault;
-                observer.device(now_us, &change);
-            }
-        }
     }
 }
 
