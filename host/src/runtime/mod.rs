@@ -10,6 +10,7 @@ pub mod mission;
 pub mod notify;
 pub mod robot;
 pub mod robot_loop;
+pub mod scenario;
 pub mod sim;
 
 pub use devices::{DeviceError, Lidar, LoopClock, McuReading, MotorController};
