@@ -29,7 +29,12 @@ use botlab::runtime::robot_loop::{self, ArmRig, Brain, Devices, LoopConfig, Obse
 use botlab::servo::{DynamixelBus, ServoBus};
 use botlab::slam::{Input, Mode, Slam, SlamConfig};
 
+mod check;
+mod notes;
+
 use super::num;
+use check::{exposure_warning, probe};
+use notes::DeviceNotes;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -96,159 +101,6 @@ fn keep_earlier_run(dir: &std::path::Path) -> Result<()> {
         keep.display()
     );
     Ok(())
-}
-
-/// What to say when the live view listens beyond this machine: anyone on those networks
-/// sees the robot's map, camera and position (no authentication; Foxglove's protocol has
-/// none).
-fn exposure_warning(addr: &std::net::SocketAddr) -> Option<String> {
-    (!addr.ip().is_loopback()).then(|| {
-        format!(
-            "[viz] bind = \"{addr}\" is not loopback: anyone who can reach this machine on \
-             port {} sees the live view (map, position, camera), without a password; bind \
-             127.0.0.1 and tunnel (ssh -L {0}:127.0.0.1:{0}) to keep it private",
-            addr.port()
-        )
-    })
-}
-
-fn probe(c: &RunConfig) -> bool {
-    let mut ok = true;
-    let clock = Arc::new(WallClock::new());
-    // The motor controller: open, then a handshake.
-    match serialport::new(c.mcu.port.to_string_lossy(), c.mcu.baud).open_native() {
-        Err(e) => {
-            let e = std::io::Error::from(e);
-            println!("mcu   {}: FAILED: {e}{}", c.mcu.port.display(), hint(&e));
-            ok = false;
-        }
-        Ok(p) => {
-            drop(p);
-            let link = Link::start(
-                Box::new(SerialOpener {
-                    path: c.mcu.port.clone(),
-                    baud: c.mcu.baud,
-                }),
-                LinkConfig::default(),
-                clock.clone(),
-            );
-            match link.wait_connected(Duration::from_secs(3)) {
-                Ok(()) => println!("mcu   {}: ok, {:?}", c.mcu.port.display(), link.state()),
-                Err(e) => {
-                    println!(
-                        "mcu   {}: FAILED: {e} (no answer at {} baud? a botlab firmware?)",
-                        c.mcu.port.display(),
-                        c.mcu.baud
-                    );
-                    ok = false;
-                }
-            }
-        }
-    }
-    let baud = c.lidar.baud.unwrap_or(c.lidar_model().default_baud());
-    match serialport::new(c.lidar.port.to_string_lossy(), baud).open_native() {
-        Err(e) => {
-            let e = std::io::Error::from(e);
-            println!("lidar {}: FAILED: {e}{}", c.lidar.port.display(), hint(&e));
-            ok = false;
-        }
-        Ok(p) => {
-            drop(p);
-            let lidar = start_lidar(c, clock.clone());
-            match lidar.wait_scanning(Duration::from_secs(3)) {
-                Ok(()) => {
-                    let info = lidar.info();
-                    let said = info.and_then(|i| botlab::lidar::Model::from_family(i.family()));
-                    match said {
-                        Some(m) if m != c.lidar_model() => {
-                            println!(
-                                "lidar {}: FAILED: [lidar] model = \"{}\", but the lidar says \
-                                 it is an {m:?} (model {:#04x}): set model = \"{}\"",
-                                c.lidar.port.display(),
-                                format!("{:?}", c.lidar.model).to_lowercase(),
-                                info.map_or(0, |i| i.model),
-                                format!("{m:?}").to_lowercase()
-                            );
-                            ok = false;
-                        }
-                        _ => println!(
-                            "lidar {}: ok, model {:#04x}, firmware {}.{}",
-                            c.lidar.port.display(),
-                            info.map_or(0, |i| i.model),
-                            info.map_or(0, |i| i.firmware_major),
-                            info.map_or(0, |i| i.firmware_minor)
-                        ),
-                    }
-                }
-                Err(e) => {
-                    println!(
-                        "lidar {}: FAILED: {e} (at {baud} baud)",
-                        c.lidar.port.display()
-                    );
-                    ok = false;
-                }
-            }
-        }
-    }
-    if let (Some(a), Some(map)) = (&c.arm, c.servo_map()) {
-        match open_servos(a) {
-            Err(e) => {
-                println!("arm   FAILED: {e:#}");
-                ok = false;
-            }
-            Ok(mut bus) => {
-                bus.timeout = Duration::from_millis(100);
-                for id in map.ids {
-                    match bus.ping(id) {
-                        Ok(model) => {
-                            println!("arm   {}: servo {id}: ok, model {model}", a.port.display())
-                        }
-                        Err(e) => {
-                            println!(
-                                "arm   {}: servo {id}: FAILED: {e} (at {} baud)",
-                                a.port.display(),
-                                a.baud
-                            );
-                            ok = false;
-                        }
-                    }
-                }
-            }
-        }
-    }
-    if c.camera.is_some() {
-        match open_camera(c, clock.clone()) {
-            Err(e) => {
-                println!("camera FAILED: {e:#}");
-                ok = false;
-            }
-            Ok(v) => match v.camera.wait_frame(Duration::from_secs(5)) {
-                Ok(()) => println!(
-                    "camera ok, {} frames in the first seconds",
-                    v.camera.frames()
-                ),
-                Err(e) => {
-                    println!("camera FAILED: {e}");
-                    ok = false;
-                }
-            },
-        }
-    }
-    if let Some(m) = &c.slam.map {
-        match botlab::map::limits::read_text(m)
-            .map_err(|e| e.to_string())
-            .and_then(|t| {
-                botlab::map::parse_botlab_map(&t, &m.display().to_string())
-                    .map_err(|e| e.to_string())
-            }) {
-            Ok(_) => println!("map   {}: ok", m.display()),
-            Err(e) => {
-                println!("map   {}: FAILED: {e}", m.display());
-                ok = false;
-            }
-        }
-    }
-    ok
 }
 
 /// The arm's servo bus on its serial device.
@@ -338,56 +190,6 @@ struct RunObserver {
     state: String,
     camera_frames: u64,
     devices: DeviceNotes,
-}
-
-/// The journal's lines about devices: each loss, return and fault, at most one line a
-/// device every 5 s (a flapping cable says how often it flapped, not every flap).
-#[derive(Default)]
-struct DeviceNotes {
-    /// Per device: when it was last said, and the changes not said since.
-    said: std::collections::HashMap<&'static str, (u64, u64)>,
-    /// Changes seen in all.
-    pub changes: u64,
-}
-
-impl DeviceNotes {
-    const EVERY_US: u64 = 5_000_000;
-
-    /// The line to print for `change` at `now_us`, if it is not held back.
-    fn note(&mut self, now_us: u64, change: &robot_loop::DeviceChange) -> Option<String> {
-        use robot_loop::DeviceChange as C;
-        self.changes += 1;
-        let (device, line, always) = match change {
-            C::Lost { device, detail } => (*device, format!("{device} lost: {detail}"), false),
-            C::Back { device } => (*device, format!("{device} is back"), false),
-            C::Fault { reason } => (
-                "fault",
-                format!(
-                    "the motor controller latched a fault: {reason}; its outputs are off until \
-                     the cause is fixed and `botlab link clear-fault` clears it"
-                ),
-                true,
-            ),
-            C::FaultCleared => (
-                "fault",
-                "the motor controller's fault was cleared".into(),
-                true,
-            ),
-        };
-        let entry = self.said.entry(device).or_insert((0, 0));
-        let held = entry.0 > 0 && now_us.saturating_sub(entry.0) < Self::EVERY_US;
-        if held && !always {
-            entry.1 += 1;
-            return None;
-        }
-        let more = std::mem::take(&mut entry.1);
-        entry.0 = now_us.max(1);
-        Some(if more > 0 {
-            format!("{line} ({more} changes of it not shown in the last 5 s)")
-        } else {
-            line
-        })
-    }
 }
 
 impl Observer for RunObserver {
@@ -802,35 +604,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     #[test]
-    fn a_flapping_device_is_said_once_per_5_s_and_a_fault_always() {
-        use botlab::runtime::robot_loop::DeviceChange as C;
-        let mut n = super::DeviceNotes::default();
-        let lost = C::Lost {
-            device: "lidar",
-            detail: "gone".into(),
-        };
-        let back = C::Back { device: "lidar" };
-        let mut lines = Vec::new();
-        // A thousand flaps in 2.3 s, then one more at 6 s.
-        for k in 0..1000u64 {
-            let t = 1_000 + k * 2_300;
-            lines.extend(n.note(t, if k % 2 == 0 { &lost } else { &back }));
-        }
-        lines.extend(n.note(6_000_000, &lost));
-        assert_eq!(lines.len(), 2, "{lines:?}");
-        assert!(
-            lines[1].contains("999 changes of it not shown"),
-            "{lines:?}"
-        );
-        let fault = C::Fault {
-            reason: "stall".into(),
-        };
-        assert!(n.note(6_000_001, &fault).is_some());
-        assert!(n.note(6_000_002, &C::FaultCleared).is_some());
-        assert_eq!(n.changes, 1003);
-    }
-
-    #[test]
     fn an_earlier_runs_outputs_are_kept_not_replaced() {
         let d = std::env::temp_dir().join(format!("botlab-keep-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
@@ -852,13 +625,5 @@ mod tests {
         super::keep_earlier_run(&d).unwrap();
         assert_eq!(read("earlier-2/summary.json"), "second");
         std::fs::remove_dir_all(&d).unwrap();
-    }
-
-    #[test]
-    fn a_live_view_bound_beyond_loopback_is_warned_about() {
-        let w = super::exposure_warning(&"0.0.0.0:8765".parse().unwrap()).unwrap();
-        assert!(w.contains("not loopback") && w.contains("8765"), "{w}");
-        assert!(super::exposure_warning(&"127.0.0.1:8765".parse().unwrap()).is_none());
-        assert!(super::exposure_warning(&"[::1]:8765".parse().unwrap()).is_none());
     }
 }
