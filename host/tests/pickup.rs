@@ -32,8 +32,8 @@ const OPTS: RunOptions = RunOptions {
     seed: 3,
     max_sim_s: 120.0,
     record: false,
-    approach: botlab::brain::arm::task::ApproachMode::Direct,
-    search: botlab::brain::arm::task::SearchMode::Nearest,
+    approach: botlab::brain::pilot::blocks::ApproachMode::Direct,
+    search: botlab::brain::pilot::blocks::SearchMode::Nearest,
 };
 
 #[test]

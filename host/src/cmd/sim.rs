@@ -246,14 +246,14 @@ fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> Result<Exit
                 max_sim_s: a.max_sim_s,
                 record: !a.no_record,
                 approach: if a.approach == "servo" {
-                    botlab::brain::arm::task::ApproachMode::VisualServo
+                    botlab::brain::pilot::blocks::ApproachMode::VisualServo
                 } else {
-                    botlab::brain::arm::task::ApproachMode::Direct
+                    botlab::brain::pilot::blocks::ApproachMode::Direct
                 },
                 search: if a.search == "pockets" {
-                    botlab::brain::arm::task::SearchMode::Pockets
+                    botlab::brain::pilot::blocks::SearchMode::Pockets
                 } else {
-                    botlab::brain::arm::task::SearchMode::Nearest
+                    botlab::brain::pilot::blocks::SearchMode::Nearest
                 },
             },
         );

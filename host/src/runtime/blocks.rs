@@ -13,7 +13,7 @@ use botlab_sim::{Sim, SimConfig};
 use super::robot_loop::{self, ArmRig, Brain, Devices, LoopConfig, Observer, Tick};
 pub use super::scenario::{Scenario, ScenarioError};
 use super::sim::SimRig;
-use crate::brain::arm::task::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
+use crate::brain::pilot::blocks::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
 use crate::camera::{DetectorConfig, TagDetector, Vision};
 use crate::map::OccupancyGrid;
 use crate::pilot::Pilot;
@@ -185,30 +185,6 @@ impl Observer for Watch {
     }
 }
 
-/// What the runner needs of a block task's pilot.
-trait BlockTaskPilot: Pilot + 'static {
-    fn history(&self) -> Vec<(f64, String)>;
-    fn explored_at_us(&self) -> Option<u64>;
-}
-
-impl BlockTaskPilot for BlockPilot {
-    fn history(&self) -> Vec<(f64, String)> {
-        self.history.clone()
-    }
-    fn explored_at_us(&self) -> Option<u64> {
-        Some(0)
-    }
-}
-
-impl BlockTaskPilot for TreasurePilot {
-    fn history(&self) -> Vec<(f64, String)> {
-        self.blocks.history.clone()
-    }
-    fn explored_at_us(&self) -> Option<u64> {
-        self.explored_at_us
-    }
-}
-
 /// How a block task runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunOptions {
@@ -219,9 +195,9 @@ pub struct RunOptions {
     /// Record an MCAP of the run.
     pub record: bool,
     /// The last stretch to each block.
-    pub approach: crate::brain::arm::task::ApproachMode,
+    pub approach: crate::brain::pilot::blocks::ApproachMode,
     /// Where to look when nothing is in sight.
-    pub search: crate::brain::arm::task::SearchMode,
+    pub search: crate::brain::pilot::blocks::SearchMode,
 }
 
 /// Runs a scenario's task.
@@ -276,7 +252,7 @@ pub fn run(scenario: &Scenario, task: BlockTask, opts: &RunOptions) -> BlockOutc
     }
 }
 
-fn run_with<P: BlockTaskPilot>(
+fn run_with<P: Pilot + 'static>(
     scenario: &Scenario,
     task_name: &str,
     opts: &RunOptions,
@@ -366,7 +342,12 @@ fn run_with<P: BlockTaskPilot>(
         .filter(|(now, then)| in_zone(now) && !in_zone(then))
         .count();
     let collisions = sim.robot.collisions;
-    let explored = brain.pilot.explored_at_us().map(|t| t as f64 * 1e-6);
+    let pilot = brain.pilot.report();
+    let explored = pilot
+        .blocks
+        .as_ref()
+        .and_then(|b| b.explored_at_us)
+        .map(|t| t as f64 * 1e-6);
     let report = BlockReport {
         task: task_name.to_string(),
         scenario: scenario.name.clone(),
@@ -398,7 +379,7 @@ fn run_with<P: BlockTaskPilot>(
         truth: std::mem::take(&mut watch.truth),
         blocks: sim.world.blocks.iter().copied().zip(start_blocks).collect(),
         drop_zone: z,
-        history: brain.pilot.history(),
+        history: pilot.history,
         mcap: watch
             .rec
             .take()

@@ -7,7 +7,7 @@ use botlab_sim::{Sim, SimConfig, World};
 
 use super::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
 use super::sim::SimRig;
-use crate::explore::{ExploreConfig, ExploreState, Frontier};
+use crate::explore::{ExploreConfig, Frontier};
 use crate::geometry::wrap;
 use crate::logs::recorder::Recorder;
 use crate::map::OccupancyGrid;
@@ -331,23 +331,13 @@ pub fn run(
     let heading_err = wrap(final_truth.theta - home.theta).abs().to_degrees();
     let cov = coverage(&world, &reachable, slam.map());
     // The frontiers the final map still has, from where SLAM puts the robot.
-    let survey = match (&brain.pilot, slam.map(), slam.trajectory.last()) {
-        (TaskPilot::Explore(p), Some(map), Some(at)) => p.explorer().survey(map, &at.pose),
+    let survey = match (brain.pilot.explorer(), slam.map(), slam.trajectory.last()) {
+        (Some(e), Some(map), Some(at)) => e.survey(map, &at.pose),
         _ => Default::default(),
     };
-    let (frontiers, history, explored) = match &brain.pilot {
-        TaskPilot::Explore(p) => (
-            p.explorer().frontiers().to_vec(),
-            p.explorer()
-                .history
-                .iter()
-                .map(|(t, s)| (*t, format!("{s:?}")))
-                .collect(),
-            p.explorer().state() == ExploreState::Completed,
-        ),
-        // The mission runs only the two above.
-        p => (Vec::new(), Vec::new(), p.finished()),
-    };
+    let report = brain.pilot.report();
+    let frontiers = brain.pilot.frontiers().to_vec();
+    let (history, explored) = (report.history, report.completed);
     let completed = match task {
         Task::Explore => explored && home_error <= 0.05,
         Task::DriveSquare => explored && home_error <= 0.03 && heading_err <= 15.0,

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use botlab_sim::blocks::{Block, BLOCK_SIZE_M};
 use botlab_sim::{World, WorldConfig};
 
-use crate::brain::arm::task::Zone;
+use crate::brain::pilot::blocks::Zone;
 use crate::geometry::Pose;
 
 /// A scenario file as written.

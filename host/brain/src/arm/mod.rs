@@ -5,7 +5,6 @@ pub mod camera;
 pub mod grasp;
 pub mod kinematics;
 pub mod servos;
-pub mod task;
 
 /// The edge of the MBot's blocks, m (the course's 4 cm cubes, a tag36h11 tag on each face): the
 /// one default for the block tasks, the configuration and the simulator.

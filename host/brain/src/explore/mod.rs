@@ -4,6 +4,7 @@
 
 pub mod explorer;
 pub mod frontier;
+pub mod pockets;
 
 pub use explorer::{ExploreConfig, ExploreState, Explorer, FrontierSurvey};
 pub use frontier::{Frontier, FrontierConfig};

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use botlab::brain::arm::task::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
+use botlab::brain::pilot::blocks::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
 use botlab::camera::stream::{PixelFormat, StreamCamera};
 use botlab::camera::worker::{self, DetectorThread};
 use botlab::camera::DetectorConfig;
@@ -487,7 +487,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             title: format!("{} on the robot: {} scans", c.task.kind, slam.stats.scans),
             slam: &slam.trajectory,
             reference: None,
-            frontiers: matches!(brain.pilot, TaskPilot::Explore(_))
+            frontiers: brain
+                .pilot
+                .report()
+                .frontiers_left
+                .is_some()
                 .then(|| brain.pilot.frontiers()),
             home: Some(home),
         };
@@ -513,26 +517,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
     }
     let last = slam.trajectory.last().map(|s| s.pose);
-    let (state, completed, frontiers_left) = match &brain.pilot {
-        // Asked to do nothing, it did.
-        TaskPilot::Idle(_) => ("Idle".to_string(), true, None),
-        TaskPilot::Explore(p) => (
-            p.state(),
-            p.explorer().state() == botlab::explore::ExploreState::Completed,
-            Some(p.explorer().frontiers().len()),
-        ),
-        p => (p.state(), p.finished(), None),
-    };
-    let blocks_delivered = match &brain.pilot {
-        TaskPilot::Blocks(p) => Some(p.delivered()),
-        TaskPilot::Treasure(p) => Some(p.blocks.delivered()),
-        _ => None,
-    };
-    let blocks_known: Option<Vec<u16>> = match &brain.pilot {
-        TaskPilot::Blocks(p) => Some(p.blocks.keys().copied().collect()),
-        TaskPilot::Treasure(p) => Some(p.blocks.blocks.keys().copied().collect()),
-        _ => None,
-    };
+    let report = brain.pilot.report();
+    let (state, completed, frontiers_left) =
+        (report.state, report.completed, report.frontiers_left);
+    let blocks_delivered = report.blocks.as_ref().map(|b| b.delivered);
+    let blocks_known: Option<Vec<u16>> = report.blocks.map(|b| b.known);
     let camera = vision.as_ref().map(|v| {
         let s = v.stats();
         serde_json::json!({

@@ -1,0 +1,293 @@
+//! What the block tasks are asked to do ([`BlockTaskConfig`]) and how they go about it
+//! ([`BlockTuning`]: every threshold, time and speed of the states, with its reason).
+
+use crate::arm::grasp::GraspConfig;
+use crate::arm::kinematics::Arm;
+use crate::arm::CameraMount;
+use crate::explore::ExploreConfig;
+
+/// A circle on the floor, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Zone {
+    /// Centre x, m.
+    pub x: f64,
+    /// Centre y, m.
+    pub y: f64,
+    /// Radius, m.
+    pub radius_m: f64,
+}
+
+impl Zone {
+    /// Whether (x, y) is inside.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        (x - self.x).hypot(y - self.y) <= self.radius_m
+    }
+}
+
+/// How the block task runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockTaskConfig {
+    /// Where blocks go.
+    pub drop_zone: Zone,
+    /// The arm.
+    pub arm: Arm,
+    /// Grasp planning.
+    pub grasp: GraspConfig,
+    /// Where the arm and camera sit.
+    pub mount: CameraMount,
+    /// The gripper's closed angle, and its open one, rad (to tell a held block: the jaws stop
+    /// short of closed on it).
+    pub gripper_closed_rad: f64,
+    /// ... open, rad.
+    pub gripper_open_rad: f64,
+    /// Blocks' edge, m.
+    pub block_size_m: f64,
+    /// The grasp: the block's centre this far ahead of the arm's base, m.
+    pub reach_m: f64,
+    /// The approach pose stands this far behind the grasp pose, m.
+    pub standoff_m: f64,
+    /// Stopped this long to look, s.
+    pub dwell_s: f64,
+    /// Grasps tried per block before it is given up.
+    pub max_attempts: u32,
+    /// Navigation to the approach and drop poses.
+    pub explore: ExploreConfig,
+    /// How many blocks the task has, if it says (the competition's "six blocks"): done once
+    /// that many are delivered, without looking everywhere for more.
+    pub blocks_expected: Option<usize>,
+    /// The last stretch to the block.
+    pub approach: ApproachMode,
+    /// Where to look next when nothing is in sight.
+    pub search: SearchMode,
+    /// The states' thresholds, times and speeds.
+    pub tuning: BlockTuning,
+}
+
+impl Default for BlockTaskConfig {
+    fn default() -> Self {
+        Self {
+            drop_zone: Zone {
+                x: -0.5,
+                y: 0.0,
+                radius_m: 0.15,
+            },
+            arm: Arm::default(),
+            grasp: GraspConfig::default(),
+            mount: CameraMount::default(),
+            gripper_closed_rad: 0.1,
+            gripper_open_rad: -0.6,
+            block_size_m: crate::arm::BLOCK_SIZE_M,
+            reach_m: 0.12,
+            standoff_m: 0.25,
+            dwell_s: 0.8,
+            max_attempts: 3,
+            // No wait for the map to settle: the robot has been mapping since it started.
+            explore: ExploreConfig {
+                init_time_s: 0.0,
+                ..ExploreConfig::default()
+            },
+            blocks_expected: None,
+            approach: ApproachMode::Direct,
+            search: SearchMode::Nearest,
+            tuning: BlockTuning::default(),
+        }
+    }
+}
+
+/// How the robot closes in on a block from its approach pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ApproachMode {
+    /// Drive onto the face's normal to the grasp pose computed from the tag's pose, in one
+    /// continuous docking (the default: it is faster, see the block task's note).
+    Direct,
+    /// The BotLab report's visual servoing: stop, look, then one small step, a turn of
+    /// [`BlockTuning::servo_turn_rad`] while the tag is off the image's centre or a move of
+    /// [`BlockTuning::servo_move_m`] while the block is out of reach, and again.
+    VisualServo,
+}
+
+/// Where the robot looks next when nothing is in sight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SearchMode {
+    /// The nearest free place with room for the robot that is farther than a spacing from
+    /// every place it has looked all round from (the default: it scores better, see the
+    /// block task's note).
+    Nearest,
+    /// The BotLab report's candidate places first: pockets of the map walled in on three
+    /// sides ([`crate::explore::pockets::candidate_places`]), nearest first, each looked into
+    /// once from a survey distance; then as [`SearchMode::Nearest`].
+    Pockets,
+}
+
+/// The block states' thresholds, times and speeds. The defaults are what the shipped
+/// scenarios and the README's ten seeds were run with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockTuning {
+    /// A survey turns all round in this many steps, stopping to look after each.
+    pub survey_steps: u32,
+    /// A survey step is reached within this of its heading, rad.
+    pub survey_heading_tolerance_rad: f64,
+    /// A survey turns at this gain on its heading error, 1/s, up to 1 rad/s.
+    pub survey_turn_gain: f64,
+    /// A search leg (to the next place to look from) ends this near its goal, m.
+    pub search_tolerance_m: f64,
+    /// An approach leg ends this near the approach pose, m; the docking takes over.
+    pub approach_tolerance_m: f64,
+    /// At the approach pose the robot first stands still for this share of
+    /// [`BlockTaskConfig::dwell_s`], so the frames it docks by are fresh.
+    pub align_first_look_share: f64,
+    /// The first look finds the block's line this far to one side (m), or less than
+    /// [`BlockTuning::realign_min_along_m`] ahead: the approach is planned afresh, up to
+    /// [`BlockTuning::max_reapproaches`] times per block (a first sighting from afar, at a
+    /// slant, is often a few cm off).
+    pub realign_lateral_m: f64,
+    /// ... less than this ahead, m.
+    pub realign_min_along_m: f64,
+    /// ... at most this many times per block.
+    pub max_reapproaches: u32,
+    /// Docking: level with the grasp pose (within this, m) yet still beside its line ...
+    pub side_exit_along_m: f64,
+    /// ... by more than this (m) ...
+    pub side_exit_lateral_m: f64,
+    /// ... after this long docking (s): no room is left to steer onto the line, so it
+    /// stops and lets the confirmation judge (the arm's yaw may still reach).
+    pub side_exit_after_s: f64,
+    /// Docking onto a block: at most this fast, m/s.
+    pub dock_speed_m_s: f64,
+    /// ... there within this along the line (four times it across, twelve times it in
+    /// heading), m.
+    pub dock_tolerance_m: f64,
+    /// ... and given this long before the confirmation judges where it stopped, s.
+    pub dock_timeout_s: f64,
+    /// Confirming takes only frames taken this long after it stopped, us (an earlier frame
+    /// may have been taken while moving).
+    pub confirm_frame_delay_us: u64,
+    /// A grasp is planned only with the block's centre this far from the arm's base, m, at
+    /// least ...
+    pub grasp_reach_min_m: f64,
+    /// ... and at most, m (the arm's comfortable reach).
+    pub grasp_reach_max_m: f64,
+    /// ... and its face square to the jaws within this, degrees.
+    pub grasp_square_deg: f64,
+    /// Looks that do not find the block (a survey each) before it is given up.
+    pub max_lost_looks: u32,
+    /// Confirmations that find it out of reach (a retreat each) before it is given up.
+    pub max_realigns: u32,
+    /// After a miss or an unreachable confirmation the robot backs off this long, s ...
+    pub retreat_s: f64,
+    /// ... at this speed, m/s.
+    pub retreat_speed_m_s: f64,
+    /// A carry leg ends this near the pose short of the drop spot, m.
+    pub carry_tolerance_m: f64,
+    /// The carry leg ends this far short of the release pose, m, so the last stretch is a
+    /// straight docking.
+    pub carry_approach_m: f64,
+    /// The block is let go this far beyond the grasp reach, m (clear of the robot's front).
+    pub release_beyond_reach_m: f64,
+    /// ... and this high above the floor under it, m (so it does not scrape).
+    pub release_lift_m: f64,
+    /// Docking to the release pose: within this, m (a drop spot needs only be as exact as
+    /// the zone: the spots are 9 cm apart) ...
+    pub place_tolerance_m: f64,
+    /// ... or after this long, s.
+    pub place_timeout_s: f64,
+    /// After a delivery the robot backs away from the zone this long, s ...
+    pub leave_s: f64,
+    /// ... at this speed, m/s.
+    pub leave_speed_m_s: f64,
+    /// An arm stage is over once the joints are within this of their command, rad ...
+    pub joint_tolerance_rad: f64,
+    /// ... the gripper (opening) within this, rad ...
+    pub gripper_tolerance_rad: f64,
+    /// ... and it has waited at least this long, s ...
+    pub stage_settle_s: f64,
+    /// ... or after this long, whatever the servos say, s.
+    pub stage_timeout_s: f64,
+    /// Closing the gripper takes this long (it stops short on a block, so it is timed), s.
+    pub gripper_close_s: f64,
+    /// A block is held when the jaws stopped more than this short of closed, rad.
+    pub holding_margin_rad: f64,
+    /// A driving leg that came within its tolerance plus this of its goal and then drew
+    /// away from it is over, m (the follower swings round to a goal it just missed).
+    pub leg_passed_m: f64,
+    /// ... drew away by more than this, m.
+    pub leg_drawing_away_m: f64,
+    /// Places to look from are at least this far apart, m (the camera finds a tag out to
+    /// about 1 m).
+    pub viewpoint_spacing_m: f64,
+    /// Visual servoing: a turn step, rad (the report's) ...
+    pub servo_turn_rad: f64,
+    /// ... a move step, m (the report's) ...
+    pub servo_move_m: f64,
+    /// ... turns while the tag's bearing from the arm is more than this, rad ...
+    pub servo_bearing_rad: f64,
+    /// ... moves while the block is more than this beyond the reach, m ...
+    pub servo_reach_slack_m: f64,
+    /// ... first faces the block where the map has it when that is more than this off, rad.
+    pub servo_face_first_rad: f64,
+    /// ... a step is given this long to be done, s ...
+    pub servo_step_timeout_s: f64,
+    /// ... looks only at frames taken this long after a step stopped, us ...
+    pub servo_frame_delay_us: u64,
+    /// ... with no such frame of the block for this long, s, or after this many steps, it
+    /// confirms where it is.
+    pub servo_lost_s: f64,
+    /// ... (steps).
+    pub servo_max_steps: u32,
+}
+
+impl Default for BlockTuning {
+    fn default() -> Self {
+        Self {
+            survey_steps: 8,
+            survey_heading_tolerance_rad: 0.03,
+            survey_turn_gain: 2.0,
+            search_tolerance_m: 0.1,
+            approach_tolerance_m: 0.03,
+            align_first_look_share: 0.6,
+            realign_lateral_m: 0.04,
+            realign_min_along_m: 0.1,
+            max_reapproaches: 3,
+            side_exit_along_m: 0.01,
+            side_exit_lateral_m: 0.015,
+            side_exit_after_s: 2.0,
+            dock_speed_m_s: 0.15,
+            dock_tolerance_m: 0.004,
+            dock_timeout_s: 10.0,
+            confirm_frame_delay_us: 150_000,
+            grasp_reach_min_m: 0.08,
+            grasp_reach_max_m: 0.15,
+            grasp_square_deg: 8.0,
+            max_lost_looks: 3,
+            max_realigns: 4,
+            retreat_s: 2.0,
+            retreat_speed_m_s: 0.1,
+            carry_tolerance_m: 0.03,
+            carry_approach_m: 0.3,
+            release_beyond_reach_m: 0.03,
+            release_lift_m: 0.005,
+            place_tolerance_m: 0.012,
+            place_timeout_s: 15.0,
+            leave_s: 1.2,
+            leave_speed_m_s: 0.15,
+            joint_tolerance_rad: 0.03,
+            gripper_tolerance_rad: 0.05,
+            stage_settle_s: 0.2,
+            stage_timeout_s: 4.0,
+            gripper_close_s: 0.8,
+            holding_margin_rad: 0.1,
+            leg_passed_m: 0.05,
+            leg_drawing_away_m: 0.02,
+            viewpoint_spacing_m: 0.7,
+            servo_turn_rad: 0.08,
+            servo_move_m: 0.05,
+            servo_bearing_rad: 0.04,
+            servo_reach_slack_m: 0.005,
+            servo_face_first_rad: 0.1,
+            servo_step_timeout_s: 6.0,
+            servo_frame_delay_us: 100_000,
+            servo_lost_s: 3.0,
+            servo_max_steps: 60,
+        }
+    }
+}
