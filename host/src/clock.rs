@@ -32,6 +32,7 @@ impl Clock for WallClock {
     }
 }
 
+#[cfg(feature = "sim")]
 impl Clock for botlab_sim::SimClock {
     fn now_us(&self) -> u64 {
         botlab_sim::SimClock::now_us(self)

@@ -30,6 +30,7 @@ enum Command {
     Slam(cmd::slam::SlamArgs),
     /// Evaluate a trajectory against relations or a truth trajectory.
     Eval(cmd::eval::EvalArgs),
+    #[cfg(feature = "sim")]
     /// The simulated robot: `serve` it behind a pseudo-terminal, `explore` a world,
     /// `drive-square`, `record` a log with ground truth, generate a `world`, the block tasks
     /// `pickup` and `treasure`.
@@ -73,14 +74,20 @@ fn main() -> ExitCode {
 /// keep SIGPIPE ignored: a journal stream that closes must not end a robot loop (its own
 /// SIGTERM path stops the wheels).
 fn ends_with_its_reader(command: &Command) -> bool {
-    !matches!(
-        command,
-        Command::Run(_)
-            | Command::Link { .. }
-            | Command::Sim {
-                what: cmd::sim::SimCmd::Serve(_)
-            }
-    )
+    !matches!(command, Command::Run(_) | Command::Link { .. }) && !is_sim_serve(command)
+}
+
+/// Whether it is `sim serve`, a device server.
+fn is_sim_serve(command: &Command) -> bool {
+    #[cfg(feature = "sim")]
+    if let Command::Sim {
+        what: cmd::sim::SimCmd::Serve(_),
+    } = command
+    {
+        return true;
+    }
+    let _ = command;
+    false
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {
@@ -88,6 +95,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Bench { what } => cmd::bench::run(what),
         Command::PlanTest(a) => cmd::plan::plan_test(a),
         Command::Plan(a) => cmd::plan::plan(a),
+        #[cfg(feature = "sim")]
         Command::Sim { what } => cmd::sim::run(what),
         Command::Slam(a) => cmd::slam::run(a),
         Command::Eval(a) => cmd::eval::run(a),

@@ -1,6 +1,8 @@
 //! The `botlab` command under bad input, as a hostile user would try it: every case exits
 //! non-zero with an error that names what was wrong, panics nothing, and loses nothing.
 //! Each test is named after the finding it guards.
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

@@ -341,11 +341,15 @@ fn fuzz_run_config() {
     std::fs::write(&big, text).unwrap();
     let e = botlab::config::RunConfig::read(&big).unwrap_err();
     assert!(e.what.contains("more than"), "{e}");
-    let e = botlab::runtime::blocks::Scenario::open(&big).unwrap_err();
-    assert!(e.to_string().contains("more than"), "{e}");
+    #[cfg(feature = "sim")]
+    {
+        let e = botlab::runtime::blocks::Scenario::open(&big).unwrap_err();
+        assert!(e.to_string().contains("more than"), "{e}");
+    }
     std::fs::remove_dir_all(&d).unwrap();
 }
 
+#[cfg(feature = "sim")]
 #[test]
 fn fuzz_scenario_and_servo_packets() {
     let scenario = b"world = \"room\"\nstart = [0.0, 0.0, 0.0]\ndrop_zone = { x = -0.7, y = 0.0, radius = 0.15 }\n[[block]]\nx = 0.6\ny = 0.2\nyaw = 0.3\ntag = 3\nsize = 0.04\n";

@@ -13,6 +13,16 @@ use botlab_sim::mcu::McuOptions;
 use botlab_sim::robot::{wrap, RobotConfig};
 use botlab_sim::{Faults, ServeOptions, Sim, SimConfig, SimServer, Transport, World, WorldConfig};
 
+/// The simulator's clock as the link's (a type of this test's own, so that it works with
+/// and without botlab's `sim` feature, which has the same for the library's users).
+struct SimTime(botlab_sim::SimClock);
+
+impl botlab::clock::Clock for SimTime {
+    fn now_us(&self) -> u64 {
+        self.0.now_us()
+    }
+}
+
 /// An empty 6 m room.
 fn room() -> World {
     let n = 120;
@@ -48,7 +58,7 @@ fn rig(config: SimConfig, options: ServeOptions) -> Rig {
     let link = Link::start(
         Box::new(SerialOpener::new(path)),
         LinkConfig::default(),
-        Arc::new(server.clock()),
+        Arc::new(SimTime(server.clock())),
     );
     Rig {
         link,
@@ -436,6 +446,7 @@ fn an_mcu_reset_is_noticed_and_the_parameters_sent_again() {
     assert_eq!(r.server.with_sim(|s| *s.mcu.controller().params()), p);
 }
 
+#[cfg(feature = "sim")]
 #[test]
 fn the_in_process_pipe_carries_the_same_link() {
     let _turn = one_at_a_time();

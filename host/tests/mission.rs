@@ -2,6 +2,8 @@
 //! lidar, the firmware core behind the real protocol, SLAM, planning, control,
 //! exploration). A small world and a few seeds here; the 10-seed check is the command in
 //! the README.
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 
 mod common;
 

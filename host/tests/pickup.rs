@@ -1,4 +1,6 @@
 //! The block pickup through the robot loop, and scenario files that are wrong.
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 
 use std::path::PathBuf;
 

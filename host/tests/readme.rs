@@ -5,6 +5,8 @@
 //! Left out, and why: lines that start `cargo` (the build and test commands: this *is* the
 //! test run), and blocks for a robot or a Pi (`sudo`, `ssh`, `scp`, `rustup`, `/etc/`,
 //! `botlab run --config`, `journalctl`), which need hardware or a system to change.
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

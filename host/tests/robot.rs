@@ -3,7 +3,8 @@
 //! pointed at them, exactly as on a robot. Three runs side by side: one explores the maze to
 //! completion, one loses its lidar for 2 s on the way and still completes, one is stopped by
 //! SIGTERM while driving.
-
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 #![cfg(feature = "viz")]
 
 use std::path::{Path, PathBuf};

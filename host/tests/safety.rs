@@ -1,6 +1,8 @@
 //! Safety under faults, as separate processes: every command that moves the robot stops it on
 //! every catchable signal, and no wait outlives a signal (issue "Safe under faults, round
 //! two").
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;

@@ -1,4 +1,6 @@
 //! SLAM on logs recorded from the simulator, against its true pose.
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
 
 use botlab::eval::truth;
 use botlab::logs::sim::{record, RecordConfig};

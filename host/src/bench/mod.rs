@@ -1,11 +1,13 @@
 //! Benchmarks behind `botlab bench`: plain functions that measure and return figures, so the
 //! binary only prints them.
 
+#[cfg(feature = "sim")]
 pub mod apriltag;
 pub mod astar;
 pub mod lidar;
 pub mod mcl;
 pub mod protocol;
+#[cfg(feature = "sim")]
 pub mod sim;
 
 use std::time::Instant;

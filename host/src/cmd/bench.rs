@@ -159,6 +159,7 @@ pub enum BenchCmd {
         json: bool,
     },
     /// Simulated seconds per wall second, with the lidar on and off.
+    #[cfg(feature = "sim")]
     Sim {
         #[command(flatten)]
         world: super::sim::WorldArgs,
@@ -178,6 +179,7 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    #[cfg(feature = "sim")]
     /// AprilTag (tag36h11) detection on rendered 640x480 frames with 1 to 8 blocks: ms
     /// per frame on one thread, detection rate, position error against the truth.
     Apriltag {
@@ -238,6 +240,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        #[cfg(feature = "sim")]
         BenchCmd::Sim {
             world,
             seconds,
@@ -285,6 +288,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        #[cfg(feature = "sim")]
         BenchCmd::Apriltag { frames, seed, json } => {
             let r = bench::apriltag::run(frames as usize, seed)?;
             if json {

@@ -7,6 +7,7 @@ pub mod num;
 pub mod output;
 pub mod plan;
 pub mod run;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod slam;
 

@@ -55,6 +55,7 @@ pub fn positive_f32(s: &str) -> Result<f32, String> {
 }
 
 /// A probability, 0..=1.
+#[cfg_attr(not(feature = "sim"), allow(dead_code))] // the simulator's options
 pub fn probability(s: &str) -> Result<f64, String> {
     in_range(s, 0.0, 1.0)
 }

@@ -5,6 +5,8 @@
 //! Files are written whole to a temporary name beside the target and renamed over it, so a
 //! failed write leaves the old file as it was, and a link in the target's place is replaced
 //! by the rename, never followed.
+// The planned outputs are the simulator's commands' (`sim world`, `sim record`, `sim serve`).
+#![cfg_attr(not(feature = "sim"), allow(dead_code))]
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -14,8 +14,10 @@ mod limits;
 mod port;
 
 pub use limits::{CommandError, CommandLimits, Limited};
+#[cfg(feature = "sim")]
+pub use port::PipeOpener;
 pub use port::{
-    lacks_termios2, open_serial, PipeOpener, PlainTty, Port, PortOpener, SerialDevice, SerialOpener,
+    lacks_termios2, open_serial, PlainTty, Port, PortOpener, SerialDevice, SerialOpener,
 };
 
 use std::collections::{HashMap, VecDeque};

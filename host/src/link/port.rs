@@ -55,8 +55,10 @@ impl PortOpener for SerialOpener {
 }
 
 /// The simulator's in-process pipe.
+#[cfg(feature = "sim")]
 pub struct PipeOpener<F>(pub F);
 
+#[cfg(feature = "sim")]
 impl<F: FnMut() -> Option<botlab_sim::serve::PipeEnd> + Send> PortOpener for PipeOpener<F> {
     fn open(&mut self) -> io::Result<Box<dyn Port>> {
         match (self.0)() {

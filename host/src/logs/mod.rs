@@ -9,6 +9,7 @@ pub mod check;
 pub mod lcm;
 pub mod mcap;
 pub mod recorder;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod tum;
 

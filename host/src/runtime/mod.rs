@@ -3,16 +3,21 @@
 //! simulator in process as one backend ([`sim`]); and the scored tasks in simulation
 //! ([`mission`]), run through that loop.
 
+#[cfg(feature = "sim")]
 pub mod blocks;
 pub mod devices;
 pub mod health;
+#[cfg(feature = "sim")]
 pub mod mission;
 pub mod notify;
 pub mod robot;
 pub mod robot_loop;
+#[cfg(feature = "sim")]
 pub mod scenario;
+#[cfg(feature = "sim")]
 pub mod sim;
 
 pub use devices::{DeviceError, Lidar, LoopClock, McuReading, MotorController};
+#[cfg(feature = "sim")]
 pub use mission::{run, MissionConfig, Outcome, Report, Task};
 pub use robot_loop::{Brain, Devices, LoopConfig, LoopEnd, LoopOutcome, Observer, Tick};
