@@ -11,9 +11,8 @@ pub mod assemble;
 use std::collections::VecDeque;
 use std::io::{self, ErrorKind, Read, Write};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use botlab_rplidar::{
@@ -270,7 +269,6 @@ struct Shared {
 
 struct Inner {
     shared: Mutex<Shared>,
-    stop: AtomicBool,
 }
 
 impl Inner {
@@ -283,7 +281,8 @@ impl Inner {
 pub struct Rplidar {
     inner: Arc<Inner>,
     name: String,
-    thread: Option<JoinHandle<()>>,
+    /// The driver thread (opens, brings up, reads, reconnects); dropping it stops it.
+    thread: crate::reconnect::DeviceThread,
 }
 
 impl Rplidar {
@@ -301,28 +300,29 @@ impl Rplidar {
                 stats: LidarStats::default(),
                 last_error: None,
             }),
-            stop: AtomicBool::new(false),
         });
         let name = opener.describe();
         let byte_us = 10e6 / f64::from(opener.baud().max(1));
-        let worker = Worker {
-            inner: inner.clone(),
-            opener,
-            config,
-            clock,
-            port: None,
-            decoder: Decoder::default(),
-            assembler: Assembler::new(config.mount),
-            model: config.model,
-            byte_us,
-            prev_capsule: None,
-            last_point: Instant::now(),
-            past: DecoderStats::default(),
-        };
-        let thread = std::thread::Builder::new()
-            .name("botlab-lidar".into())
-            .spawn(move || worker.run())
-            .ok();
+        let backoff =
+            crate::reconnect::Backoff::new(config.reconnect_min_ms, config.reconnect_max_ms);
+        let shared = inner.clone();
+        let thread =
+            crate::reconnect::DeviceThread::spawn("botlab-lidar", backoff, |stop| Worker {
+                stop,
+                inner: shared,
+                opener,
+                config,
+                clock,
+                port: None,
+                decoder: Decoder::default(),
+                assembler: Assembler::new(config.mount),
+                model: config.model,
+                byte_us,
+                prev_capsule: None,
+                last_point: Instant::now(),
+                past: DecoderStats::default(),
+                buf: [0; 2048],
+            });
         Self {
             inner,
             name,
@@ -342,7 +342,10 @@ impl Rplidar {
 
     /// The counts so far.
     pub fn stats(&self) -> LidarStats {
-        self.inner.lock().stats
+        let mut st = self.inner.lock().stats;
+        let c = self.thread.counts();
+        (st.connects, st.disconnects, st.open_failures) = (c.opens, c.losses, c.open_failures);
+        st
     }
 
     /// The last error, in words.
@@ -398,16 +401,9 @@ impl Lidar for Rplidar {
     }
 }
 
-impl Drop for Rplidar {
-    fn drop(&mut self) {
-        self.inner.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
 struct Worker {
+    /// The thread's stop flag (a bring-up's waits end on it).
+    stop: Arc<std::sync::atomic::AtomicBool>,
     inner: Arc<Inner>,
     opener: Box<dyn LidarOpener>,
     config: RplidarConfig,
@@ -421,6 +417,7 @@ struct Worker {
     prev_capsule: Option<Capsule>,
     last_point: Instant,
     past: DecoderStats,
+    buf: [u8; 2048],
 }
 
 fn send(port: &mut dyn LidarPort, c: u8, payload: &[u8]) -> io::Result<()> {
@@ -430,61 +427,67 @@ fn send(port: &mut dyn LidarPort, c: u8, payload: &[u8]) -> io::Result<()> {
     port.flush()
 }
 
-impl Worker {
-    fn run(mut self) {
-        let mut backoff = crate::reconnect::Backoff::new(
-            self.config.reconnect_min_ms,
-            self.config.reconnect_max_ms,
-        );
-        let mut buf = [0u8; 2048];
-        loop {
-            if self.inner.stop.load(Ordering::Acquire) {
-                self.shut_down();
-                return;
+impl crate::reconnect::Device for Worker {
+    fn is_open(&self) -> bool {
+        self.port.is_some()
+    }
+
+    fn open(&mut self) -> Result<(), String> {
+        let up = self.connect();
+        if up.is_err() {
+            self.port = None;
+        }
+        up
+    }
+
+    fn open_failed(&mut self, why: &str) {
+        let mut s = self.inner.lock();
+        s.last_error = Some(why.to_string());
+        if !matches!(s.state, LidarState::Failed(_)) {
+            s.state = LidarState::Connecting;
+        }
+    }
+
+    fn turn(&mut self) {
+        let Some(p) = self.port.as_mut() else { return };
+        match p.read(&mut self.buf) {
+            Ok(0) => self.disconnect("end of stream"),
+            Ok(n) => {
+                let bytes = self.buf;
+                self.receive(&bytes[..n]);
             }
-            if self.port.is_none() {
-                match self.connect() {
-                    Ok(()) => backoff.reset(),
-                    Err(e) => {
-                        self.port = None;
-                        {
-                            let mut s = self.inner.lock();
-                            s.stats.open_failures += 1;
-                            s.last_error = Some(e.clone());
-                            if !matches!(s.state, LidarState::Failed(_)) {
-                                s.state = LidarState::Connecting;
-                            }
-                        }
-                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.after_failure());
-                    }
-                }
-                continue;
-            }
-            let read = match self.port.as_mut() {
-                Some(p) => p.read(&mut buf),
-                None => continue,
-            };
-            match read {
-                Ok(0) => self.disconnect("end of stream"),
-                Ok(n) => self.receive(&buf[..n]),
-                Err(e) if botlab_serial::is_transient(&e) => {}
-                Err(e) => self.disconnect(&e.to_string()),
-            }
-            if self.port.is_some()
-                && self.last_point.elapsed() > Duration::from_millis(self.config.stall_ms)
-            {
-                // Open but silent: bring it up again from the start.
-                self.inner.lock().stats.stalls += 1;
-                if let Err(e) = self.bring_up() {
-                    self.disconnect(&e);
-                }
+            Err(e) if botlab_serial::is_transient(&e) => {}
+            Err(e) => self.disconnect(&e.to_string()),
+        }
+        if self.port.is_some()
+            && self.last_point.elapsed() > Duration::from_millis(self.config.stall_ms)
+        {
+            // Open but silent: bring it up again from the start.
+            self.inner.lock().stats.stalls += 1;
+            if let Err(e) = self.bring_up() {
+                self.disconnect(&e);
             }
         }
     }
 
+    /// STOP and the motor off, if the port is open.
+    fn shut_down(&mut self) {
+        if let Some(port) = self.port.as_mut() {
+            let _ = send(port.as_mut(), cmd::STOP, &[]);
+        }
+        if self.port.is_some() {
+            let _ = self.motor(false);
+        }
+        if let Some(port) = self.port.as_mut() {
+            let _ = port.flush();
+        }
+    }
+}
+
+impl Worker {
     /// Sleeps in short steps so a stop request is seen.
     fn sleep_ms(&self, ms: u64) {
-        crate::reconnect::sleep_unless(&self.inner.stop, Duration::from_millis(ms));
+        crate::reconnect::sleep_unless(&self.stop, Duration::from_millis(ms));
     }
 
     fn connect(&mut self) -> Result<(), String> {
@@ -493,11 +496,7 @@ impl Worker {
             .open()
             .map_err(|e| format!("{}: {e}", self.opener.describe()))?;
         self.port = Some(port);
-        {
-            let mut s = self.inner.lock();
-            s.stats.connects += 1;
-            s.state = LidarState::Starting;
-        }
+        self.inner.lock().state = LidarState::Starting;
         self.bring_up()
     }
 
@@ -724,23 +723,9 @@ impl Worker {
         self.assembler.clear();
         self.prev_capsule = None;
         let mut s = self.inner.lock();
-        s.stats.disconnects += 1;
         s.last_error = Some(format!("{}: {why}", self.opener.describe()));
         if !matches!(s.state, LidarState::Failed(_)) {
             s.state = LidarState::Connecting;
-        }
-    }
-
-    /// STOP and the motor off, if the port is open.
-    fn shut_down(&mut self) {
-        if let Some(port) = self.port.as_mut() {
-            let _ = send(port.as_mut(), cmd::STOP, &[]);
-        }
-        if self.port.is_some() {
-            let _ = self.motor(false);
-        }
-        if let Some(port) = self.port.as_mut() {
-            let _ = port.flush();
         }
     }
 }

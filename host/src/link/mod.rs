@@ -24,7 +24,6 @@ use std::collections::{HashMap, VecDeque};
 use std::io::ErrorKind;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex, MutexGuard};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use botlab_protocol::{
@@ -189,7 +188,6 @@ struct Shared {
 
 struct Inner {
     shared: Mutex<Shared>,
-    stop: AtomicBool,
 }
 
 impl Inner {
@@ -204,7 +202,8 @@ pub struct Link {
     inner: Arc<Inner>,
     limits: CommandLimits,
     port_name: String,
-    thread: Option<JoinHandle<()>>,
+    /// The link thread (opens, reads, reconnects); dropping it stops it.
+    thread: crate::reconnect::DeviceThread,
 }
 
 impl Link {
@@ -223,11 +222,13 @@ impl Link {
                 queue: VecDeque::new(),
                 stops_acked: 0,
             }),
-            stop: AtomicBool::new(false),
         });
         let port_name = opener.describe();
-        let worker = Worker {
-            inner: inner.clone(),
+        let backoff =
+            crate::reconnect::Backoff::new(config.reconnect_min_ms, config.reconnect_max_ms);
+        let shared = inner.clone();
+        let thread = crate::reconnect::DeviceThread::spawn("botlab-link", backoff, |_| Worker {
+            inner: shared,
             opener,
             config,
             clock,
@@ -242,11 +243,8 @@ impl Link {
             last_hello_us: 0,
             boot_id: None,
             offset_us: None,
-        };
-        let thread = std::thread::Builder::new()
-            .name("botlab-link".into())
-            .spawn(move || worker.run())
-            .ok();
+            buf: [0; 1024],
+        });
         Self {
             inner,
             limits: config.limits,
@@ -313,7 +311,10 @@ impl Link {
 
     /// The statistics so far.
     pub fn stats(&self) -> LinkStats {
-        self.inner.lock().stats
+        let mut st = self.inner.lock().stats;
+        let c = self.thread.counts();
+        (st.connects, st.disconnects, st.open_failures) = (c.opens, c.losses, c.open_failures);
+        st
     }
 
     /// The latest telemetry.
@@ -376,15 +377,6 @@ impl Link {
     }
 }
 
-impl Drop for Link {
-    fn drop(&mut self) {
-        self.inner.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
 /// The link thread.
 struct Worker {
     inner: Arc<Inner>,
@@ -407,6 +399,7 @@ struct Worker {
     /// Smallest (arrival - MCU time) seen since the MCU booted: the clock offset plus the
     /// shortest transit.
     offset_us: Option<i64>,
+    buf: [u8; 1024],
 }
 
 fn add(a: &DecoderStats, b: &DecoderStats) -> DecoderStats {
@@ -422,64 +415,52 @@ fn add(a: &DecoderStats, b: &DecoderStats) -> DecoderStats {
     }
 }
 
-impl Worker {
-    fn run(mut self) {
-        let mut backoff = crate::reconnect::Backoff::new(
-            self.config.reconnect_min_ms,
-            self.config.reconnect_max_ms,
-        );
-        let mut buf = [0u8; 1024];
-        loop {
-            if self.inner.stop.load(Ordering::Acquire) {
-                if self.is_connected() {
-                    self.write(&HostMsg::Stop);
-                }
-                return;
+impl crate::reconnect::Device for Worker {
+    fn is_open(&self) -> bool {
+        self.port.is_some()
+    }
+
+    fn open(&mut self) -> Result<(), String> {
+        let p = self.opener.open().map_err(|e| e.to_string())?;
+        self.port = Some(p);
+        self.decoder = McuDecoder::new();
+        self.last_rx_us = self.clock.now_us();
+        self.inner.lock().state = LinkState::Handshaking;
+        self.hello();
+        Ok(())
+    }
+
+    fn open_failed(&mut self, why: &str) {
+        // A stop during the backoff is seen at once (nothing is sent then: the link is not
+        // connected).
+        self.inner.lock().last_open_error = Some(why.to_string());
+    }
+
+    fn turn(&mut self) {
+        let Some(p) = self.port.as_mut() else { return };
+        match p.read(&mut self.buf) {
+            Ok(0) => self.disconnect(),
+            Ok(n) => {
+                let bytes = self.buf;
+                self.receive(&bytes[..n]);
             }
-            if self.port.is_none() {
-                match self.opener.open() {
-                    Ok(p) => {
-                        self.port = Some(p);
-                        backoff.reset();
-                        self.decoder = McuDecoder::new();
-                        self.last_rx_us = self.clock.now_us();
-                        {
-                            let mut s = self.inner.lock();
-                            s.stats.connects += 1;
-                            s.state = LinkState::Handshaking;
-                        }
-                        self.hello();
-                    }
-                    Err(e) => {
-                        {
-                            let mut s = self.inner.lock();
-                            s.stats.open_failures += 1;
-                            s.last_open_error = Some(e.to_string());
-                        }
-                        // A stop during the wait is seen at once (the loop's top sends
-                        // nothing then: the link is not connected).
-                        crate::reconnect::sleep_unless(&self.inner.stop, backoff.after_failure());
-                        continue;
-                    }
-                }
-            }
-            let read = match self.port.as_mut() {
-                Some(p) => p.read(&mut buf),
-                None => continue,
-            };
-            match read {
-                Ok(0) => self.disconnect(),
-                Ok(n) => self.receive(&buf[..n]),
-                Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => {}
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(_) => self.disconnect(),
-            }
-            if self.port.is_some() {
-                self.housekeeping();
-            }
+            Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => {}
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(_) => self.disconnect(),
+        }
+        if self.port.is_some() {
+            self.housekeeping();
         }
     }
 
+    fn shut_down(&mut self) {
+        if self.is_connected() {
+            self.write(&HostMsg::Stop);
+        }
+    }
+}
+
+impl Worker {
     fn is_connected(&self) -> bool {
         matches!(self.inner.lock().state, LinkState::Connected { .. })
     }
@@ -490,7 +471,6 @@ impl Worker {
         self.decoder = McuDecoder::new();
         self.pending.clear();
         let mut s = self.inner.lock();
-        s.stats.disconnects += 1;
         s.stats.commands_dropped += s.queue.len() as u64;
         s.queue.clear();
         s.state = LinkState::Connecting;
