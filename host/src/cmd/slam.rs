@@ -315,19 +315,19 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     };
     let mut config = config;
     if a.no_loop_closure {
-        config.loop_every = usize::MAX;
+        config.loops.every = usize::MAX;
     }
     if let Some(v) = a.loop_max_offset {
-        config.loop_max_offset = if v == 0.0 { f64::INFINITY } else { v };
+        config.loops.max_offset = if v == 0.0 { f64::INFINITY } else { v };
     }
     if let Some(v) = a.loop_min_score {
-        config.loop_min_score = v;
+        config.loops.min_score = v;
     }
     if let Some(v) = a.loop_window {
-        config.loop_window.xy_m = v;
+        config.loops.window.xy_m = v;
     }
     if let Some(v) = a.submap_nodes {
-        config.nodes_per_submap = usize::from(v);
+        config.local.nodes_per_submap = usize::from(v);
     }
     let started = Instant::now();
     let mut slam = GraphSlam::new(config, None)

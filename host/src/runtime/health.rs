@@ -2,9 +2,7 @@
 //! controller's latched fault, once per change (the loop counts every error in its stats;
 //! this is what a journal or a live view wants to hear).
 
-use super::robot_loop::Observer;
-
-/// A change in a device's state, for [`Observer::device`].
+/// A change in a device's state, for [`super::Observer::device`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DeviceChange {
     /// The device's first error after working (or at the start): which, and why.
@@ -56,30 +54,26 @@ pub(crate) struct Health {
 }
 
 impl Health {
-    /// After a tick: the changes since the last, to the observer.
+    /// After a tick: each change since the last, to `tell` (the loop's observer).
     pub(crate) fn update(
         &mut self,
-        now_us: u64,
         errors: &mut [Option<String>; 3],
         status: Option<botlab_protocol::Status>,
-        observer: &mut dyn Observer,
+        mut tell: impl FnMut(&DeviceChange),
     ) {
         for d in Device::ALL {
             let i = d as usize;
             match (errors[i].take(), self.lost[i]) {
                 (Some(detail), false) => {
                     self.lost[i] = true;
-                    observer.device(
-                        now_us,
-                        &DeviceChange::Lost {
-                            device: d.name(),
-                            detail,
-                        },
-                    );
+                    tell(&DeviceChange::Lost {
+                        device: d.name(),
+                        detail,
+                    });
                 }
                 (None, true) => {
                     self.lost[i] = false;
-                    observer.device(now_us, &DeviceChange::Back { device: d.name() });
+                    tell(&DeviceChange::Back { device: d.name() });
                 }
                 _ => {}
             }
@@ -94,7 +88,7 @@ impl Health {
                     None => DeviceChange::FaultCleared,
                 };
                 self.fault = fault;
-                observer.device(now_us, &change);
+                tell(&change);
             }
         }
     }

@@ -377,7 +377,7 @@ pub fn run<P: Pilot + 'static>(
             }
         }
         let status = readings.last().map(|r| r.telemetry.status);
-        health.update(now, &mut stats.tick_errors, status, observer);
+        health.update(&mut stats.tick_errors, status, |c| observer.device(now, c));
         observer.tick(&Tick {
             now_us: now,
             control,

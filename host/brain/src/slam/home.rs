@@ -10,7 +10,8 @@
 //! home is (a docking approach: the dock is found by what the lidar sees of it).
 
 use super::graph::matcher::{covariance, levels_for, search, Match, Window};
-use super::graph::submap::{Pooled, Submap};
+use super::graph::pooled::Pooled;
+use super::graph::submap::Submap;
 use crate::geometry::{wrap, Pose};
 
 /// What the view from home is tuned by.

@@ -8,7 +8,8 @@
 //! are skipped when the pooled bound of the block is below the best score found so far, so
 //! the best match in the window is never missed.
 
-use super::submap::{Field, Pooled, FIELD_MAX};
+use super::field::{Field, FIELD_MAX};
+use super::pooled::Pooled;
 use crate::geometry::{wrap, Pose};
 
 /// A search window around a guess.
@@ -394,7 +395,6 @@ pub fn solve3(a: &[[f64; 3]; 3], b: &[f64; 3]) -> Option<[f64; 3]> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::submap::Submap;
     use super::*;
 
     /// An L-shaped room's walls seen from `pose` as robot-frame points.
@@ -454,16 +454,25 @@ mod tests {
                 [(x, -0.6), (x, 0.6)]
             })
             .collect();
-        let mut submap = Submap::new(0, 0.05);
-        let hits: Vec<(f32, f32)> = walls.iter().map(|&(x, y)| (x as f32, y as f32)).collect();
-        submap.insert(&Pose::default(), &hits, (0.02, 0.15, 0.08), 1 << 22);
+        // A submap's three fields (narrow, wide, middle), refined on wide to narrow as
+        // `Submap::refine` does.
+        let fields = [0.02, 0.15, 0.08].map(|sigma| {
+            let mut f = Field::new(0.05, (0.0, 0.0));
+            f.add_hits(&walls, sigma, 1 << 22);
+            f
+        });
         let truth = Pose::new(0.0, 0.0, 0.0);
         let seen: Vec<(f64, f64)> = walls.iter().filter(|p| p.0.abs() <= 2.0).copied().collect();
         let pts = seen_from(&seen, &truth);
+        let chain = |start: &Pose, target: &Pose, prior: (f64, f64)| {
+            let wide = refine(&fields[1], &pts, start, target, prior).pose;
+            let mid = refine(&fields[2], &pts, &wide, target, prior).pose;
+            refine(&fields[0], &pts, &mid, target, prior)
+        };
         // The prediction is 5 cm along and 3 cm across; the search slid 20 cm further along.
         let prediction = Pose::new(0.05, 0.03, 0.0);
         let slid = Pose::new(0.25, 0.03, 0.0);
-        let pulled = submap.refine(&pts, &slid, &prediction, (1.0, 0.0));
+        let pulled = chain(&slid, &prediction, (1.0, 0.0));
         assert!(
             (pulled.pose.x - prediction.x).abs() < 0.005,
             "{:?}",
@@ -471,7 +480,7 @@ mod tests {
         );
         assert!(pulled.pose.y.abs() < 0.002, "{:?}", pulled.pose);
         // Without the pull, nothing brings it back.
-        let free = submap.refine(&pts, &slid, &prediction, (0.0, 0.0));
+        let free = chain(&slid, &prediction, (0.0, 0.0));
         assert!((free.pose.x - slid.x).abs() < 0.005, "{:?}", free.pose);
         assert!(free.pose.y.abs() < 0.002, "{:?}", free.pose);
         // Where walls constrain the pose, the pull moves a match by a few percent of what
