@@ -1,0 +1,242 @@
+//! `sim pickup` and `sim treasure`: the block tasks, scored, over seeds.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use super::super::num;
+
+use super::{on_all_cores, parse_seeds};
+
+#[derive(Args)]
+pub struct TreasureArgs {
+    #[command(flatten)]
+    pub(super) blocks: BlockArgs,
+    /// Start with the world's map instead of exploring it.
+    #[arg(long)]
+    pub(super) with_map: bool,
+}
+
+#[derive(Args)]
+pub struct BlockArgs {
+    /// The scenario (TOML: world, start, drop_zone, [[block]] x y yaw tag) [default: the
+    /// shipped tools/sim/scenarios/pickup.toml or treasure.toml].
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// The seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Run every seed of `FIRST-LAST` on all cores and print each score and the worst.
+    #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
+    seeds: Option<(u64, u64)>,
+    /// Give up after this much simulated time, s (at most a day).
+    #[arg(long, default_value_t = 600.0, value_parser = num::seconds)]
+    max_sim_s: f64,
+    /// Output folder (summary.json, map.png) [default: out/pickup or out/treasure].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary's JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Skip the MCAP recording (run.mcap: scans, odometry, truth, camera frames every 2 s
+    /// and every frame's tags).
+    #[arg(long)]
+    no_record: bool,
+    /// The last stretch to each block: `direct` (dock on the face's normal to the grasp pose
+    /// from the tag's pose) or `servo` (the report's visual servoing: 0.08 rad turns and
+    /// 0.05 m moves, stopping to look between).
+    #[arg(long, default_value = "direct", value_parser = ["direct", "servo"])]
+    approach: String,
+    /// Where to look when no block is in sight: `nearest` (the nearest free place not yet
+    /// looked from) or `pockets` (the report's candidate places first: pockets of the map
+    /// walled on three sides, looked into once each).
+    #[arg(long, default_value = "nearest", value_parser = ["nearest", "pockets"])]
+    search: String,
+}
+
+fn shipped_scenario(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tools/sim/scenarios")
+        .join(name)
+}
+
+fn block_line(r: &botlab::runtime::blocks::BlockReport) -> String {
+    format!(
+        "{}: {}/{} blocks delivered{}{}, {} grasps ({} missed), {} collisions, {:.1} s simulated, {:.1} s wall, detection {:.1} ms/frame{}",
+        if r.completed { "completed" } else { "NOT completed" },
+        r.blocks_delivered, r.blocks_total,
+        match r.explore_time_s {
+            Some(e) if e > 0.0 => format!(" after {e:.1} s exploring"),
+            Some(_) => String::new(),
+            None => " (exploring never ended)".into(),
+        },
+        // No time when nothing was delivered (never NaN).
+        r.blocks_time_s.map_or_else(String::new, |t| format!(" in {t:.1} s")),
+        r.grasp_attempts, r.grasp_failures, r.collisions,
+        r.sim_time_s, r.wall_time_s, r.detect_ms_per_frame,
+        if r.completed { String::new() } else { format!(" (ended {})", r.state) }
+    )
+}
+
+fn write_blocks(
+    dir: &Path,
+    out: &botlab::runtime::blocks::BlockOutcome,
+) -> Result<serde_json::Value> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    if let Some(g) = &out.map {
+        super::super::write_map(dir, g)?;
+        let mut img = botlab::map::png::Image::of_grid(&g.cropped_to_known(4)).scaled(4);
+        let z = out.drop_zone;
+        img.disc(z.x, z.y, z.radius_m, [150, 200, 255]);
+        let pts: Vec<(f64, f64)> = out
+            .trajectory
+            .iter()
+            .map(|s| (s.pose.x, s.pose.y))
+            .collect();
+        let truth: Vec<(f64, f64)> = out.truth.iter().map(|s| (s.pose.x, s.pose.y)).collect();
+        img.path_wide(&truth, [255, 170, 0], 3);
+        img.path(&pts, [0, 120, 255]);
+        for (now, then) in &out.blocks {
+            img.disc(then.x, then.y, 0.02, [200, 200, 200]);
+            let delivered = z.contains(now.x, now.y) && !z.contains(then.x, then.y);
+            img.disc(
+                now.x,
+                now.y,
+                0.025,
+                if delivered { [0, 170, 0] } else { [220, 0, 0] },
+            );
+        }
+        let r = &out.report;
+        let img = img.framed(
+            &format!(
+                "{} seed {}: {}/{} delivered",
+                r.scenario, r.seed, r.blocks_delivered, r.blocks_total
+            ),
+            &[
+                ([150, 200, 255], "drop zone"),
+                ([0, 170, 0], "delivered"),
+                ([220, 0, 0], "not delivered"),
+                ([200, 200, 200], "start"),
+                ([0, 120, 255], "SLAM path"),
+                ([255, 170, 0], "true path"),
+            ],
+            0.5,
+        );
+        super::super::write_file(dir, "map.png", &img.to_png())?;
+    }
+    if let Some(m) = &out.mcap {
+        super::super::write_file(dir, "run.mcap", m)?;
+    }
+    super::super::write_file(
+        dir,
+        "trajectory.tum",
+        botlab::logs::tum::write(&out.trajectory).as_bytes(),
+    )?;
+    super::super::write_file(
+        dir,
+        "truth.tum",
+        botlab::logs::tum::write(&out.truth).as_bytes(),
+    )?;
+    let mut summary = serde_json::to_value(&out.report)?;
+    summary["history"] = serde_json::to_value(&out.history)?;
+    super::super::write_file(
+        dir,
+        "summary.json",
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    Ok(summary)
+}
+
+pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> Result<ExitCode> {
+    let name = match task {
+        botlab::runtime::blocks::BlockTask::Pickup => "pickup",
+        botlab::runtime::blocks::BlockTask::Treasure { .. } => "treasure",
+    };
+    let path = a
+        .scenario
+        .clone()
+        .unwrap_or_else(|| shipped_scenario(&format!("{name}.toml")));
+    let scenario = botlab::runtime::blocks::Scenario::open(&path)?;
+    for w in &scenario.warnings {
+        eprintln!("botlab: warning: {w}");
+    }
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(name));
+    let seeds: Vec<u64> = match a.seeds {
+        Some((f, l)) => (f..=l).collect(),
+        None => vec![a.seed],
+    };
+    let results = on_all_cores(&seeds, |&seed| {
+        let out = botlab::runtime::blocks::run(
+            &scenario,
+            task,
+            &botlab::runtime::blocks::RunOptions {
+                seed,
+                max_sim_s: a.max_sim_s,
+                record: !a.no_record,
+                approach: if a.approach == "servo" {
+                    botlab::brain::pilot::blocks::ApproachMode::VisualServo
+                } else {
+                    botlab::brain::pilot::blocks::ApproachMode::Direct
+                },
+                search: if a.search == "pockets" {
+                    botlab::brain::pilot::blocks::SearchMode::Pockets
+                } else {
+                    botlab::brain::pilot::blocks::SearchMode::Nearest
+                },
+            },
+        );
+        let d = if seeds.len() > 1 {
+            dir.join(format!("seed-{seed}"))
+        } else {
+            dir.clone()
+        };
+        let written = write_blocks(&d, &out);
+        if !a.json && seeds.len() > 1 {
+            println!("seed {seed}: {}", block_line(&out.report));
+        }
+        (out.report, written)
+    });
+    let mut reports = Vec::new();
+    let mut summaries = Vec::new();
+    for (r, w) in results {
+        summaries.push(w?);
+        reports.push(r);
+    }
+    let passed = reports.iter().filter(|r| r.completed).count();
+    if a.json {
+        let v = if reports.len() == 1 {
+            summaries.remove(0)
+        } else {
+            serde_json::json!({ "runs": reports, "passed": passed })
+        };
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else if reports.len() == 1 {
+        println!("{}", block_line(&reports[0]));
+        println!("wrote {} (map.png: map, blocks, drop zone)", dir.display());
+    } else {
+        let worst_sim = reports.iter().map(|r| r.sim_time_s).fold(0.0, f64::max);
+        let worst_blocks = reports
+            .iter()
+            .map(|r| r.blocks_time_s.unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max);
+        let worst_explore = reports
+            .iter()
+            .map(|r| r.explore_time_s.unwrap_or(f64::INFINITY))
+            .fold(0.0, f64::max);
+        let worst_wall = reports.iter().map(|r| r.wall_time_s).fold(0.0, f64::max);
+        println!(
+            "{passed} of {} seeds completed; slowest: blocks {worst_blocks:.1} s, exploring {worst_explore:.1} s, run {worst_sim:.1} s simulated, {worst_wall:.1} s wall",
+            reports.len()
+        );
+    }
+    Ok(if passed == reports.len() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
+}

@@ -1,0 +1,134 @@
+//! `sim world` and `sim record`: a generated world, and a recording with ground truth.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+
+use super::super::num;
+
+use super::WorldArgs;
+use botlab_sim::{Pose, SimConfig};
+
+#[derive(Args)]
+pub struct WorldGenArgs {
+    /// `maze`, `rooms`, `office` or `arena`.
+    #[arg(long, value_parser = |s: &str| s.parse::<botlab_sim::worldgen::WorldKind>())]
+    kind: botlab_sim::worldgen::WorldKind,
+    /// The seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// About this many metres across (a default per kind; 2 to 40).
+    #[arg(long, value_parser = |s: &str| num::in_range(s, 2.0, 40.0))]
+    size: Option<f64>,
+    /// The .map file to write (a .png of it goes beside, unless --no-png).
+    #[arg(long)]
+    out: PathBuf,
+    /// Do not write the picture beside the map.
+    #[arg(long)]
+    no_png: bool,
+    /// Replace the files if they exist.
+    #[arg(long)]
+    force: bool,
+}
+
+pub(super) fn world(a: WorldGenArgs) -> Result<ExitCode> {
+    // Both outputs checked before either is written.
+    let mut outputs = super::super::output::Outputs::new(a.force);
+    outputs.plan(&a.out, "--out")?;
+    let png = (!a.no_png)
+        .then(|| {
+            let png = a.out.with_extension("png");
+            outputs.plan(&png, "the picture beside --out").map(|_| png)
+        })
+        .transpose()?;
+    let w = botlab_sim::worldgen::generate(a.kind, a.seed, a.size);
+    super::super::output::write(&a.out, botlab::map::write_botlab_map(&w.grid).as_bytes())?;
+    if let Some(png) = &png {
+        let mut img = botlab::map::png::Image::of_grid(&w.grid).scaled(2);
+        img.disc(w.start.x, w.start.y, 0.08, [250, 170, 0]);
+        let img = img.framed(&w.name, &[([250, 170, 0], "start")], 1.0);
+        super::super::output::write(png, &img.to_png())?;
+    }
+    let png = png.map_or_else(String::new, |p| format!(" and {}", p.display()));
+    println!(
+        "{}: {:.1} x {:.1} m, start ({:.2}, {:.2}); wrote {}{png}",
+        w.name,
+        w.grid.width as f64 * w.grid.resolution_m,
+        w.grid.height as f64 * w.grid.resolution_m,
+        w.start.x,
+        w.start.y,
+        a.out.display(),
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Args)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    world: WorldArgs,
+    /// Simulated seconds (at most an hour: the recording is kept in memory until written).
+    #[arg(long, default_value_t = 60.0, value_parser = |s: &str| num::in_range(s, 1e-3, 3600.0))]
+    seconds: f64,
+    /// Teleport the robot at `T,X,Y,THETA` (s, m, m, rad): the kidnapped robot.
+    #[arg(long, allow_hyphen_values = true)]
+    kidnap: Option<String>,
+    /// The MCAP file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the true trajectory as TUM here.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// Replace the files if they exist.
+    #[arg(long)]
+    force: bool,
+}
+
+pub(super) fn record(a: RecordArgs) -> Result<ExitCode> {
+    let mut outputs = super::super::output::Outputs::new(a.force);
+    outputs.plan(&a.out, "--out")?;
+    if let Some(t) = &a.truth {
+        outputs.plan(t, "--truth")?;
+    }
+    let config = SimConfig {
+        seed: a.world.seed,
+        ..SimConfig::default()
+    };
+    let world = a.world.load("maze", config.robot.body_radius_m)?;
+    let kidnap = match &a.kidnap {
+        Some(s) => {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(num::finite)
+                .collect::<Result<_, _>>()
+                .map_err(|e| anyhow::anyhow!("--kidnap {s}: expected T,X,Y,THETA: {e}"))?;
+            let [t, x, y, th] = v[..] else {
+                anyhow::bail!("--kidnap {s}: expected 4 numbers, found {}", v.len());
+            };
+            Some((t, Pose::new(x, y, th)))
+        }
+        None => None,
+    };
+    let rc = botlab::logs::sim::RecordConfig {
+        seconds: a.seconds,
+        kidnap,
+        ..Default::default()
+    };
+    let log = botlab::logs::sim::record(world, config, &rc);
+    let mut w = botlab::logs::recorder::Recorder::new();
+    for e in &log.events {
+        w.input(e);
+    }
+    super::super::output::write(&a.out, &w.finish())?;
+    if let Some(t) = &a.truth {
+        super::super::output::write(t, botlab::logs::tum::write(&log.reference()).as_bytes())?;
+    }
+    println!(
+        "recorded {} scans over {:.0} s to {}",
+        log.scans().count(),
+        a.seconds,
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
