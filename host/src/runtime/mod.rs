@@ -3,6 +3,7 @@
 //! simulator in process as one backend ([`sim`]); and the scored tasks in simulation
 //! ([`mission`]), run through that loop.
 
+pub mod batch;
 #[cfg(feature = "sim")]
 pub mod blocks;
 pub mod devices;

@@ -9,6 +9,8 @@ use clap::Args;
 
 use super::super::num;
 
+use botlab::runtime::batch::Worse;
+
 use super::{gain, on_all_cores, parse_addr, parse_seeds, parse_worlds, WorldArgs, WorldList};
 
 #[derive(Args)]
@@ -206,21 +208,15 @@ fn many_runs(
         .map(|(l, _)| *l)
         .collect();
     let passed = reports.len() - missed.len();
-    let worst = |f: fn(&botlab::runtime::Report) -> f64, low: bool| {
-        reports
-            .iter()
-            .map(|(l, r)| (f(r), *l))
-            .fold(None, |acc: Option<(f64, &str)>, x| match acc {
-                Some(b) if (low && b.0 <= x.0) || (!low && b.0 >= x.0) => Some(b),
-                _ => Some(x),
-            })
-            .unwrap_or((0.0, ""))
+    let worst = |f: fn(&botlab::runtime::Report) -> f64, worse| {
+        let runs = reports.iter().map(|(l, r)| (*l, r));
+        botlab::runtime::batch::worst(runs, f, worse).unwrap_or((0.0, ""))
     };
-    let cov = worst(|r| r.coverage, true);
-    let home = worst(|r| r.home_error_m, false);
-    let heading = worst(|r| r.home_heading_error_deg, false);
-    let col = worst(|r| f64::from(r.collisions), false);
-    let wall = worst(|r| r.wall_time_s, false);
+    let cov = worst(|r| r.coverage, Worse::Lower);
+    let home = worst(|r| r.home_error_m, Worse::Higher);
+    let heading = worst(|r| r.home_heading_error_deg, Worse::Higher);
+    let col = worst(|r| f64::from(r.collisions), Worse::Higher);
+    let wall = worst(|r| r.wall_time_s, Worse::Higher);
     let to_95: Vec<f64> = reports
         .iter()
         .filter_map(|(_, r)| r.distance_to_95_m)
