@@ -25,6 +25,41 @@ pub(super) enum Leg {
     },
 }
 
+/// Which of a grasp plan's poses an arm stage goes to.
+#[derive(Debug, Clone, Copy)]
+enum PlanPose {
+    PreGrasp,
+    Grasp,
+    Lift,
+}
+
+/// The grab's stages: above the block, down to it, the jaws closed, lifted (then stowed,
+/// holding it).
+const GRAB_STAGES: [(PlanPose, Gripper); 4] = [
+    (PlanPose::PreGrasp, Gripper::Open),
+    (PlanPose::Grasp, Gripper::Open),
+    (PlanPose::Grasp, Gripper::Closed),
+    (PlanPose::Lift, Gripper::Closed),
+];
+
+/// The release's stages: above the spot, down, the jaws open, up again.
+const RELEASE_STAGES: [(PlanPose, Gripper); 4] = [
+    (PlanPose::PreGrasp, Gripper::Closed),
+    (PlanPose::Grasp, Gripper::Closed),
+    (PlanPose::Grasp, Gripper::Open),
+    (PlanPose::PreGrasp, Gripper::Open),
+];
+
+/// The arm's command for a stage of `plan`.
+fn stage_command(plan: &grasp::GraspPlan, (pose, gripper): (PlanPose, Gripper)) -> ArmCommand {
+    let joints = match pose {
+        PlanPose::PreGrasp => plan.pre_grasp.1,
+        PlanPose::Grasp => plan.grasp.1,
+        PlanPose::Lift => plan.lift.1,
+    };
+    ArmCommand { joints, gripper }
+}
+
 impl BlockPilot {
     /// Turning in place by steps, stopping to look after each; a block in sight is
     /// approached, and after the whole round the search drives to the next place to look.
@@ -230,24 +265,9 @@ impl BlockPilot {
             self.set(now, BlockState::Retreat(id));
             return Command::Stop;
         };
-        self.arm_cmd = match stage {
-            0 => ArmCommand {
-                joints: plan.pre_grasp.1,
-                gripper: Gripper::Open,
-            },
-            1 => ArmCommand {
-                joints: plan.grasp.1,
-                gripper: Gripper::Open,
-            },
-            2 => ArmCommand {
-                joints: plan.grasp.1,
-                gripper: Gripper::Closed,
-            },
-            3 => ArmCommand {
-                joints: plan.lift.1,
-                gripper: Gripper::Closed,
-            },
-            _ => self.stowed(Gripper::Closed),
+        self.arm_cmd = match GRAB_STAGES.get(stage as usize) {
+            Some(&s) => stage_command(&plan, s),
+            None => self.stowed(Gripper::Closed),
         };
         if self.stage_done(now, stage, input.arm) {
             if stage == 3 && !self.holding(input.arm) {
@@ -327,24 +347,8 @@ impl BlockPilot {
             self.finish_delivery(now, id);
             return Command::Stop;
         };
-        self.arm_cmd = match stage {
-            0 => ArmCommand {
-                joints: plan.pre_grasp.1,
-                gripper: Gripper::Closed,
-            },
-            1 => ArmCommand {
-                joints: plan.grasp.1,
-                gripper: Gripper::Closed,
-            },
-            2 => ArmCommand {
-                joints: plan.grasp.1,
-                gripper: Gripper::Open,
-            },
-            _ => ArmCommand {
-                joints: plan.pre_grasp.1,
-                gripper: Gripper::Open,
-            },
-        };
+        let last = RELEASE_STAGES.len() - 1;
+        self.arm_cmd = stage_command(&plan, RELEASE_STAGES[(stage as usize).min(last)]);
         if self.stage_done(now, stage, input.arm) {
             if stage >= 3 {
                 self.finish_delivery(now, id);
