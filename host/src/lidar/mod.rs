@@ -320,7 +320,7 @@ impl Rplidar {
                 prev_capsule: None,
                 last_point: Instant::now(),
                 past: DecoderStats::default(),
-                buf: [0; 2048],
+                buf: vec![0; 2048],
             });
         Self {
             inner,

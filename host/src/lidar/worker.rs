@@ -31,7 +31,8 @@ pub(super) struct Worker {
     pub(super) prev_capsule: Option<Capsule>,
     pub(super) last_point: Instant,
     pub(super) past: DecoderStats,
-    pub(super) buf: [u8; 2048],
+    /// The read buffer, kept across turns.
+    pub(super) buf: Vec<u8>,
 }
 
 fn send(port: &mut dyn LidarPort, c: u8, payload: &[u8]) -> io::Result<()> {
@@ -64,15 +65,14 @@ impl crate::reconnect::Device for Worker {
 
     fn turn(&mut self) {
         let Some(p) = self.port.as_mut() else { return };
-        match p.read(&mut self.buf) {
+        let mut buf = std::mem::take(&mut self.buf);
+        match p.read(&mut buf) {
             Ok(0) => self.disconnect("end of stream"),
-            Ok(n) => {
-                let bytes = self.buf;
-                self.receive(&bytes[..n]);
-            }
+            Ok(n) => self.receive(&buf[..n]),
             Err(e) if botlab_serial::is_transient(&e) => {}
             Err(e) => self.disconnect(&e.to_string()),
         }
+        self.buf = buf;
         if self.port.is_some()
             && self.last_point.elapsed() > Duration::from_millis(self.config.stall_ms)
         {

@@ -241,7 +241,7 @@ impl Link {
             last_hello_us: 0,
             boot_id: None,
             offset_us: None,
-            buf: [0; 1024],
+            buf: vec![0; 1024],
         });
         Self {
             inner,

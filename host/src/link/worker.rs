@@ -36,7 +36,8 @@ pub(super) struct Worker {
     /// Smallest (arrival - MCU time) seen since the MCU booted: the clock offset plus the
     /// shortest transit.
     pub(super) offset_us: Option<i64>,
-    pub(super) buf: [u8; 1024],
+    /// The read buffer, kept across turns.
+    pub(super) buf: Vec<u8>,
 }
 
 fn add(a: &DecoderStats, b: &DecoderStats) -> DecoderStats {
@@ -75,16 +76,15 @@ impl crate::reconnect::Device for Worker {
 
     fn turn(&mut self) {
         let Some(p) = self.port.as_mut() else { return };
-        match p.read(&mut self.buf) {
+        let mut buf = std::mem::take(&mut self.buf);
+        match p.read(&mut buf) {
             Ok(0) => self.disconnect(),
-            Ok(n) => {
-                let bytes = self.buf;
-                self.receive(&bytes[..n]);
-            }
+            Ok(n) => self.receive(&buf[..n]),
             Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock) => {}
             Err(e) if e.kind() == ErrorKind::Interrupted => {}
             Err(_) => self.disconnect(),
         }
+        self.buf = buf;
         if self.port.is_some() {
             self.housekeeping();
         }

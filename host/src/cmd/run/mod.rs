@@ -478,6 +478,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     // The outputs.
     let slam = brain.slam.as_ref().expect("the run has SLAM");
+    let report = brain.pilot.report();
     let dir = &c.log.dir;
     let write = |name: &str, bytes: &[u8]| super::write_file(dir, name, bytes);
     write("trajectory.tum", tum::write(&slam.trajectory).as_bytes())?;
@@ -487,9 +488,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             title: format!("{} on the robot: {} scans", c.task.kind, slam.stats.scans),
             slam: &slam.trajectory,
             reference: None,
-            frontiers: brain
-                .pilot
-                .report()
+            frontiers: report
                 .frontiers_left
                 .is_some()
                 .then(|| brain.pilot.frontiers()),
@@ -517,7 +516,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
     }
     let last = slam.trajectory.last().map(|s| s.pose);
-    let report = brain.pilot.report();
     let (state, completed, frontiers_left) =
         (report.state, report.completed, report.frontiers_left);
     let blocks_delivered = report.blocks.as_ref().map(|b| b.delivered);
