@@ -71,11 +71,12 @@ pub struct DetectorThread<C> {
 }
 
 /// What the detector did, for the summary.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct DetectorStats {
     /// Frames detected.
     pub frames: u64,
     /// Frames skipped because the detector was still busy with an earlier one.
+    #[serde(rename = "skipped_busy")]
     pub skipped: u64,
     /// Mean detection time, ms.
     pub detect_ms_mean: f64,

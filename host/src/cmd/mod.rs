@@ -45,6 +45,48 @@ pub fn write_map(dir: &Path, grid: &OccupancyGrid) -> Result<()> {
     write_file(dir, "map.yaml", yaml.as_bytes())
 }
 
+/// A task's files, as every task puts them out (`botlab run`, the scored simulator runs):
+/// the SLAM trajectory (`trajectory.tum`), the truth when there is one (`truth.tum`), the
+/// map in both formats with its picture, the recording (`run.mcap`) and `summary.json`.
+pub struct RunFiles<'a> {
+    /// The SLAM trajectory.
+    pub trajectory: Option<&'a [botlab::slam::Stamped]>,
+    /// The true trajectory (simulation).
+    pub truth: Option<&'a [botlab::slam::Stamped]>,
+    /// The map, and its picture (PNG).
+    pub map: Option<(&'a OccupancyGrid, Vec<u8>)>,
+    /// The recording.
+    pub mcap: Option<&'a [u8]>,
+    /// The summary.
+    pub summary: &'a serde_json::Value,
+}
+
+impl RunFiles<'_> {
+    /// Writes them into `dir` (made if need be).
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let tum = botlab::logs::tum::write;
+        if let Some(t) = self.trajectory {
+            write_file(dir, "trajectory.tum", tum(t).as_bytes())?;
+        }
+        if let Some(t) = self.truth {
+            write_file(dir, "truth.tum", tum(t).as_bytes())?;
+        }
+        if let Some((g, png)) = &self.map {
+            write_map(dir, g)?;
+            write_file(dir, "map.png", png)?;
+        }
+        if let Some(m) = self.mcap {
+            write_file(dir, "run.mcap", m)?;
+        }
+        write_file(
+            dir,
+            "summary.json",
+            serde_json::to_string_pretty(self.summary)?.as_bytes(),
+        )
+    }
+}
+
 /// What a map picture shows besides the map.
 pub struct Picture<'a> {
     /// The title line.

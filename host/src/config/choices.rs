@@ -27,7 +27,7 @@ pub enum Servo {
     Xl430,
 }
 
-/// `[task] kind`, as written (what it needs besides is checked by [`RunConfig::task_kind`]).
+/// `[task] kind`, as written (what it needs besides is checked by [`super::RunConfig::task`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TaskName {

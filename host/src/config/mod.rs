@@ -18,8 +18,11 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::brain::pilot::blocks::{BlockTaskConfig, Zone};
+use crate::explore::ExploreConfig;
 use crate::lidar::{Model, ScanMode};
 use crate::map::limits::{cut, toml_line_of};
+use crate::runtime::session::{PilotSetup, Task};
 
 /// Why a configuration could not be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -72,23 +75,6 @@ pub struct RunConfig {
     /// Live view.
     #[serde(default)]
     pub viz: VizSection,
-}
-
-/// The task, checked.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum TaskKind {
-    /// Stand still (the robot serves its live view and its map).
-    Idle,
-    /// Explore and come home.
-    Explore,
-    /// Four laps of a 1 m square.
-    DriveSquare,
-    /// Go to a pose.
-    Goto([f64; 3]),
-    /// Fetch the blocks in sight of the start to the drop zone (x, y, radius).
-    Pickup([f64; 3]),
-    /// Explore, then fetch every block found to the drop zone (x, y, radius).
-    Treasure([f64; 3]),
 }
 
 impl RunConfig {
@@ -188,7 +174,6 @@ impl RunConfig {
                 format!("{} is outside 1..=100000", c.slam.particles),
             ));
         }
-        c.task_kind().map_err(|e| err("task.kind", e))?;
         if let Some(g) = c.task.goal {
             if !g.iter().all(|v| v.is_finite() && v.abs() <= 1e4) {
                 return Err(err("task.goal", "expected [x, y, theta], finite".into()));
@@ -205,6 +190,7 @@ impl RunConfig {
         if c.task.blocks.is_some_and(|n| !(1..=1000).contains(&n)) {
             return Err(err("task.blocks", "expected 1 to 1000".into()));
         }
+        c.task().map_err(|(at, e)| err(at, e))?;
         if let Some(a) = &c.arm {
             if !(9600..=4_500_000).contains(&a.baud) {
                 return Err(err("arm.baud", format!("{} is not a baud rate", a.baud)));
@@ -334,30 +320,87 @@ impl RunConfig {
         Ok(c)
     }
 
-    /// The task, checked.
-    pub fn task_kind(&self) -> Result<TaskKind, String> {
-        Ok(match self.task.kind {
-            TaskName::Idle => TaskKind::Idle,
-            TaskName::Explore => TaskKind::Explore,
-            TaskName::DriveSquare => TaskKind::DriveSquare,
+    /// The task, checked: a goal for `goto`, a drop zone (and an arm and a camera) for the
+    /// block tasks, and neither for a task that does not take it.
+    pub fn task(&self) -> Result<Task, (&'static str, String)> {
+        let t = &self.task;
+        let k = t.kind;
+        let blocks = matches!(k, TaskName::Pickup | TaskName::Treasure);
+        if t.goal.is_some() && k != TaskName::Goto {
+            return Err(("task.goal", format!("only goto takes a goal, not {k}")));
+        }
+        if t.drop_zone.is_some() && !blocks {
+            return Err((
+                "task.drop_zone",
+                format!("only pickup and treasure take a drop zone, not {k}"),
+            ));
+        }
+        if t.blocks.is_some() && !blocks {
+            return Err((
+                "task.blocks",
+                format!("only pickup and treasure count blocks, not {k}"),
+            ));
+        }
+        let zone = || {
+            let [x, y, radius_m] = t
+                .drop_zone
+                .ok_or(("task.kind", format!("{k} needs drop_zone = [x, y, radius]")))?;
+            if self.arm.is_none() || self.camera.is_none() {
+                return Err((
+                    "task.kind",
+                    format!("{k} needs an [arm] and a [camera] section"),
+                ));
+            }
+            Ok(Zone { x, y, radius_m })
+        };
+        Ok(match k {
+            TaskName::Idle => Task::Idle,
+            TaskName::Explore => Task::Explore,
+            TaskName::DriveSquare => Task::DriveSquare,
             TaskName::Goto => {
-                TaskKind::Goto(self.task.goal.ok_or("goto needs goal = [x, y, theta]")?)
+                let [x, y, theta] = t
+                    .goal
+                    .ok_or(("task.kind", "goto needs goal = [x, y, theta]".to_string()))?;
+                Task::Goto(crate::slam::Pose::new(x, y, theta))
             }
-            k @ (TaskName::Pickup | TaskName::Treasure) => {
-                let zone = self
-                    .task
-                    .drop_zone
-                    .ok_or(format!("{k} needs drop_zone = [x, y, radius]"))?;
-                if self.arm.is_none() || self.camera.is_none() {
-                    return Err(format!("{k} needs an [arm] and a [camera] section"));
-                }
-                if k == TaskName::Pickup {
-                    TaskKind::Pickup(zone)
-                } else {
-                    TaskKind::Treasure(zone)
-                }
-            }
+            TaskName::Pickup => Task::Pickup(zone()?),
+            // The robot explores first (`sim treasure --with-map` starts with the world's map).
+            TaskName::Treasure => Task::Treasure {
+                zone: zone()?,
+                with_map: false,
+            },
         })
+    }
+
+    /// The pilots set up for this robot: exploring with its radius as the clearance (at
+    /// least) and the guard's body, the block tasks with its arm, camera mount, gripper and
+    /// block size, and the number of blocks the task says.
+    pub fn pilot_setup(&self) -> PilotSetup {
+        let r = self.robot.radius_m;
+        let explore = ExploreConfig {
+            clearance_m: ExploreConfig::default().clearance_m.max(r),
+            guard: crate::control::GuardConfig {
+                body_radius_m: r,
+                ..crate::control::GuardConfig::default()
+            },
+            ..ExploreConfig::default()
+        };
+        let servos = self.servo_map().unwrap_or_default();
+        PilotSetup {
+            explore,
+            blocks: BlockTaskConfig {
+                arm: self.arm_model().unwrap_or_default(),
+                mount: self.camera_mount(),
+                gripper_open_rad: servos.gripper_open_rad,
+                gripper_closed_rad: servos.gripper_closed_rad,
+                block_size_m: self
+                    .camera
+                    .as_ref()
+                    .map_or(crate::brain::arm::BLOCK_SIZE_M, |cam| cam.block_size_m),
+                blocks_expected: self.task.blocks,
+                ..BlockTaskConfig::default()
+            },
+        }
     }
 
     /// The arm's geometry (default joint limits), if there is an arm.

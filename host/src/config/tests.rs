@@ -8,7 +8,7 @@ fn a_good_file_with_defaults_and_relative_paths() {
     assert_eq!(c.mcu.port, Path::new("/dev/botlab-mcu"));
     assert_eq!(c.log.dir, Path::new("/etc/botlab/runs"));
     assert_eq!(c.lidar_model(), Model::A2);
-    assert_eq!(c.task_kind(), Ok(TaskKind::Explore));
+    assert_eq!(c.task(), Ok(Task::Explore));
     assert_eq!(c.robot, RobotSection::default());
     assert_eq!(c.viz.bind, "127.0.0.1:8765");
 }
@@ -44,6 +44,44 @@ fn an_unknown_key_or_a_bad_value_names_file_line_and_key() {
     assert!(e.what.contains("goal"), "{e}");
 }
 
+const ZONE: Zone = Zone {
+    x: -0.5,
+    y: 0.0,
+    radius_m: 0.15,
+};
+
+#[test]
+fn a_goal_or_a_drop_zone_belongs_to_its_task_and_is_refused_on_another() {
+    let goto = GOOD.replace(
+        "kind = \"explore\"",
+        "kind = \"goto\"\ngoal = [1.0, 2.0, 0.5]",
+    );
+    let c = RunConfig::parse(&goto, "b.toml", Path::new(".")).unwrap();
+    assert_eq!(
+        c.task(),
+        Ok(Task::Goto(crate::slam::Pose::new(1.0, 2.0, 0.5)))
+    );
+    for (extra, key) in [
+        (
+            "goal = [1.0, 2.0, 0.5]",
+            "task.goal: only goto takes a goal, not explore",
+        ),
+        (
+            "drop_zone = [0.0, 0.0, 0.2]",
+            "task.drop_zone: only pickup and treasure",
+        ),
+        ("blocks = 3", "task.blocks: only pickup and treasure"),
+    ] {
+        let bad = GOOD.replace(
+            "kind = \"explore\"",
+            &format!("kind = \"explore\"\n{extra}"),
+        );
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(e.what.starts_with(key), "{e}");
+        assert_eq!(e.line, 9, "{e}");
+    }
+}
+
 const ARM: &str = "[arm]\nport = \"arm\"\nids = [1, 2, 3, 4, 5]\n[camera]\ncommand = [\"rpicam-vid\", \"-o\", \"-\"]\nformat = \"yuv420\"\nfocal_px = [510.0, 505.0]\n";
 
 #[test]
@@ -53,7 +91,7 @@ fn the_block_tasks_take_an_arm_a_camera_and_a_drop_zone() {
         "kind = \"pickup\"\ndrop_zone = [-0.5, 0.0, 0.15]\nblocks = 6",
     ) + ARM;
     let c = RunConfig::parse(&good, "b.toml", Path::new("/etc/botlab")).unwrap();
-    assert_eq!(c.task_kind(), Ok(TaskKind::Pickup([-0.5, 0.0, 0.15])));
+    assert_eq!(c.task(), Ok(Task::Pickup(ZONE)));
     assert_eq!(c.arm.as_ref().unwrap().port, Path::new("/etc/botlab/arm"));
     assert_eq!(c.arm.as_ref().unwrap().baud, 1_000_000);
     let k = c.intrinsics().unwrap();
@@ -233,7 +271,13 @@ fn the_shipped_file_parses_as_it_is_and_with_its_arm_uncommented() {
         .collect::<String>()
         .replace("kind = \"idle\"", "kind = \"treasure\"");
     let c = RunConfig::parse(&live, "botlab.toml", Path::new("/etc/botlab")).unwrap();
-    assert_eq!(c.task_kind(), Ok(TaskKind::Treasure([-0.5, 0.0, 0.15])));
+    assert_eq!(
+        c.task(),
+        Ok(Task::Treasure {
+            zone: ZONE,
+            with_map: false
+        })
+    );
     assert_eq!(c.camera.unwrap().latency_ms, 60.0);
     assert_eq!(c.arm.unwrap().port, Path::new("/dev/botlab-arm"));
 }

@@ -10,10 +10,11 @@ use botlab_sim::arm::SimArmConfig;
 use botlab_sim::blocks::Block;
 use botlab_sim::{Sim, SimConfig};
 
-use super::robot_loop::{self, ArmRig, Brain, Devices, LoopConfig, Observer, Tick};
+use super::robot_loop::{ArmRig, Devices, LoopConfig, Observer, Tick};
 pub use super::scenario::{Scenario, ScenarioError};
+use super::session::{PilotSetup, Session, Task};
 use super::sim::SimRig;
-use crate::brain::pilot::blocks::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
+use crate::brain::pilot::blocks::{BlockTaskConfig, Zone};
 use crate::camera::{DetectorConfig, TagDetector, Vision};
 use crate::map::OccupancyGrid;
 use crate::pilot::Pilot;
@@ -200,66 +201,54 @@ pub struct RunOptions {
     pub search: crate::brain::pilot::blocks::SearchMode,
 }
 
-/// Runs a scenario's task.
-pub fn run(scenario: &Scenario, task: BlockTask, opts: &RunOptions) -> BlockOutcome {
-    let RunOptions { seed, .. } = *opts;
-    let slam_cfg = SlamConfig::sim(seed);
-    let arm_cfg = SimArmConfig::default();
-    let config = BlockTaskConfig {
-        drop_zone: scenario.drop_zone,
-        arm: arm_cfg.arm,
-        mount: arm_cfg.mount,
-        gripper_open_rad: arm_cfg.servos.gripper_open_rad,
-        gripper_closed_rad: arm_cfg.servos.gripper_closed_rad,
-        // The task says how many blocks there are (those not already in the drop zone).
-        blocks_expected: Some(
-            scenario
-                .world
-                .blocks
-                .iter()
-                .filter(|b| !scenario.drop_zone.contains(b.x, b.y))
-                .count(),
-        ),
-        approach: opts.approach,
-        search: opts.search,
-        ..BlockTaskConfig::default()
-    };
-    let home = scenario.world.start;
-    match task {
-        BlockTask::Pickup => run_with(
-            scenario,
-            "pickup",
-            opts,
-            arm_cfg,
-            slam_cfg,
-            None,
-            BlockPilot::new(config),
-        ),
-        BlockTask::Treasure { with_map } => {
-            let (map, pilot) = if with_map {
-                (
-                    Some(scenario.world.grid.clone()),
-                    TreasurePilot::with_map(config),
-                )
-            } else {
-                (
-                    None,
-                    TreasurePilot::new(crate::explore::ExploreConfig::default(), home, config),
-                )
-            };
-            run_with(scenario, "treasure", opts, arm_cfg, slam_cfg, map, pilot)
-        }
+/// The pilots' setup for the simulated robot with its arm: the arm, its camera's mount
+/// and its gripper as the simulator builds them.
+pub fn sim_setup(arm: &SimArmConfig) -> PilotSetup {
+    PilotSetup {
+        explore: crate::explore::ExploreConfig::default(),
+        blocks: BlockTaskConfig {
+            arm: arm.arm,
+            mount: arm.mount,
+            gripper_open_rad: arm.servos.gripper_open_rad,
+            gripper_closed_rad: arm.servos.gripper_closed_rad,
+            ..BlockTaskConfig::default()
+        },
     }
 }
 
-fn run_with<P: Pilot + 'static>(
+/// Runs a scenario's task.
+pub fn run(scenario: &Scenario, task: BlockTask, opts: &RunOptions) -> BlockOutcome {
+    let arm_cfg = SimArmConfig::default();
+    let mut setup = sim_setup(&arm_cfg);
+    let zone = scenario.drop_zone;
+    // The task says how many blocks there are (those not already in the drop zone).
+    setup.blocks.blocks_expected = Some(
+        scenario
+            .world
+            .blocks
+            .iter()
+            .filter(|b| !zone.contains(b.x, b.y))
+            .count(),
+    );
+    setup.blocks.approach = opts.approach;
+    setup.blocks.search = opts.search;
+    let (task, map) = match task {
+        BlockTask::Pickup => (Task::Pickup(zone), None),
+        BlockTask::Treasure { with_map } => (
+            Task::Treasure { zone, with_map },
+            with_map.then(|| scenario.world.grid.clone()),
+        ),
+    };
+    let home = scenario.world.start;
+    let session = Session::new(task, home, &setup, SlamConfig::sim(opts.seed), map);
+    run_with(scenario, opts, arm_cfg, session)
+}
+
+fn run_with(
     scenario: &Scenario,
-    task_name: &str,
     opts: &RunOptions,
     arm_cfg: SimArmConfig,
-    slam_cfg: SlamConfig,
-    map: Option<OccupancyGrid>,
-    pilot: P,
+    mut session: Session,
 ) -> BlockOutcome {
     let RunOptions {
         seed,
@@ -274,12 +263,7 @@ fn run_with<P: Pilot + 'static>(
     };
     let world = scenario.world.clone();
     let start_blocks = world.blocks.clone();
-    let home = world.start;
     let rig = SimRig::new(Sim::new(world, sim_cfg).with_arm(arm_cfg));
-    let mut brain = Brain {
-        slam: Some(Slam::new(slam_cfg, map, Some(home))),
-        pilot,
-    };
     let (mut clock, mut mcu, mut lidar) = (rig.clock(), rig.mcu(), rig.lidar());
     let mut bus = DynamixelBus::new(rig.servo_port(), &XL320);
     let detector = TagDetector::new(DetectorConfig::default()).expect("the tag36h11 detector");
@@ -314,7 +298,7 @@ fn run_with<P: Pilot + 'static>(
             .map(|b| scenario.drop_zone.contains(b.x, b.y))
             .collect(),
     };
-    robot_loop::run(
+    session.run(
         Devices {
             clock: &mut clock,
             mcu: &mut mcu,
@@ -325,7 +309,6 @@ fn run_with<P: Pilot + 'static>(
                 camera: Some(&mut vision),
             }),
         },
-        &mut brain,
         &loop_cfg,
         &mut watch,
     );
@@ -342,14 +325,14 @@ fn run_with<P: Pilot + 'static>(
         .filter(|(now, then)| in_zone(now) && !in_zone(then))
         .count();
     let collisions = sim.robot.collisions;
-    let pilot = brain.pilot.report();
+    let pilot = session.brain.pilot.report();
     let explored = pilot
         .blocks
         .as_ref()
         .and_then(|b| b.explored_at_us)
         .map(|t| t as f64 * 1e-6);
     let report = BlockReport {
-        task: task_name.to_string(),
+        task: session.task.name().to_string(),
         scenario: scenario.name.clone(),
         seed,
         blocks_total: total,
@@ -371,7 +354,7 @@ fn run_with<P: Pilot + 'static>(
         detect_ms_per_frame: vision.detect_ms / vision.frames.max(1) as f64,
         distance_m: sim.robot.distance_m,
     };
-    let slam = brain.slam.as_ref().expect("the task runs SLAM");
+    let slam = session.slam();
     BlockOutcome {
         report,
         map: slam.map().cloned(),

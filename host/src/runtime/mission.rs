@@ -5,13 +5,14 @@ use std::time::Instant;
 
 use botlab_sim::{Sim, SimConfig, World};
 
-use super::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
+use super::robot_loop::{Devices, LoopConfig, Observer, Tick};
+use super::session::{self, PilotSetup, Session};
 use super::sim::SimRig;
 use crate::explore::{ExploreConfig, Frontier};
 use crate::geometry::wrap;
 use crate::logs::recorder::Recorder;
 use crate::map::OccupancyGrid;
-use crate::pilot::{ExplorePilot, Pilot, SquarePilot, TaskPilot};
+use crate::pilot::Pilot;
 use crate::slam::{Input, Pose, Slam, SlamConfig, Stamped};
 
 /// Which task.
@@ -21,6 +22,16 @@ pub enum Task {
     Explore,
     /// Four laps of a 1 m square.
     DriveSquare,
+}
+
+impl Task {
+    /// The session's task.
+    pub fn session_task(self) -> session::Task {
+        match self {
+            Self::Explore => session::Task::Explore,
+            Self::DriveSquare => session::Task::DriveSquare,
+        }
+    }
 }
 
 /// How to run.
@@ -273,14 +284,11 @@ pub fn run(
     }
     let mut slam_cfg = SlamConfig::sim(cfg.seed);
     slam_cfg.filter.particles = cfg.particles;
-    let pilot = match task {
-        Task::Explore => TaskPilot::Explore(Box::new(ExplorePilot::new(cfg.explore, home))),
-        Task::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),
+    let setup = PilotSetup {
+        explore: cfg.explore,
+        ..PilotSetup::default()
     };
-    let mut brain = Brain {
-        slam: Some(Slam::new(slam_cfg, None, Some(home))),
-        pilot,
-    };
+    let mut session = Session::new(task.session_task(), home, &setup, slam_cfg, None);
     let mut scorer = Scorer {
         rig: rig.clone(),
         world: &world,
@@ -313,18 +321,17 @@ pub fn run(
         end_us: Some((cfg.max_sim_s * 1e6) as u64),
         ..LoopConfig::default()
     };
-    robot_loop::run(
+    session.run(
         Devices {
             clock: &mut clock,
             mcu: &mut mcu,
             lidar: lidar.as_mut().map(|l| l as &mut dyn crate::runtime::Lidar),
             arm: None,
         },
-        &mut brain,
         &loop_cfg,
         &mut scorer,
     );
-    let slam = brain.slam.as_ref().expect("the mission runs SLAM");
+    let (brain, slam) = (&session.brain, session.slam());
     let sim = rig.sim();
     let final_truth = sim.truth();
     let home_error = (final_truth.x - home.x).hypot(final_truth.y - home.y);
@@ -344,10 +351,7 @@ pub fn run(
     };
     let s = &scorer;
     let report = Report {
-        task: match task {
-            Task::Explore => "explore".into(),
-            Task::DriveSquare => "drive-square".into(),
-        },
+        task: task.session_task().name().into(),
         world: world.name.clone(),
         seed: cfg.seed,
         completed,

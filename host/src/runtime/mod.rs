@@ -1,7 +1,8 @@
 //! Running the robot: the one robot loop ([`robot_loop`]) that wires the brain to devices
 //! ([`devices`]: a clock, the motor controller, the lidar), whichever devices they are; the
-//! simulator in process as one backend ([`sim`]); and the scored tasks in simulation
-//! ([`mission`]), run through that loop.
+//! session ([`session`]) that builds the brain for a task and runs it through that loop,
+//! on the robot and in simulation alike; the simulator in process as one backend
+//! ([`sim`]); and the scored tasks in simulation ([`mission`], [`blocks`]).
 
 pub mod batch;
 #[cfg(feature = "sim")]
@@ -15,6 +16,7 @@ pub mod robot;
 pub mod robot_loop;
 #[cfg(feature = "sim")]
 pub mod scenario;
+pub mod session;
 #[cfg(feature = "sim")]
 pub mod sim;
 

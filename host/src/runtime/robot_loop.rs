@@ -161,7 +161,7 @@ pub enum LoopEnd {
 }
 
 /// What the loop counted.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct LoopStats {
     /// Ticks run.
     pub ticks: u64,
@@ -178,6 +178,7 @@ pub struct LoopStats {
     /// The last device error, in words.
     pub last_error: Option<String>,
     /// This tick's first error of each device (for [`Observer::device`]).
+    #[serde(skip)]
     tick_errors: [Option<String>; 3],
 }
 

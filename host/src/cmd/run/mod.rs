@@ -11,21 +11,19 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use botlab::brain::pilot::blocks::{BlockPilot, BlockTaskConfig, TreasurePilot, Zone};
 use botlab::camera::stream::{PixelFormat, StreamCamera};
 use botlab::camera::worker::{self, DetectorThread};
 use botlab::camera::DetectorConfig;
 use botlab::clock::WallClock;
-use botlab::config::{RunConfig, Servo, SlamMode, TaskKind};
-use botlab::explore::ExploreConfig;
+use botlab::config::{RunConfig, Servo, SlamMode};
 use botlab::geometry::Pose;
 use botlab::lidar::{Mount, Rplidar, RplidarConfig, SerialLidarOpener};
 use botlab::link::{CommandLimits, Link, LinkConfig, SerialOpener};
-use botlab::logs::{mcap, tum};
-use botlab::pilot::{ExplorePilot, IdlePilot, Pilot, SquarePilot, TaskPilot};
+use botlab::logs::mcap;
 use botlab::runtime::notify::Notifier;
 use botlab::runtime::robot::{LinkMcu, WallLoopClock};
-use botlab::runtime::robot_loop::{self, ArmRig, Brain, Devices, LoopConfig, Observer, Tick};
+use botlab::runtime::robot_loop::{self, ArmRig, Devices, LoopConfig, Observer, Tick};
+use botlab::runtime::session::{Session, SessionReport};
 use botlab::servo::{DynamixelBus, ServoBus};
 use botlab::slam::{Input, Mode, Slam, SlamConfig};
 
@@ -292,7 +290,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             ExitCode::FAILURE
         });
     }
-    let task = c.task_kind().map_err(anyhow::Error::msg)?;
+    let task = c.task().map_err(|(at, e)| anyhow::anyhow!("{at}: {e}"))?;
     super::writable_dir(&c.log.dir)?;
     keep_earlier_run(&c.log.dir)?;
     let map = match &c.slam.map {
@@ -358,54 +356,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let mut slam_cfg = SlamConfig::robot(mode, c.slam.seed);
     slam_cfg.filter.particles = c.slam.particles;
     // The origin of the map's frame is the start pose.
-    let home = Pose::default();
-    let explore = ExploreConfig {
-        clearance_m: ExploreConfig::default().clearance_m.max(c.robot.radius_m),
-        guard: botlab::control::GuardConfig {
-            body_radius_m: c.robot.radius_m,
-            ..botlab::control::GuardConfig::default()
-        },
-        ..ExploreConfig::default()
-    };
-    let block_task = |zone: [f64; 3]| BlockTaskConfig {
-        drop_zone: Zone {
-            x: zone[0],
-            y: zone[1],
-            radius_m: zone[2],
-        },
-        arm: c.arm_model().unwrap_or_default(),
-        mount: c.camera_mount(),
-        gripper_open_rad: c.servo_map().unwrap_or_default().gripper_open_rad,
-        gripper_closed_rad: c.servo_map().unwrap_or_default().gripper_closed_rad,
-        block_size_m: c
-            .camera
-            .as_ref()
-            .map_or(botlab::brain::arm::BLOCK_SIZE_M, |cam| cam.block_size_m),
-        blocks_expected: c.task.blocks,
-        explore: ExploreConfig {
-            init_time_s: 0.0,
-            ..explore
-        },
-        ..BlockTaskConfig::default()
-    };
-    let pilot = match task {
-        TaskKind::Idle => TaskPilot::Idle(IdlePilot),
-        TaskKind::Pickup(zone) => TaskPilot::Blocks(Box::new(BlockPilot::new(block_task(zone)))),
-        TaskKind::Treasure(zone) => TaskPilot::Treasure(Box::new(TreasurePilot::new(
-            explore,
-            home,
-            block_task(zone),
-        ))),
-        TaskKind::Explore => TaskPilot::Explore(Box::new(ExplorePilot::new(explore, home))),
-        TaskKind::DriveSquare => TaskPilot::Square(SquarePilot::new(home, 1.0, 4)),
-        TaskKind::Goto([x, y, th]) => {
-            TaskPilot::Explore(Box::new(ExplorePilot::go_to(explore, Pose::new(x, y, th))))
-        }
-    };
-    let mut brain = Brain {
-        slam: Some(Slam::new(slam_cfg, map, Some(home))),
-        pilot,
-    };
+    let mut session = Session::new(task, Pose::default(), &c.pilot_setup(), slam_cfg, map);
     // The live view and the recording, through the Foxglove SDK.
     #[cfg(feature = "viz")]
     let (viz, recording) = {
@@ -443,7 +394,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let wall = Instant::now();
     let mut loop_clock = WallLoopClock(clock.clone());
     let start_us = botlab::clock::Clock::now_us(clock.as_ref());
-    let out = robot_loop::run(
+    let out = session.run(
         Devices {
             clock: &mut loop_clock,
             mcu: &mut mcu,
@@ -456,7 +407,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                     .map(|v| v as &mut dyn botlab::runtime::devices::TagCamera),
             }),
         },
-        &mut brain,
         &LoopConfig {
             tick_us: 5_000,
             end_us: a.max_seconds.map(|s| start_us + (s * 1e6) as u64),
@@ -476,29 +426,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if !stopped {
         eprintln!("botlab: warning: the motor controller did not acknowledge Stop; its watchdog stops the wheels");
     }
-    // The outputs.
-    let slam = brain.slam.as_ref().expect("the run has SLAM");
-    let report = brain.pilot.report();
-    let dir = &c.log.dir;
-    let write = |name: &str, bytes: &[u8]| super::write_file(dir, name, bytes);
-    write("trajectory.tum", tum::write(&slam.trajectory).as_bytes())?;
-    if let Some(g) = slam.map() {
-        super::write_map(dir, g)?;
-        let pic = super::Picture {
-            title: format!("{} on the robot: {} scans", c.task.kind, slam.stats.scans),
-            slam: &slam.trajectory,
-            reference: None,
-            frontiers: report
-                .frontiers_left
-                .is_some()
-                .then(|| brain.pilot.frontiers()),
-            home: Some(home),
-        };
-        write("map.png", &super::map_png(g, &pic))?;
-    }
-    if let Some(r) = observer.rec.take() {
-        write("run.mcap", &r.finish())?;
-    }
     #[cfg(feature = "viz")]
     {
         if let Some(v) = observer.viz.as_mut() {
@@ -509,65 +436,58 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         if let Some(r) = recording {
             r.finish()
-                .map_err(|e| anyhow::anyhow!("finishing {}/run.mcap: {e}", dir.display()))?;
+                .map_err(|e| anyhow::anyhow!("finishing {}/run.mcap: {e}", c.log.dir.display()))?;
         }
         if let Some(mut v) = observer.viz.take() {
             v.stop();
         }
     }
-    let last = slam.trajectory.last().map(|s| s.pose);
-    let (state, completed, frontiers_left) =
-        (report.state, report.completed, report.frontiers_left);
-    let blocks_delivered = report.blocks.as_ref().map(|b| b.delivered);
-    let blocks_known: Option<Vec<u16>> = report.blocks.map(|b| b.known);
-    let camera = vision.as_ref().map(|v| {
-        let s = v.stats();
-        serde_json::json!({
-            "frames": s.frames,
-            "skipped_busy": s.skipped,
-            "detect_ms_mean": s.detect_ms_mean,
-        })
-    });
-    let found = slam.home_in_map();
-    let found_home = found.unwrap_or(home);
-    let distance_m: f64 = slam
-        .trajectory
-        .windows(2)
-        .map(|w| w[0].pose.distance(&w[1].pose))
-        .sum();
-    let summary = serde_json::json!({
-        "task": c.task.kind,
-        "config": a.config.display().to_string(),
-        "completed": completed,
-        "state": state,
-        "end": format!("{:?}", out.end),
-        // Against the start where the view from home last found it on the map, when it has.
-        "home_error_m": last.map(|p| p.distance(&found_home)),
-        "home_heading_error_deg": last.map(|p| botlab::geometry::wrap(p.theta - found_home.theta).abs().to_degrees()),
-        "home_moved_m": found.map(|h| h.distance(&home)),
-        "distance_m": distance_m,
-        "wall_time_s": wall.elapsed().as_secs_f64(),
-        "scans": slam.stats.scans,
-        "frontiers_left": frontiers_left,
-        "blocks_delivered": blocks_delivered,
-        "blocks_known": blocks_known,
-        "camera": camera,
-        "stop_acknowledged": stopped,
-        "device_changes": observer.devices.changes,
-        "loop": {
-            "ticks": out.stats.ticks, "commands": out.stats.commands,
-            "mcu_errors": out.stats.mcu_errors, "lidar_errors": out.stats.lidar_errors,
-            "arm_errors": out.stats.arm_errors,
-            "lidar_holds": out.stats.lidar_holds, "last_error": out.stats.last_error,
-        },
-        "link": mcu.link().stats(),
-        "lidar": lidar_stats,
-        "lidar_state": format!("{lidar_state:?}"),
-    });
-    write(
-        "summary.json",
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
+    // The outputs.
+    let report = session.report();
+    let summary = RunSummary {
+        config: a.config.display().to_string(),
+        end: format!("{:?}", out.end),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        camera: vision.as_ref().map(|v| v.stats()),
+        stop_acknowledged: stopped,
+        device_changes: observer.devices.changes,
+        link: mcu.link().stats(),
+        lidar: lidar_stats,
+        lidar_state: format!("{lidar_state:?}"),
+        loop_stats: out.stats,
+        session: report,
+    };
+    let slam = session.slam();
+    let picture = |g| {
+        let pic = super::Picture {
+            title: format!("{} on the robot: {} scans", c.task.kind, slam.stats.scans),
+            slam: &slam.trajectory,
+            reference: None,
+            frontiers: summary
+                .session
+                .frontiers_left
+                .is_some()
+                .then(|| session.frontiers()),
+            home: Some(session.home),
+        };
+        super::map_png(g, &pic)
+    };
+    let dir = &c.log.dir;
+    let mcap = observer.rec.take().map(mcap::Writer::finish);
+    super::RunFiles {
+        trajectory: Some(&slam.trajectory),
+        truth: None,
+        map: slam.map().map(|g| (g, picture(g))),
+        mcap: mcap.as_deref(),
+        summary: &serde_json::to_value(&summary)?,
+    }
+    .write(dir)?;
+    let SessionReport {
+        state,
+        completed,
+        distance_m,
+        ..
+    } = summary.session;
     println!(
         "{}: {} ({state}), {:.1} m, {} scans, {:.0} s; wrote {}",
         c.task.kind,
@@ -578,7 +498,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         },
         distance_m,
         slam.stats.scans,
-        wall.elapsed().as_secs_f64(),
+        summary.wall_time_s,
         dir.display()
     );
     Ok(if completed {
@@ -586,6 +506,36 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(2)
     })
+}
+
+/// `summary.json` of a run: the session's report with how the run ended and what each
+/// device counted.
+#[derive(serde::Serialize)]
+struct RunSummary {
+    /// The configuration file.
+    config: String,
+    /// Why the loop ended.
+    end: String,
+    /// Wall time, s.
+    wall_time_s: f64,
+    /// The camera's detector, with a camera.
+    camera: Option<botlab::camera::worker::DetectorStats>,
+    /// The motor controller acknowledged the last Stop.
+    stop_acknowledged: bool,
+    /// Device changes the run saw (losses, returns).
+    device_changes: u64,
+    /// The link's counts.
+    link: botlab::link::LinkStats,
+    /// The lidar's counts.
+    lidar: botlab::lidar::LidarStats,
+    /// The lidar's last state.
+    lidar_state: String,
+    /// The loop's counts.
+    #[serde(rename = "loop")]
+    loop_stats: botlab::runtime::robot_loop::LoopStats,
+    /// The session's report (its fields at the top level).
+    #[serde(flatten)]
+    session: SessionReport,
 }
 
 #[cfg(test)]

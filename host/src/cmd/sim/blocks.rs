@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 
 use super::super::num;
@@ -80,72 +80,66 @@ fn block_line(r: &botlab::runtime::blocks::BlockReport) -> String {
     )
 }
 
+/// The picture of a block task's map: the drop zone, the blocks where they started and
+/// where they ended (delivered or not), the SLAM and the true paths.
+fn blocks_png(
+    g: &botlab::map::OccupancyGrid,
+    out: &botlab::runtime::blocks::BlockOutcome,
+) -> Vec<u8> {
+    let mut img = botlab::map::png::Image::of_grid(&g.cropped_to_known(4)).scaled(4);
+    let z = out.drop_zone;
+    img.disc(z.x, z.y, z.radius_m, [150, 200, 255]);
+    let pts: Vec<(f64, f64)> = out
+        .trajectory
+        .iter()
+        .map(|s| (s.pose.x, s.pose.y))
+        .collect();
+    let truth: Vec<(f64, f64)> = out.truth.iter().map(|s| (s.pose.x, s.pose.y)).collect();
+    img.path_wide(&truth, [255, 170, 0], 3);
+    img.path(&pts, [0, 120, 255]);
+    for (now, then) in &out.blocks {
+        img.disc(then.x, then.y, 0.02, [200, 200, 200]);
+        let delivered = z.contains(now.x, now.y) && !z.contains(then.x, then.y);
+        img.disc(
+            now.x,
+            now.y,
+            0.025,
+            if delivered { [0, 170, 0] } else { [220, 0, 0] },
+        );
+    }
+    let r = &out.report;
+    img.framed(
+        &format!(
+            "{} seed {}: {}/{} delivered",
+            r.scenario, r.seed, r.blocks_delivered, r.blocks_total
+        ),
+        &[
+            ([150, 200, 255], "drop zone"),
+            ([0, 170, 0], "delivered"),
+            ([220, 0, 0], "not delivered"),
+            ([200, 200, 200], "start"),
+            ([0, 120, 255], "SLAM path"),
+            ([255, 170, 0], "true path"),
+        ],
+        0.5,
+    )
+    .to_png()
+}
+
 fn write_blocks(
     dir: &Path,
     out: &botlab::runtime::blocks::BlockOutcome,
 ) -> Result<serde_json::Value> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    if let Some(g) = &out.map {
-        super::super::write_map(dir, g)?;
-        let mut img = botlab::map::png::Image::of_grid(&g.cropped_to_known(4)).scaled(4);
-        let z = out.drop_zone;
-        img.disc(z.x, z.y, z.radius_m, [150, 200, 255]);
-        let pts: Vec<(f64, f64)> = out
-            .trajectory
-            .iter()
-            .map(|s| (s.pose.x, s.pose.y))
-            .collect();
-        let truth: Vec<(f64, f64)> = out.truth.iter().map(|s| (s.pose.x, s.pose.y)).collect();
-        img.path_wide(&truth, [255, 170, 0], 3);
-        img.path(&pts, [0, 120, 255]);
-        for (now, then) in &out.blocks {
-            img.disc(then.x, then.y, 0.02, [200, 200, 200]);
-            let delivered = z.contains(now.x, now.y) && !z.contains(then.x, then.y);
-            img.disc(
-                now.x,
-                now.y,
-                0.025,
-                if delivered { [0, 170, 0] } else { [220, 0, 0] },
-            );
-        }
-        let r = &out.report;
-        let img = img.framed(
-            &format!(
-                "{} seed {}: {}/{} delivered",
-                r.scenario, r.seed, r.blocks_delivered, r.blocks_total
-            ),
-            &[
-                ([150, 200, 255], "drop zone"),
-                ([0, 170, 0], "delivered"),
-                ([220, 0, 0], "not delivered"),
-                ([200, 200, 200], "start"),
-                ([0, 120, 255], "SLAM path"),
-                ([255, 170, 0], "true path"),
-            ],
-            0.5,
-        );
-        super::super::write_file(dir, "map.png", &img.to_png())?;
-    }
-    if let Some(m) = &out.mcap {
-        super::super::write_file(dir, "run.mcap", m)?;
-    }
-    super::super::write_file(
-        dir,
-        "trajectory.tum",
-        botlab::logs::tum::write(&out.trajectory).as_bytes(),
-    )?;
-    super::super::write_file(
-        dir,
-        "truth.tum",
-        botlab::logs::tum::write(&out.truth).as_bytes(),
-    )?;
     let mut summary = serde_json::to_value(&out.report)?;
     summary["history"] = serde_json::to_value(&out.history)?;
-    super::super::write_file(
-        dir,
-        "summary.json",
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
+    super::super::RunFiles {
+        trajectory: Some(&out.trajectory),
+        truth: Some(&out.truth),
+        map: out.map.as_ref().map(|g| (g, blocks_png(g, out))),
+        mcap: out.mcap.as_deref(),
+        summary: &summary,
+    }
+    .write(dir)?;
     Ok(summary)
 }
 
@@ -219,19 +213,21 @@ pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> 
         println!("{}", block_line(&reports[0]));
         println!("wrote {} (map.png: map, blocks, drop zone)", dir.display());
     } else {
-        let worst_sim = reports.iter().map(|r| r.sim_time_s).fold(0.0, f64::max);
-        let worst_blocks = reports
-            .iter()
-            .map(|r| r.blocks_time_s.unwrap_or(f64::INFINITY))
-            .fold(0.0, f64::max);
-        let worst_explore = reports
-            .iter()
-            .map(|r| r.explore_time_s.unwrap_or(f64::INFINITY))
-            .fold(0.0, f64::max);
-        let worst_wall = reports.iter().map(|r| r.wall_time_s).fold(0.0, f64::max);
+        use botlab::runtime::batch::{worst, Worse};
+        let labels: Vec<String> = reports.iter().map(|r| format!("seed {}", r.seed)).collect();
+        let slowest = |f: fn(&botlab::runtime::blocks::BlockReport) -> f64| {
+            let runs = labels.iter().map(String::as_str).zip(&reports);
+            worst(runs, f, Worse::Higher).unwrap_or((0.0, ""))
+        };
+        // A phase that never ended is the slowest of all.
+        let blocks = slowest(|r| r.blocks_time_s.unwrap_or(f64::INFINITY));
+        let explore = slowest(|r| r.explore_time_s.unwrap_or(f64::INFINITY));
+        let sim = slowest(|r| r.sim_time_s);
+        let wall = slowest(|r| r.wall_time_s);
         println!(
-            "{passed} of {} seeds completed; slowest: blocks {worst_blocks:.1} s, exploring {worst_explore:.1} s, run {worst_sim:.1} s simulated, {worst_wall:.1} s wall",
-            reports.len()
+            "{passed} of {} seeds completed; slowest: blocks {:.1} s ({}), exploring {:.1} s ({}), run {:.1} s simulated ({}), {:.1} s wall ({})",
+            reports.len(),
+            blocks.0, blocks.1, explore.0, explore.1, sim.0, sim.1, wall.0, wall.1
         );
     }
     Ok(if passed == reports.len() {

@@ -4,7 +4,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 
 use super::super::num;
@@ -275,11 +275,8 @@ fn many_runs(
 /// Writes a run's files into `dir` (map, picture, recording, summary.json); returns the
 /// summary.
 fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_json::Value> {
-    let write = |name: &str, bytes: &[u8]| super::super::write_file(dir, name, bytes);
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    if let Some(g) = &out.map {
-        super::super::write_map(dir, g)?;
-        let r = &out.report;
+    let r = &out.report;
+    let png = |g| {
         let pic = super::super::Picture {
             title: format!(
                 "{} in {}, seed {}: coverage {:.1} %, home error {:.3} m",
@@ -294,15 +291,16 @@ fn write_outcome(dir: &Path, out: &botlab::runtime::Outcome) -> Result<serde_jso
             frontiers: Some(&out.frontiers),
             home: Some(out.home),
         };
-        write("map.png", &super::super::map_png(g, &pic))?;
+        super::super::map_png(g, &pic)
+    };
+    let summary = serde_json::to_value(r)?;
+    super::super::RunFiles {
+        trajectory: None,
+        truth: None,
+        map: out.map.as_ref().map(|g| (g, png(g))),
+        mcap: out.mcap.as_deref(),
+        summary: &summary,
     }
-    if let Some(m) = &out.mcap {
-        write("run.mcap", m)?;
-    }
-    let summary = serde_json::to_value(&out.report)?;
-    write(
-        "summary.json",
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
+    .write(dir)?;
     Ok(summary)
 }
