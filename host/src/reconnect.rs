@@ -1,8 +1,13 @@
-//! The one reconnecting device thread (the serial link, the lidar): [`DeviceThread`] runs a
+//! The one reconnecting device thread (the serial link, the lidar; the servo bus and the
+//! camera through [`Held`]): [`DeviceThread`] runs a
 //! [`Device`] on a thread of its own, opening it, taking turns with it while it is open,
 //! and opening it again when it goes away, after a backoff that doubles from a floor to a
 //! ceiling and is reset by a success; it counts opens, failed opens and losses, and a stop
 //! (dropping it) is seen within 5 ms, never after a backoff.
+
+pub mod held;
+
+pub use held::Held;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -34,7 +39,7 @@ pub struct Counters {
 }
 
 /// A copy of the counts.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Counts {
     /// Times it was opened (and brought up).
     pub opens: u64,

@@ -134,6 +134,11 @@ impl StreamCamera {
         self.shared.lock().map_or(0, |s| s.frames)
     }
 
+    /// Whether the stream has ended (its command exited, its pipe closed).
+    pub fn ended(&self) -> bool {
+        self.shared.lock().map_or(true, |s| s.ended.is_some())
+    }
+
     /// Waits up to `timeout` for a first frame (for `botlab run --check`).
     pub fn wait_frame(&self, timeout: std::time::Duration) -> Result<(), DeviceError> {
         let deadline = std::time::Instant::now() + timeout;

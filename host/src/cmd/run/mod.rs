@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use botlab::camera::stream::{PixelFormat, StreamCamera};
+use botlab::camera::stream::StreamCamera;
 use botlab::camera::worker::{self, DetectorThread};
 use botlab::camera::DetectorConfig;
 use botlab::clock::WallClock;
@@ -20,6 +20,7 @@ use botlab::geometry::Pose;
 use botlab::lidar::{Mount, Rplidar, RplidarConfig, SerialLidarOpener};
 use botlab::link::{CommandLimits, Link, LinkConfig, SerialOpener};
 use botlab::logs::mcap;
+use botlab::reconnect::{Backoff, Held};
 use botlab::runtime::notify::Notifier;
 use botlab::runtime::robot::{LinkMcu, WallLoopClock};
 use botlab::runtime::robot_loop::{self, ArmRig, Devices, LoopConfig, Observer, Tick};
@@ -118,36 +119,83 @@ fn open_servos(a: &botlab::config::ArmSection) -> Result<DynamixelBus<serialport
     Ok(DynamixelBus::new(port, table))
 }
 
-/// The camera's capture command, with the tag detector behind it.
-fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<DetectorThread<StreamCamera>> {
-    let cam = c.camera.as_ref().expect("a [camera] section");
-    let format: PixelFormat = cam.format;
-    let stream = StreamCamera::spawn(
+/// The camera's capture command, started, with its frames at the configured rate at most.
+fn open_stream(
+    cam: &botlab::config::CameraSection,
+    clock: Arc<WallClock>,
+) -> std::io::Result<StreamCamera> {
+    let mut stream = StreamCamera::spawn(
         &cam.command,
         cam.width,
         cam.height,
-        format,
+        cam.format,
         (cam.latency_ms * 1e3) as u64,
         clock,
-    )
-    .context("the camera")?;
-    let mut stream = stream;
+    )?;
     stream.min_interval_us = (1e6 / cam.max_fps) as u64;
+    Ok(stream)
+}
+
+/// The tag detector behind `camera`, on its own thread: the loop hands it the newest frame
+/// and never waits.
+fn detector<C: botlab::runtime::devices::Camera>(
+    c: &RunConfig,
+    camera: C,
+) -> Result<DetectorThread<C>> {
+    let cam = c.camera.as_ref().expect("a [camera] section");
     let mut detector = DetectorConfig::default();
     let (decimation, warning) = worker::decimation_for(cam.width, cam.height, detector.decimation);
     if let Some(w) = warning {
         eprintln!("botlab: warning: {w}");
     }
     detector.decimation = decimation;
-    // Detection on its own thread: the loop hands it the newest frame and never waits.
     Ok(DetectorThread::start(
-        stream,
+        camera,
         detector,
         c.intrinsics().expect("a [camera] section"),
         c.camera_mount(),
         // tag36h11's black square is 8 of the 10 cells across a face.
         cam.block_size_m * 0.8,
     )?)
+}
+
+/// The camera's capture command, with the tag detector behind it (`--check`'s probe).
+fn open_camera(c: &RunConfig, clock: Arc<WallClock>) -> Result<DetectorThread<StreamCamera>> {
+    let cam = c.camera.as_ref().expect("a [camera] section");
+    detector(c, open_stream(cam, clock).context("the camera")?)
+}
+
+/// The arm's servo bus, opened (and its servos' torque turned on) by a thread of its own,
+/// again whenever it goes away.
+fn hold_servos(
+    a: &botlab::config::ArmSection,
+    ids: [u8; 5],
+) -> Held<DynamixelBus<serialport::TTYPort>> {
+    let a = a.clone();
+    Held::start("servo bus", Backoff::new(200, 3_000), move |_| {
+        let mut bus = open_servos(&a).map_err(|e| format!("{e:#}"))?;
+        // Servos that lost power come back with their torque off.
+        bus.torque(&ids, true).map_err(|e| e.to_string())?;
+        Ok(bus)
+    })
+}
+
+/// The camera, started by a thread of its own (an open is a first frame within 5 s), again
+/// whenever its command ends.
+fn hold_camera(c: &RunConfig, clock: Arc<WallClock>) -> Held<StreamCamera> {
+    let cam = c.camera.clone().expect("a [camera] section");
+    Held::start("camera", Backoff::new(500, 10_000), move |stop| {
+        let stream = open_stream(&cam, clock.clone()).map_err(|e| e.to_string())?;
+        for _ in 0..100 {
+            match stream.wait_frame(Duration::from_millis(50)) {
+                Ok(()) => return Ok(stream),
+                Err(e) if stream.ended() => return Err(e.to_string()),
+                Err(_) if stop.load(Ordering::Relaxed) => return Err("stopping".into()),
+                Err(_) => {}
+            }
+        }
+        Err(format!("`{}`: no frame within 5 s", cam.command[0]))
+    })
 }
 
 fn start_lidar(c: &RunConfig, clock: Arc<WallClock>) -> Rplidar {
@@ -339,14 +387,28 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(130));
     }
     let mut mcu = LinkMcu::new(link, c.mcu.port.display().to_string());
+    // The arm and its camera open on threads of their own, as the link and the lidar do:
+    // one that is away is waited for (its uses fail and are counted meanwhile).
     let mut arm = match (&c.arm, c.servo_map()) {
-        (Some(a), Some(map)) => Some((open_servos(a)?, map)),
+        (Some(a), Some(map)) => Some((hold_servos(a, map.ids), map)),
         _ => None,
     };
     let mut vision = match &c.camera {
-        Some(_) => Some(open_camera(&c, clock.clone())?),
+        Some(_) => Some(detector(&c, hold_camera(&c, clock.clone()))?),
         None => None,
     };
+    let arm_waits = [
+        arm.as_ref()
+            .map(|(bus, _)| bus.wait_open(Duration::from_secs(2))),
+        vision
+            .as_ref()
+            .map(|v| v.camera.wait_open(Duration::from_secs(6))),
+    ];
+    for e in arm_waits.into_iter().flatten().filter_map(Result::err) {
+        if !signalled() {
+            eprintln!("botlab: warning: {e}; the robot waits for it");
+        }
+    }
     let mode = match c.slam.mode {
         SlamMode::Localize => Mode::Localize,
         SlamMode::Map => Mode::Map,
@@ -449,6 +511,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         end: format!("{:?}", out.end),
         wall_time_s: wall.elapsed().as_secs_f64(),
         camera: vision.as_ref().map(|v| v.stats()),
+        camera_opens: vision.as_ref().map(|v| v.camera.counts()),
+        servo_bus: arm.as_ref().map(|(bus, _)| bus.counts()),
         stop_acknowledged: stopped,
         device_changes: observer.devices.changes,
         link: mcu.link().stats(),
@@ -520,6 +584,10 @@ struct RunSummary {
     wall_time_s: f64,
     /// The camera's detector, with a camera.
     camera: Option<botlab::camera::worker::DetectorStats>,
+    /// The camera's command: its starts, failed starts and losses.
+    camera_opens: Option<botlab::reconnect::Counts>,
+    /// The servo bus: its opens, failed opens and losses.
+    servo_bus: Option<botlab::reconnect::Counts>,
     /// The motor controller acknowledged the last Stop.
     stop_acknowledged: bool,
     /// Device changes the run saw (losses, returns).
