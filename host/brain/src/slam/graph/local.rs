@@ -13,7 +13,7 @@ use crate::slam::scan::{deskewed_endpoints, span_poses, LaserScan};
 impl GraphSlam {
     pub(super) fn scan(&mut self, scan: &LaserScan) {
         let t1 = scan.span_us().1;
-        let Some((o0, o1)) = span_poses(&self.odometry, scan) else {
+        let Some((o0, o1)) = span_poses(&self.local.odometry, scan) else {
             self.stats.skipped += 1;
             return;
         };
@@ -31,21 +31,24 @@ impl GraphSlam {
         .collect();
         let skew = o1.between(&o0);
         // The estimate is at the last beam; the trajectory is at the scan's own time.
-        let stamp = pose_at(&self.odometry, scan.t_us).map_or(Pose::default(), |o| o1.between(&o));
+        let stamp =
+            pose_at(&self.local.odometry, scan.t_us).map_or(Pose::default(), |o| o1.between(&o));
         self.stats.scans += 1;
-        let Some((last_pose, last_t, last_odom)) = self.last else {
+        let Some((last_pose, last_t, last_odom)) = self.local.last else {
             // The first scan: the start pose, from the reference at the first odometry.
-            let first = self.odometry[0];
+            let first = self.local.odometry[0];
             let start = self
+                .local
                 .start
                 .or_else(|| {
-                    pose_at(&self.reference, first.t_us).filter(|_| !self.reference.is_empty())
+                    pose_at(&self.local.reference, first.t_us)
+                        .filter(|_| !self.local.reference.is_empty())
                 })
                 .unwrap_or_default();
-            let origin = *self.origin.get_or_insert(first.pose);
+            let origin = *self.local.origin.get_or_insert(first.pose);
             let pose = start.compose(&origin.between(&o1));
             self.add_node(pose, scan, skew, stamp, &points);
-            self.last = Some((pose, t1, o1));
+            self.local.last = Some((pose, t1, o1));
             return;
         };
         let d = last_odom.between(&o1);
@@ -70,9 +73,9 @@ impl GraphSlam {
             self.track(last_pose.compose(&d), &points, &c.local.window)
                 .0
         };
-        self.last = Some((pose, t1, o1));
+        self.local.last = Some((pose, t1, o1));
         let (node_pose, node_t) = {
-            let n = self.nodes.last().expect("a node");
+            let n = self.graph.nodes.last().expect("a node");
             (n.pose, n.t_us)
         };
         let moved = node_pose.between(&pose);
@@ -83,7 +86,7 @@ impl GraphSlam {
         } else {
             self.trajectory.push(TrajectoryEntry {
                 t_us: scan.t_us,
-                node: self.nodes.len() - 1,
+                node: self.graph.nodes.len() - 1,
                 relative: moved.compose(&stamp),
             });
         }
@@ -92,23 +95,24 @@ impl GraphSlam {
     /// The scan's pose (and its score) by matching against the older active submap.
     fn track(&mut self, prediction: Pose, points: &[(f64, f64)], window: &Window) -> (Pose, f64) {
         let c = self.config;
-        let Some(k) = self.submaps.iter().position(|s| !s.finished) else {
+        let Some(k) = self.graph.submaps.iter().position(|s| !s.finished) else {
             return (prediction, 0.0);
         };
         if points.len() < 3 {
             return (prediction, 0.0);
         }
-        let s = &self.submaps[k];
-        let anchor = self.nodes[s.anchor].pose;
+        let s = &self.graph.submaps[k];
+        let anchor = self.graph.nodes[s.anchor].pose;
         let levels = levels_for(window.xy_m, c.local.resolution_m);
         if self
+            .local
             .local_pooled
             .as_ref()
             .is_none_or(|(id, n, p)| *id != k || *n != s.nodes || p.levels() < levels)
         {
-            self.local_pooled = Some((k, s.nodes, Pooled::new(&s.field, levels)));
+            self.local.local_pooled = Some((k, s.nodes, Pooled::new(&s.field, levels)));
         }
-        let Some((_, _, pooled)) = self.local_pooled.as_ref() else {
+        let Some((_, _, pooled)) = self.local.local_pooled.as_ref() else {
             return (prediction, 0.0);
         };
         let guess = anchor.between(&prediction);
@@ -133,20 +137,21 @@ impl GraphSlam {
             None => pose,
         };
         let c = self.config;
-        let id = self.nodes.len();
+        let id = self.graph.nodes.len();
         let travelled = self
+            .graph
             .nodes
             .last()
             .map_or(0.0, |n| n.travelled + n.pose.distance(&pose));
-        self.nodes.push(Node {
+        self.graph.nodes.push(Node {
             pose,
             travelled,
             t_us: scan.t_us,
             scan: scan.clone(),
             skew,
         });
-        self.ties.push(Vec::new());
-        self.stats.nodes = self.nodes.len();
+        self.graph.ties.push(Vec::new());
+        self.stats.nodes = self.graph.nodes.len();
         self.trajectory.push(TrajectoryEntry {
             t_us: scan.t_us,
             node: id,
@@ -154,28 +159,30 @@ impl GraphSlam {
         });
         // Two active submaps: a new one when the newest has taken its share; the older
         // finishes when it has twice that.
-        let newest = self.submaps.iter().rposition(|s| !s.finished);
-        if newest.is_none_or(|k| self.submaps[k].nodes >= c.local.nodes_per_submap) {
-            self.submaps.push(Submap::new(id, c.local.resolution_m));
-            self.submap_last_node.push(id);
-            self.stats.submaps = self.submaps.len();
+        let newest = self.graph.submaps.iter().rposition(|s| !s.finished);
+        if newest.is_none_or(|k| self.graph.submaps[k].nodes >= c.local.nodes_per_submap) {
+            self.graph
+                .submaps
+                .push(Submap::new(id, c.local.resolution_m));
+            self.graph.submap_last_node.push(id);
+            self.stats.submaps = self.graph.submaps.len();
         }
         let pts: Vec<(f32, f32)> = points.iter().map(|&(x, y)| (x as f32, y as f32)).collect();
-        for k in 0..self.submaps.len() {
-            if self.submaps[k].finished {
+        for k in 0..self.graph.submaps.len() {
+            if self.graph.submaps[k].finished {
                 continue;
             }
-            let anchor = self.submaps[k].anchor;
-            let local = self.nodes[anchor].pose.between(&pose);
-            self.submaps[k].insert(
+            let anchor = self.graph.submaps[k].anchor;
+            let local = self.graph.nodes[anchor].pose.between(&pose);
+            self.graph.submaps[k].insert(
                 &local,
                 &pts,
                 (c.local.sigma_m, c.local.sigma_wide_m, c.local.sigma_mid_m),
                 c.local.max_submap_cells,
             );
-            self.submap_last_node[k] = id;
+            self.graph.submap_last_node[k] = id;
             if anchor != id {
-                self.edges.push(Edge {
+                self.graph.edges.push(Edge {
                     from: anchor,
                     to: id,
                     measured: local,
@@ -183,14 +190,14 @@ impl GraphSlam {
                     kernel: None,
                 });
             }
-            if self.submaps[k].nodes >= 2 * c.local.nodes_per_submap {
-                self.submaps[k].finish();
+            if self.graph.submaps[k].nodes >= 2 * c.local.nodes_per_submap {
+                self.graph.submaps[k].finish();
             }
         }
         if id.is_multiple_of(c.loops.every.max(1)) {
             self.close_loops(id, points);
         }
-        if self.loops_pending > 0 && id.is_multiple_of(c.optimizer.every.max(1)) {
+        if self.graph.loops_pending > 0 && id.is_multiple_of(c.optimizer.every.max(1)) {
             self.optimise(c.optimizer.iterations);
         }
     }

@@ -81,16 +81,24 @@ struct TrajectoryEntry {
     relative: Pose,
 }
 
-/// Graph SLAM over a stream of [`Input`]s.
-pub struct GraphSlam {
-    /// Configuration.
-    pub config: GraphConfig,
-    /// Counts.
-    pub stats: GraphStats,
+/// The front end's state ([`local`]): what it matches from and into.
+struct LocalTrajectoryBuilder {
     odometry: Vec<Stamped>,
     reference: Vec<Stamped>,
+    /// The estimate at the last scan and that scan's odometry (time, pose).
+    last: Option<(Pose, i64, Pose)>,
+    start: Option<Pose>,
+    origin: Option<Pose>,
+    /// The older active submap's pooled field: (submap, its nodes then, the pyramid).
+    local_pooled: Option<(usize, usize, Pooled)>,
+}
+
+/// The back end's state ([`pose_graph`]): the nodes and submaps, the edges between them,
+/// the loop closures' ties, and the optimisation under way.
+struct PoseGraph {
     nodes: Vec<Node>,
     submaps: Vec<Submap>,
+    /// Finished submaps' pooled fields, for the loop-closure search.
     pooled: Vec<(usize, Pooled)>,
     /// Per submap: its last node.
     submap_last_node: Vec<usize>,
@@ -100,18 +108,24 @@ pub struct GraphSlam {
     ties: Vec<Vec<(usize, f64)>>,
     /// Ties of loop closures not yet optimised: the nodes and the closure's edge.
     ties_pending: Vec<(usize, usize, usize)>,
-    local_pooled: Option<(usize, usize, Pooled)>,
     edges: Vec<Edge>,
     loops_pending: usize,
     optimizer: Optimizer,
-    /// The estimate at the last scan and that scan's odometry (time, pose).
-    last: Option<(Pose, i64, Pose)>,
-    start: Option<Pose>,
-    origin: Option<Pose>,
-    trajectory: Vec<TrajectoryEntry>,
     clock: Option<Clock>,
     executor: Option<Box<dyn FnMut(SolveJob) -> Pending>>,
     solving: Option<Solving>,
+}
+
+/// Graph SLAM over a stream of [`Input`]s: the local trajectory builder's state and the
+/// pose graph's, apart.
+pub struct GraphSlam {
+    /// Configuration.
+    pub config: GraphConfig,
+    /// Counts.
+    pub stats: GraphStats,
+    local: LocalTrajectoryBuilder,
+    graph: PoseGraph,
+    trajectory: Vec<TrajectoryEntry>,
 }
 
 impl std::fmt::Debug for GraphSlam {
@@ -129,32 +143,36 @@ impl GraphSlam {
         Self {
             config,
             stats: GraphStats::default(),
-            odometry: Vec::new(),
-            reference: Vec::new(),
-            nodes: Vec::new(),
-            submaps: Vec::new(),
-            pooled: Vec::new(),
-            submap_last_node: Vec::new(),
-            ties: Vec::new(),
-            ties_pending: Vec::new(),
-            local_pooled: None,
-            edges: Vec::new(),
-            loops_pending: 0,
-            optimizer: Optimizer::default(),
-            last: None,
-            start,
-            origin: None,
+            local: LocalTrajectoryBuilder {
+                odometry: Vec::new(),
+                reference: Vec::new(),
+                last: None,
+                start,
+                origin: None,
+                local_pooled: None,
+            },
+            graph: PoseGraph {
+                nodes: Vec::new(),
+                submaps: Vec::new(),
+                pooled: Vec::new(),
+                submap_last_node: Vec::new(),
+                ties: Vec::new(),
+                ties_pending: Vec::new(),
+                edges: Vec::new(),
+                loops_pending: 0,
+                optimizer: Optimizer::default(),
+                clock: None,
+                executor: None,
+                solving: None,
+            },
             trajectory: Vec::new(),
-            clock: None,
-            executor: None,
-            solving: None,
         }
     }
 
     /// Times the back end with `clock` (microseconds, monotonic): the figures go to
     /// [`GraphStats::solve_us`] and change nothing else.
     pub fn with_clock(mut self, clock: impl FnMut() -> u64 + Send + 'static) -> Self {
-        self.clock = Some(std::sync::Arc::new(std::sync::Mutex::new(Box::new(clock))));
+        self.graph.clock = Some(std::sync::Arc::new(std::sync::Mutex::new(Box::new(clock))));
         self
     }
 
@@ -162,15 +180,15 @@ impl GraphSlam {
     /// gives back what waits for its result. Without one, each runs where it starts. Its
     /// result is taken in at the next node either way, so the trajectory is the same.
     pub fn with_executor(mut self, executor: impl FnMut(SolveJob) -> Pending + 'static) -> Self {
-        self.executor = Some(Box::new(executor));
+        self.graph.executor = Some(Box::new(executor));
         self
     }
 
     /// Feeds one event (in time order).
     pub fn process(&mut self, event: &Input) {
         match event {
-            Input::Odometry(s) => self.odometry.push(*s),
-            Input::Reference(s) => self.reference.push(*s),
+            Input::Odometry(s) => self.local.odometry.push(*s),
+            Input::Reference(s) => self.local.reference.push(*s),
             Input::Scan(scan) => self.scan(scan),
         }
     }
@@ -179,7 +197,7 @@ impl GraphSlam {
     /// came since.
     pub fn finish(&mut self) {
         self.settle();
-        if self.loops_pending > 0 {
+        if self.graph.loops_pending > 0 {
             self.optimise(self.config.optimizer.iterations * 3);
             self.settle();
         }
@@ -191,24 +209,25 @@ impl GraphSlam {
             .iter()
             .map(|e| Stamped {
                 t_us: e.t_us,
-                pose: self.nodes[e.node].pose.compose(&e.relative),
+                pose: self.graph.nodes[e.node].pose.compose(&e.relative),
             })
             .collect()
     }
 
     /// Whether an optimisation is under way (its result comes in at the next node).
     pub fn solving(&self) -> bool {
-        self.solving.is_some()
+        self.graph.solving.is_some()
     }
 
     /// The estimate at the last scan.
     pub fn estimate(&self) -> Option<Pose> {
-        self.last.map(|l| l.0)
+        self.local.last.map(|l| l.0)
     }
 
     /// The nodes' poses.
     pub fn node_poses(&self) -> Vec<Stamped> {
-        self.nodes
+        self.graph
+            .nodes
             .iter()
             .map(|n| Stamped {
                 t_us: n.t_us,
@@ -219,18 +238,19 @@ impl GraphSlam {
 
     /// The loop-closure edges (from, to), for pictures.
     pub fn loop_edges(&self) -> Vec<(Pose, Pose)> {
-        self.edges
+        self.graph
+            .edges
             .iter()
             .filter(|e| e.kernel.is_some())
-            .map(|e| (self.nodes[e.from].pose, self.nodes[e.to].pose))
+            .map(|e| (self.graph.nodes[e.from].pose, self.graph.nodes[e.to].pose))
             .collect()
     }
 
     /// The occupancy grid from every node's scan at its optimised pose.
     pub fn map(&self) -> Option<OccupancyGrid> {
-        let first = self.nodes.first()?;
+        let first = self.graph.nodes.first()?;
         let mut m = Mapper::new(self.config.mapping, (first.pose.x, first.pose.y));
-        for n in &self.nodes {
+        for n in &self.graph.nodes {
             m.update(&n.scan, &n.pose.compose(&n.skew), &n.pose);
         }
         Some(m.grid)

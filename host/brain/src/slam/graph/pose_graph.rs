@@ -81,7 +81,7 @@ impl GraphSlam {
     /// Searches finished submaps near node `id` and adds the matches as edges.
     pub(super) fn close_loops(&mut self, id: usize, points: &[(f64, f64)]) {
         let c = self.config;
-        let pose = self.nodes[id].pose;
+        let pose = self.graph.nodes[id].pose;
         let all = points;
         let points = thin(points, c.loops.point_spacing_m, c.loops.max_range_m);
         let points = &points[..];
@@ -90,12 +90,13 @@ impl GraphSlam {
         }
         // The nearest finished submaps within the radius, nearest first.
         let mut near: Vec<(f64, usize)> = self
+            .graph
             .submaps
             .iter()
             .enumerate()
             .filter(|(_, s)| s.finished)
             .map(|(k, s)| {
-                let a = self.nodes[s.anchor].pose;
+                let a = self.graph.nodes[s.anchor].pose;
                 let centre = a.compose(&Pose::new(s.centre.0, s.centre.1, 0.0));
                 (centre.distance(&pose), k)
             })
@@ -110,14 +111,15 @@ impl GraphSlam {
         let drift = if near.is_empty() {
             Vec::new()
         } else {
-            let travelled = |i: usize| self.nodes[i].travelled;
-            drift_distances(&travelled, &self.ties, id, widest)
+            let travelled = |i: usize| self.graph.nodes[i].travelled;
+            drift_distances(&travelled, &self.graph.ties, id, widest)
         };
         for (_, k) in near {
-            let s = &self.submaps[k];
-            let anchor = self.nodes[s.anchor].pose;
-            let since = self.nodes[id].travelled - self.nodes[self.submap_last_node[k]].travelled;
-            let tied = drift[s.anchor..=self.submap_last_node[k]]
+            let s = &self.graph.submaps[k];
+            let anchor = self.graph.nodes[s.anchor].pose;
+            let since = self.graph.nodes[id].travelled
+                - self.graph.nodes[self.graph.submap_last_node[k]].travelled;
+            let tied = drift[s.anchor..=self.graph.submap_last_node[k]]
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min);
@@ -135,23 +137,24 @@ impl GraphSlam {
             // Any cached pooling with at least the levels needed serves (a higher top level
             // only starts the search coarser).
             match self
+                .graph
                 .pooled
                 .iter()
                 .position(|(i, p)| *i == k && p.levels() >= levels)
             {
                 Some(at) => {
-                    let hit = self.pooled.remove(at);
-                    self.pooled.push(hit);
+                    let hit = self.graph.pooled.remove(at);
+                    self.graph.pooled.push(hit);
                 }
                 None => {
-                    self.pooled.retain(|(i, _)| *i != k);
-                    if self.pooled.len() >= c.loops.pooled_cache.max(1) {
-                        self.pooled.remove(0);
+                    self.graph.pooled.retain(|(i, _)| *i != k);
+                    if self.graph.pooled.len() >= c.loops.pooled_cache.max(1) {
+                        self.graph.pooled.remove(0);
                     }
-                    self.pooled.push((k, Pooled::new(&s.field, levels)));
+                    self.graph.pooled.push((k, Pooled::new(&s.field, levels)));
                 }
             }
-            let Some((_, pooled)) = self.pooled.last() else {
+            let Some((_, pooled)) = self.graph.pooled.last() else {
                 continue;
             };
             let guess = anchor.between(&pose);
@@ -171,7 +174,7 @@ impl GraphSlam {
                 self.stats.loop_too_far += 1;
                 continue;
             }
-            self.edges.push(Edge {
+            self.graph.edges.push(Edge {
                 from: s.anchor,
                 to: id,
                 measured: fine.pose,
@@ -179,16 +182,22 @@ impl GraphSlam {
                 kernel: Some(c.optimizer.kernel),
             });
             self.stats.loop_closures += 1;
-            self.loops_pending += 1;
+            self.graph.loops_pending += 1;
             // The tie goes to the submap's node nearest to where the match puts this one.
-            let member = (s.anchor..=self.submap_last_node[k])
+            let member = (s.anchor..=self.graph.submap_last_node[k])
                 .min_by(|&a, &b| {
-                    let da = anchor.between(&self.nodes[a].pose).distance(&fine.pose);
-                    let db = anchor.between(&self.nodes[b].pose).distance(&fine.pose);
+                    let da = anchor
+                        .between(&self.graph.nodes[a].pose)
+                        .distance(&fine.pose);
+                    let db = anchor
+                        .between(&self.graph.nodes[b].pose)
+                        .distance(&fine.pose);
                     da.total_cmp(&db).then(a.cmp(&b))
                 })
                 .unwrap_or(s.anchor);
-            self.ties_pending.push((member, id, self.edges.len() - 1));
+            self.graph
+                .ties_pending
+                .push((member, id, self.graph.edges.len() - 1));
         }
     }
 
@@ -197,60 +206,60 @@ impl GraphSlam {
     pub(super) fn optimise(&mut self, iterations: usize) {
         self.settle();
         let job = SolveJob {
-            optimizer: std::mem::take(&mut self.optimizer),
-            poses: self.nodes.iter().map(|n| n.pose).collect(),
-            edges: self.edges.clone(),
+            optimizer: std::mem::take(&mut self.graph.optimizer),
+            poses: self.graph.nodes.iter().map(|n| n.pose).collect(),
+            edges: self.graph.edges.clone(),
             iterations,
-            clock: self.clock.clone(),
+            clock: self.graph.clock.clone(),
         };
-        let pending = match self.executor.as_mut() {
+        let pending = match self.graph.executor.as_mut() {
             Some(run) => run(job),
             None => {
                 let solved = job.run();
                 Box::new(move || Some(solved))
             }
         };
-        let ties = std::mem::take(&mut self.ties_pending);
-        self.loops_pending = 0;
-        self.solving = Some(Solving { ties, pending });
+        let ties = std::mem::take(&mut self.graph.ties_pending);
+        self.graph.loops_pending = 0;
+        self.graph.solving = Some(Solving { ties, pending });
     }
 
     /// Takes in the optimisation under way, waiting for it: the nodes it held move to their
     /// optimised poses, later ones and the estimate with the last of them. Gives that last
     /// node's pose before and after.
     pub(super) fn settle(&mut self) -> Option<(Pose, Pose)> {
-        let Solving { ties, pending } = self.solving.take()?;
+        let Solving { ties, pending } = self.graph.solving.take()?;
         let Some(solved) = pending() else {
             // The job was lost: the graph stays as it was, its closures wait for the next.
-            self.loops_pending += ties.len();
-            self.ties_pending.extend(ties);
+            self.graph.loops_pending += ties.len();
+            self.graph.ties_pending.extend(ties);
             return None;
         };
-        self.optimizer = solved.optimizer;
+        self.graph.optimizer = solved.optimizer;
         let held = solved.poses.len();
         let &after = solved.poses.last()?;
-        let before = self.nodes[held - 1].pose;
-        for (n, p) in self.nodes.iter_mut().zip(&solved.poses) {
+        let before = self.graph.nodes[held - 1].pose;
+        for (n, p) in self.graph.nodes.iter_mut().zip(&solved.poses) {
             n.pose = *p;
         }
-        for n in &mut self.nodes[held..] {
+        for n in &mut self.graph.nodes[held..] {
             n.pose = after.compose(&before.between(&n.pose));
         }
-        if let Some(last) = self.last.as_mut() {
+        if let Some(last) = self.local.last.as_mut() {
             last.0 = after.compose(&before.between(&last.0));
         }
         let growth = self.config.loops.window_growth;
         for (a, b, e) in ties {
             // The closure as the graph now holds it: what it still disagrees by is drift the
             // next search must allow for.
-            let edge = &self.edges[e];
-            let held = self.nodes[edge.from]
+            let edge = &self.graph.edges[e];
+            let held = self.graph.nodes[edge.from]
                 .pose
-                .between(&self.nodes[edge.to].pose);
+                .between(&self.graph.nodes[edge.to].pose);
             let off = held.between(&edge.measured);
             let cost = (off.x.hypot(off.y) / growth.0).max(off.theta.abs() / growth.1);
-            self.ties[a].push((b, cost));
-            self.ties[b].push((a, cost));
+            self.graph.ties[a].push((b, cost));
+            self.graph.ties[b].push((a, cost));
         }
         self.stats.optimisations += 1;
         self.stats.solve_us.extend(solved.solve_us);
