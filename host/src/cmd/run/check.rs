@@ -1,6 +1,7 @@
 //! `botlab run --check`: every device the configuration names opened and asked who it is,
 //! nothing driven; and the warning about a live view bound beyond loopback.
 
+use super::devices::{open_camera, open_servos};
 use super::*;
 
 /// What to say when the live view listens beyond this machine: anyone on those networks
