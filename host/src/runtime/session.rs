@@ -63,7 +63,7 @@ impl Task {
 }
 
 /// How the pilots are set up for one robot.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PilotSetup {
     /// Exploring and going to a pose (its clearance at least the robot's radius).
     pub explore: ExploreConfig,
@@ -71,15 +71,6 @@ pub struct PilotSetup {
     /// comes from the task, and its navigation is [`PilotSetup::explore`] with no wait for
     /// the map to settle (the robot has been mapping since it started).
     pub blocks: BlockTaskConfig,
-}
-
-impl Default for PilotSetup {
-    fn default() -> Self {
-        Self {
-            explore: ExploreConfig::default(),
-            blocks: BlockTaskConfig::default(),
-        }
-    }
 }
 
 impl PilotSetup {
