@@ -76,6 +76,7 @@ pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
     let (mut clock, mut mcu, mut lidar) = (rig.clock(), rig.mcu(), rig.lidar());
     robot_loop::run(
         Devices {
+            operator: None,
             clock: &mut clock,
             mcu: &mut mcu,
             lidar: lidar.as_mut().map(|l| l as &mut dyn Lidar),

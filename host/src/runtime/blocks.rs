@@ -300,6 +300,7 @@ fn run_with(
     };
     session.run(
         Devices {
+            operator: None,
             clock: &mut clock,
             mcu: &mut mcu,
             lidar: lidar.as_mut().map(|l| l as &mut dyn crate::runtime::Lidar),

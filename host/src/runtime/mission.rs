@@ -323,6 +323,7 @@ pub fn run(
     };
     session.run(
         Devices {
+            operator: None,
             clock: &mut clock,
             mcu: &mut mcu,
             lidar: lidar.as_mut().map(|l| l as &mut dyn crate::runtime::Lidar),

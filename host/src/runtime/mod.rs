@@ -12,6 +12,7 @@ pub mod health;
 #[cfg(feature = "sim")]
 pub mod mission;
 pub mod notify;
+pub mod operator;
 pub mod robot;
 pub mod robot_loop;
 #[cfg(feature = "sim")]

@@ -66,6 +66,8 @@ pub struct Devices<'a> {
     pub lidar: Option<&'a mut dyn Lidar>,
     /// The arm and its camera, if the robot has them.
     pub arm: Option<ArmRig<'a>>,
+    /// The operator's channel, if someone may command the robot while it runs.
+    pub operator: Option<&'a mut dyn super::operator::Operator>,
 }
 
 /// The arm's devices: the servo bus with its joint map, and the camera at its base.
@@ -175,6 +177,8 @@ pub struct LoopStats {
     pub arm_errors: u64,
     /// Control periods in which the wheels were held because the lidar was away.
     pub lidar_holds: u64,
+    /// Operator commands the pilot does not take (it is not under an operator).
+    pub operator_refused: u64,
     /// The last device error, in words.
     pub last_error: Option<String>,
     /// This tick's first error of each device (for [`Observer::device`]).
@@ -227,6 +231,9 @@ fn to_msg(c: Command) -> HostMsg {
     }
 }
 
+/// How often the operator is told the robot's status, us (2 Hz).
+pub const STATUS_US: u64 = 500_000;
+
 /// Runs the loop until the pilot is finished (plus `linger_us`), the end time, or the
 /// observer's request; the wheels are sent `Stop` on the way out.
 pub fn run<P: Pilot + 'static>(
@@ -240,7 +247,11 @@ pub fn run<P: Pilot + 'static>(
         mcu,
         mut lidar,
         mut arm,
+        mut operator,
     } = devices;
+    let mut commands: Vec<crate::pilot::OperatorCommand> = Vec::new();
+    let mut next_status = 0u64;
+    let mut battery_v: Option<f64> = None;
     let mut tags: Vec<crate::camera::TagSighting> = Vec::new();
     let mut arm_sent: Option<crate::brain::arm::ArmCommand> = None;
     let mut odometry: Vec<Stamped> = Vec::new();
@@ -307,6 +318,26 @@ pub fn run<P: Pilot + 'static>(
                     last_scan = Some(scan);
                 }
             }
+        }
+        if let Some(op) = operator.as_deref_mut() {
+            commands.clear();
+            op.poll(&mut commands);
+            for c in commands.drain(..) {
+                if c == crate::pilot::OperatorCommand::Stop {
+                    // The wheels first, this tick; the pilot holds them from its next step.
+                    match mcu.send(&HostMsg::Stop) {
+                        Ok(()) => stats.commands += 1,
+                        Err(e) => stats.error(&e, Device::Mcu),
+                    }
+                }
+                if let Err(why) = brain.pilot.operate(c, now) {
+                    stats.operator_refused += 1;
+                    stats.last_error = Some(why);
+                }
+            }
+        }
+        if let Some(r) = readings.last() {
+            battery_v = Some(f64::from(r.telemetry.battery_mv) * 1e-3);
         }
         if let Some(cam) = arm.as_mut().and_then(|a| a.camera.as_deref_mut()) {
             match cam.poll(&mut tags) {
@@ -379,6 +410,16 @@ pub fn run<P: Pilot + 'static>(
         }
         let status = readings.last().map(|r| r.telemetry.status);
         health.update(&mut stats.tick_errors, status, |c| observer.device(now, c));
+        if let Some(op) = operator.as_deref_mut().filter(|_| now >= next_status) {
+            next_status = now + STATUS_US;
+            op.status(&super::operator::RobotStatus::new(
+                now,
+                brain.pilot.operator_state(),
+                brain.pilot.state(),
+                estimate(brain.slam.as_ref(), &odometry),
+                battery_v,
+            ));
+        }
         observer.tick(&Tick {
             now_us: now,
             control,

@@ -5,17 +5,23 @@
 //! Pilots are plain state machines over that input, so the same one drives the simulator
 //! and the robot, and a test can step one alone. One file each: [`explore`] (frontiers,
 //! then home), [`goto`] (to one pose), [`square`], [`wander`], [`teleop`] (and the idle
-//! pilot), and [`blocks`] for the block tasks (the pickup and the treasure hunt).
+//! pilot), and [`blocks`] for the block tasks (the pickup and the treasure hunt). [`setup`]
+//! makes the pilot a [`Task`] needs; [`operated`] puts it under an operator's hand
+//! (teleop, goals, task switches, an emergency stop).
 
 pub mod blocks;
 pub mod explore;
 pub mod goto;
+pub mod operated;
+pub mod setup;
 pub mod square;
 pub mod teleop;
 pub mod wander;
 
 pub use blocks::{BlockPilot, BlockTaskConfig, TreasurePilot};
 pub use explore::ExplorePilot;
+pub use operated::{OperatedPilot, OperatorCommand, OperatorState, TaskChoice};
+pub use setup::{PilotSetup, Task};
 pub use square::SquarePilot;
 pub use teleop::{IdlePilot, TeleopPilot};
 pub use wander::WanderPilot;
@@ -89,6 +95,16 @@ pub trait Pilot {
     }
     /// The frontier explorer it drives, while it explores (for a survey of the final map).
     fn explorer(&self) -> Option<&crate::explore::Explorer> {
+        None
+    }
+    /// An operator's command given at `now_us`; why not, for a pilot that takes none (only
+    /// [`OperatedPilot`] does).
+    fn operate(&mut self, command: OperatorCommand, now_us: u64) -> Result<(), String> {
+        let _ = (command, now_us);
+        Err("this pilot takes no operator commands".into())
+    }
+    /// The operator's view of it, for a pilot under an operator.
+    fn operator_state(&self) -> Option<OperatorState> {
         None
     }
     /// How its task went, for the run's summary (the loop and the reports read this, not

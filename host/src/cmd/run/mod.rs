@@ -324,6 +324,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let start_us = botlab::clock::Clock::now_us(clock.as_ref());
     let out = session.run(
         Devices {
+            operator: None,
             clock: &mut loop_clock,
             mcu: &mut mcu,
             lidar: Some(&mut lidar),

@@ -100,6 +100,7 @@ fn run_fake<P: Pilot + 'static>(
     let mut brain = Brain { slam: None, pilot };
     let out = run(
         Devices {
+            operator: None,
             clock: &mut clock,
             mcu,
             lidar: None,
