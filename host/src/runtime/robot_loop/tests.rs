@@ -208,3 +208,106 @@ fn a_device_lost_and_back_and_a_fault_are_each_said_once() {
     assert!((200_000..210_000).contains(&seen.1[0].0), "{:?}", seen.1);
     assert!((400_000..410_000).contains(&seen.1[1].0), "{:?}", seen.1);
 }
+
+/// An operator that gives each of its commands at its time, and keeps what it is told.
+struct Scripted {
+    now: std::rc::Rc<std::cell::Cell<u64>>,
+    script: std::collections::VecDeque<(u64, crate::pilot::OperatorCommand)>,
+    told: Vec<super::super::operator::RobotStatus>,
+}
+
+impl super::super::operator::Operator for Scripted {
+    fn poll(&mut self, out: &mut Vec<crate::pilot::OperatorCommand>) {
+        while self.script.front().is_some_and(|(t, _)| *t <= self.now.get()) {
+            out.extend(self.script.pop_front().map(|(_, c)| c));
+        }
+    }
+    fn status(&mut self, status: &super::super::operator::RobotStatus) {
+        self.told.push(status.clone());
+    }
+}
+
+#[test]
+fn an_operators_twists_drive_a_stop_reaches_the_wheels_the_same_tick_and_the_deadman_rests_them(
+) {
+    use crate::pilot::operated::TwistLimits;
+    use crate::pilot::{OperatedPilot, OperatorCommand, PilotSetup, Task};
+    let now = std::rc::Rc::new(std::cell::Cell::new(1000));
+    let mut mcu = FakeMcu {
+        now: now.clone(),
+        gone: (u64::MAX, u64::MAX),
+        sent: Vec::new(),
+        fault_at: u64::MAX,
+    };
+    let twist = |v| OperatorCommand::Twist {
+        v_m_s: v,
+        omega_rad_s: 0.0,
+    };
+    // Twists every 100 ms to 1 s, a NaN among them; silence; more twists, then a stop
+    // with a twist after it.
+    let mut script: std::collections::VecDeque<_> =
+        (1..=10).map(|k| (k * 100_000, twist(0.2))).collect();
+    script.insert(5, (550_000, twist(f64::NAN)));
+    script.extend([
+        (2_000_000, twist(0.3)),
+        (2_100_000, OperatorCommand::Stop),
+        (2_150_000, twist(0.3)),
+    ]);
+    let mut op = Scripted {
+        now: now.clone(),
+        script,
+        told: Vec::new(),
+    };
+    let mut pilot = OperatedPilot::new(PilotSetup::default(), Task::Idle, Default::default());
+    pilot.attach(TwistLimits::default(), None);
+    let mut clock = FakeClock(0);
+    let mut brain = Brain { slam: None, pilot };
+    let out = run(
+        Devices {
+            operator: Some(&mut op),
+            clock: &mut clock,
+            mcu: &mut mcu,
+            lidar: None,
+            arm: None,
+        },
+        &mut brain,
+        &LoopConfig {
+            end_us: Some(3_000_000),
+            ..LoopConfig::default()
+        },
+        &mut Sync(now),
+    );
+    assert_eq!(out.end, LoopEnd::TimeUp, "an operated idle pilot never ends the run");
+    let twist_at = |t: u64| {
+        mcu.sent
+            .iter()
+            .rev()
+            .find(|(at, _)| *at <= t)
+            .map(|(_, m)| m.clone())
+    };
+    assert!(matches!(twist_at(900_000), Some(HostMsg::Twist(t)) if t.v_m_s == 0.2));
+    // The last twist at 1.0 s: driving until 1.5 s, at rest by the next control period.
+    assert!(matches!(twist_at(1_450_000), Some(HostMsg::Twist(_))));
+    assert_eq!(twist_at(1_600_000), Some(HostMsg::Stop));
+    assert!(matches!(twist_at(2_090_000), Some(HostMsg::Twist(t)) if t.v_m_s == 0.3));
+    // The stop: sent in the tick it came (before any control period), and held after.
+    let stop_at = mcu
+        .sent
+        .iter()
+        .find(|(t, m)| *t >= 2_100_000 && *m == HostMsg::Stop)
+        .map(|(t, _)| *t)
+        .unwrap();
+    assert!(stop_at < 2_100_000 + 2 * LoopConfig::default().tick_us, "{stop_at}");
+    assert!(mcu
+        .sent
+        .iter()
+        .filter(|(t, _)| *t > stop_at)
+        .all(|(_, m)| *m == HostMsg::Stop));
+    // The status at 2 Hz: the battery, the task, the refusal and the hold.
+    assert!((6..=7).contains(&op.told.len()), "{}", op.told.len());
+    let last = op.told.last().unwrap();
+    assert_eq!((last.task.as_str(), last.stopped), ("stopped", true));
+    assert_eq!(last.battery_v, Some(7.4));
+    assert_eq!(last.counts.refused, 2, "the NaN and the twist after the stop");
+    assert!(last.refused.as_ref().unwrap().contains("emergency stop"));
+}
