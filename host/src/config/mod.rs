@@ -44,8 +44,8 @@ mod tests;
 
 pub use choices::{Servo, SlamMode, TaskName};
 pub use sections::{
-    ArmSection, CameraSection, LidarSection, LogSection, McuSection, RobotSection, SlamSection,
-    TaskSection, VizSection,
+    ArmSection, CameraSection, LidarSection, LogSection, McuSection, OperatorSection, RobotSection,
+    SlamSection, TaskSection, VizSection,
 };
 
 /// The whole file.
@@ -75,6 +75,9 @@ pub struct RunConfig {
     /// Live view.
     #[serde(default)]
     pub viz: VizSection,
+    /// The operator's channel.
+    #[serde(default)]
+    pub operator: OperatorSection,
 }
 
 impl RunConfig {
@@ -320,8 +323,8 @@ impl RunConfig {
         Ok(c)
     }
 
-    /// The task, checked: a goal for `goto`, a drop zone (and an arm and a camera) for the
-    /// block tasks, and neither for a task that does not take it.
+    /// The task, checked: a goal for `goto` (and for no other), a drop zone (and an arm and
+    /// a camera) for the block tasks.
     pub fn task(&self) -> Result<Task, (&'static str, String)> {
         let t = &self.task;
         let k = t.kind;
@@ -329,16 +332,12 @@ impl RunConfig {
         if t.goal.is_some() && k != TaskName::Goto {
             return Err(("task.goal", format!("only goto takes a goal, not {k}")));
         }
-        if t.drop_zone.is_some() && !blocks {
-            return Err((
-                "task.drop_zone",
-                format!("only pickup and treasure take a drop zone, not {k}"),
-            ));
-        }
-        if t.blocks.is_some() && !blocks {
+        // A drop zone (and a count of blocks) may come with any task: the operator can
+        // switch to a block task while the robot runs.
+        if t.blocks.is_some() && t.drop_zone.is_none() {
             return Err((
                 "task.blocks",
-                format!("only pickup and treasure count blocks, not {k}"),
+                "blocks without a drop_zone to take them to".into(),
             ));
         }
         let zone = || {

@@ -294,3 +294,19 @@ impl Default for VizSection {
         }
     }
 }
+
+/// The operator's channel: teleop, goals, task switches and the emergency stop from the
+/// live view (Foxglove's Teleop panel, its 3D panel's "Publish pose", its service calls).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OperatorSection {
+    /// Take commands while the robot runs (the live view must be served). The robot then
+    /// stays up when its task ends, idle, waiting to be told more.
+    pub enabled: bool,
+}
+
+impl Default for OperatorSection {
+    fn default() -> Self {
+        Self { enabled: true }
+    }
+}

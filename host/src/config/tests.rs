@@ -51,7 +51,7 @@ const ZONE: Zone = Zone {
 };
 
 #[test]
-fn a_goal_or_a_drop_zone_belongs_to_its_task_and_is_refused_on_another() {
+fn a_goal_belongs_to_goto_and_blocks_to_a_drop_zone() {
     let goto = GOOD.replace(
         "kind = \"explore\"",
         "kind = \"goto\"\ngoal = [1.0, 2.0, 0.5]",
@@ -66,11 +66,7 @@ fn a_goal_or_a_drop_zone_belongs_to_its_task_and_is_refused_on_another() {
             "goal = [1.0, 2.0, 0.5]",
             "task.goal: only goto takes a goal, not explore",
         ),
-        (
-            "drop_zone = [0.0, 0.0, 0.2]",
-            "task.drop_zone: only pickup and treasure",
-        ),
-        ("blocks = 3", "task.blocks: only pickup and treasure"),
+        ("blocks = 3", "task.blocks: blocks without a drop_zone"),
     ] {
         let bad = GOOD.replace(
             "kind = \"explore\"",
@@ -80,6 +76,14 @@ fn a_goal_or_a_drop_zone_belongs_to_its_task_and_is_refused_on_another() {
         assert!(e.what.starts_with(key), "{e}");
         assert_eq!(e.line, 9, "{e}");
     }
+    // A drop zone with another task: for a block task the operator may switch to.
+    let ok = GOOD.replace(
+        "kind = \"explore\"",
+        "kind = \"explore\"\ndrop_zone = [0.0, 0.0, 0.2]",
+    );
+    let c = RunConfig::parse(&ok, "b.toml", Path::new(".")).unwrap();
+    assert_eq!(c.task(), Ok(Task::Explore));
+    assert!(c.operator.enabled);
 }
 
 const ARM: &str = "[arm]\nport = \"arm\"\nids = [1, 2, 3, 4, 5]\n[camera]\ncommand = [\"rpicam-vid\", \"-o\", \"-\"]\nformat = \"yuv420\"\nfocal_px = [510.0, 505.0]\n";

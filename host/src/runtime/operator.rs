@@ -41,6 +41,11 @@ pub struct RobotStatus {
     pub counts: OperatorCounts,
     /// Commands the channel dropped because its queue was full.
     pub dropped: u64,
+    /// Messages the transports refused before they were commands (bad JSON, another
+    /// frame, a topic nobody reads), and the last one's reason.
+    pub channel_refused: u64,
+    /// ... the last one's reason.
+    pub channel_refusal: Option<String>,
 }
 
 impl RobotStatus {
@@ -69,6 +74,8 @@ impl RobotStatus {
             refused: o.refused,
             counts: o.counts,
             dropped: 0,
+            channel_refused: 0,
+            channel_refusal: None,
         }
     }
 }
@@ -87,6 +94,8 @@ struct Shared {
     /// A stop that came while the queue was full: delivered first at the next poll.
     stop_waiting: bool,
     dropped: u64,
+    refused: u64,
+    refusal: Option<String>,
     status: Option<RobotStatus>,
 }
 
@@ -122,6 +131,13 @@ impl OperatorHandle {
         false
     }
 
+    /// A message a transport could not make a command of, and why (on the status, counted).
+    pub fn refuse(&self, why: String) {
+        let mut s = lock(&self.0);
+        s.refused += 1;
+        s.refusal = Some(crate::map::limits::cut(&why));
+    }
+
     /// The newest status the loop told, if it has.
     pub fn status(&self) -> Option<RobotStatus> {
         lock(&self.0).status.clone()
@@ -147,6 +163,8 @@ impl Operator for Inbox {
         let mut s = lock(&self.0);
         let mut status = status.clone();
         status.dropped = s.dropped;
+        status.channel_refused = s.refused;
+        status.channel_refusal.clone_from(&s.refusal);
         s.status = Some(status);
     }
 }

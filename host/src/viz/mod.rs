@@ -27,6 +27,8 @@ use foxglove::messages::{
 };
 use foxglove::{Channel, Context, McapWriterHandle, RawChannel, WebSocketServerHandle};
 
+pub mod operator;
+
 use crate::map::OccupancyGrid;
 use crate::slam::{LaserScan, Pose, Stamped};
 
@@ -72,6 +74,7 @@ pub struct Viz {
     log: Channel<Log>,
     camera: Channel<foxglove::messages::RawImage>,
     tags: Arc<RawChannel>,
+    status: Arc<RawChannel>,
     server: Option<WebSocketServerHandle>,
     last_time_us: i64,
 }
@@ -121,6 +124,15 @@ impl Viz {
                 ))
                 .build_raw()
                 .expect("a raw channel with a schema"),
+            status: b(operator::STATUS_TOPIC)
+                .message_encoding("json")
+                .schema(foxglove::Schema::new(
+                    "botlab.Status",
+                    "jsonschema",
+                    br#"{"type":"object","properties":{"t_us":{"type":"integer"},"task":{"type":"string"},"state":{"type":"string"},"pose":{"type":"array"},"battery_v":{"type":"number"},"stopped":{"type":"boolean"},"refused":{"type":"string"}}}"#.to_vec(),
+                ))
+                .build_raw()
+                .expect("a raw channel with a schema"),
             ctx,
             server: None,
             last_time_us: 0,
@@ -129,18 +141,49 @@ impl Viz {
 
     /// Serves the live view on `bind` (`host:port`).
     pub fn serve(&mut self, bind: &str, name: &str) -> Result<std::net::SocketAddr, String> {
+        self.serve_operated(bind, name, None)
+    }
+
+    /// Serves the live view on `bind`, and with `operator` takes what clients publish and
+    /// the services they call as the operator's commands ([`operator`]).
+    pub fn serve_operated(
+        &mut self,
+        bind: &str,
+        name: &str,
+        operator: Option<crate::runtime::operator::OperatorHandle>,
+    ) -> Result<std::net::SocketAddr, String> {
         let addr: std::net::SocketAddr = bind
             .parse()
             .map_err(|_| format!("`{bind}` is not an address:port"))?;
-        let h = foxglove::WebSocketServer::new()
+        let mut server = foxglove::WebSocketServer::new()
             .name(name)
             .bind(addr.ip().to_string(), addr.port())
-            .context(&self.ctx)
+            .context(&self.ctx);
+        if let Some(h) = operator {
+            use foxglove::websocket::Capability;
+            server = server
+                .capabilities([Capability::ClientPublish, Capability::Services])
+                .supported_encodings(["json"])
+                .services(operator::services(&h))
+                .listener(std::sync::Arc::new(operator::Listener::new(h)));
+        }
+        let h = server
             .start_blocking()
             .map_err(|e| format!("serving the live view on {bind}: {e}"))?;
         let port = h.port();
         self.server = Some(h);
         Ok(std::net::SocketAddr::new(addr.ip(), port))
+    }
+
+    /// The robot's status for the operator (JSON on [`operator::STATUS_TOPIC`]).
+    pub fn status(&mut self, status: &crate::runtime::operator::RobotStatus) {
+        let t = self.time(status.t_us as i64);
+        if self.status.has_sinks() {
+            if let Ok(json) = serde_json::to_vec(status) {
+                self.status
+                    .log_with_meta(&json, foxglove::PartialMetadata::with_log_time(t));
+            }
+        }
     }
 
     /// Records every channel into `writer` as MCAP (zstd chunks).

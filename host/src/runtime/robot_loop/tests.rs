@@ -218,7 +218,11 @@ struct Scripted {
 
 impl super::super::operator::Operator for Scripted {
     fn poll(&mut self, out: &mut Vec<crate::pilot::OperatorCommand>) {
-        while self.script.front().is_some_and(|(t, _)| *t <= self.now.get()) {
+        while self
+            .script
+            .front()
+            .is_some_and(|(t, _)| *t <= self.now.get())
+        {
             out.extend(self.script.pop_front().map(|(_, c)| c));
         }
     }
@@ -228,8 +232,7 @@ impl super::super::operator::Operator for Scripted {
 }
 
 #[test]
-fn an_operators_twists_drive_a_stop_reaches_the_wheels_the_same_tick_and_the_deadman_rests_them(
-) {
+fn an_operators_twists_drive_a_stop_reaches_the_wheels_the_same_tick_and_the_deadman_rests_them() {
     use crate::pilot::operated::TwistLimits;
     use crate::pilot::{OperatedPilot, OperatorCommand, PilotSetup, Task};
     let now = std::rc::Rc::new(std::cell::Cell::new(1000));
@@ -277,7 +280,11 @@ fn an_operators_twists_drive_a_stop_reaches_the_wheels_the_same_tick_and_the_dea
         },
         &mut Sync(now),
     );
-    assert_eq!(out.end, LoopEnd::TimeUp, "an operated idle pilot never ends the run");
+    assert_eq!(
+        out.end,
+        LoopEnd::TimeUp,
+        "an operated idle pilot never ends the run"
+    );
     let twist_at = |t: u64| {
         mcu.sent
             .iter()
@@ -297,7 +304,10 @@ fn an_operators_twists_drive_a_stop_reaches_the_wheels_the_same_tick_and_the_dea
         .find(|(t, m)| *t >= 2_100_000 && *m == HostMsg::Stop)
         .map(|(t, _)| *t)
         .unwrap();
-    assert!(stop_at < 2_100_000 + 2 * LoopConfig::default().tick_us, "{stop_at}");
+    assert!(
+        stop_at < 2_100_000 + 2 * LoopConfig::default().tick_us,
+        "{stop_at}"
+    );
     assert!(mcu
         .sent
         .iter()
@@ -308,6 +318,9 @@ fn an_operators_twists_drive_a_stop_reaches_the_wheels_the_same_tick_and_the_dea
     let last = op.told.last().unwrap();
     assert_eq!((last.task.as_str(), last.stopped), ("stopped", true));
     assert_eq!(last.battery_v, Some(7.4));
-    assert_eq!(last.counts.refused, 2, "the NaN and the twist after the stop");
+    assert_eq!(
+        last.counts.refused, 2,
+        "the NaN and the twist after the stop"
+    );
     assert!(last.refused.as_ref().unwrap().contains("emergency stop"));
 }
