@@ -328,7 +328,6 @@ impl RunConfig {
     pub fn task(&self) -> Result<Task, (&'static str, String)> {
         let t = &self.task;
         let k = t.kind;
-        let blocks = matches!(k, TaskName::Pickup | TaskName::Treasure);
         if t.goal.is_some() && k != TaskName::Goto {
             return Err(("task.goal", format!("only goto takes a goal, not {k}")));
         }

@@ -16,7 +16,9 @@ use botlab::config::{RunConfig, SlamMode};
 use botlab::geometry::Pose;
 use botlab::link::{CommandLimits, Link, LinkConfig, SerialOpener};
 use botlab::logs::mcap;
+use botlab::pilot::operated::TwistLimits;
 use botlab::runtime::notify::Notifier;
+use botlab::runtime::operator::Operator;
 use botlab::runtime::robot::{LinkMcu, WallLoopClock};
 use botlab::runtime::robot_loop::{self, ArmRig, Devices, LoopConfig, Observer, Tick};
 use botlab::runtime::session::{Session, SessionReport};
@@ -102,6 +104,11 @@ struct RunObserver {
     state: String,
     camera_frames: u64,
     devices: DeviceNotes,
+    /// The operator's channel, whose status goes to the live view as it changes.
+    #[cfg(feature = "viz")]
+    operator: Option<botlab::runtime::operator::OperatorHandle>,
+    #[cfg(feature = "viz")]
+    status_t_us: u64,
 }
 
 impl Observer for RunObserver {
@@ -162,6 +169,18 @@ impl Observer for RunObserver {
         }
         if let Some(s) = &tick.pilot_state {
             self.state.clone_from(s);
+        }
+        #[cfg(feature = "viz")]
+        if let (Some(v), Some(s)) = (
+            self.viz.as_mut(),
+            self.operator
+                .as_ref()
+                .and_then(botlab::runtime::operator::OperatorHandle::status),
+        ) {
+            if s.t_us != self.status_t_us {
+                self.status_t_us = s.t_us;
+                v.status(&s);
+            }
         }
         if self.last_print.elapsed() >= Duration::from_secs(1) {
             self.last_print = Instant::now();
@@ -285,12 +304,32 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     slam_cfg.filter.particles = c.slam.particles;
     // The origin of the map's frame is the start pose.
     let mut session = Session::new(task, Pose::default(), &c.pilot_setup(), slam_cfg, map);
+    // The operator's channel, through the live view: the pilot under its hand from now on.
+    let (mut inbox, operator) = botlab::runtime::operator::channel();
+    // Without the live view (no `viz` feature) nobody holds the other end.
+    let _ = &operator;
+    let operated = c.operator.enabled && !c.viz.bind.is_empty() && cfg!(feature = "viz");
+    if operated {
+        let zone = c
+            .task
+            .drop_zone
+            .map(|[x, y, radius_m]| botlab::brain::pilot::blocks::Zone { x, y, radius_m });
+        session.brain.pilot.attach(
+            TwistLimits {
+                max_v_m_s: f64::from(c.robot.max_v_m_s),
+                max_omega_rad_s: f64::from(c.robot.max_omega_rad_s),
+            },
+            zone,
+        );
+    }
     // The live view and the recording, through the Foxglove SDK.
     #[cfg(feature = "viz")]
     let (viz, recording) = {
         let mut v = botlab::viz::Viz::new();
         if !c.viz.bind.is_empty() {
-            let addr = v.serve(&c.viz.bind, "botlab").map_err(anyhow::Error::msg)?;
+            let addr = v
+                .serve_operated(&c.viz.bind, "botlab", operated.then(|| operator.clone()))
+                .map_err(anyhow::Error::msg)?;
             eprintln!("botlab: live view on ws://{addr} (Foxglove: Open connection)");
             if let Some(w) = exposure_warning(&addr) {
                 eprintln!("botlab: warning: {w}");
@@ -318,16 +357,20 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         state: "Starting".into(),
         camera_frames: 0,
         devices: DeviceNotes::default(),
+        #[cfg(feature = "viz")]
+        operator: operated.then(|| operator.clone()),
+        #[cfg(feature = "viz")]
+        status_t_us: 0,
     };
     let wall = Instant::now();
     let mut loop_clock = WallLoopClock(clock.clone());
     let start_us = botlab::clock::Clock::now_us(clock.as_ref());
     let out = session.run(
         Devices {
-            operator: None,
             clock: &mut loop_clock,
             mcu: &mut mcu,
             lidar: Some(&mut lidar),
+            operator: operated.then_some(&mut inbox as &mut dyn Operator),
             arm: arm.as_mut().map(|(bus, map)| ArmRig {
                 servos: bus,
                 map: *map,
@@ -379,6 +422,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         wall_time_s: wall.elapsed().as_secs_f64(),
         camera: vision.as_ref().map(|v| v.stats()),
         camera_opens: vision.as_ref().map(|v| v.camera.counts()),
+        operator: operated.then(|| session.brain.pilot.counts()),
         servo_bus: arm.as_ref().map(|(bus, _)| bus.counts()),
         stop_acknowledged: stopped,
         device_changes: observer.devices.changes,
@@ -455,6 +499,8 @@ struct RunSummary {
     camera_opens: Option<botlab::reconnect::Counts>,
     /// The servo bus: its opens, failed opens and losses.
     servo_bus: Option<botlab::reconnect::Counts>,
+    /// What the operator sent, when the run took an operator's commands.
+    operator: Option<botlab::pilot::operated::OperatorCounts>,
     /// The motor controller acknowledged the last Stop.
     stop_acknowledged: bool,
     /// Device changes the run saw (losses, returns).
