@@ -543,7 +543,19 @@ fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
         tasks.extend(fox.status.take().map(|s| s["task"].clone()));
     }
     // The status said so while it drove.
-    assert!(tasks.len() >= 3 && tasks[1..].iter().all(|t| t == "teleop"), "{tasks:?}");
+    assert!(
+        tasks.len() >= 3 && tasks[1..].iter().all(|t| t == "teleop"),
+        "{tasks:?}"
+    );
+    // A second operator meanwhile: its twists refused while the first one drives.
+    let mut other = Fox::connect(&addr);
+    other.advertise(1, "/cmd_vel", "geometry_msgs/Twist");
+    fox.publish(1, &twist(0.12, 0.0));
+    other.publish(1, &twist(-0.3, 0.0));
+    let s = fox.status_after(Duration::ZERO, |s| s["channel_refused"] == 1);
+    let why = s["channel_refusal"].as_str().unwrap();
+    assert!(why.contains("another client is driving"), "{s}");
+    drop(other);
     // The deadman: 0.5 s after the last twist the teleop is over, the robot at rest.
     let rested = fox.status_after(Duration::from_millis(1500), |_| true);
     assert_eq!(rested["task"], "idle", "{rested}");
@@ -559,11 +571,22 @@ fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
         "{still} after {rested}"
     );
 
+    // A flood: 10,000 twists as fast as the socket takes them; the queue holds, the excess
+    // is counted, and the robot rests after it (the stop below still holds it).
+    for _ in 0..10_000 {
+        fox.publish(1, &twist(0.0, 0.0));
+    }
+    let s = fox.status_after(Duration::from_millis(600), |_| true);
+    let c = &s["counts"];
+    let seen = c["twists"].as_u64().unwrap()
+        + c["superseded"].as_u64().unwrap()
+        + s["dropped"].as_u64().unwrap();
+    assert!(seen >= 10_000, "{s}");
     // A bad twist and a goal in another frame: refused on the status, counted.
     fox.publish(1, &serde_json::json!({"linear": {"x": "fast"}}));
     fox.advertise(2, "/goal_pose", "geometry_msgs/PoseStamped");
     fox.publish(2, &serde_json::json!({"header": {"frame_id": "odom"}, "pose": {"position": {"x": 1.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}));
-    let s = fox.status_after(Duration::from_millis(600), |s| s["channel_refused"] == 2);
+    let s = fox.status_after(Duration::from_millis(600), |s| s["channel_refused"] == 3);
     assert!(
         s["channel_refusal"]
             .as_str()

@@ -35,6 +35,9 @@ const MAX_MESSAGE: usize = 64 * 1024;
 /// Turns what Foxglove clients publish into operator commands.
 pub struct Listener {
     handle: OperatorHandle,
+    /// The client driving by teleop, and when its last twist came: another client's twists
+    /// are refused until the deadman has passed without one from it.
+    driver: std::sync::Mutex<Option<(foxglove::websocket::service::ClientId, std::time::Instant)>>,
 }
 
 /// The operator command in a client's message on `channel`, or why not.
@@ -116,8 +119,26 @@ fn number(v: &Value, path: &[&str], topic: &str) -> Result<f64, String> {
 }
 
 impl ServerListener for Listener {
-    fn on_message_data(&self, _client: Client, channel: &ClientChannel, payload: &[u8]) {
+    fn on_message_data(&self, client: Client, channel: &ClientChannel, payload: &[u8]) {
         match command_of(channel, payload) {
+            Ok(c @ OperatorCommand::Twist { .. }) => {
+                let deadman = std::time::Duration::from_micros(crate::pilot::operated::DEADMAN_US);
+                let mut driver = self.driver.lock().unwrap_or_else(|e| e.into_inner());
+                match *driver {
+                    Some((other, at)) if other != client.id() && at.elapsed() <= deadman => {
+                        drop(driver);
+                        self.handle.refuse(format!(
+                            "{}: another client is driving (a second operator waits until its twists stop)",
+                            channel.topic
+                        ));
+                    }
+                    _ => {
+                        *driver = Some((client.id(), std::time::Instant::now()));
+                        drop(driver);
+                        self.handle.send(c);
+                    }
+                }
+            }
             Ok(c) => {
                 self.handle.send(c);
             }
@@ -133,9 +154,13 @@ impl ServerListener for Listener {
         }
     }
 
-    fn on_client_unadvertise(&self, _client: Client, channel: &ClientChannel) {
-        // A teleop that goes away mid-drive: the deadman rests the wheels; say so at once.
-        if channel.topic == CMD_VEL {
+    fn on_client_unadvertise(&self, client: Client, channel: &ClientChannel) {
+        // The driver's teleop goes away mid-drive (its panel closed, its client gone): the
+        // wheels to rest at once rather than at the deadman.
+        let mut driver = self.driver.lock().unwrap_or_else(|e| e.into_inner());
+        if channel.topic == CMD_VEL && driver.is_some_and(|(id, _)| id == client.id()) {
+            *driver = None;
+            drop(driver);
             self.handle.send(OperatorCommand::Twist {
                 v_m_s: 0.0,
                 omega_rad_s: 0.0,
@@ -147,7 +172,10 @@ impl ServerListener for Listener {
 impl Listener {
     /// Hands what Foxglove clients publish to `handle`.
     pub fn new(handle: OperatorHandle) -> Self {
-        Self { handle }
+        Self {
+            handle,
+            driver: std::sync::Mutex::new(None),
+        }
     }
 }
 
