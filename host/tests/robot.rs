@@ -77,6 +77,23 @@ fn wheels(d: &Path) -> Vec<i64> {
         .collect()
 }
 
+/// The live view's address, from the run's stderr (which is then drained on a thread, so the
+/// run never blocks on it).
+fn live_view(run: &mut Child) -> String {
+    let mut err = std::io::BufReader::new(run.stderr.take().unwrap());
+    let mut line = String::new();
+    let addr = loop {
+        line.clear();
+        let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
+        assert!(n > 0, "no live view address");
+        if let Some(rest) = line.split("live view on ws://").nth(1) {
+            break rest.split_whitespace().next().unwrap().to_string();
+        }
+    };
+    std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
+    addr
+}
+
 /// Connects to the live view at `addr` with the `foxglove.sdk.v1` subprotocol and returns
 /// the topics it advertises within 10 s.
 fn advertised(addr: &str) -> Vec<String> {
@@ -122,18 +139,7 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
 
     // The live view: its address is on stderr; a client with Foxglove's subprotocol is told
     // the channels.
-    let mut err = std::io::BufReader::new(ra.stderr.take().unwrap());
-    let mut line = String::new();
-    let addr = loop {
-        line.clear();
-        let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
-        assert!(n > 0, "no live view address");
-        if let Some(rest) = line.split("live view on ws://").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_string();
-        }
-    };
-    // Keep draining stderr so the run never blocks on it.
-    std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
+    let addr = live_view(&mut ra);
     let topics = advertised(&addr);
     for t in [
         "/scan",
@@ -507,17 +513,7 @@ fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut err = std::io::BufReader::new(run.stderr.take().unwrap());
-    let mut line = String::new();
-    let addr = loop {
-        line.clear();
-        let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
-        assert!(n > 0, "no live view address");
-        if let Some(rest) = line.split("live view on ws://").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_string();
-        }
-    };
-    std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
+    let addr = live_view(&mut run);
     let mut fox = Fox::connect(&addr);
     let caps = fox.server_info["capabilities"].to_string();
     assert!(
