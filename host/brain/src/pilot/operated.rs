@@ -363,7 +363,7 @@ impl OperatedPilot {
     }
 
     /// The operator's view now.
-    pub fn state(&self) -> OperatorState {
+    pub fn operator_view(&self) -> OperatorState {
         OperatorState {
             task: if self.stopped {
                 "stopped"
@@ -481,7 +481,7 @@ impl Pilot for OperatedPilot {
     }
 
     fn operator_state(&self) -> Option<OperatorState> {
-        Some(self.state())
+        Some(self.operator_view())
     }
 }
 

@@ -47,11 +47,11 @@ fn a_twist_drives_until_the_deadman_then_the_wheels_rest() {
     let mut p = operated(Task::Idle);
     p.give(twist(0.2, -0.5), 0);
     assert_eq!(step(&mut p, 0, None), Command::drive((0.2, -0.5)));
-    assert_eq!(p.state().task, "teleop");
+    assert_eq!(p.operator_view().task, "teleop");
     // Still within 0.5 s of the twist: driving; past it: at rest, and the teleop over.
     assert_eq!(step(&mut p, DEADMAN_US, None), Command::drive((0.2, -0.5)));
     assert_eq!(step(&mut p, DEADMAN_US + STEP_US, None), Command::Stop);
-    assert_eq!(p.state().task, "idle");
+    assert_eq!(p.operator_view().task, "idle");
     assert_eq!(p.counts().twists, 1);
 }
 
@@ -67,7 +67,7 @@ fn twists_beyond_the_limits_are_clamped_and_not_finite_ones_refused_all_counted(
     assert_eq!(step(&mut p, STEP_US, None), Command::drive((0.5, -3.0)));
     let c = p.counts();
     assert_eq!((c.twists, c.clamped, c.refused), (1, 1, 2), "{c:?}");
-    assert!(p.state().refused.unwrap().contains("not finite"));
+    assert!(p.operator_view().refused.unwrap().contains("not finite"));
 }
 
 #[test]
@@ -88,20 +88,24 @@ fn a_stop_beats_a_twist_given_with_it_and_holds_until_a_resume() {
     p.give(OperatorCommand::Stop, 0);
     p.give(twist(0.3, 0.0), 0);
     assert_eq!(step(&mut p, 0, None), Command::Stop);
-    assert!(p.state().stopped);
-    assert_eq!(p.state().task, "stopped");
+    assert!(p.operator_view().stopped);
+    assert_eq!(p.operator_view().task, "stopped");
     // While held: twists, goals and tasks are refused, and the wheels stay at rest.
     for t in [1, 2, 3] {
         p.give(twist(0.3, 0.0), t * STEP_US);
         p.give(OperatorCommand::Task(TaskChoice::Explore), t * STEP_US);
         assert_eq!(step(&mut p, t * STEP_US, None), Command::Stop);
     }
-    assert!(p.state().refused.unwrap().contains("emergency stop"));
+    assert!(p
+        .operator_view()
+        .refused
+        .unwrap()
+        .contains("emergency stop"));
     // A resume ends the hold, and leaves the robot idle until it is told more.
     p.give(OperatorCommand::Resume, 5 * STEP_US);
     assert_eq!(step(&mut p, 5 * STEP_US, None), Command::Stop);
-    assert!(!p.state().stopped);
-    assert_eq!(p.state().task, "idle");
+    assert!(!p.operator_view().stopped);
+    assert_eq!(p.operator_view().task, "idle");
     p.give(twist(0.1, 0.0), 6 * STEP_US);
     assert_eq!(step(&mut p, 6 * STEP_US, None), Command::drive((0.1, 0.0)));
 }
@@ -118,7 +122,7 @@ fn a_goal_off_the_map_in_a_wall_or_beyond_a_wall_is_refused_and_nothing_moves() 
     ] {
         p.give(OperatorCommand::Goal(goal), 0);
         assert_eq!(step(&mut p, 0, Some(&map)), Command::Stop);
-        let s = p.state();
+        let s = p.operator_view();
         assert!(s.refused.as_ref().unwrap().contains(why), "{s:?}");
         assert_eq!(s.task, "idle");
     }
@@ -127,7 +131,7 @@ fn a_goal_off_the_map_in_a_wall_or_beyond_a_wall_is_refused_and_nothing_moves() 
     p.give(OperatorCommand::Goal(Pose::new(1.5, 3.0, 0.0)), 0);
     step(&mut p, 0, Some(&map));
     assert_eq!(p.task(), Task::Goto(Pose::new(1.5, 3.0, 0.0)));
-    assert_eq!((p.state().task, p.counts().goals), ("goto", 1));
+    assert_eq!((p.operator_view().task, p.counts().goals), ("goto", 1));
 }
 
 #[test]
@@ -135,7 +139,7 @@ fn a_task_switch_builds_the_task_and_a_block_task_needs_its_drop_zone() {
     let mut p = operated(Task::Idle);
     p.give(OperatorCommand::Task(TaskChoice::Pickup), 0);
     step(&mut p, 0, None);
-    assert!(p.state().refused.unwrap().contains("no drop zone"));
+    assert!(p.operator_view().refused.unwrap().contains("no drop zone"));
     assert_eq!(p.task(), Task::Idle);
     let zone = Zone {
         x: -0.5,
@@ -149,7 +153,7 @@ fn a_task_switch_builds_the_task_and_a_block_task_needs_its_drop_zone() {
     p.give(OperatorCommand::Task(TaskChoice::Home), 0);
     step(&mut p, 0, Some(&room()));
     assert_eq!(p.task(), Task::Goto(Pose::new(1.0, 1.0, 0.0)));
-    assert_eq!(p.state().task, "home");
+    assert_eq!(p.operator_view().task, "home");
     assert_eq!(
         TaskChoice::parse("patrol").unwrap_err(),
         "unknown task `patrol` (expected one of idle, explore, home, drive-square, pickup, treasure)"
