@@ -499,21 +499,23 @@ fn twist(v: f64, w: f64) -> serde_json::Value {
 #[test]
 fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
     let d = dir("operator");
-    let mut sim = serve(&d, &[]);
+    let mut sim = common::Reaped(serve(&d, &[]));
     let cfg = d.join("botlab.toml");
     std::fs::write(
         &cfg,
         "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"idle\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"127.0.0.1:0\"\n",
     )
     .unwrap();
-    let mut run = botlab()
-        .args(["run", "--quiet", "--max-seconds", "120", "--config"])
-        .arg(&cfg)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let addr = live_view(&mut run);
+    let mut run = common::Reaped(
+        botlab()
+            .args(["run", "--quiet", "--max-seconds", "120", "--config"])
+            .arg(&cfg)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let addr = live_view(&mut run.0);
     let mut fox = Fox::connect(&addr);
     let caps = fox.server_info["capabilities"].to_string();
     assert!(
@@ -629,8 +631,8 @@ fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
         "{resumed}"
     );
 
-    kill(&run, "TERM");
-    let (_, _) = wait(&mut run, Duration::from_secs(5));
+    kill(&run.0, "TERM");
+    let (_, _) = wait(&mut run.0, Duration::from_secs(5));
     let s = summary(&d);
     let op = &s["operator"];
     assert!(
@@ -638,7 +640,7 @@ fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
         "{s}"
     );
     assert_eq!(s["stop_acknowledged"], true, "{s}");
-    kill(&sim, "TERM");
-    wait(&mut sim, Duration::from_secs(10));
+    kill(&sim.0, "TERM");
+    wait(&mut sim.0, Duration::from_secs(10));
     let _ = std::fs::remove_dir_all(&d);
 }

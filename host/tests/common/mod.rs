@@ -44,6 +44,19 @@ pub fn wait(c: &mut Child, limit: Duration) -> (ExitStatus, Duration) {
     }
 }
 
+/// A child process killed (and waited for) when this is dropped, so that a failing test
+/// leaves no simulator or run behind.
+pub struct Reaped(pub Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 /// `botlab sim serve --world WORLD` with its motor controller at `d/tty` and, with `lidar`,
 /// its RPLidar at `d/lidar`, and `extra` arguments; returns once the devices are there.
 pub fn serve(d: &Path, world: &str, lidar: bool, extra: &[&str]) -> Child {
