@@ -11,6 +11,8 @@ pub mod lidar;
 pub mod link;
 pub mod logs;
 pub mod reconnect;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod runtime;
 pub mod servo;
 pub mod signals;

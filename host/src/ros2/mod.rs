@@ -1,0 +1,519 @@
+//! The robot on the ROS 2 graph, over DDS (the pure-Rust `ros2-client` and `rustdds`; no
+//! ROS install): a node `botlab` in `[ros2] namespace` on `domain_id`, on a thread of its
+//! own. REP-105 frames (`map -> odom -> base_link -> laser`) and REP-2003 QoS:
+//!
+//! | topic | type | QoS | |
+//! |---|---|---|---|
+//! | `scan` | `sensor_msgs/LaserScan` | sensor data (best effort, keep last 5) | each revolution, in `laser`, beams as the lidar gave them |
+//! | `odom` | `nav_msgs/Odometry` | reliable, keep last 10 | `odom -> base_link` |
+//! | `tf` | `tf2_msgs/TFMessage` | reliable, keep last 100 | `map -> odom`, `odom -> base_link` |
+//! | `tf_static` | `tf2_msgs/TFMessage` | reliable, transient local | `base_link -> laser` |
+//! | `map` | `nav_msgs/OccupancyGrid` | reliable, transient local | when it changes, at most 1 Hz |
+//! | `plan` | `nav_msgs/Path` | reliable | the path being followed |
+//! | `battery_state` | `sensor_msgs/BatteryState` | sensor data | the motor controller's reading |
+//! | `botlab/status` | `std_msgs/String` (JSON) | reliable | 2 Hz |
+//! | `cmd_vel` (in) | `geometry_msgs/Twist` and `TwistStamped` | reliable | teleop, nav2 |
+//! | `goal_pose` (in) | `geometry_msgs/PoseStamped` | reliable | RViz2's "2D Goal Pose" |
+//!
+//! The loop's side never waits for DDS: what it publishes goes through a bounded queue (a
+//! full queue drops, and counts), and what comes in goes to the operator's channel. A bridge
+//! that cannot start is said, and the robot runs on without it.
+
+pub mod msgs;
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+};
+
+use crate::pilot::OperatorCommand;
+use crate::runtime::operator::{OperatorHandle, RobotStatus};
+use crate::slam::{LaserScan, Pose, Stamped};
+use msgs::*;
+
+/// `[ros2]`: whether, where.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ros2Config {
+    /// The DDS domain, 0 to 232.
+    pub domain_id: u16,
+    /// The node's namespace (`/` or `/robot1`, ...).
+    pub namespace: String,
+}
+
+/// Why a namespace is not a ROS 2 namespace, if it is not.
+pub fn check_namespace(ns: &str) -> Result<(), String> {
+    if ns == "/" {
+        return Ok(());
+    }
+    if !ns.starts_with('/') || ns.ends_with('/') {
+        return Err(format!(
+            "`{ns}`: a namespace starts with / and does not end with one"
+        ));
+    }
+    for part in ns[1..].split('/') {
+        let ok = part
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !ok {
+            return Err(format!(
+                "`{ns}`: each part is a letter or _ then letters, digits or _ (`{part}` is not)"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// What the loop hands the bridge to publish.
+#[derive(Debug, Clone)]
+pub enum Outgoing {
+    /// A revolution.
+    Scan(LaserScan),
+    /// The odometry now and the SLAM pose (for `map -> odom`), if any.
+    Odometry(Stamped, Option<Pose>),
+    /// The SLAM map (sent at most once a second).
+    Map(Box<crate::map::OccupancyGrid>, i64),
+    /// The path being followed.
+    Plan(Vec<(f64, f64)>, i64),
+    /// The battery, V.
+    Battery(f64, i64),
+}
+
+/// What the bridge counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Ros2Counts {
+    /// Messages published.
+    pub published: u64,
+    /// Messages the queue was too full to take (the bridge behind).
+    pub dropped: u64,
+    /// Commands taken from the graph.
+    pub received: u64,
+    /// Messages from the graph refused (not finite, another frame, another type).
+    pub refused: u64,
+}
+
+#[derive(Default)]
+struct Counters {
+    published: AtomicU64,
+    dropped: AtomicU64,
+    received: AtomicU64,
+    refused: AtomicU64,
+}
+
+/// The node, on its thread; dropping it leaves the graph.
+pub struct Ros2Bridge {
+    tx: SyncSender<Outgoing>,
+    stop: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// The outgoing queue's length (about 3 s of odometry at 100 Hz).
+const QUEUE: usize = 512;
+
+impl Ros2Bridge {
+    /// Joins the graph as `config` says, with the lidar at `laser` in `base_link`; commands
+    /// from the graph go to `operator`.
+    pub fn start(
+        config: &Ros2Config,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+    ) -> Result<Self, String> {
+        check_namespace(&config.namespace)?;
+        if config.domain_id > 232 {
+            return Err(format!("domain_id {} is outside 0..=232", config.domain_id));
+        }
+        let ctx = Context::with_options(ContextOptions::new().domain_id(config.domain_id))
+            .map_err(|e| format!("ROS 2 (DDS domain {}): {e:?}", config.domain_id))?;
+        let node = ctx
+            .new_node(
+                NodeName::new(&config.namespace, "botlab").map_err(|e| format!("{e:?}"))?,
+                NodeOptions::new().enable_rosout(false),
+            )
+            .map_err(|e| format!("the ROS 2 node: {e:?}"))?;
+        let (tx, rx) = sync_channel(QUEUE);
+        let stop = Arc::new(AtomicBool::new(false));
+        let counters = Arc::new(Counters::default());
+        let mut node_side = NodeSide::new(ctx, node, laser, operator, counters.clone())?;
+        let s = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("ros2".into())
+            .spawn(move || node_side.run(&rx, &s))
+            .map_err(|e| format!("the ROS 2 thread: {e}"))?;
+        Ok(Self {
+            tx,
+            stop,
+            counters,
+            thread: Some(thread),
+        })
+    }
+
+    /// Hands `m` to the node; never waits (a full queue drops it, and counts).
+    pub fn send(&self, m: Outgoing) {
+        match self.tx.try_send(m) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// The counts so far.
+    pub fn counts(&self) -> Ros2Counts {
+        let c = &self.counters;
+        Ros2Counts {
+            published: c.published.load(Ordering::Relaxed),
+            dropped: c.dropped.load(Ordering::Relaxed),
+            received: c.received.load(Ordering::Relaxed),
+            refused: c.refused.load(Ordering::Relaxed),
+        }
+    }
+}
+
+impl Drop for Ros2Bridge {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn qos_sensor() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 5 })
+}
+
+fn qos_reliable(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(20)),
+        })
+        .history(History::KeepLast { depth })
+}
+
+fn qos_latched() -> QosProfile {
+    qos_reliable(1).durability(Durability::TransientLocal)
+}
+
+type Pub<M> = ros2_client::Publisher<M>;
+type Sub<M> = ros2_client::Subscription<M>;
+
+/// The node's side: its publishers and subscriptions.
+struct NodeSide {
+    ctx: Context,
+    _node: Node,
+    scan: Pub<msgs::LaserScan>,
+    odom: Pub<Odometry>,
+    tf: Pub<TfMessage>,
+    tf_static: Pub<TfMessage>,
+    map: Pub<msgs::OccupancyGrid>,
+    plan: Pub<Path>,
+    battery: Pub<BatteryState>,
+    status: Pub<RosString>,
+    cmd_vel: Sub<Twist>,
+    cmd_vel_stamped: Sub<TwistStamped>,
+    goal: Sub<PoseStamped>,
+    laser: Pose,
+    operator: Option<OperatorHandle>,
+    counters: Arc<Counters>,
+    last_odom: Option<Stamped>,
+    last_scan_us: Option<i64>,
+    status_t_us: u64,
+    /// Writers' types by GUID, from discovery (DDS matches readers and writers by topic
+    /// name; `cmd_vel` has two types, so each sample is taken by its writer's type).
+    writer_types: std::collections::HashMap<rustdds::GUID, String>,
+    types_read: Instant,
+}
+
+fn publisher<M: serde::Serialize>(
+    node: &mut Node,
+    name: &str,
+    ty: (&str, &str),
+    qos: &QosProfile,
+) -> Result<Pub<M>, String> {
+    let topic = node
+        .create_topic(
+            &Name::new("", name).map_err(|e| format!("{name}: {e:?}"))?,
+            MessageTypeName::new(ty.0, ty.1),
+            qos,
+        )
+        .map_err(|e| format!("the topic {name}: {e:?}"))?;
+    node.create_publisher::<M>(&topic, Some(qos.clone()))
+        .map_err(|e| format!("publishing {name}: {e:?}"))
+}
+
+fn subscription<M: 'static>(
+    node: &mut Node,
+    name: &str,
+    ty: (&str, &str),
+    qos: &QosProfile,
+) -> Result<Sub<M>, String> {
+    let topic = node
+        .create_topic(
+            &Name::new("", name).map_err(|e| format!("{name}: {e:?}"))?,
+            MessageTypeName::new(ty.0, ty.1),
+            qos,
+        )
+        .map_err(|e| format!("the topic {name}: {e:?}"))?;
+    node.create_subscription::<M>(&topic, Some(qos.clone()))
+        .map_err(|e| format!("subscribing to {name}: {e:?}"))
+}
+
+impl NodeSide {
+    fn new(
+        ctx: Context,
+        mut node: Node,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+        counters: Arc<Counters>,
+    ) -> Result<Self, String> {
+        let n = &mut node;
+        let r10 = qos_reliable(10);
+        Ok(Self {
+            scan: publisher(n, "scan", ros_type::<msgs::LaserScan>(), &qos_sensor())?,
+            odom: publisher(n, "odom", ros_type::<Odometry>(), &r10)?,
+            tf: publisher(n, "tf", ros_type::<TfMessage>(), &qos_reliable(100))?,
+            tf_static: publisher(n, "tf_static", ros_type::<TfMessage>(), &qos_latched())?,
+            map: publisher(n, "map", ros_type::<msgs::OccupancyGrid>(), &qos_latched())?,
+            plan: publisher(n, "plan", ros_type::<Path>(), &r10)?,
+            battery: publisher(
+                n,
+                "battery_state",
+                ros_type::<BatteryState>(),
+                &qos_sensor(),
+            )?,
+            status: publisher(n, "botlab/status", ros_type::<RosString>(), &r10)?,
+            cmd_vel: subscription(n, "cmd_vel", ros_type::<Twist>(), &r10)?,
+            cmd_vel_stamped: subscription(n, "cmd_vel", ros_type::<TwistStamped>(), &r10)?,
+            goal: subscription(n, "goal_pose", ros_type::<PoseStamped>(), &r10)?,
+            ctx,
+            _node: node,
+            laser,
+            operator,
+            counters,
+            last_odom: None,
+            last_scan_us: None,
+            status_t_us: 0,
+            writer_types: Default::default(),
+            types_read: Instant::now() - Duration::from_secs(10),
+        })
+    }
+
+    fn published<T, E>(&self, r: Result<T, E>) {
+        if r.is_ok() {
+            self.counters.published.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    fn run(&mut self, rx: &Receiver<Outgoing>, stop: &AtomicBool) {
+        // The lidar's place on the robot, once, for late joiners too.
+        let laser = TransformStamped::new(0, "base_link", "laser", &self.laser);
+        let r = self.tf_static.publish(TfMessage {
+            transforms: vec![laser],
+        });
+        self.published(r);
+        while !stop.load(Ordering::Acquire) {
+            match rx.recv_timeout(Duration::from_millis(5)) {
+                Ok(m) => self.publish(m),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+            // Whatever else waits, then what came in, then the status.
+            while let Ok(m) = rx.try_recv() {
+                self.publish(m);
+            }
+            self.take_commands();
+            self.status();
+        }
+    }
+
+    fn publish(&mut self, m: Outgoing) {
+        match m {
+            Outgoing::Scan(s) => {
+                let period = self
+                    .last_scan_us
+                    .map_or(0.0, |t| ((s.t_us - t).max(0) as f32) * 1e-6);
+                self.last_scan_us = Some(s.t_us);
+                let r = self.scan.publish(msgs::LaserScan::of(&s, period));
+                self.published(r);
+            }
+            Outgoing::Odometry(o, slam) => {
+                let r = self.odom.publish(Odometry::of(&o, self.last_odom.as_ref()));
+                self.published(r);
+                let mut transforms =
+                    vec![TransformStamped::new(o.t_us, "odom", "base_link", &o.pose)];
+                if let Some(p) = slam {
+                    // map -> odom: the SLAM pose with the odometry taken out.
+                    let map_to_odom = p.compose(&o.pose.inverse());
+                    transforms.push(TransformStamped::new(o.t_us, "map", "odom", &map_to_odom));
+                }
+                let r = self.tf.publish(TfMessage { transforms });
+                self.published(r);
+                self.last_odom = Some(o);
+            }
+            Outgoing::Map(g, t) => {
+                let r = self.map.publish(msgs::OccupancyGrid::of(&g, t));
+                self.published(r);
+            }
+            Outgoing::Plan(p, t) => {
+                let r = self.plan.publish(Path::of(&p, t));
+                self.published(r);
+            }
+            Outgoing::Battery(v, t) => {
+                let r = self.battery.publish(BatteryState::of(v, t));
+                self.published(r);
+            }
+        }
+    }
+
+    /// The type of the writer with `gid`, from discovery (looked up again, at most every
+    /// 200 ms, when a writer is not known yet).
+    fn writer_type(&mut self, gid: ros2_client::Gid) -> Option<&str> {
+        let guid = rustdds::GUID::from(gid);
+        if !self.writer_types.contains_key(&guid)
+            && self.types_read.elapsed() > Duration::from_millis(200)
+        {
+            self.types_read = Instant::now();
+            for w in self.ctx.domain_participant().discovered_writers() {
+                self.writer_types.insert(
+                    w.writer_proxy.remote_writer_guid,
+                    w.publication_topic_data.type_name.clone(),
+                );
+            }
+        }
+        self.writer_types.get(&guid).map(String::as_str)
+    }
+
+    fn command(&self, c: Result<OperatorCommand, String>) {
+        let Some(op) = &self.operator else { return };
+        match c {
+            Ok(c) => {
+                self.counters.received.fetch_add(1, Ordering::Relaxed);
+                op.send(c);
+            }
+            Err(why) => {
+                self.counters.refused.fetch_add(1, Ordering::Relaxed);
+                op.refuse(why);
+            }
+        }
+    }
+
+    fn take_commands(&mut self) {
+        // At most a few hundred a turn: a flood cannot keep the node from publishing.
+        for _ in 0..256 {
+            let Ok(Some((t, info))) = self.cmd_vel.take() else {
+                break;
+            };
+            if self
+                .writer_type(info.publisher_gid())
+                .is_some_and(|ty| ty.ends_with("::TwistStamped_"))
+            {
+                continue;
+            }
+            self.command(twist(&t, "/cmd_vel"));
+        }
+        for _ in 0..256 {
+            let Ok(Some((t, info))) = self.cmd_vel_stamped.take() else {
+                break;
+            };
+            if self
+                .writer_type(info.publisher_gid())
+                .is_none_or(|ty| !ty.ends_with("::TwistStamped_"))
+            {
+                continue;
+            }
+            self.command(twist(&t.twist, "/cmd_vel (TwistStamped)"));
+        }
+        for _ in 0..256 {
+            let Ok(Some((g, _))) = self.goal.take() else {
+                break;
+            };
+            self.command(goal(&g));
+        }
+    }
+
+    fn status(&mut self) {
+        let Some(s) = self.operator.as_ref().and_then(OperatorHandle::status) else {
+            return;
+        };
+        if s.t_us == self.status_t_us {
+            return;
+        }
+        self.status_t_us = s.t_us;
+        let r = self.status.publish(RosString {
+            data: status_json(&s),
+        });
+        self.published(r);
+    }
+}
+
+fn status_json(s: &RobotStatus) -> String {
+    serde_json::to_string(s).unwrap_or_default()
+}
+
+/// A twist from the graph as a command: finite, or refused.
+pub fn twist(t: &Twist, topic: &str) -> Result<OperatorCommand, String> {
+    let (v, w) = (t.linear.x, t.angular.z);
+    if !(v.is_finite() && w.is_finite()) {
+        return Err(format!("{topic}: twist ({v}, {w}) not finite"));
+    }
+    Ok(OperatorCommand::Twist {
+        v_m_s: v,
+        omega_rad_s: w,
+    })
+}
+
+/// A goal from the graph: in `map` (or no frame said), finite, a rotation.
+pub fn goal(g: &PoseStamped) -> Result<OperatorCommand, String> {
+    let f = &g.header.frame_id;
+    if !f.is_empty() && f != "map" {
+        return Err(format!(
+            "/goal_pose: a goal in frame `{}` (goals are in `map`)",
+            crate::map::limits::cut(f)
+        ));
+    }
+    g.pose
+        .to_pose()
+        .map(OperatorCommand::Goal)
+        .map_err(|e| format!("/goal_pose: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn namespaces_and_bad_commands_from_the_graph_are_refused_with_why() {
+        for ok in ["/", "/robot1", "/lab/bot_2"] {
+            check_namespace(ok).unwrap();
+        }
+        for bad in ["robot", "/robot/", "/1robot", "/ro-bot", "//x"] {
+            assert!(check_namespace(bad).is_err(), "{bad}");
+        }
+        let mut t = Twist::default();
+        t.linear.x = f64::NAN;
+        assert!(twist(&t, "/cmd_vel").unwrap_err().contains("not finite"));
+        let g = PoseStamped {
+            header: Header::new(0, "odom"),
+            pose: RosPose::of(&Pose::new(1.0, 2.0, 0.5)),
+        };
+        assert!(goal(&g).unwrap_err().contains("frame `odom`"));
+        let g = PoseStamped {
+            header: Header::new(0, "map"),
+            ..g
+        };
+        let OperatorCommand::Goal(p) = goal(&g).unwrap() else {
+            panic!()
+        };
+        assert!((p.x, p.y) == (1.0, 2.0) && (p.theta - 0.5).abs() < 1e-12);
+    }
+}
