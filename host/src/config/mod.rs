@@ -24,6 +24,34 @@ use crate::lidar::{Model, ScanMode};
 use crate::map::limits::{cut, toml_line_of};
 use crate::runtime::session::{PilotSetup, Task};
 
+/// Why `ns` is not a ROS 2 namespace (`/`, or `/a/b` of letters, digits and `_`), if not.
+pub fn check_namespace(ns: &str) -> Result<(), String> {
+    if ns == "/" {
+        return Ok(());
+    }
+    if !ns.starts_with('/') || ns.ends_with('/') {
+        return Err(format!(
+            "`{}`: a namespace starts with / and does not end with one",
+            cut(ns)
+        ));
+    }
+    for part in ns[1..].split('/') {
+        let ok = part
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !ok {
+            return Err(format!(
+                "`{}`: each part is a letter or _ then letters, digits or _ (`{}` is not)",
+                cut(ns),
+                cut(part)
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Why a configuration could not be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{file}:{line}: {what}")]
@@ -45,7 +73,7 @@ mod tests;
 pub use choices::{Servo, SlamMode, TaskName};
 pub use sections::{
     ArmSection, CameraSection, LidarSection, LogSection, McuSection, OperatorSection, RobotSection,
-    SlamSection, TaskSection, VizSection,
+    Ros2Section, SlamSection, TaskSection, VizSection,
 };
 
 /// The whole file.
@@ -78,6 +106,9 @@ pub struct RunConfig {
     /// The operator's channel.
     #[serde(default)]
     pub operator: OperatorSection,
+    /// The ROS 2 graph.
+    #[serde(default)]
+    pub ros2: Ros2Section,
 }
 
 impl RunConfig {
@@ -305,6 +336,15 @@ impl RunConfig {
                 "viz.bind",
                 format!("`{}` is not an address:port", c.viz.bind),
             ));
+        }
+        if c.ros2.domain_id > 232 {
+            return Err(err(
+                "ros2.domain_id",
+                format!("{} is outside 0..=232", c.ros2.domain_id),
+            ));
+        }
+        if let Err(e) = check_namespace(&c.ros2.namespace) {
+            return Err(err("ros2.namespace", e));
         }
         let rel = |p: &mut PathBuf| {
             if p.is_relative() && !p.starts_with("/dev") {

@@ -310,3 +310,25 @@ impl Default for OperatorSection {
         Self { enabled: true }
     }
 }
+
+/// The robot on the ROS 2 graph (DDS; the `ros2` feature).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2Section {
+    /// Join the graph (off unless asked: robots of one class share a network).
+    pub enabled: bool,
+    /// The DDS domain, 0 to 232 (`ROS_DOMAIN_ID`).
+    pub domain_id: u16,
+    /// The node's namespace: `/`, or `/robot1` to tell robots apart.
+    pub namespace: String,
+}
+
+impl Default for Ros2Section {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            domain_id: 0,
+            namespace: "/".into(),
+        }
+    }
+}

@@ -10,7 +10,7 @@
 //! | `tf_static` | `tf2_msgs/TFMessage` | reliable, transient local | `base_link -> laser` |
 //! | `map` | `nav_msgs/OccupancyGrid` | reliable, transient local | when it changes, at most 1 Hz |
 //! | `plan` | `nav_msgs/Path` | reliable | the path being followed |
-//! | `battery_state` | `sensor_msgs/BatteryState` | sensor data | the motor controller's reading |
+//! | `battery_state` | `sensor_msgs/BatteryState` | sensor data | the motor controller's reading, 2 Hz |
 //! | `botlab/status` | `std_msgs/String` (JSON) | reliable | 2 Hz |
 //! | `cmd_vel` (in) | `geometry_msgs/Twist` and `TwistStamped` | reliable | teleop, nav2 |
 //! | `goal_pose` (in) | `geometry_msgs/PoseStamped` | reliable | RViz2's "2D Goal Pose" |
@@ -45,44 +45,19 @@ pub struct Ros2Config {
     pub namespace: String,
 }
 
-/// Why a namespace is not a ROS 2 namespace, if it is not.
-pub fn check_namespace(ns: &str) -> Result<(), String> {
-    if ns == "/" {
-        return Ok(());
-    }
-    if !ns.starts_with('/') || ns.ends_with('/') {
-        return Err(format!(
-            "`{ns}`: a namespace starts with / and does not end with one"
-        ));
-    }
-    for part in ns[1..].split('/') {
-        let ok = part
-            .chars()
-            .next()
-            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
-            && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
-        if !ok {
-            return Err(format!(
-                "`{ns}`: each part is a letter or _ then letters, digits or _ (`{part}` is not)"
-            ));
-        }
-    }
-    Ok(())
-}
+pub use crate::config::check_namespace;
 
 /// What the loop hands the bridge to publish.
 #[derive(Debug, Clone)]
 pub enum Outgoing {
     /// A revolution.
     Scan(LaserScan),
-    /// The odometry now and the SLAM pose (for `map -> odom`), if any.
+    /// The odometry now, and `map -> odom` (SLAM's correction of it) once there is one.
     Odometry(Stamped, Option<Pose>),
     /// The SLAM map (sent at most once a second).
     Map(Box<crate::map::OccupancyGrid>, i64),
     /// The path being followed.
     Plan(Vec<(f64, f64)>, i64),
-    /// The battery, V.
-    Battery(f64, i64),
 }
 
 /// What the bridge counted.
@@ -234,6 +209,15 @@ struct NodeSide {
     types_read: Instant,
 }
 
+/// `name` in the node's namespace `ns`, as an absolute name (ros2-client resolves a
+/// relative name in the namespace `/` to `rt//name`, which no other DDS reader matches).
+fn topic_name(ns: &str, name: &str) -> Result<Name, String> {
+    let full = format!("{}/{name}", ns.trim_end_matches('/'));
+    let (prefix, base) = full.rsplit_once('/').unwrap_or(("", &full));
+    Name::new(if prefix.is_empty() { "/" } else { prefix }, base)
+        .map_err(|e| format!("the topic {full}: {e:?}"))
+}
+
 fn publisher<M: serde::Serialize>(
     node: &mut Node,
     name: &str,
@@ -242,7 +226,7 @@ fn publisher<M: serde::Serialize>(
 ) -> Result<Pub<M>, String> {
     let topic = node
         .create_topic(
-            &Name::new("", name).map_err(|e| format!("{name}: {e:?}"))?,
+            &topic_name(node.namespace(), name)?,
             MessageTypeName::new(ty.0, ty.1),
             qos,
         )
@@ -259,7 +243,7 @@ fn subscription<M: 'static>(
 ) -> Result<Sub<M>, String> {
     let topic = node
         .create_topic(
-            &Name::new("", name).map_err(|e| format!("{name}: {e:?}"))?,
+            &topic_name(node.namespace(), name)?,
             MessageTypeName::new(ty.0, ty.1),
             qos,
         )
@@ -351,10 +335,8 @@ impl NodeSide {
                 self.published(r);
                 let mut transforms =
                     vec![TransformStamped::new(o.t_us, "odom", "base_link", &o.pose)];
-                if let Some(p) = slam {
-                    // map -> odom: the SLAM pose with the odometry taken out.
-                    let map_to_odom = p.compose(&o.pose.inverse());
-                    transforms.push(TransformStamped::new(o.t_us, "map", "odom", &map_to_odom));
+                if let Some(c) = slam {
+                    transforms.push(TransformStamped::new(o.t_us, "map", "odom", &c));
                 }
                 let r = self.tf.publish(TfMessage { transforms });
                 self.published(r);
@@ -366,10 +348,6 @@ impl NodeSide {
             }
             Outgoing::Plan(p, t) => {
                 let r = self.plan.publish(Path::of(&p, t));
-                self.published(r);
-            }
-            Outgoing::Battery(v, t) => {
-                let r = self.battery.publish(BatteryState::of(v, t));
                 self.published(r);
             }
         }
@@ -389,6 +367,13 @@ impl NodeSide {
                     w.publication_topic_data.type_name.clone(),
                 );
             }
+        }
+        if std::env::var_os("BOTLAB_DEBUG_ROS2").is_some() {
+            eprintln!(
+                "writer {guid:?}: {:?} of {:?}",
+                self.writer_types.get(&guid),
+                self.writer_types
+            );
         }
         self.writer_types.get(&guid).map(String::as_str)
     }
@@ -453,6 +438,10 @@ impl NodeSide {
             data: status_json(&s),
         });
         self.published(r);
+        if let Some(v) = s.battery_v {
+            let r = self.battery.publish(BatteryState::of(v, s.t_us as i64));
+            self.published(r);
+        }
     }
 }
 
@@ -492,6 +481,15 @@ mod tests {
     use super::*;
 
     #[test]
+    fn topics_resolve_in_the_namespace_to_the_dds_names_ros_2_uses() {
+        let node = NodeName::new("/", "botlab").unwrap();
+        let dds = |ns: &str, t: &str| topic_name(ns, t).unwrap().to_dds_name("rt", &node, "");
+        assert_eq!(dds("/", "scan"), "rt/scan");
+        assert_eq!(dds("/", "botlab/status"), "rt/botlab/status");
+        assert_eq!(dds("/robot1", "cmd_vel"), "rt/robot1/cmd_vel");
+    }
+
+    #[test]
     fn namespaces_and_bad_commands_from_the_graph_are_refused_with_why() {
         for ok in ["/", "/robot1", "/lab/bot_2"] {
             check_namespace(ok).unwrap();
@@ -515,5 +513,62 @@ mod tests {
             panic!()
         };
         assert!((p.x, p.y) == (1.0, 2.0) && (p.theta - 0.5).abs() < 1e-12);
+    }
+}
+
+/// What an observer of the robot loop hands the bridge: every scan and odometry sample,
+/// `map -> odom` from each SLAM pose, the map and the path once a second.
+pub struct Ros2Feed {
+    /// The bridge.
+    pub bridge: Ros2Bridge,
+    last_odom: Option<Stamped>,
+    map_to_odom: Option<Pose>,
+    next_map_us: u64,
+}
+
+impl Ros2Feed {
+    /// Feeds `bridge`.
+    pub fn new(bridge: Ros2Bridge) -> Self {
+        Self {
+            bridge,
+            last_odom: None,
+            map_to_odom: None,
+            next_map_us: 0,
+        }
+    }
+
+    /// An input as the loop gave it to SLAM, and SLAM after it.
+    pub fn input(&mut self, input: &crate::slam::Input, slam: Option<&crate::slam::Slam>) {
+        match input {
+            crate::slam::Input::Odometry(o) => {
+                self.last_odom = Some(*o);
+                self.bridge.send(Outgoing::Odometry(*o, self.map_to_odom));
+            }
+            crate::slam::Input::Scan(s) => {
+                // SLAM's pose at the scan against the odometry then: the correction.
+                if let (Some(p), Some(o)) = (slam.and_then(|s| s.trajectory.last()), self.last_odom)
+                {
+                    if p.t_us == s.t_us {
+                        self.map_to_odom = Some(p.pose.compose(&o.pose.inverse()));
+                    }
+                }
+                self.bridge.send(Outgoing::Scan(s.clone()));
+            }
+            crate::slam::Input::Reference(_) => {}
+        }
+    }
+
+    /// A tick of the loop: the map (when there is one) and the path, once a second.
+    pub fn tick(&mut self, tick: &crate::runtime::Tick) {
+        if tick.now_us < self.next_map_us {
+            return;
+        }
+        self.next_map_us = tick.now_us + 1_000_000;
+        let t = tick.now_us as i64;
+        if let Some(m) = tick.slam.and_then(crate::slam::Slam::map) {
+            self.bridge.send(Outgoing::Map(Box::new(m.clone()), t));
+        }
+        self.bridge
+            .send(Outgoing::Plan(tick.pilot.path().to_vec(), t));
     }
 }

@@ -104,6 +104,9 @@ struct RunObserver {
     state: String,
     camera_frames: u64,
     devices: DeviceNotes,
+    /// The ROS 2 graph.
+    #[cfg(feature = "ros2")]
+    ros2: Option<botlab::ros2::Ros2Feed>,
     /// The operator's channel, whose status goes to the live view as it changes.
     #[cfg(feature = "viz")]
     operator: Option<botlab::runtime::operator::OperatorHandle>,
@@ -137,6 +140,10 @@ impl Observer for RunObserver {
         if let Some(v) = self.viz.as_mut() {
             v.loop_input(input, last);
         }
+        #[cfg(feature = "ros2")]
+        if let Some(r) = self.ros2.as_mut() {
+            r.input(input, slam);
+        }
     }
 
     fn camera(
@@ -160,6 +167,10 @@ impl Observer for RunObserver {
 
     fn tick(&mut self, tick: &Tick) {
         self.notifier.tick();
+        #[cfg(feature = "ros2")]
+        if let Some(r) = self.ros2.as_mut() {
+            r.tick(tick);
+        }
         if tick.now_us >= self.next_map_us {
             self.next_map_us = tick.now_us + 1_000_000;
             #[cfg(feature = "viz")]
@@ -308,7 +319,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let (mut inbox, operator) = botlab::runtime::operator::channel();
     // Without the live view (no `viz` feature) nobody holds the other end.
     let _ = &operator;
-    let operated = c.operator.enabled && !c.viz.bind.is_empty() && cfg!(feature = "viz");
+    let served = !c.viz.bind.is_empty() && cfg!(feature = "viz");
+    let on_graph = c.ros2.enabled && cfg!(feature = "ros2");
+    let operated = c.operator.enabled && (served || on_graph);
     if operated {
         let zone = c
             .task
@@ -343,6 +356,34 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         };
         (Some(v), rec)
     };
+    // The ROS 2 graph: a bridge that cannot start is said, and the robot runs on.
+    #[cfg(feature = "ros2")]
+    let ros2 = if on_graph {
+        let laser = Pose::new(c.lidar.mount[0], c.lidar.mount[1], 0.0);
+        let cfg = botlab::ros2::Ros2Config {
+            domain_id: c.ros2.domain_id,
+            namespace: c.ros2.namespace.clone(),
+        };
+        match botlab::ros2::Ros2Bridge::start(&cfg, laser, operated.then(|| operator.clone())) {
+            Ok(b) => {
+                eprintln!(
+                    "botlab: on the ROS 2 graph: domain {}, namespace {}",
+                    cfg.domain_id, cfg.namespace
+                );
+                Some(botlab::ros2::Ros2Feed::new(b))
+            }
+            Err(e) => {
+                eprintln!("botlab: warning: {e}; the robot runs without ROS 2");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    #[cfg(not(feature = "ros2"))]
+    if c.ros2.enabled {
+        eprintln!("botlab: warning: [ros2] enabled, but this build has no ros2 feature");
+    }
     let mut notifier = Notifier::from_env();
     notifier.ready(&format!("running {}", c.task.kind));
     let mut observer = RunObserver {
@@ -357,6 +398,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         state: "Starting".into(),
         camera_frames: 0,
         devices: DeviceNotes::default(),
+        #[cfg(feature = "ros2")]
+        ros2,
         #[cfg(feature = "viz")]
         operator: operated.then(|| operator.clone()),
         #[cfg(feature = "viz")]
@@ -427,6 +470,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         stop_acknowledged: stopped,
         device_changes: observer.devices.changes,
         link: mcu.link().stats(),
+        #[cfg(feature = "ros2")]
+        ros2: observer.ros2.as_ref().map(|r| r.bridge.counts()),
         lidar: lidar_stats,
         lidar_state: format!("{lidar_state:?}"),
         loop_stats: out.stats,
@@ -507,6 +552,9 @@ struct RunSummary {
     device_changes: u64,
     /// The link's counts.
     link: botlab::link::LinkStats,
+    /// The ROS 2 bridge's counts, when the robot was on the graph.
+    #[cfg(feature = "ros2")]
+    ros2: Option<botlab::ros2::Ros2Counts>,
     /// The lidar's counts.
     lidar: botlab::lidar::LidarStats,
     /// The lidar's last state.

@@ -57,6 +57,10 @@ pub struct ServeArgs {
     /// Latency added to every byte, ms of simulation time (at most 10000).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=10_000))]
     delay_ms: u64,
+    /// Write the true pose to this new file as it goes (TUM lines, every 50 ms, flushed):
+    /// what a test checks a robot's motion against.
+    #[arg(long)]
+    truth: Option<PathBuf>,
     /// Stop after this many wall seconds (default: run until SIGINT or SIGTERM; up to a day).
     #[arg(long, value_parser = num::seconds)]
     seconds: Option<f64>,
@@ -156,6 +160,16 @@ pub(super) fn serve(a: ServeArgs) -> Result<ExitCode> {
         );
     }
     let tty = std::io::stdout().is_terminal();
+    let mut truth = match &a.truth {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(p)
+                .with_context(|| format!("{} (a new file)", p.display()))?,
+        )),
+        None => None,
+    };
     let start = Instant::now();
     let term = botlab::signals::termination_flag().context("installing signal handlers")?;
     loop {
@@ -167,6 +181,17 @@ pub(super) fn serve(a: ServeArgs) -> Result<ExitCode> {
             if start.elapsed().as_secs_f64() >= s {
                 break;
             }
+        }
+        if let Some(w) = truth.as_mut() {
+            use std::io::Write;
+            let (t, p) = server.with_sim(|s| (s.time_us(), s.truth()));
+            let line = botlab::logs::tum::write(&[botlab::slam::Stamped {
+                t_us: t as i64,
+                pose: p,
+            }]);
+            w.write_all(line.as_bytes())
+                .and_then(|()| w.flush())
+                .context("writing the truth")?;
         }
         if tty {
             let (t, p, c) = server.with_sim(|s| (s.time_us(), s.truth(), s.robot.collisions));
