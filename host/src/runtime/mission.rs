@@ -47,6 +47,9 @@ pub struct MissionConfig {
     pub record: bool,
     /// Serve the live view here, paced to the wall clock (the `viz` feature).
     pub viz: Option<std::net::SocketAddr>,
+    /// Put the simulated robot on the ROS 2 graph in this DDS domain, paced to the wall
+    /// clock (the `ros2` feature).
+    pub ros2_domain: Option<u16>,
     /// The MCU's telemetry rate, Hz (the host sets it as it would on a robot whose link is
     /// slow; the odometry and SLAM take any rate from 20 to 200 Hz).
     pub telemetry_rate_hz: u16,
@@ -62,6 +65,7 @@ impl Default for MissionConfig {
             particles: 300,
             record: true,
             viz: None,
+            ros2_domain: None,
             telemetry_rate_hz: botlab_protocol::Params::default().telemetry_rate_hz,
             explore: ExploreConfig::default(),
         }
@@ -161,9 +165,14 @@ struct Scorer<'a, F> {
     world: &'a World,
     reachable: &'a [bool],
     rec: Option<Recorder>,
-    /// The live view, and the wall-clock start it is paced from.
+    /// The live view.
     #[cfg(feature = "viz")]
-    live: Option<(crate::viz::Viz, Instant)>,
+    live: Option<crate::viz::Viz>,
+    /// The ROS 2 graph.
+    #[cfg(feature = "ros2")]
+    ros2: Option<crate::ros2::Ros2Feed>,
+    /// With either: the wall-clock start the run is paced from.
+    paced_from: Option<Instant>,
     truth: Vec<Stamped>,
     loc_err: Vec<f64>,
     odometry_samples: u64,
@@ -185,8 +194,12 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
             }
         }
         #[cfg(feature = "viz")]
-        if let Some((v, _)) = self.live.as_mut() {
+        if let Some(v) = self.live.as_mut() {
             v.loop_input(input, last);
+        }
+        #[cfg(feature = "ros2")]
+        if let Some(r) = self.ros2.as_mut() {
+            r.input(input, slam);
         }
         // SLAM's pose is for the scan's last beam, where the simulator also keeps the
         // truth (the 10 Hz truth series would be up to 100 ms old here).
@@ -215,18 +228,22 @@ impl<F: FnMut(f64, &str, f64)> Observer for Scorer<'_, F> {
             }
         }
         #[cfg(feature = "viz")]
-        if let Some((v, wall0)) = self.live.as_mut() {
+        if let Some(v) = self.live.as_mut() {
             if now.is_multiple_of(1_000_000) {
                 if let Some(map) = tick.slam.and_then(Slam::map) {
                     v.loop_state(map, tick.pilot, now as i64);
                 }
             }
-            // Paced to the wall clock, so the view moves as the robot would.
-            if now.is_multiple_of(10_000) {
-                let due = *wall0 + std::time::Duration::from_micros(now);
-                if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                    std::thread::sleep(wait);
-                }
+        }
+        #[cfg(feature = "ros2")]
+        if let Some(r) = self.ros2.as_mut() {
+            r.tick(tick);
+        }
+        // Paced to the wall clock, so the view moves as the robot would.
+        if let Some(wall0) = self.paced_from.filter(|_| now.is_multiple_of(10_000)) {
+            let due = wall0 + std::time::Duration::from_micros(now);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
             }
         }
         let Some((pose, _)) = tick.control else {
@@ -295,17 +312,36 @@ pub fn run(
         reachable: &reachable,
         rec: cfg.record.then(Recorder::new),
         #[cfg(feature = "viz")]
-        live: match cfg.viz {
-            Some(addr) => {
-                let mut v = crate::viz::Viz::new();
-                match v.serve(&addr.to_string(), "botlab sim") {
-                    Ok(a) => eprintln!("botlab: live view on ws://{a} (Foxglove: Open connection)"),
-                    Err(e) => eprintln!("botlab: warning: {e}"),
-                }
-                Some((v, Instant::now()))
+        live: cfg.viz.map(|addr| {
+            let mut v = crate::viz::Viz::new();
+            match v.serve(&addr.to_string(), "botlab sim") {
+                Ok(a) => eprintln!("botlab: live view on ws://{a} (Foxglove: Open connection)"),
+                Err(e) => eprintln!("botlab: warning: {e}"),
             }
-            None => None,
-        },
+            v
+        }),
+        #[cfg(feature = "ros2")]
+        ros2: cfg.ros2_domain.and_then(|domain_id| {
+            let c = crate::ros2::Ros2Config {
+                domain_id,
+                namespace: "/".into(),
+            };
+            let lidar = SimConfig::default()
+                .lidar
+                .map_or(Pose::default(), |l| l.mount);
+            let laser = Pose::new(lidar.x, lidar.y, 0.0);
+            match crate::ros2::Ros2Bridge::start(&c, laser, None) {
+                Ok(b) => {
+                    eprintln!("botlab: on the ROS 2 graph: domain {domain_id}");
+                    Some(crate::ros2::Ros2Feed::new(b))
+                }
+                Err(e) => {
+                    eprintln!("botlab: warning: {e}; the run goes on without ROS 2");
+                    None
+                }
+            }
+        }),
+        paced_from: (cfg.viz.is_some() || cfg.ros2_domain.is_some()).then(Instant::now),
         truth: Vec::new(),
         loc_err: Vec::new(),
         odometry_samples: 0,

@@ -45,6 +45,10 @@ pub struct MissionArgs {
     /// clock.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_parser = parse_addr)]
     viz: Option<std::net::SocketAddr>,
+    /// Put the simulated robot on the ROS 2 graph in DDS domain D (default 0: RViz2 on the
+    /// same network sees it), paced to the wall clock.
+    #[arg(long, num_args = 0..=1, default_missing_value = "0", value_parser = clap::value_parser!(u16).range(0..=232))]
+    ros2: Option<u16>,
     /// Run every seed of `FIRST-LAST` (in parallel, one per core), each into `OUT/seed-N`, and
     /// print each run's score, the worst figures and how many met the task's targets.
     #[arg(long, value_parser = parse_seeds, conflicts_with = "seed")]
@@ -114,6 +118,7 @@ pub(super) fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result
         particles: a.particles as usize,
         record: !a.no_record,
         viz: a.viz,
+        ros2_domain: a.ros2,
         telemetry_rate_hz: a.telemetry_hz,
         explore: botlab::explore::ExploreConfig {
             frontier_gain: a
