@@ -7,6 +7,8 @@ pub mod astar;
 pub mod lidar;
 pub mod mcl;
 pub mod protocol;
+#[cfg(all(feature = "ros2", feature = "sim"))]
+pub mod ros2;
 #[cfg(feature = "sim")]
 pub mod sim;
 

@@ -193,6 +193,25 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// What the ROS 2 side costs the robot: the simulated robot paced to the wall clock, off
+    /// the graph and on it with a peer process subscribing to every topic and sending
+    /// `/cmd_vel` at 20 Hz: the twist's latency to the motor controller, the loopback
+    /// traffic, the CPU.
+    #[cfg(all(feature = "ros2", feature = "sim"))]
+    Ros2 {
+        /// Wall seconds of each of the two runs (5 to 600).
+        #[arg(long, default_value_t = 30.0, value_parser = |s: &str| super::num::in_range(s, 5.0, 600.0))]
+        seconds: f64,
+        /// The DDS domain (0 to 232; one nobody else uses).
+        #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u16).range(0..=232))]
+        domain: u16,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Be the peer (what the bench starts in a process of its own).
+        #[arg(long, hide = true)]
+        peer: bool,
+    },
     /// Encode + decode time and wire size of a Telemetry frame.
     Protocol {
         /// Print one JSON object instead of a table.
@@ -206,6 +225,48 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
+        #[cfg(all(feature = "ros2", feature = "sim"))]
+        BenchCmd::Ros2 {
+            seconds,
+            domain,
+            json,
+            peer,
+        } => {
+            if peer {
+                bench::ros2::peer(domain).map_err(anyhow::Error::msg)?;
+                return Ok(ExitCode::SUCCESS);
+            }
+            let world = anyhow::Context::context(botlab_sim::World::builtin("maze"), "the maze")?;
+            let r = bench::ros2::run(&world, seconds, domain, |d| {
+                let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+                std::process::Command::new(exe)
+                    .args(["bench", "ros2", "--peer", "--domain", &d.to_string()])
+                    .stdout(std::process::Stdio::piped())
+                    .spawn()
+                    .map_err(|e| format!("starting the peer: {e}"))
+            })
+            .map_err(anyhow::Error::msg)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                let l = &r.latency_ms;
+                println!(
+                    "/cmd_vel to the motor controller: median {:.1} ms, p99 {:.1} ms, max {:.1} ms ({} of {} twists found)",
+                    l.median, r.latency_p99_ms, l.max, r.twists_found, r.twists_sent
+                );
+                println!(
+                    "loopback traffic: {:.0} B/s on the graph with one subscriber to every topic ({:.0} B/s off it); {:.0} messages/s published",
+                    r.loopback_bytes_per_s, r.loopback_bytes_per_s_off, r.messages_per_s
+                );
+                println!(
+                    "CPU: {:.3} s/s off the graph, {:.3} s/s on it: the ROS 2 side costs {:.1} % of a core",
+                    r.cpu_off,
+                    r.cpu_on,
+                    (r.cpu_on - r.cpu_off) * 100.0
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         BenchCmd::Astar { dir, repeats, json } => astar(dir, usize::from(repeats), json),
         BenchCmd::Mcl { log, repeats, json } => {
             let given = log.is_some();

@@ -323,6 +323,11 @@ pub fn run<P: Pilot + 'static>(
             commands.clear();
             op.poll(&mut commands);
             for c in commands.drain(..) {
+                // A twist is driven at once, not at the next control period (teleop's
+                // latency is then the tick's, not the period's).
+                if matches!(c, crate::pilot::OperatorCommand::Twist { .. }) {
+                    next_control = now;
+                }
                 if c == crate::pilot::OperatorCommand::Stop {
                     // The wheels first, this tick; the pilot holds them from its next step.
                     match mcu.send(&HostMsg::Stop) {
