@@ -701,7 +701,7 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     let cfg = d.join("botlab.toml");
     std::fs::write(
         &cfg,
-        format!("[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"idle\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n[ros2]\nenabled = true\ndomain_id = {domain}\n"),
+        format!("[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"idle\"\n[log]\ndir = \"out\"\nprofile = \"ros2\"\n[viz]\nbind = \"\"\n[ros2]\nenabled = true\ndomain_id = {domain}\n"),
     )
     .unwrap();
     let mut run = common::Reaped(
@@ -811,5 +811,54 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     assert!(r["published"].as_u64().unwrap() > 100, "{s}");
     kill(&sim.0, "TERM");
     wait(&mut sim.0, Duration::from_secs(10));
+    // The run's recording, and one of `sim record --profile ros2`: rosbags reads each
+    // (metadata.yaml, the MCAP) and deserializes every message of every topic.
+    let simbag = d.join("simbag");
+    let rec = botlab()
+        .args([
+            "sim",
+            "record",
+            "--seconds",
+            "5",
+            "--profile",
+            "ros2",
+            "--out",
+        ])
+        .arg(&simbag)
+        .output()
+        .unwrap();
+    assert!(
+        rec.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rec.stderr)
+    );
+    for (bag, topics) in [
+        (
+            d.join("out/ros2bag"),
+            &["/scan", "/odom", "/tf", "/map", "/plan"][..],
+        ),
+        (simbag, &["/scan", "/odom", "/tf"][..]),
+    ] {
+        let out = std::process::Command::new(&py)
+            .arg(&peer)
+            .arg(format!("bag:{}", bag.display()))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        println!("{v}");
+        for t in topics {
+            assert!(v["counts"][t].as_u64().unwrap_or(0) >= 1, "{t}: {v}");
+        }
+        assert_eq!(v["cdr"], true);
+        assert_eq!(v["scan_frame"], "laser", "{v}");
+        assert!(v["scan_beams"].as_u64().unwrap() > 100, "{v}");
+        assert_eq!(v["odom_child"], "base_link", "{v}");
+        assert_eq!(v["types"]["/scan"], "sensor_msgs/msg/LaserScan");
+    }
     let _ = std::fs::remove_dir_all(&d);
 }

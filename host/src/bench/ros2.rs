@@ -158,11 +158,8 @@ fn one(
                 domain_id,
                 namespace: "/".into(),
             };
-            Some(Ros2Feed::new(Ros2Bridge::start(
-                &c,
-                Pose::default(),
-                Some(handle),
-            )?))
+            let bridge = Ros2Bridge::start(&c, Pose::default(), Some(handle))?;
+            Some(Ros2Feed::new(Some(bridge), None))
         }
         None => None,
     };
@@ -203,7 +200,8 @@ fn one(
     let published = observer
         .0
         .as_ref()
-        .map_or(0, |f| f.bridge.counts().published);
+        .and_then(|f| f.bridge.as_ref())
+        .map_or(0, |b| b.counts().published);
     Ok((
         (cpu_s() - cpu0) / wall,
         (loopback_bytes() - lo0) / wall,

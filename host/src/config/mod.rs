@@ -72,8 +72,8 @@ mod tests;
 
 pub use choices::{Servo, SlamMode, TaskName};
 pub use sections::{
-    ArmSection, CameraSection, LidarSection, LogSection, McuSection, OperatorSection, RobotSection,
-    Ros2Section, SlamSection, TaskSection, VizSection,
+    ArmSection, CameraSection, LidarSection, LogProfile, LogSection, McuSection, OperatorSection,
+    RobotSection, Ros2Section, SlamSection, TaskSection, VizSection,
 };
 
 /// The whole file.

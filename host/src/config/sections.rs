@@ -268,6 +268,20 @@ pub struct LogSection {
     pub dir: PathBuf,
     /// Write the MCAP recording.
     pub record: bool,
+    /// Its form: `foxglove` (`run.mcap`: Foxglove's schemas, what `botlab slam --log`
+    /// replays) or `ros2` (a rosbag2 folder `ros2bag/`: CDR in an MCAP with the `ros2`
+    /// profile, what `ros2 bag play` replays; the `ros2` feature).
+    pub profile: LogProfile,
+}
+
+/// `[log] profile`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LogProfile {
+    /// Foxglove's schemas (protobuf), and botlab's exact scans.
+    Foxglove,
+    /// ROS 2's messages (CDR), as `ros2 bag record` writes them.
+    Ros2,
 }
 
 impl Default for LogSection {
@@ -275,6 +289,7 @@ impl Default for LogSection {
         Self {
             dir: "botlab-run".into(),
             record: true,
+            profile: LogProfile::Foxglove,
         }
     }
 }

@@ -1,27 +1,54 @@
-//! The robot loop's side of the bridge: what an observer hands it, and when.
+//! The robot loop's side of the ROS 2 graph and of the ROS 2 recording: what an observer
+//! hands them, and when.
 
-use super::{Outgoing, Ros2Bridge};
+use super::{Converter, Outgoing, Ros2Bridge, Ros2Recording};
 use crate::slam::{Pose, Stamped};
 
-/// What an observer of the robot loop hands the bridge: every scan and odometry sample,
-/// `map -> odom` from each SLAM pose, the map and the path once a second.
+/// What an observer of the robot loop hands the bridge and the recording: every scan and
+/// odometry sample, `map -> odom` from each SLAM pose, the map and the path once a second.
 pub struct Ros2Feed {
-    /// The bridge.
-    pub bridge: Ros2Bridge,
+    /// The bridge, on the graph.
+    pub bridge: Option<Ros2Bridge>,
+    /// The recording, and its own conversion.
+    pub recording: Option<(Converter, Ros2Recording)>,
     last_odom: Option<Stamped>,
     map_to_odom: Option<Pose>,
     next_map_us: u64,
 }
 
 impl Ros2Feed {
-    /// Feeds `bridge`.
-    pub fn new(bridge: Ros2Bridge) -> Self {
+    /// Feeds `bridge`, `recording`, or both.
+    pub fn new(bridge: Option<Ros2Bridge>, recording: Option<Ros2Recording>) -> Self {
         Self {
             bridge,
+            recording: recording.map(|r| (Converter::default(), r)),
             last_odom: None,
             map_to_odom: None,
             next_map_us: 0,
         }
+    }
+
+    fn send(&mut self, m: Outgoing) {
+        if let Some((convert, rec)) = self.recording.as_mut() {
+            let t = match &m {
+                Outgoing::Scan(s) => s.beams.first().map_or(s.t_us, |b| b.t_us),
+                Outgoing::Odometry(o, _) => o.t_us,
+                Outgoing::Map(_, t) | Outgoing::Plan(_, t) => *t,
+            };
+            let mut msgs = Vec::new();
+            convert.convert(m.clone(), &mut msgs);
+            for x in &msgs {
+                rec.write(t, x);
+            }
+        }
+        if let Some(b) = &self.bridge {
+            b.send(m);
+        }
+    }
+
+    /// Ends the recording (its folder), if there is one.
+    pub fn finish(&mut self) -> Option<Result<std::path::PathBuf, String>> {
+        self.recording.take().map(|(_, r)| r.finish())
     }
 
     /// An input as the loop gave it to SLAM, and SLAM after it.
@@ -29,7 +56,7 @@ impl Ros2Feed {
         match input {
             crate::slam::Input::Odometry(o) => {
                 self.last_odom = Some(*o);
-                self.bridge.send(Outgoing::Odometry(*o, self.map_to_odom));
+                self.send(Outgoing::Odometry(*o, self.map_to_odom));
             }
             crate::slam::Input::Scan(s) => {
                 // SLAM's pose at the scan against the odometry then: the correction.
@@ -39,7 +66,7 @@ impl Ros2Feed {
                         self.map_to_odom = Some(p.pose.compose(&o.pose.inverse()));
                     }
                 }
-                self.bridge.send(Outgoing::Scan(s.clone()));
+                self.send(Outgoing::Scan(s.clone()));
             }
             crate::slam::Input::Reference(_) => {}
         }
@@ -53,9 +80,8 @@ impl Ros2Feed {
         self.next_map_us = tick.now_us + 1_000_000;
         let t = tick.now_us as i64;
         if let Some(m) = tick.slam.and_then(crate::slam::Slam::map) {
-            self.bridge.send(Outgoing::Map(Box::new(m.clone()), t));
+            self.send(Outgoing::Map(Box::new(m.clone()), t));
         }
-        self.bridge
-            .send(Outgoing::Plan(tick.pilot.path().to_vec(), t));
+        self.send(Outgoing::Plan(tick.pilot.path().to_vec(), t));
     }
 }

@@ -19,10 +19,15 @@
 //! full queue drops, and counts), and what comes in goes to the operator's channel. A bridge
 //! that cannot start is said, and the robot runs on without it.
 
+pub mod convert;
+pub mod defs;
 pub mod feed;
 pub mod msgs;
+pub mod record;
 
+pub use convert::{Converter, RosMsg};
 pub use feed::Ros2Feed;
+pub use record::Ros2Recording;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
@@ -203,8 +208,7 @@ struct NodeSide {
     laser: Pose,
     operator: Option<OperatorHandle>,
     counters: Arc<Counters>,
-    last_odom: Option<Stamped>,
-    last_scan_us: Option<i64>,
+    convert: Converter,
     status_t_us: u64,
     /// Writers' types by GUID, from discovery (DDS matches readers and writers by topic
     /// name; `cmd_vel` has two types, so each sample is taken by its writer's type).
@@ -287,8 +291,7 @@ impl NodeSide {
             laser,
             operator,
             counters,
-            last_odom: None,
-            last_scan_us: None,
+            convert: Converter::default(),
             status_t_us: 0,
             writer_types: Default::default(),
             types_read: Instant::now() - Duration::from_secs(10),
@@ -324,35 +327,17 @@ impl NodeSide {
     }
 
     fn publish(&mut self, m: Outgoing) {
-        match m {
-            Outgoing::Scan(s) => {
-                let period = self
-                    .last_scan_us
-                    .map_or(0.0, |t| ((s.t_us - t).max(0) as f32) * 1e-6);
-                self.last_scan_us = Some(s.t_us);
-                let r = self.scan.publish(msgs::LaserScan::of(&s, period));
-                self.published(r);
-            }
-            Outgoing::Odometry(o, slam) => {
-                let r = self.odom.publish(Odometry::of(&o, self.last_odom.as_ref()));
-                self.published(r);
-                let mut transforms =
-                    vec![TransformStamped::new(o.t_us, "odom", "base_link", &o.pose)];
-                if let Some(c) = slam {
-                    transforms.push(TransformStamped::new(o.t_us, "map", "odom", &c));
-                }
-                let r = self.tf.publish(TfMessage { transforms });
-                self.published(r);
-                self.last_odom = Some(o);
-            }
-            Outgoing::Map(g, t) => {
-                let r = self.map.publish(msgs::OccupancyGrid::of(&g, t));
-                self.published(r);
-            }
-            Outgoing::Plan(p, t) => {
-                let r = self.plan.publish(Path::of(&p, t));
-                self.published(r);
-            }
+        let mut msgs = Vec::new();
+        self.convert.convert(m, &mut msgs);
+        for m in msgs {
+            let r = match m {
+                RosMsg::Scan(m) => self.scan.publish(m).map_err(drop),
+                RosMsg::Odom(m) => self.odom.publish(m).map_err(drop),
+                RosMsg::Tf(m) => self.tf.publish(m).map_err(drop),
+                RosMsg::Map(m) => self.map.publish(m).map_err(drop),
+                RosMsg::Plan(m) => self.plan.publish(m).map_err(drop),
+            };
+            self.published(r);
         }
     }
 

@@ -333,7 +333,7 @@ pub fn run(
             match crate::ros2::Ros2Bridge::start(&c, laser, None) {
                 Ok(b) => {
                     eprintln!("botlab: on the ROS 2 graph: domain {domain_id}");
-                    Some(crate::ros2::Ros2Feed::new(b))
+                    Some(crate::ros2::Ros2Feed::new(Some(b), None))
                 }
                 Err(e) => {
                     eprintln!("botlab: warning: {e}; the run goes on without ROS 2");

@@ -15,7 +15,9 @@ object per line: what it read (`seen`), and what it published. Phases:
 - `stamped`: the same as geometry_msgs/TwistStamped, turning right;
 - `goal:X,Y`: publishes one geometry_msgs/PoseStamped on goal_pose (frame map);
 - `badgoal`: a goal in frame `odom`;
-- `wait:S`: sleeps S seconds.
+- `wait:S`: sleeps S seconds;
+- `bag:DIR`: opens the rosbag2 folder DIR with rosbags' reader (its metadata.yaml and its
+  MCAP) and deserializes every message of every topic with ROS 2 Jazzy's types.
 """
 
 import json
@@ -277,7 +279,30 @@ def goal(dp, x, y, frame="map"):
     out(phase="goal", frame=frame, x=x, y=y)
 
 
+def bag(path):
+    from pathlib import Path
+
+    from rosbags.rosbag2 import Reader
+
+    counts, checks = {}, {}
+    with Reader(Path(path)) as r:
+        profile_ok = all(c.ext.serialization_format == "cdr" for c in r.connections)
+        for conn, t, raw in r.messages():
+            m = STORE.deserialize_cdr(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == "/scan":
+                checks["scan_frame"] = m.header.frame_id
+                checks["scan_beams"] = len(m.ranges)
+            if conn.topic == "/odom":
+                checks["odom_child"] = m.child_frame_id
+        types = {c.topic: c.msgtype for c in r.connections}
+        out(phase="bag", counts=counts, types=types, cdr=profile_ok, messages=r.message_count, **checks)
+
+
 def main():
+    if sys.argv[1].startswith("bag:"):
+        bag(sys.argv[1][4:])
+        return
     dp = DomainParticipant(int(sys.argv[1]))
     for phase in sys.argv[2:]:
         if phase == "listen":

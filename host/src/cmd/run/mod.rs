@@ -348,7 +348,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 eprintln!("botlab: warning: {w}");
             }
         }
-        let rec = if c.log.record {
+        let rec = if c.log.record && c.log.profile == botlab::config::LogProfile::Foxglove {
             let path = c.log.dir.join("run.mcap");
             Some(v.record_file(&path).map_err(anyhow::Error::msg)?)
         } else {
@@ -356,30 +356,47 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         };
         (Some(v), rec)
     };
-    // The ROS 2 graph: a bridge that cannot start is said, and the robot runs on.
+    // The ROS 2 graph: a bridge that cannot start is said, and the robot runs on. The
+    // ROS 2 recording (`[log] profile = "ros2"`).
     #[cfg(feature = "ros2")]
-    let ros2 = if on_graph {
-        let laser = Pose::new(c.lidar.mount[0], c.lidar.mount[1], 0.0);
-        let cfg = botlab::ros2::Ros2Config {
-            domain_id: c.ros2.domain_id,
-            namespace: c.ros2.namespace.clone(),
+    let ros2 = {
+        let bridge = if on_graph {
+            let laser = Pose::new(c.lidar.mount[0], c.lidar.mount[1], 0.0);
+            let cfg = botlab::ros2::Ros2Config {
+                domain_id: c.ros2.domain_id,
+                namespace: c.ros2.namespace.clone(),
+            };
+            match botlab::ros2::Ros2Bridge::start(&cfg, laser, operated.then(|| operator.clone())) {
+                Ok(b) => {
+                    eprintln!(
+                        "botlab: on the ROS 2 graph: domain {}, namespace {}",
+                        cfg.domain_id, cfg.namespace
+                    );
+                    Some(b)
+                }
+                Err(e) => {
+                    eprintln!("botlab: warning: {e}; the robot runs without ROS 2");
+                    None
+                }
+            }
+        } else {
+            None
         };
-        match botlab::ros2::Ros2Bridge::start(&cfg, laser, operated.then(|| operator.clone())) {
-            Ok(b) => {
-                eprintln!(
-                    "botlab: on the ROS 2 graph: domain {}, namespace {}",
-                    cfg.domain_id, cfg.namespace
-                );
-                Some(botlab::ros2::Ros2Feed::new(b))
-            }
-            Err(e) => {
-                eprintln!("botlab: warning: {e}; the robot runs without ROS 2");
-                None
-            }
-        }
-    } else {
-        None
+        let recording = if c.log.record && c.log.profile == botlab::config::LogProfile::Ros2 {
+            Some(
+                botlab::ros2::Ros2Recording::create(&c.log.dir.join("ros2bag"))
+                    .map_err(anyhow::Error::msg)?,
+            )
+        } else {
+            None
+        };
+        (bridge.is_some() || recording.is_some())
+            .then(|| botlab::ros2::Ros2Feed::new(bridge, recording))
     };
+    #[cfg(not(feature = "ros2"))]
+    if c.log.record && c.log.profile == botlab::config::LogProfile::Ros2 {
+        anyhow::bail!("[log] profile = \"ros2\" needs a build with the ros2 feature");
+    }
     #[cfg(not(feature = "ros2"))]
     if c.ros2.enabled {
         eprintln!("botlab: warning: [ros2] enabled, but this build has no ros2 feature");
@@ -389,7 +406,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let mut observer = RunObserver {
         term: term.clone(),
         notifier,
-        rec: (c.log.record && cfg!(not(feature = "viz"))).then(mcap::Writer::new),
+        rec: (c.log.record
+            && c.log.profile == botlab::config::LogProfile::Foxglove
+            && cfg!(not(feature = "viz")))
+        .then(mcap::Writer::new),
         #[cfg(feature = "viz")]
         viz,
         next_map_us: 0,
@@ -457,6 +477,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             v.stop();
         }
     }
+    #[cfg(feature = "ros2")]
+    if let Some(done) = observer.ros2.as_mut().and_then(|r| r.finish()) {
+        let dir = done.map_err(anyhow::Error::msg)?;
+        eprintln!(
+            "botlab: the ROS 2 recording is {} (ros2 bag info, ros2 bag play)",
+            dir.display()
+        );
+    }
     // The outputs.
     let report = session.report();
     let summary = RunSummary {
@@ -471,7 +499,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         device_changes: observer.devices.changes,
         link: mcu.link().stats(),
         #[cfg(feature = "ros2")]
-        ros2: observer.ros2.as_ref().map(|r| r.bridge.counts()),
+        ros2: observer
+            .ros2
+            .as_ref()
+            .and_then(|r| r.bridge.as_ref())
+            .map(|b| b.counts()),
         lidar: lidar_stats,
         lidar_state: format!("{lidar_state:?}"),
         loop_stats: out.stats,

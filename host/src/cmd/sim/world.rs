@@ -74,9 +74,13 @@ pub struct RecordArgs {
     /// Teleport the robot at `T,X,Y,THETA` (s, m, m, rad): the kidnapped robot.
     #[arg(long, allow_hyphen_values = true)]
     kidnap: Option<String>,
-    /// The MCAP file to write.
+    /// The MCAP file to write (with `--profile ros2`: a new rosbag2 folder).
     #[arg(long)]
     out: PathBuf,
+    /// `botlab` (its own MCAP, every scan exactly, what `botlab slam --log` replays) or
+    /// `ros2` (a rosbag2 folder: /scan, /odom, /tf as CDR, what `ros2 bag play` replays).
+    #[arg(long, default_value = "botlab", value_parser = ["botlab", "ros2"])]
+    profile: String,
     /// Also write the true trajectory as TUM here.
     #[arg(long)]
     truth: Option<PathBuf>,
@@ -116,6 +120,9 @@ pub(super) fn record(a: RecordArgs) -> Result<ExitCode> {
         ..Default::default()
     };
     let log = botlab::logs::sim::record(world, config, &rc);
+    if a.profile == "ros2" {
+        return record_ros2(&a, &log);
+    }
     let mut w = botlab::logs::recorder::Recorder::new();
     for e in &log.events {
         w.input(e);
@@ -131,4 +138,52 @@ pub(super) fn record(a: RecordArgs) -> Result<ExitCode> {
         a.out.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `sim record --profile ros2`: the log's scans and odometry as a rosbag2 folder.
+#[cfg(feature = "ros2")]
+fn record_ros2(a: &RecordArgs, log: &botlab::logs::Log) -> Result<ExitCode> {
+    use botlab::ros2::{Converter, Outgoing, Ros2Recording};
+    let mut rec = Ros2Recording::create(&a.out).map_err(anyhow::Error::msg)?;
+    let mut convert = Converter::default();
+    let mut msgs = Vec::new();
+    for e in &log.events {
+        let (t, m) = match e {
+            botlab::slam::Input::Odometry(o) => (o.t_us, Outgoing::Odometry(*o, None)),
+            botlab::slam::Input::Scan(s) => (
+                s.beams.first().map_or(s.t_us, |b| b.t_us),
+                Outgoing::Scan(s.clone()),
+            ),
+            botlab::slam::Input::Reference(_) => continue,
+        };
+        msgs.clear();
+        convert.convert(m, &mut msgs);
+        for m in &msgs {
+            rec.write(t, m);
+        }
+    }
+    if rec.failed.0 > 0 {
+        anyhow::bail!(
+            "{}: {} messages not written: {}",
+            a.out.display(),
+            rec.failed.0,
+            rec.failed.1.clone().unwrap_or_default()
+        );
+    }
+    let dir = rec.finish().map_err(anyhow::Error::msg)?;
+    if let Some(t) = &a.truth {
+        super::super::output::write(t, botlab::logs::tum::write(&log.reference()).as_bytes())?;
+    }
+    println!(
+        "recorded {} scans over {:.0} s to {} (rosbag2: ros2 bag info, ros2 bag play)",
+        log.scans().count(),
+        a.seconds,
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "ros2"))]
+fn record_ros2(_: &RecordArgs, _: &botlab::logs::Log) -> Result<ExitCode> {
+    anyhow::bail!("--profile ros2 needs a build with the ros2 feature")
 }
