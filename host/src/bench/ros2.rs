@@ -142,13 +142,20 @@ fn loopback_bytes() -> f64 {
         .unwrap_or(0.0)
 }
 
-/// One run of `seconds` in `world`; on the graph when `domain` is given. The peer's
-/// publish times by twist, and the twists the loop sent.
-fn one(
-    world: &World,
-    seconds: f64,
-    domain: Option<u16>,
-) -> Result<(f64, f64, Vec<(f32, f64)>, u64), String> {
+/// What one run measured.
+struct Run {
+    /// CPU s per wall s.
+    cpu: f64,
+    /// Loopback bytes per wall s.
+    loopback: f64,
+    /// The twists the loop sent: turn rate, system time.
+    twists: Vec<(f32, f64)>,
+    /// Messages the bridge published.
+    published: u64,
+}
+
+/// One run of `seconds` in `world`; on the graph when `domain` is given.
+fn one(world: &World, seconds: f64, domain: Option<u16>) -> Result<Run, String> {
     let sim_cfg = SimConfig::default();
     let rig = SimRig::new(Sim::new(world.clone(), sim_cfg));
     let (mut inbox, handle) = channel();
@@ -202,12 +209,12 @@ fn one(
         .as_ref()
         .and_then(|f| f.bridge.as_ref())
         .map_or(0, |b| b.counts().published);
-    Ok((
-        (cpu_s() - cpu0) / wall,
-        (loopback_bytes() - lo0) / wall,
-        mcu.twists,
+    Ok(Run {
+        cpu: (cpu_s() - cpu0) / wall,
+        loopback: (loopback_bytes() - lo0) / wall,
+        twists: mcu.twists,
         published,
-    ))
+    })
 }
 
 /// Runs the bench: `peer` starts the other process (given the domain) and returns what it
@@ -218,9 +225,10 @@ pub fn run(
     domain: u16,
     peer: impl FnOnce(u16) -> Result<std::process::Child, String>,
 ) -> Result<Ros2Bench, String> {
-    let (cpu_off, lo_off, _, _) = one(world, seconds, None)?;
+    let off = one(world, seconds, None)?;
     let mut child = peer(domain)?;
-    let (cpu_on, lo_on, sent, published) = one(world, seconds, Some(domain))?;
+    let on = one(world, seconds, Some(domain))?;
+    let sent = on.twists;
     let _ = child.kill();
     let out = child
         .wait_with_output()
@@ -252,11 +260,11 @@ pub fn run(
         twists_found: latencies.len(),
         latency_ms: Stats::of(&latencies),
         latency_p99_ms: p99,
-        loopback_bytes_per_s: lo_on,
-        loopback_bytes_per_s_off: lo_off,
-        messages_per_s: published as f64 / seconds,
-        cpu_off,
-        cpu_on,
+        loopback_bytes_per_s: on.loopback,
+        loopback_bytes_per_s_off: off.loopback,
+        messages_per_s: on.published as f64 / seconds,
+        cpu_off: off.cpu,
+        cpu_on: on.cpu,
     })
 }
 

@@ -10,8 +10,8 @@ use crate::slam::Stamped;
 pub enum RosMsg {
     /// `/scan`.
     Scan(LaserScan),
-    /// `/odom`.
-    Odom(Odometry),
+    /// `/odom` (boxed: two covariances make it the biggest by far).
+    Odom(Box<Odometry>),
     /// `/tf`.
     Tf(TfMessage),
     /// `/map`.
@@ -64,7 +64,10 @@ impl Converter {
                 out.push(RosMsg::Scan(LaserScan::of(&s, period)));
             }
             Outgoing::Odometry(o, map_to_odom) => {
-                out.push(RosMsg::Odom(Odometry::of(&o, self.last_odom.as_ref())));
+                out.push(RosMsg::Odom(Box::new(Odometry::of(
+                    &o,
+                    self.last_odom.as_ref(),
+                ))));
                 let mut transforms =
                     vec![TransformStamped::new(o.t_us, "odom", "base_link", &o.pose)];
                 if let Some(c) = map_to_odom {

@@ -332,7 +332,7 @@ impl NodeSide {
         for m in msgs {
             let r = match m {
                 RosMsg::Scan(m) => self.scan.publish(m).map_err(drop),
-                RosMsg::Odom(m) => self.odom.publish(m).map_err(drop),
+                RosMsg::Odom(m) => self.odom.publish(*m).map_err(drop),
                 RosMsg::Tf(m) => self.tf.publish(m).map_err(drop),
                 RosMsg::Map(m) => self.map.publish(m).map_err(drop),
                 RosMsg::Plan(m) => self.plan.publish(m).map_err(drop),

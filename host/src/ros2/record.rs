@@ -94,7 +94,7 @@ impl Ros2Recording {
         };
         let data = match m {
             RosMsg::Scan(x) => cdr(x),
-            RosMsg::Odom(x) => cdr(x),
+            RosMsg::Odom(x) => cdr(x.as_ref()),
             RosMsg::Tf(x) => cdr(x),
             RosMsg::Map(x) => cdr(x),
             RosMsg::Plan(x) => cdr(x),
