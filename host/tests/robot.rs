@@ -669,9 +669,9 @@ fn peer_python() -> Option<PathBuf> {
     None
 }
 
-/// The heading of the last pose of a TUM file being written, rad.
+/// The last pose of a TUM file being written: x, y (m), heading (rad).
 #[cfg(feature = "ros2")]
-fn last_heading(path: &Path) -> f64 {
+fn last_truth(path: &Path) -> (f64, f64, f64) {
     let text = std::fs::read_to_string(path).unwrap();
     let last = text
         .lines()
@@ -682,7 +682,7 @@ fn last_heading(path: &Path) -> f64 {
         .split_whitespace()
         .map(|x| x.parse().unwrap())
         .collect();
-    2.0 * v[6].atan2(v[7])
+    (v[1], v[2], 2.0 * v[6].atan2(v[7]))
 }
 
 /// `botlab run` on the ROS 2 graph, met by a peer on Cyclone DDS (one of ROS 2's own
@@ -726,13 +726,29 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
     // Give SLAM a few scans and a map before the peer looks.
     std::thread::sleep(Duration::from_secs(3));
+    // A goal in the next corridor cell: the maze's first cell opens to +x or to +y.
+    let maze = World::builtin("maze").unwrap();
+    // Facing along the corridor, so that arriving needs no last turn.
+    let goal = if maze.is_solid_at(0.33, 0.0) {
+        (0.0, 0.6, std::f64::consts::FRAC_PI_2)
+    } else {
+        (0.6, 0.0, 0.0)
+    };
     let peer = env!("CARGO_MANIFEST_DIR").to_string() + "/tests/peers/ros2_peer.py";
     let mut p = common::Reaped(
         std::process::Command::new(&py)
             .arg(&peer)
             .arg(domain.to_string())
             .args([
-                "listen", "twist", "wait:1.5", "stamped", "wait:1.5", "badgoal",
+                "listen",
+                &format!("goal:{},{},{}", goal.0, goal.1, goal.2),
+                "wait:10",
+                "twist",
+                "wait:1.5",
+                "stamped",
+                "wait:1.5",
+                "badgoal",
+                &format!("initialpose:{},{},{}", goal.0, goal.1, goal.2),
             ])
             .stdout(Stdio::piped())
             .spawn()
@@ -743,10 +759,7 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     let mut listen = serde_json::Value::Null;
     for l in std::io::BufRead::lines(out) {
         let v: serde_json::Value = serde_json::from_str(&l.unwrap()).unwrap();
-        at.push((
-            v["phase"].as_str().unwrap().to_string(),
-            last_heading(&truth),
-        ));
+        at.push((v["phase"].as_str().unwrap().to_string(), last_truth(&truth)));
         if v["phase"] == "listen" {
             listen = v["seen"].clone();
         }
@@ -791,11 +804,17 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     }
     // The truth: turned left by the Twists, at rest in the wait, turned right by the
     // TwistStampeds, at rest again.
-    let heading = |phase: &str, k: usize| at.iter().filter(|(p, _)| p == phase).nth(k).unwrap().1;
+    let truth_at = |phase: &str, k: usize| at.iter().filter(|(p, _)| p == phase).nth(k).unwrap().1;
+    let heading = |phase: &str, k: usize| truth_at(phase, k).2;
+    // The goal in the next cell: planned, driven to, reached (the truth within 8 cm).
+    let (x0, at_goal) = (truth_at("listen", 0).0, truth_at("wait", 0));
+    assert!(x0.abs() < 0.02, "not at the start: {x0}");
+    let off = (at_goal.0 - goal.0).hypot(at_goal.1 - goal.1);
+    assert!(off < 0.08, "{off:.3} m from the goal {goal:?}: {at_goal:?}");
     let turn = |a: f64, b: f64| botlab::geometry::wrap(b - a);
-    let left = turn(heading("listen", 0), heading("twist", 0));
-    let right = turn(heading("wait", 0), heading("stamped", 0));
-    let after = turn(heading("stamped", 0), heading("wait", 1));
+    let left = turn(heading("wait", 0), heading("twist", 0));
+    let right = turn(heading("wait", 1), heading("stamped", 0));
+    let after = turn(heading("stamped", 0), heading("wait", 2));
     assert!(left > 0.5, "Twist: turned {left:.3} rad");
     assert!(right < -0.5, "TwistStamped: turned {right:.3} rad");
     assert!(
@@ -809,6 +828,9 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     assert!(r["received"].as_u64().unwrap() >= 25, "{s}");
     assert!(r["refused"].as_u64().unwrap() >= 1, "the goal in odom: {s}");
     assert!(r["published"].as_u64().unwrap() > 100, "{s}");
+    // The initial pose: taken to SLAM, which started its filter again there.
+    assert_eq!(s["operator"]["initial_poses"], 1, "{s}");
+    assert_eq!(s["loop"]["operator_refused"], 0, "{s}");
     kill(&sim.0, "TERM");
     wait(&mut sim.0, Duration::from_secs(10));
     // The run's recording, and one of `sim record --profile ros2`: rosbags reads each

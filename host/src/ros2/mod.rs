@@ -14,6 +14,7 @@
 //! | `botlab/status` | `std_msgs/String` (JSON) | reliable | 2 Hz |
 //! | `cmd_vel` (in) | `geometry_msgs/Twist` and `TwistStamped` | reliable | teleop, nav2 |
 //! | `goal_pose` (in) | `geometry_msgs/PoseStamped` | reliable | RViz2's "2D Goal Pose" |
+//! | `initialpose` (in) | `geometry_msgs/PoseWithCovarianceStamped` | reliable | RViz2's "2D Pose Estimate": SLAM starts again there |
 //!
 //! The loop's side never waits for DDS: what it publishes goes through a bounded queue (a
 //! full queue drops, and counts), and what comes in goes to the operator's channel. A bridge
@@ -205,6 +206,7 @@ struct NodeSide {
     cmd_vel: Sub<Twist>,
     cmd_vel_stamped: Sub<TwistStamped>,
     goal: Sub<PoseStamped>,
+    initial_pose: Sub<PoseWithCovarianceStamped>,
     laser: Pose,
     operator: Option<OperatorHandle>,
     counters: Arc<Counters>,
@@ -286,6 +288,12 @@ impl NodeSide {
             cmd_vel: subscription(n, "cmd_vel", ros_type::<Twist>(), &r10)?,
             cmd_vel_stamped: subscription(n, "cmd_vel", ros_type::<TwistStamped>(), &r10)?,
             goal: subscription(n, "goal_pose", ros_type::<PoseStamped>(), &r10)?,
+            initial_pose: subscription(
+                n,
+                "initialpose",
+                ros_type::<PoseWithCovarianceStamped>(),
+                &r10,
+            )?,
             ctx,
             _node: node,
             laser,
@@ -412,6 +420,12 @@ impl NodeSide {
             };
             self.command(goal(&g));
         }
+        for _ in 0..16 {
+            let Ok(Some((p, _))) = self.initial_pose.take() else {
+                break;
+            };
+            self.command(initial_pose(&p));
+        }
     }
 
     fn status(&mut self) {
@@ -462,6 +476,22 @@ pub fn goal(g: &PoseStamped) -> Result<OperatorCommand, String> {
         .to_pose()
         .map(OperatorCommand::Goal)
         .map_err(|e| format!("/goal_pose: {e}"))
+}
+
+/// An initial pose from the graph: in `map` (or no frame said), finite, a rotation.
+pub fn initial_pose(p: &PoseWithCovarianceStamped) -> Result<OperatorCommand, String> {
+    let f = &p.header.frame_id;
+    if !f.is_empty() && f != "map" {
+        return Err(format!(
+            "/initialpose: a pose in frame `{}` (it is in `map`)",
+            crate::map::limits::cut(f)
+        ));
+    }
+    p.pose
+        .pose
+        .to_pose()
+        .map(OperatorCommand::InitialPose)
+        .map_err(|e| format!("/initialpose: {e}"))
 }
 
 #[cfg(test)]

@@ -177,7 +177,8 @@ pub struct LoopStats {
     pub arm_errors: u64,
     /// Control periods in which the wheels were held because the lidar was away.
     pub lidar_holds: u64,
-    /// Operator commands the pilot does not take (it is not under an operator).
+    /// Operator commands not taken: by a pilot under no operator, or an initial pose SLAM
+    /// refused.
     pub operator_refused: u64,
     /// The last device error, in words.
     pub last_error: Option<String>,
@@ -333,6 +334,16 @@ pub fn run<P: Pilot + 'static>(
                     match mcu.send(&HostMsg::Stop) {
                         Ok(()) => stats.commands += 1,
                         Err(e) => stats.error(&e, Device::Mcu),
+                    }
+                }
+                if let crate::pilot::OperatorCommand::InitialPose(p) = c {
+                    match brain.slam.as_mut().map(|s| s.relocalize(p)) {
+                        Some(Ok(())) => {}
+                        Some(Err(why)) => {
+                            stats.operator_refused += 1;
+                            stats.last_error = Some(why);
+                        }
+                        None => stats.operator_refused += 1,
                     }
                 }
                 if let Err(why) = brain.pilot.operate(c, now) {

@@ -7,6 +7,7 @@
 //! |---|---|---|---|
 //! | Teleop panel | `/cmd_vel` | `geometry_msgs/Twist` (or `TwistStamped`) | a teleop twist |
 //! | 3D panel, "Publish pose" | `/goal_pose` or `/move_base_simple/goal` | `geometry_msgs/PoseStamped` | a goal (frame `map`) |
+//! | 3D panel, "Publish pose estimate" | `/initialpose` | `geometry_msgs/PoseWithCovarianceStamped` | SLAM starts again there |
 //! | Service Call panel | `/botlab/set_task` | `{"task": "explore"}` | a task switch |
 //! | Service Call panel | `/botlab/stop`, `/botlab/resume` | `{}` | an emergency stop, its end |
 //!
@@ -26,6 +27,8 @@ use crate::slam::Pose;
 pub const CMD_VEL: &str = "/cmd_vel";
 /// The goal topics: ROS 2's (RViz2, nav2) and Foxglove's default for "Publish pose".
 pub const GOAL_TOPICS: [&str; 2] = ["/goal_pose", "/move_base_simple/goal"];
+/// The 3D panel's "Publish pose estimate" (and RViz2's "2D Pose Estimate").
+pub const INITIAL_POSE: &str = "/initialpose";
 /// The status topic (JSON, 2 Hz).
 pub const STATUS_TOPIC: &str = "/botlab/status";
 
@@ -63,6 +66,14 @@ pub fn command_of(channel: &ClientChannel, payload: &[u8]) -> Result<OperatorCom
     }
     if GOAL_TOPICS.contains(&topic) {
         return goal_of(&v, topic).map(OperatorCommand::Goal);
+    }
+    if topic == INITIAL_POSE {
+        // PoseWithCovarianceStamped: the pose under `pose.pose`.
+        let mut inner = v.clone();
+        if let Some(p) = v.pointer("/pose/pose") {
+            inner["pose"] = p.clone();
+        }
+        return goal_of(&inner, topic).map(OperatorCommand::InitialPose);
     }
     Err(format!(
         "{topic}: no such topic to publish to (try {CMD_VEL} or {})",
@@ -148,7 +159,7 @@ impl ServerListener for Listener {
 
     fn on_client_advertise(&self, _client: Client, channel: &ClientChannel) {
         let t = channel.topic.as_str();
-        if t != CMD_VEL && !GOAL_TOPICS.contains(&t) {
+        if t != CMD_VEL && t != INITIAL_POSE && !GOAL_TOPICS.contains(&t) {
             self.handle
                 .refuse(format!("{t}: no such topic to publish to (try {CMD_VEL})"));
         }

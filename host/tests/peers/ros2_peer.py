@@ -13,8 +13,9 @@ object per line: what it read (`seen`), and what it published. Phases:
 - `twist`: publishes geometry_msgs/Twist on cmd_vel at 10 Hz for 1.5 s (turning left in
   place at 0.8 rad/s: no wall is in the way of a turn);
 - `stamped`: the same as geometry_msgs/TwistStamped, turning right;
-- `goal:X,Y`: publishes one geometry_msgs/PoseStamped on goal_pose (frame map);
+- `goal:X,Y,YAW`: publishes one geometry_msgs/PoseStamped on goal_pose (frame map);
 - `badgoal`: a goal in frame `odom`;
+- `initialpose:X,Y,YAW`: one geometry_msgs/PoseWithCovarianceStamped on initialpose;
 - `wait:S`: sleeps S seconds;
 - `bag:DIR`: opens the rosbag2 folder DIR with rosbags' reader (its metadata.yaml and its
   MCAP) and deserializes every message of every topic with ROS 2 Jazzy's types.
@@ -108,6 +109,12 @@ class TwistStamped(IdlStruct, typename=ros("geometry_msgs", "TwistStamped")):
 class PoseStamped(IdlStruct, typename=ros("geometry_msgs", "PoseStamped")):
     header: Header
     pose: Pose
+
+
+@dataclass
+class PoseWithCovarianceStamped(IdlStruct, typename=ros("geometry_msgs", "PoseWithCovarianceStamped")):
+    header: Header
+    pose: PoseWithCovariance
 
 
 @dataclass
@@ -271,10 +278,13 @@ def drive(dp, stamped):
     out(phase="stamped" if stamped else "twist", sent=15)
 
 
-def goal(dp, x, y, frame="map"):
+def goal(dp, x, y, yaw=0.0, frame="map"):
+    import math
+
     w = DataWriter(dp, Topic(dp, "rt/goal_pose", PoseStamped), qos=RELIABLE)
     time.sleep(0.5)
-    w.write(PoseStamped(Header(Time(0, 0), frame), Pose(Point(x, y, 0.0), Quaternion(0.0, 0.0, 0.0, 1.0))))
+    q = Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+    w.write(PoseStamped(Header(Time(0, 0), frame), Pose(Point(x, y, 0.0), q)))
     time.sleep(0.3)
     out(phase="goal", frame=frame, x=x, y=y)
 
@@ -310,10 +320,21 @@ def main():
         elif phase in ("twist", "stamped"):
             drive(dp, phase == "stamped")
         elif phase.startswith("goal:"):
-            x, y = (float(v) for v in phase[5:].split(","))
-            goal(dp, x, y)
+            x, y, yaw = (float(v) for v in phase[5:].split(","))
+            goal(dp, x, y, yaw)
+        elif phase.startswith("initialpose:"):
+            import math
+
+            x, y, yaw = (float(v) for v in phase[12:].split(","))
+            w = DataWriter(dp, Topic(dp, "rt/initialpose", PoseWithCovarianceStamped), qos=RELIABLE)
+            time.sleep(0.5)
+            q = Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+            cov = [0.0] * 36
+            w.write(PoseWithCovarianceStamped(Header(Time(0, 0), "map"), PoseWithCovariance(Pose(Point(x, y, 0.0), q), cov)))
+            time.sleep(0.3)
+            out(phase="initialpose")
         elif phase == "badgoal":
-            goal(dp, 1.0, 0.0, "odom")
+            goal(dp, 1.0, 0.0, 0.0, "odom")
         elif phase.startswith("wait:"):
             time.sleep(float(phase[5:]))
             out(phase="wait")

@@ -82,6 +82,9 @@ pub enum OperatorCommand {
     Stop,
     /// End an emergency stop (the pilot then stands idle until told more).
     Resume,
+    /// The robot is here, on the map (SLAM starts again around it; the loop takes it to
+    /// SLAM, the pilot only counts it).
+    InitialPose(Pose),
 }
 
 /// What the operator's side counted.
@@ -102,6 +105,8 @@ pub struct OperatorCounts {
     pub tasks: u64,
     /// Emergency stops.
     pub stops: u64,
+    /// Initial poses given (for SLAM).
+    pub initial_poses: u64,
 }
 
 /// The operator's view of the pilot, for a status message.
@@ -261,6 +266,7 @@ impl OperatedPilot {
                     self.pending.stop = Some(false);
                 }
             }
+            OperatorCommand::InitialPose(_) => self.counts.initial_poses += 1,
         }
     }
 

@@ -283,6 +283,27 @@ impl Slam {
         self.mapper.as_ref().map(|m| &m.grid)
     }
 
+    /// An operator's "the robot is here" (ROS 2's `/initialpose`, RViz2's *2D Pose
+    /// Estimate*): the particle filter starts again as its initial cloud around `pose`, and
+    /// a global localisation under way ends. Refused before the filter has started (the
+    /// first scan places the robot) and for a pose that is not finite.
+    pub fn relocalize(&mut self, pose: Pose) -> Result<(), String> {
+        if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+            return Err(format!(
+                "initial pose ({}, {}, {}): not finite",
+                pose.x, pose.y, pose.theta
+            ));
+        }
+        if self.filter.is_none() {
+            return Err("initial pose: SLAM has not placed the robot yet (no scan)".into());
+        }
+        self.filter = Some(ParticleFilter::new(self.config.filter, pose, &mut self.rng));
+        self.global = false;
+        self.lost_for = 0;
+        self.stats.relocalized += 1;
+        Ok(())
+    }
+
     /// Whether global localisation is running (mapping paused).
     pub fn is_relocalizing(&self) -> bool {
         self.global

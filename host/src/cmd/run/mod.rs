@@ -494,6 +494,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         camera: vision.as_ref().map(|v| v.stats()),
         camera_opens: vision.as_ref().map(|v| v.camera.counts()),
         operator: operated.then(|| session.brain.pilot.counts()),
+        operator_refusal: session.brain.pilot.operator_view().refused,
         servo_bus: arm.as_ref().map(|(bus, _)| bus.counts()),
         stop_acknowledged: stopped,
         device_changes: observer.devices.changes,
@@ -578,6 +579,8 @@ struct RunSummary {
     servo_bus: Option<botlab::reconnect::Counts>,
     /// What the operator sent, when the run took an operator's commands.
     operator: Option<botlab::pilot::operated::OperatorCounts>,
+    /// The last command the pilot refused, and why.
+    operator_refusal: Option<String>,
     /// The motor controller acknowledged the last Stop.
     stop_acknowledged: bool,
     /// Device changes the run saw (losses, returns).
