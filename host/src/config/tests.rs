@@ -285,3 +285,23 @@ fn the_shipped_file_parses_as_it_is_and_with_its_arm_uncommented() {
     assert_eq!(c.camera.unwrap().latency_ms, 60.0);
     assert_eq!(c.arm.unwrap().port, Path::new("/dev/botlab-arm"));
 }
+
+#[test]
+fn a_ros2_domain_or_namespace_out_of_range_names_its_key_and_line() {
+    for (extra, key) in [
+        ("domain_id = 233", "ros2.domain_id: 233 is outside 0..=232"),
+        ("namespace = \"robot 1\"", "ros2.namespace: `robot 1`"),
+        ("namespace = \"/robot/\"", "ros2.namespace: `/robot/`"),
+    ] {
+        let bad = format!("{GOOD}[ros2]\nenabled = true\n{extra}\n");
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(e.what.starts_with(key), "{e}");
+        assert_eq!(e.line, 13, "{e}");
+    }
+    let ok = format!("{GOOD}[ros2]\nenabled = true\ndomain_id = 42\nnamespace = \"/lab/bot_2\"\n");
+    let c = RunConfig::parse(&ok, "b.toml", Path::new(".")).unwrap();
+    assert_eq!(
+        (c.ros2.domain_id, c.ros2.namespace.as_str()),
+        (42, "/lab/bot_2")
+    );
+}

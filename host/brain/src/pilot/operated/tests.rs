@@ -199,3 +199,17 @@ fn without_an_operator_the_pilot_is_its_tasks_and_ends_with_it() {
         Err("this pilot takes no operator commands".into())
     );
 }
+
+#[test]
+fn goals_every_millisecond_are_checked_once_a_step_the_newest_taken() {
+    let map = room();
+    let mut p = operated(Task::Idle);
+    for k in 0..1000u64 {
+        let y = 1.0 + (k % 10) as f64 * 0.1;
+        p.give(OperatorCommand::Goal(Pose::new(1.5, y, 0.0)), k * 1000);
+    }
+    step(&mut p, 1_000_000, Some(&map));
+    let c = p.counts();
+    assert_eq!((c.goals, c.superseded), (1, 999), "{c:?}");
+    assert_eq!(p.task(), Task::Goto(Pose::new(1.5, 1.9, 0.0)));
+}
