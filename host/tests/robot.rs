@@ -747,6 +747,8 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
                 "wait:1.5",
                 "stamped",
                 "wait:1.5",
+                "twopub",
+                "wait:1.5",
                 "badgoal",
                 &format!("initialpose:{},{},{}", goal.0, goal.1, goal.2),
             ])
@@ -826,7 +828,8 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
     let s = summary(&d);
     let r = &s["ros2"];
     assert!(r["received"].as_u64().unwrap() >= 25, "{s}");
-    assert!(r["refused"].as_u64().unwrap() >= 1, "the goal in odom: {s}");
+    // The goal in odom, and the second publisher's twists.
+    assert!(r["refused"].as_u64().unwrap() >= 10, "{s}");
     assert!(r["published"].as_u64().unwrap() > 100, "{s}");
     // The initial pose: taken to SLAM, which started its filter again there.
     assert_eq!(s["operator"]["initial_poses"], 1, "{s}");

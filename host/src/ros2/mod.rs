@@ -216,6 +216,8 @@ struct NodeSide {
     /// name; `cmd_vel` has two types, so each sample is taken by its writer's type).
     writer_types: std::collections::HashMap<rustdds::GUID, String>,
     types_read: Instant,
+    /// The publisher driving by `cmd_vel`, and when its last twist came.
+    driver: Option<(ros2_client::Gid, Instant)>,
 }
 
 /// `name` in the node's namespace `ns`, as an absolute name (ros2-client resolves a
@@ -302,7 +304,10 @@ impl NodeSide {
             convert: Converter::default(),
             status_t_us: 0,
             writer_types: Default::default(),
-            types_read: Instant::now() - Duration::from_secs(10),
+            types_read: Instant::now()
+                .checked_sub(Duration::from_secs(10))
+                .unwrap_or_else(Instant::now),
+            driver: None,
         })
     }
 
@@ -388,6 +393,27 @@ impl NodeSide {
         }
     }
 
+    /// One publisher drives at a time: another's twists are refused until the driver's have
+    /// stopped for the deadman (two teleops, or a teleop and nav2, at once).
+    fn one_driver(
+        &mut self,
+        from: ros2_client::Gid,
+        c: Result<OperatorCommand, String>,
+    ) -> Result<OperatorCommand, String> {
+        let c = c?;
+        let deadman = Duration::from_micros(crate::pilot::operated::DEADMAN_US);
+        match self.driver {
+            Some((gid, at)) if gid != from && at.elapsed() <= deadman => Err(
+                "/cmd_vel: another publisher is driving (a second waits until its twists stop)"
+                    .into(),
+            ),
+            _ => {
+                self.driver = Some((from, Instant::now()));
+                Ok(c)
+            }
+        }
+    }
+
     fn take_commands(&mut self) {
         // At most a few hundred a turn: a flood cannot keep the node from publishing.
         for _ in 0..256 {
@@ -400,7 +426,8 @@ impl NodeSide {
             {
                 continue;
             }
-            self.command(twist(&t, "/cmd_vel"));
+            let c = self.one_driver(info.publisher_gid(), twist(&t, "/cmd_vel"));
+            self.command(c);
         }
         for _ in 0..256 {
             let Ok(Some((t, info))) = self.cmd_vel_stamped.take() else {
@@ -412,7 +439,11 @@ impl NodeSide {
             {
                 continue;
             }
-            self.command(twist(&t.twist, "/cmd_vel (TwistStamped)"));
+            let c = self.one_driver(
+                info.publisher_gid(),
+                twist(&t.twist, "/cmd_vel (TwistStamped)"),
+            );
+            self.command(c);
         }
         for _ in 0..256 {
             let Ok(Some((g, _))) = self.goal.take() else {

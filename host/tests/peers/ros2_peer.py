@@ -14,6 +14,8 @@ object per line: what it read (`seen`), and what it published. Phases:
   place at 0.8 rad/s: no wall is in the way of a turn);
 - `stamped`: the same as geometry_msgs/TwistStamped, turning right;
 - `goal:X,Y,YAW`: publishes one geometry_msgs/PoseStamped on goal_pose (frame map);
+- `twopub`: two publishers of Twist on cmd_vel at once for 1.5 s, the first turning left,
+  the second right (the robot takes the first, refuses the second);
 - `badgoal`: a goal in frame `odom`;
 - `initialpose:X,Y,YAW`: one geometry_msgs/PoseWithCovarianceStamped on initialpose;
 - `wait:S`: sleeps S seconds;
@@ -278,6 +280,20 @@ def drive(dp, stamped):
     out(phase="stamped" if stamped else "twist", sent=15)
 
 
+def two_publishers(dp):
+    topic = Topic(dp, "rt/cmd_vel", Twist)
+    first = DataWriter(dp, topic, qos=RELIABLE)
+    second = DataWriter(dp, topic, qos=RELIABLE)
+    time.sleep(0.5)
+    first.write(Twist(Vector3(0.0, 0.0, 0.0), Vector3(0.0, 0.0, 0.8)))
+    time.sleep(0.05)
+    for _ in range(15):
+        first.write(Twist(Vector3(0.0, 0.0, 0.0), Vector3(0.0, 0.0, 0.8)))
+        second.write(Twist(Vector3(0.0, 0.0, 0.0), Vector3(0.0, 0.0, -0.8)))
+        time.sleep(0.1)
+    out(phase="twopub", sent=31)
+
+
 def goal(dp, x, y, yaw=0.0, frame="map"):
     import math
 
@@ -333,6 +349,8 @@ def main():
             w.write(PoseWithCovarianceStamped(Header(Time(0, 0), "map"), PoseWithCovariance(Pose(Point(x, y, 0.0), q), cov)))
             time.sleep(0.3)
             out(phase="initialpose")
+        elif phase == "twopub":
+            two_publishers(dp)
         elif phase == "badgoal":
             goal(dp, 1.0, 0.0, 0.0, "odom")
         elif phase.startswith("wait:"):
