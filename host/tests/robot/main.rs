@@ -1,0 +1,328 @@
+//! The robot's own path end to end, as separate processes: `botlab sim serve` (the simulated
+//! robot behind two pseudo-terminals, paced to the wall clock) and `botlab run --config`
+//! pointed at them, exactly as on a robot. Three runs side by side: one explores the maze to
+//! completion, one loses its lidar for 2 s on the way and still completes, one is stopped by
+//! SIGTERM while driving.
+// They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
+#![cfg(feature = "sim")]
+#![cfg(feature = "viz")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use botlab_sim::World;
+
+#[path = "../common/mod.rs"]
+mod common;
+mod operator;
+#[cfg(feature = "ros2")]
+mod ros2;
+
+use common::{botlab, kill, wait};
+
+fn dir(name: &str) -> PathBuf {
+    common::scratch(&format!("robot-{name}"))
+}
+
+/// `sim serve --world maze` with its devices in `d`, and its extra arguments.
+fn serve(d: &Path, extra: &[&str]) -> Child {
+    common::serve(d, "maze", true, extra)
+}
+
+fn config(d: &Path, bind: &str) -> PathBuf {
+    let p = d.join("botlab.toml");
+    std::fs::write(
+        &p,
+        format!("[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"explore\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"{bind}\"\n[operator]\nenabled = false\n"),
+    )
+    .unwrap();
+    p
+}
+
+fn run(d: &Path, bind: &str) -> Child {
+    botlab()
+        .arg("run")
+        .arg("--config")
+        .arg(config(d, bind))
+        .args(["--max-seconds", "400", "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn summary(d: &Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(d.join("out/summary.json")).unwrap();
+    serde_json::from_str(&t).unwrap()
+}
+
+fn coverage(d: &Path) -> f64 {
+    let world = World::builtin("maze").unwrap();
+    let text = std::fs::read_to_string(d.join("out/map.map")).unwrap();
+    let map = botlab_map::parse_botlab_map(&text, "map.map").unwrap();
+    let reachable = world.reachable_cells(0.1);
+    botlab::runtime::mission::coverage(&world, &reachable, Some(&map))
+}
+
+/// The wheel speeds the motor controller reports, through `botlab link stats`.
+fn wheels(d: &Path) -> Vec<i64> {
+    let out = botlab()
+        .args(["link", "stats", "--seconds", "0.3", "--json", "--port"])
+        .arg(d.join("tty"))
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["telemetry"]["wheel_speed_mm_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_i64().unwrap())
+        .collect()
+}
+
+/// The live view's address, from the run's stderr (which is then drained on a thread, so the
+/// run never blocks on it).
+fn live_view(run: &mut Child) -> String {
+    let mut err = std::io::BufReader::new(run.stderr.take().unwrap());
+    let mut line = String::new();
+    let addr = loop {
+        line.clear();
+        let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
+        assert!(n > 0, "no live view address");
+        if let Some(rest) = line.split("live view on ws://").nth(1) {
+            break rest.split_whitespace().next().unwrap().to_string();
+        }
+    };
+    std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
+    addr
+}
+
+/// Connects to the live view at `addr` with the `foxglove.sdk.v1` subprotocol and returns
+/// the topics it advertises within 10 s.
+fn advertised(addr: &str) -> Vec<String> {
+    use tungstenite::client::IntoClientRequest;
+    let stream = std::net::TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(1)))
+        .unwrap();
+    let mut req = format!("ws://{addr}/").into_client_request().unwrap();
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, resp) = tungstenite::client(req, stream).unwrap();
+    assert_eq!(
+        resp.headers().get("sec-websocket-protocol").unwrap(),
+        "foxglove.sdk.v1"
+    );
+    let mut topics = Vec::new();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(10) && topics.len() < 9 {
+        let Ok(msg) = ws.read() else { continue };
+        if let tungstenite::Message::Text(t) = msg {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    topics.push(c["topic"].as_str().unwrap().to_string());
+                }
+            }
+        }
+    }
+    topics
+}
+
+#[test]
+fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
+    let (a, b, c) = (dir("complete"), dir("outage"), dir("sigterm"));
+    let mut sims = [
+        serve(&a, &[]),
+        serve(&b, &["--lidar-outage", "20,2"]),
+        serve(&c, &[]),
+    ];
+    let t0 = Instant::now();
+    let (mut ra, mut rb, mut rc) = (run(&a, "127.0.0.1:0"), run(&b, ""), run(&c, ""));
+
+    // The live view: its address is on stderr; a client with Foxglove's subprotocol is told
+    // the channels.
+    let addr = live_view(&mut ra);
+    let topics = advertised(&addr);
+    for t in [
+        "/scan",
+        "/map",
+        "/pose",
+        "/odom",
+        "/tf",
+        "/path",
+        "/frontiers",
+        "/log",
+    ] {
+        assert!(
+            topics.iter().any(|x| x == t),
+            "{t} not advertised: {topics:?}"
+        );
+    }
+
+    // The third is stopped while it drives; its wheels are at rest within 1 s.
+    std::thread::sleep(Duration::from_secs(25));
+    kill(&rc, "TERM");
+    let stopped = Instant::now();
+    let (status, _) = wait(&mut rc, Duration::from_secs(5));
+    let took = stopped.elapsed();
+    assert!(took < Duration::from_secs(1), "exit took {took:?}");
+    assert!(!status.success() || summary(&c)["end"] == "Stopped");
+    assert_eq!(summary(&c)["end"], "Stopped");
+    assert_eq!(summary(&c)["stop_acknowledged"], true);
+    std::thread::sleep(Duration::from_millis(
+        1000 - took.as_millis().min(1000) as u64,
+    ));
+    assert_eq!(
+        wheels(&c),
+        vec![0, 0],
+        "wheels not at rest 1 s after SIGTERM"
+    );
+
+    for (d, r) in [(&a, &mut ra), (&b, &mut rb)] {
+        let (status, _) = wait(r, Duration::from_secs(420));
+        let s = summary(d);
+        let cov = coverage(d);
+        println!(
+            "{}: {:.0} s, coverage {:.3}, home error {}, lidar holds {}, lidar {}",
+            d.display(),
+            t0.elapsed().as_secs_f64(),
+            cov,
+            s["home_error_m"],
+            s["loop"]["lidar_holds"],
+            s["lidar"]
+        );
+        assert!(status.success(), "{s}");
+        assert_eq!(s["completed"], true, "{s}");
+        assert!(cov >= 0.95, "coverage {cov}");
+        // The recording (through the Foxglove SDK) reads back with its scans and odometry.
+        let log = botlab::logs::read(&d.join("out/run.mcap"), &Default::default()).unwrap();
+        assert!(log.scans().count() > 100 && !log.odometry().is_empty());
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        // Every channel is in it, readable by the mcap crate.
+        let bytes = std::fs::read(d.join("out/run.mcap")).unwrap();
+        let topics: std::collections::BTreeSet<String> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap().channel.topic.clone())
+            .collect();
+        for t in [
+            "/scan",
+            "/map",
+            "/pose",
+            "/odom",
+            "/tf",
+            "/path",
+            "/frontiers",
+            "/botlab/scan",
+        ] {
+            assert!(topics.contains(t), "{t} missing from {topics:?}");
+        }
+        for f in [
+            "map.map",
+            "map.pgm",
+            "map.yaml",
+            "map.png",
+            "trajectory.tum",
+        ] {
+            assert!(d.join("out").join(f).exists(), "{f}");
+        }
+    }
+    let s = summary(&b);
+    assert!(s["lidar"]["disconnects"].as_u64().unwrap() >= 1, "{s}");
+    assert!(s["loop"]["lidar_holds"].as_u64().unwrap() >= 10, "{s}");
+    for sim in &mut sims {
+        kill(sim, "TERM");
+        let _ = wait(sim, Duration::from_secs(5));
+    }
+    assert!(!a.join("tty").exists() && !a.join("lidar").exists());
+}
+
+/// The arm's devices too: the simulator's servo bus on a pseudo-terminal and a camera
+/// command that writes raw frames (a rendered view of a block, over and over, as
+/// `rpicam-vid` would write live ones). `--check` finds the five servos and a frame; the
+/// pickup task then runs on them, and the block the camera sees is in the pilot's map.
+#[test]
+fn the_arm_and_the_camera_as_the_robot_has_them() {
+    use botlab::brain::arm::camera::robot_to_map;
+    use botlab::brain::arm::CameraMount;
+    use botlab_sim::blocks::Block;
+    use botlab_sim::camera::{render, CameraConfig};
+    use nalgebra::Point3;
+
+    let d = dir("arm");
+    let mut sim = serve(&d, &["--servos", d.join("servos").to_str().unwrap()]);
+    let start = Instant::now();
+    while !d.join("servos").exists() {
+        assert!(start.elapsed() < Duration::from_secs(20), "no servo bus");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // A block 0.3 m ahead of the lens, its tag 17 towards the camera.
+    let robot = botlab::geometry::Pose::default();
+    let cam = robot_to_map(&robot) * CameraMount::default().camera_to_robot();
+    let p = cam * Point3::new(0.0, 0.0, 0.3);
+    let block = Block::on_floor(p.x, p.y, std::f64::consts::PI, 17);
+    let frame = render(
+        &CameraConfig::default(),
+        &cam,
+        &[block],
+        &mut botlab::rng::Rng::new(1),
+    );
+    std::fs::write(d.join("frame.gray"), &frame.pixels).unwrap();
+    let camera = format!(
+        "while cat '{}'; do sleep 0.05; done",
+        d.join("frame.gray").display()
+    );
+    let cfg = d.join("arm.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmount = [0.0, 0.0, 3.141592653589793]\n\
+             [arm]\nport = \"servos\"\n[camera]\ncommand = [\"sh\", \"-c\", \"{camera}\"]\nformat = \"gray\"\n\
+             [task]\nkind = \"pickup\"\ndrop_zone = [-0.5, 0.0, 0.15]\nblocks = 1\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n"
+        ),
+    )
+    .unwrap();
+    let out = botlab()
+        .args(["run", "--check", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    for id in 1..=5 {
+        assert!(
+            text.contains(&format!("servo {id}: ok, model 350")),
+            "{text}"
+        );
+    }
+    assert!(text.contains("camera ok"), "{text}");
+    let mut run = botlab()
+        .args(["run", "--quiet", "--max-seconds", "6", "--config"])
+        .arg(&cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (status, _) = wait(&mut run, Duration::from_secs(60));
+    let mut err = String::new();
+    std::io::Read::read_to_string(run.stderr.as_mut().unwrap(), &mut err).unwrap();
+    // Not completed (the block is not delivered in 6 s): exit 2, not a failure.
+    assert_eq!(status.code(), Some(2), "{err}");
+    let s = summary(&d);
+    let frames = s["camera"]["frames"].as_u64().unwrap();
+    assert!((20..=70).contains(&frames), "{frames} frames: {s}");
+    assert_eq!(s["blocks_known"], serde_json::json!([17]), "{s}");
+    assert_eq!(s["loop"]["mcu_errors"], 0, "{s}");
+    // The servo bus answers within its 20 ms timeout, but a loaded machine can be late on a
+    // pseudo-terminal: most reads, not every one (a cold CI on 2 cores, with the other robot
+    // test beside it, had 31 of 116 late, its link's round trips up to 93 ms).
+    let (arm_errors, commands) = (
+        s["loop"]["arm_errors"].as_u64().unwrap(),
+        s["loop"]["commands"].as_u64().unwrap(),
+    );
+    assert!(commands > 0 && arm_errors * 2 < commands, "{s}");
+    kill(&sim, "TERM");
+    wait(&mut sim, Duration::from_secs(10));
+    let _ = std::fs::remove_dir_all(&d);
+}
