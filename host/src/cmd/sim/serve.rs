@@ -36,6 +36,11 @@ pub struct ServeArgs {
     /// XL-320s, ids 1-5) on a pseudo-terminal linked at PATH.
     #[arg(long, num_args = 0..=1, default_missing_value = "/tmp/botlab-sim-servos")]
     servos: Option<PathBuf>,
+    /// Where the lidar sits on the robot: `X,Y,YAW` (m, m, rad; x ahead of the axle, yaw of
+    /// its forward). The course's robot, and the default, has it facing backwards at the
+    /// centre (`0,0,3.14159`); a `botlab run` config says the same in `[lidar] mount`.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_mount)]
+    lidar_mount: Option<botlab::slam::Pose>,
     /// The RPLidar to emulate: `a1` (standard scans) or `a2` (express scans too).
     #[arg(long, default_value = "a1", value_parser = ["a1", "a2"])]
     lidar_model: String,
@@ -66,6 +71,17 @@ pub struct ServeArgs {
     seconds: Option<f64>,
 }
 
+/// `X,Y,YAW`: finite, the offset within 0.5 m, the yaw within a turn either way.
+fn parse_mount(s: &str) -> Result<botlab::slam::Pose, String> {
+    let p = super::parse_pose(s)?;
+    if p.x.abs() > 0.5 || p.y.abs() > 0.5 || p.theta.abs() > std::f64::consts::TAU {
+        return Err(format!(
+            "{s}: the offset within 0.5 m and the yaw within 2 pi, please"
+        ));
+    }
+    Ok(p)
+}
+
 fn parse_outage(s: &str) -> Result<(f64, f64), String> {
     let v: Vec<f64> = s.split(',').map(num::finite).collect::<Result<_, _>>()?;
     match v[..] {
@@ -91,7 +107,11 @@ pub(super) fn serve(a: ServeArgs) -> Result<ExitCode> {
     // An RPLidar turns clockwise; the emulated one reports the simulated lidar's beams.
     if let Some(l) = config.lidar.as_mut() {
         l.clockwise = true;
+        if let Some(m) = a.lidar_mount {
+            l.mount = m;
+        }
     }
+    let mount = config.lidar.map(|l| l.mount).unwrap_or_default();
     let lidar = (!a.no_lidar).then(|| botlab_sim::serve::LidarServe {
         link: Some(a.lidar.clone()),
         options: botlab_sim::rplidar::RplidarOptions {
@@ -147,10 +167,16 @@ pub(super) fn serve(a: ServeArgs) -> Result<ExitCode> {
     );
     if let Some(d) = server.lidar_device() {
         println!(
-            "botlab sim: its RPLidar {} is on {} ({})",
+            "botlab sim: its RPLidar {} is on {} ({}), mounted at {:.3}, {:.3}, yaw {:.5} rad: a config's [lidar] mount = [{}, {}, {}]",
             a.lidar_model.to_uppercase(),
             a.lidar.display(),
-            d.display()
+            d.display(),
+            mount.x,
+            mount.y,
+            mount.theta,
+            mount.x,
+            mount.y,
+            mount.theta
         );
     }
     if let Some(p) = server.servo_path() {
