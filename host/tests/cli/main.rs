@@ -157,6 +157,9 @@ fn sim_serve_refuses_nan_zero_or_negative_speed_and_bad_fault_rates() {
         ("--corrupt", "nan"),
         ("--delay-ms", "18446744073709551615"),
         ("--seconds", "nan"),
+        ("--lidar-mount", "nan,0,0"),
+        ("--lidar-mount", "3,0,0"),
+        ("--lidar-mount", "0,0"),
     ] {
         fails_with(&["sim", "serve", &format!("{flag}={value}")], flag);
     }
