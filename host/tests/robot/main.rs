@@ -326,3 +326,48 @@ fn the_arm_and_the_camera_as_the_robot_has_them() {
     wait(&mut sim, Duration::from_secs(10));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `botlab run --calibrate-lidar` against the emulated RPLidar mounted at other yaws than
+/// the configuration says: it drives 0.24 m ahead and back in the open arena and prints the
+/// yaw the scans show against the wheels, within 2 degrees of the true one.
+#[test]
+fn calibrate_lidar_measures_the_yaw_of_a_lidar_mounted_otherwise() {
+    for (k, yaw) in [2.0f64, -0.5].into_iter().enumerate() {
+        let d = dir(&format!("calibrate-{k}"));
+        let mut sim = common::Reaped(common::serve(
+            &d,
+            "arena",
+            true,
+            &["--lidar-mount", &format!("0,0,{yaw}")],
+        ));
+        let out = botlab()
+            .args(["run", "--calibrate-lidar", "--config"])
+            .arg(config(&d, ""))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("[lidar] mount = ["))
+            .unwrap_or_else(|| panic!("{text}"));
+        let inside = line.split("mount = [").nth(1).unwrap();
+        let measured: f64 = inside
+            .split([',', ']'])
+            .nth(2)
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap();
+        let off = botlab::geometry::wrap(measured - yaw).abs().to_degrees();
+        println!("true yaw {yaw}: {text}");
+        assert!(off < 2.0, "{off:.2} degrees off: {text}");
+        kill(&sim.0, "TERM");
+        wait(&mut sim.0, Duration::from_secs(10));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}

@@ -10,6 +10,7 @@
 //! (teleop, goals, task switches, an emergency stop).
 
 pub mod blocks;
+pub mod calibrate;
 pub mod explore;
 pub mod goto;
 pub mod operated;

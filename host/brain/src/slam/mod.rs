@@ -5,6 +5,7 @@ pub mod graph;
 pub mod home;
 pub mod mapping;
 pub mod mcl;
+pub mod mount;
 pub mod scan;
 pub mod scan_match;
 pub mod system;

@@ -25,6 +25,7 @@ use botlab::runtime::session::{Session, SessionReport};
 use botlab::servo::ServoBus;
 use botlab::slam::{Mode, SlamConfig};
 
+mod calibrate;
 mod check;
 mod devices;
 mod notes;
@@ -50,6 +51,11 @@ pub struct RunArgs {
     /// No progress line.
     #[arg(long)]
     quiet: bool,
+    /// Measure the lidar's yaw on the robot instead of running the task: the robot drives
+    /// 0.24 m ahead and back (that much must be clear), and the scans against the wheels
+    /// give the yaw; prints the `[lidar] mount` line to use.
+    #[arg(long, conflicts_with = "check")]
+    calibrate_lidar: bool,
 }
 
 /// What a run writes into `[log] dir`.
@@ -160,6 +166,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(130));
     }
     let mut mcu = LinkMcu::new(link, c.mcu.port.display().to_string());
+    if a.calibrate_lidar {
+        return calibrate::run(&c, &mut mcu, &mut lidar, clock, &term);
+    }
     // The arm and its camera open on threads of their own, as the link and the lidar do:
     // one that is away is waited for (its uses fail and are counted meanwhile).
     let mut arm = match (&c.arm, c.servo_map()) {

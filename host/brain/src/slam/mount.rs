@@ -1,0 +1,273 @@
+//! The lidar's yaw on the robot, from how its scans move against the wheels.
+//!
+//! With the mount's yaw wrong by `phi`, every scan point the robot computes is the true
+//! point turned by `phi` about the lidar: between two scans, the motion the scans show has
+//! the wheels' rotation but the wheels' translation turned by `phi`. So scan-to-scan
+//! alignment (point-to-point ICP) of scans a few centimetres apart, against the odometry
+//! between them, measures `phi`; the true yaw is the configured one less it. Pairs whose
+//! alignment does not show the odometry's length (a corridor, where sliding along is free;
+//! a failed alignment) are left out, and the estimate is the circular mean of the rest.
+
+use crate::geometry::{wrap, Pose};
+
+/// An alignment of one point set onto another.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Alignment {
+    /// The pose of the moving set's frame in the reference's.
+    pub pose: Pose,
+    /// RMS distance of the matched pairs at the end, m.
+    pub rms_m: f64,
+    /// Pairs matched at the end.
+    pub matched: usize,
+}
+
+/// ICP of `moving` onto `reference` from the identity, point to line: each iteration pairs
+/// every moving point with its nearest reference point (within `max_pair_m`) and the line
+/// through that point's neighbours, and takes the small rigid motion that brings the
+/// points onto their lines best (a point may slide along a wall, as the scans of a wall
+/// from two places do not share points). `None` with fewer than 10 pairs.
+pub fn align(
+    reference: &[(f64, f64)],
+    moving: &[(f64, f64)],
+    iterations: usize,
+    max_pair_m: f64,
+) -> Option<Alignment> {
+    // Each reference point's normal, from its two neighbours in the scan's order.
+    let normals: Vec<Option<(f64, f64)>> = (0..reference.len())
+        .map(|i| {
+            let (a, b) = (reference.get(i.wrapping_sub(1))?, reference.get(i + 1)?);
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let l = dx.hypot(dy);
+            (l > 1e-6 && l < 0.3).then(|| (-dy / l, dx / l))
+        })
+        .collect();
+    let mut pose = Pose::default();
+    let mut last = None;
+    let max2 = max_pair_m * max_pair_m;
+    for _ in 0..iterations.max(1) {
+        let (c, s) = (pose.theta.cos(), pose.theta.sin());
+        // The normal equations of the linearised point-to-line error in (dx, dy, dtheta).
+        let mut ata = [[0.0f64; 3]; 3];
+        let mut atb = [0.0f64; 3];
+        let (mut n, mut sq) = (0usize, 0.0);
+        for &(mx, my) in moving {
+            let (px, py) = (pose.x + c * mx - s * my, pose.y + s * mx + c * my);
+            let mut best = (f64::INFINITY, 0usize);
+            for (j, &(rx, ry)) in reference.iter().enumerate() {
+                let d = (rx - px).powi(2) + (ry - py).powi(2);
+                if d < best.0 {
+                    best = (d, j);
+                }
+            }
+            let Some((nx, ny)) = normals[best.1].filter(|_| best.0 <= max2) else {
+                continue;
+            };
+            let (rx, ry) = reference[best.1];
+            let e = nx * (px - rx) + ny * (py - ry);
+            // d e / d theta at the current pose: the normal against the point's turn.
+            let j = [nx, ny, nx * -(py - pose.y) + ny * (px - pose.x)];
+            for r in 0..3 {
+                for k in 0..3 {
+                    ata[r][k] += j[r] * j[k];
+                }
+                atb[r] -= j[r] * e;
+            }
+            n += 1;
+            sq += e * e;
+        }
+        if n < 10 {
+            return None;
+        }
+        let step = solve3(ata, atb)?;
+        pose = Pose::new(pose.x + step[0], pose.y + step[1], pose.theta + step[2]);
+        last = Some(Alignment {
+            pose,
+            rms_m: (sq / n as f64).sqrt(),
+            matched: n,
+        });
+        if step[0].hypot(step[1]) < 1e-6 && step[2].abs() < 1e-7 {
+            break;
+        }
+    }
+    last
+}
+
+/// `a x = b` for a 3 x 3 system (Cramer's rule); `None` when it is singular (the points
+/// do not fix the motion: all on one line).
+fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&a);
+    if d.abs() < 1e-12 {
+        return None;
+    }
+    let mut x = [0.0; 3];
+    for (i, xi) in x.iter_mut().enumerate() {
+        let mut m = a;
+        for r in 0..3 {
+            m[r][i] = b[r];
+        }
+        *xi = det(&m) / d;
+    }
+    Some(x)
+}
+
+/// What the scans say of the lidar's yaw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MountEstimate {
+    /// The configured yaw less the true one, rad: subtract it from the configured yaw.
+    pub yaw_error_rad: f64,
+    /// Scan pairs it rests on.
+    pub pairs: usize,
+    /// How far the pairs' angles spread about it (circular standard deviation), rad.
+    pub spread_rad: f64,
+}
+
+/// Collects scans and the odometry at each; [`MountCalibration::estimate`] gives the yaw.
+#[derive(Debug, Clone, Default)]
+pub struct MountCalibration {
+    /// The recent scans (their kept points) and the odometry at each.
+    recent: std::collections::VecDeque<(Vec<(f64, f64)>, Pose)>,
+    angles: Vec<f64>,
+}
+
+/// Between the scans of a pair, m of driving (a longer baseline turns the alignment's
+/// error into less of an angle).
+const STEP_M: f64 = 0.08;
+/// Scans kept to pair a new one with.
+const RECENT: usize = 64;
+/// Points kept of a scan (evenly), for the alignment: all of an RPLidar's revolution
+/// (point-to-point alignment of sparser samples of a wall slides short of the motion).
+const POINTS: usize = 400;
+
+impl MountCalibration {
+    /// A scan's endpoints in the robot frame (as the configured mount places them) and the
+    /// odometry at the scan: paired with the newest earlier scan [`STEP_M`] away.
+    pub fn add(&mut self, points: &[(f64, f64)], odometry: Pose) {
+        let step = points.len().div_ceil(POINTS).max(1);
+        let kept: Vec<(f64, f64)> = points
+            .iter()
+            .step_by(step)
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        let earlier = self
+            .recent
+            .iter()
+            .rev()
+            .find(|(_, at)| at.distance(&odometry) >= STEP_M);
+        if let Some((reference, at)) = earlier {
+            let d = at.between(&odometry);
+            let moved = d.x.hypot(d.y);
+            if let Some(a) = align(reference, &kept, 30, 0.25) {
+                let t = (a.pose.x, a.pose.y);
+                let length = t.0.hypot(t.1);
+                // The alignment shows the wheels' length and turn, and fits closely: its
+                // direction is trusted.
+                if (0.7..1.3).contains(&(length / moved))
+                    && wrap(a.pose.theta - d.theta).abs() < 0.1
+                    && a.rms_m < 0.05
+                {
+                    self.angles
+                        .push((d.x * t.1 - d.y * t.0).atan2(d.x * t.0 + d.y * t.1));
+                }
+            }
+        }
+        if self.recent.len() == RECENT {
+            self.recent.pop_front();
+        }
+        self.recent.push_back((kept, odometry));
+    }
+
+    /// The estimate, from at least 5 pairs.
+    pub fn estimate(&self) -> Option<MountEstimate> {
+        if self.angles.len() < 5 {
+            return None;
+        }
+        let n = self.angles.len() as f64;
+        let (s, c) = self
+            .angles
+            .iter()
+            .fold((0.0, 0.0), |(s, c), a| (s + a.sin(), c + a.cos()));
+        let r = (s / n).hypot(c / n).min(1.0);
+        Some(MountEstimate {
+            yaw_error_rad: s.atan2(c),
+            pairs: self.angles.len(),
+            spread_rad: (-2.0 * r.max(1e-12).ln()).sqrt(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The endpoints a lidar at the robot's centre sees of a 4 x 3 m room's walls from
+    /// `robot`, turned by `phi` (a mount wrong by `phi`).
+    fn scan(robot: &Pose, phi: f64) -> Vec<(f64, f64)> {
+        (0..360)
+            .filter_map(|k| {
+                let a = (k as f64).to_radians();
+                let dir = robot.theta + a;
+                let (dx, dy) = (dir.cos(), dir.sin());
+                // The nearest wall of x in [-2, 2], y in [-1.5, 1.5] along the beam.
+                let tx = if dx > 0.0 {
+                    (2.0 - robot.x) / dx
+                } else {
+                    (-2.0 - robot.x) / dx
+                };
+                let ty = if dy > 0.0 {
+                    (1.5 - robot.y) / dy
+                } else {
+                    (-1.5 - robot.y) / dy
+                };
+                let r = tx.min(ty);
+                (r.is_finite() && r > 0.1).then(|| {
+                    let b = a + phi;
+                    (r * b.cos(), r * b.sin())
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn icp_finds_a_known_motion() {
+        let a = Pose::new(0.0, 0.0, 0.0);
+        let b = Pose::new(0.05, 0.01, 0.03);
+        let m = align(&scan(&a, 0.0), &scan(&b, 0.0), 30, 0.25).unwrap();
+        assert!(m.pose.distance(&a.between(&b)) < 0.005, "{m:?}");
+        assert!(wrap(m.pose.theta - 0.03).abs() < 0.005, "{m:?}");
+    }
+
+    #[test]
+    fn driving_a_little_measures_a_wrong_mounts_yaw() {
+        for phi in [0.0, 0.5, -1.2, std::f64::consts::PI - 0.3] {
+            let mut cal = MountCalibration::default();
+            for k in 0..20 {
+                // Forward along a slight curve, as a robot drives.
+                let robot = Pose::new(-0.5 + 0.045 * k as f64, 0.1, 0.05 * (k as f64 * 0.3).sin());
+                cal.add(&scan(&robot, phi), robot);
+            }
+            let e = cal
+                .estimate()
+                .unwrap_or_else(|| panic!("phi {phi}: {} pairs", cal.angles.len()));
+            assert!(
+                wrap(e.yaw_error_rad - phi).abs() < 2f64.to_radians(),
+                "phi {phi}: {e:?}"
+            );
+            assert!(e.pairs >= 10, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn standing_still_gives_no_estimate() {
+        let mut cal = MountCalibration::default();
+        for _ in 0..20 {
+            cal.add(&scan(&Pose::default(), 0.3), Pose::default());
+        }
+        assert_eq!(cal.estimate(), None);
+    }
+}
