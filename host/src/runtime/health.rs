@@ -24,6 +24,11 @@ pub enum DeviceChange {
     },
     /// The fault is no longer set.
     FaultCleared,
+    /// The loop stopped the robot for a fault of its own finding (the lidar's mount).
+    Halted {
+        /// Why.
+        reason: String,
+    },
 }
 
 /// Which device an error came from.

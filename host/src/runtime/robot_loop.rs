@@ -160,6 +160,9 @@ pub enum LoopEnd {
     TimeUp,
     /// The observer asked (a signal).
     Stopped,
+    /// A fault the robot cannot drive with (the lidar's mount wrong): the wheels stopped,
+    /// and [`LoopStats::fault`] says why.
+    Faulted,
 }
 
 /// What the loop counted.
@@ -180,6 +183,8 @@ pub struct LoopStats {
     /// Operator commands not taken: by a pilot under no operator, or an initial pose SLAM
     /// refused.
     pub operator_refused: u64,
+    /// The fault that ended the loop, in words.
+    pub fault: Option<String>,
     /// The last device error, in words.
     pub last_error: Option<String>,
     /// This tick's first error of each device (for [`Observer::device`]).
@@ -251,6 +256,8 @@ pub fn run<P: Pilot + 'static>(
         mut operator,
     } = devices;
     let mut commands: Vec<crate::pilot::OperatorCommand> = Vec::new();
+    let mut mount = crate::slam::mount::MountMonitor::default();
+    let mut fault: Option<String> = None;
     let mut next_status = 0u64;
     let mut battery_v: Option<f64> = None;
     let mut tags: Vec<crate::camera::TagSighting> = Vec::new();
@@ -316,9 +323,36 @@ pub fn run<P: Pilot + 'static>(
                 }
                 observer.input(&input, brain.slam.as_ref());
                 if let Input::Scan(scan) = input {
+                    // The mount's check, while it looks: the scan against the wheels.
+                    let at = scan.beams.last().map_or(scan.t_us, |b| b.t_us);
+                    let odom = crate::geometry::pose_at(&odometry, at);
+                    if let (false, Some(o)) = (mount.done(), odom) {
+                        let points: Vec<(f64, f64)> = scan
+                            .beams
+                            .iter()
+                            .filter(|b| b.range_m > 0.0 && b.range_m < scan.max_range_m)
+                            .map(|b| {
+                                let (r, a) = (f64::from(b.range_m), f64::from(b.angle_rad));
+                                (scan.sensor.x + r * a.cos(), scan.sensor.y + r * a.sin())
+                            })
+                            .collect();
+                        if let Some(why) = mount.scan(&points, o) {
+                            fault = Some(why);
+                        }
+                    }
                     last_scan = Some(scan);
                 }
             }
+        }
+        if let Some(why) = fault.take() {
+            observer.device(
+                now,
+                &DeviceChange::Fault {
+                    reason: why.clone(),
+                },
+            );
+            stats.fault = Some(why);
+            break LoopEnd::Faulted;
         }
         if let Some(op) = operator.as_deref_mut() {
             commands.clear();

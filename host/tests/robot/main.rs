@@ -371,3 +371,41 @@ fn calibrate_lidar_measures_the_yaw_of_a_lidar_mounted_otherwise() {
         let _ = std::fs::remove_dir_all(&d);
     }
 }
+
+/// The README's example config with the lidar's mount left at yaw 0, against the emulated
+/// RPLidar that faces backwards (the course robot's): the run stops within 10 s of driving
+/// and says why, where it once explored blind for 400 s.
+#[test]
+fn a_lidar_mounted_otherwise_than_configured_stops_the_run_and_says_why() {
+    let d = dir("wrong-mount");
+    let mut sim = common::Reaped(serve(&d, &[]));
+    let cfg = d.join("botlab.toml");
+    std::fs::write(
+        &cfg,
+        "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\n[task]\nkind = \"explore\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"\"\n",
+    )
+    .unwrap();
+    let start = Instant::now();
+    let out = botlab()
+        .args(["run", "--quiet", "--max-seconds", "60", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    let s = summary(&d);
+    assert_eq!(s["end"], "Faulted", "{s}");
+    let why = s["loop"]["fault"].as_str().unwrap();
+    assert!(why.contains("is [lidar] mount right?"), "{why}");
+    assert!(err.contains("is [lidar] mount right?"), "{err}");
+    // Within 10 s of driving (the explorer waits 3 s for the map to settle first).
+    assert!(
+        start.elapsed() < Duration::from_secs(25),
+        "{:?}",
+        start.elapsed()
+    );
+    println!("{why} after {:?}", start.elapsed());
+    kill(&sim.0, "TERM");
+    wait(&mut sim.0, Duration::from_secs(10));
+    let _ = std::fs::remove_dir_all(&d);
+}

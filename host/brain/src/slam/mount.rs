@@ -32,6 +32,17 @@ pub fn align(
     iterations: usize,
     max_pair_m: f64,
 ) -> Option<Alignment> {
+    align_from(reference, moving, Pose::default(), iterations, max_pair_m)
+}
+
+/// [`align`] from `guess` (the wheels' turn, say: a wrong mount leaves the turn alone).
+pub fn align_from(
+    reference: &[(f64, f64)],
+    moving: &[(f64, f64)],
+    guess: Pose,
+    iterations: usize,
+    max_pair_m: f64,
+) -> Option<Alignment> {
     // Each reference point's normal, from its two neighbours in the scan's order.
     let normals: Vec<Option<(f64, f64)>> = (0..reference.len())
         .map(|i| {
@@ -41,7 +52,7 @@ pub fn align(
             (l > 1e-6 && l < 0.3).then(|| (-dy / l, dx / l))
         })
         .collect();
-    let mut pose = Pose::default();
+    let mut pose = guess;
     let mut last = None;
     let max2 = max_pair_m * max_pair_m;
     for _ in 0..iterations.max(1) {
@@ -145,7 +156,7 @@ const POINTS: usize = 400;
 
 impl MountCalibration {
     /// A scan's endpoints in the robot frame (as the configured mount places them) and the
-    /// odometry at the scan: paired with the newest earlier scan [`STEP_M`] away.
+    /// odometry at the scan's time: paired with the newest earlier scan [`STEP_M`] away.
     pub fn add(&mut self, points: &[(f64, f64)], odometry: Pose) {
         let step = points.len().div_ceil(POINTS).max(1);
         let kept: Vec<(f64, f64)> = points
@@ -162,13 +173,18 @@ impl MountCalibration {
         if let Some((reference, at)) = earlier {
             let d = at.between(&odometry);
             let moved = d.x.hypot(d.y);
-            if let Some(a) = align(reference, &kept, 30, 0.25) {
+            // From the wheels' turn (the mount's yaw leaves turns alone); not through a
+            // sharp one, which adds its own skew to each scan.
+            let al = (d.theta.abs() < 0.8)
+                .then(|| align_from(reference, &kept, Pose::new(0.0, 0.0, d.theta), 30, 0.25))
+                .flatten();
+            if let Some(a) = al {
                 let t = (a.pose.x, a.pose.y);
                 let length = t.0.hypot(t.1);
                 // The alignment shows the wheels' length and turn, and fits closely: its
                 // direction is trusted.
                 if (0.7..1.3).contains(&(length / moved))
-                    && wrap(a.pose.theta - d.theta).abs() < 0.1
+                    && wrap(a.pose.theta - d.theta).abs() < 0.15
                     && a.rms_m < 0.05
                 {
                     self.angles
@@ -269,5 +285,109 @@ mod tests {
             cal.add(&scan(&Pose::default(), 0.3), Pose::default());
         }
         assert_eq!(cal.estimate(), None);
+    }
+}
+
+/// The mount's check while the robot runs: the first pairs of scans once it drives (at most
+/// [`MountMonitor::PAIRS`], then it rests: the mount does not change) against the wheels. A
+/// yaw that the pairs agree is off by more than [`MountMonitor::LIMIT_RAD`] is a fault.
+#[derive(Debug, Clone, Default)]
+pub struct MountMonitor {
+    cal: MountCalibration,
+    done: bool,
+}
+
+impl MountMonitor {
+    /// Pairs looked at before it rests.
+    pub const PAIRS: usize = 24;
+    /// A yaw off by more than this is a fault, rad (30 degrees: a typo, a lidar turned
+    /// another way; not a few degrees of mounting error).
+    pub const LIMIT_RAD: f64 = 0.52;
+
+    /// A scan (endpoints in the robot frame) and the odometry then; the fault, once, when
+    /// the pairs show one.
+    pub fn scan(&mut self, points: &[(f64, f64)], odometry: Pose) -> Option<String> {
+        if self.done {
+            return None;
+        }
+        self.cal.add(points, odometry);
+        if self.cal.angles.len() < 5 {
+            return None;
+        }
+        let e = self.cal.estimate()?;
+        if self.cal.angles.len() >= Self::PAIRS {
+            self.done = true;
+        }
+        // Agreeing pairs (a tight spread) far from zero: the mount is wrong.
+        if e.yaw_error_rad.abs() > Self::LIMIT_RAD && e.spread_rad < 0.35 {
+            self.done = true;
+            return Some(format!(
+                "lidar and odometry disagree: the scans move {:.0} degrees off the wheels' motion (over {} pairs of scans): is [lidar] mount right? (its yaw looks {:+.0} degrees off; `botlab run --calibrate-lidar` measures it)",
+                e.yaw_error_rad.to_degrees(),
+                e.pairs,
+                e.yaw_error_rad.to_degrees()
+            ));
+        }
+        None
+    }
+
+    /// Whether it has looked enough (or found the fault) and rests.
+    pub fn done(&self) -> bool {
+        self.done
+    }
+}
+
+#[cfg(test)]
+mod monitor_tests {
+    use super::tests_support::room_scan;
+    use super::*;
+
+    #[test]
+    fn a_lidar_turned_half_round_is_a_fault_and_a_right_one_is_not() {
+        for (phi, fault) in [(std::f64::consts::PI, true), (0.0, false), (0.1, false)] {
+            let mut m = MountMonitor::default();
+            let mut said = None;
+            for k in 0..60 {
+                let robot = Pose::new(-0.8 + 0.02 * k as f64, 0.0, 0.0);
+                said = said.or(m.scan(&room_scan(&robot, phi), robot));
+            }
+            assert_eq!(said.is_some(), fault, "phi {phi}: {said:?}");
+            assert!(m.done(), "phi {phi}: it rests after its pairs");
+            if let Some(s) = said {
+                assert!(s.contains("is [lidar] mount right?"), "{s}");
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests_support {
+    use super::*;
+
+    /// The endpoints a lidar at the robot's centre sees of a 4 x 3 m room's walls from
+    /// `robot`, turned by `phi` (a mount wrong by `phi`).
+    pub fn room_scan(robot: &Pose, phi: f64) -> Vec<(f64, f64)> {
+        (0..360)
+            .filter_map(|k| {
+                let a = (k as f64).to_radians();
+                let dir = robot.theta + a;
+                let (dx, dy) = (dir.cos(), dir.sin());
+                let tx = if dx > 0.0 {
+                    (2.0 - robot.x) / dx
+                } else {
+                    (-2.0 - robot.x) / dx
+                };
+                let ty = if dy > 0.0 {
+                    (1.5 - robot.y) / dy
+                } else {
+                    (-1.5 - robot.y) / dy
+                };
+                let r = tx.min(ty);
+                (r.is_finite() && r > 0.1).then(|| {
+                    let b = a + phi;
+                    (r * b.cos(), r * b.sin())
+                })
+            })
+            .collect()
     }
 }

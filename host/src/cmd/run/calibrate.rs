@@ -17,7 +17,7 @@ use botlab::runtime::robot_loop::{self, Brain, Devices, LoopConfig, Observer};
 use botlab::slam::mount::MountCalibration;
 use botlab::slam::{Input, Slam};
 
-/// Hands every scan, with the odometry when it came, to the calibration.
+/// Hands every scan, with the odometry at its time, to the calibration.
 struct Collect {
     cal: MountCalibration,
     /// The recent odometry (a few seconds).
@@ -36,7 +36,8 @@ impl Observer for Collect {
                 self.odometry.push_back(*o);
             }
             Input::Scan(s) => {
-                let Some(at) = self.odometry.back().map(|o| o.pose) else {
+                let t = s.beams.last().map_or(s.t_us, |b| b.t_us);
+                let Some(at) = botlab::geometry::pose_at(self.odometry.make_contiguous(), t) else {
                     return;
                 };
                 // The endpoints in the robot frame, as the configured mount places them. (Not

@@ -34,6 +34,11 @@ impl DeviceNotes {
                 ),
                 true,
             ),
+            C::Halted { reason } => (
+                "fault",
+                format!("fault: {reason}; the robot stopped its task"),
+                true,
+            ),
             C::FaultCleared => (
                 "fault",
                 "the motor controller's fault was cleared".into(),
