@@ -272,7 +272,7 @@ pub fn run(
 /// publishes, publishes a marked twist every 50 ms, and prints `k unix_s` for each, until
 /// killed.
 pub fn peer(domain: u16) -> Result<(), String> {
-    use ros2_client::{Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions};
+    use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
     use std::io::Write;
     let ctx = Context::with_options(ContextOptions::new().domain_id(domain))
         .map_err(|e| format!("{e:?}"))?;
@@ -284,38 +284,14 @@ pub fn peer(domain: u16) -> Result<(), String> {
         .map_err(|e| format!("{e:?}"))?;
     let reliable = ros2_client::QosProfile::publisher_default();
     let best_effort = ros2_client::QosProfile::subscription_default();
-    let topic = |node: &mut ros2_client::Node,
-                 name: &str,
-                 ty: (&str, &str),
-                 q: &ros2_client::QosProfile| {
-        node.create_topic(
-            &Name::new("/", name).expect("a name"),
-            MessageTypeName::new(ty.0, ty.1),
-            q,
-        )
-        .map_err(|e| format!("{e:?}"))
-    };
     use crate::ros2::msgs::{ros_type, LaserScan, OccupancyGrid, Odometry, TfMessage};
-    let t = topic(&mut node, "scan", ros_type::<LaserScan>(), &best_effort)?;
-    let scan = node
-        .create_subscription::<LaserScan>(&t, None)
-        .map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "odom", ros_type::<Odometry>(), &reliable)?;
-    let odom = node
-        .create_subscription::<Odometry>(&t, None)
-        .map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "tf", ros_type::<TfMessage>(), &reliable)?;
-    let tf = node
-        .create_subscription::<TfMessage>(&t, None)
-        .map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "map", ros_type::<OccupancyGrid>(), &reliable)?;
-    let map = node
-        .create_subscription::<OccupancyGrid>(&t, None)
-        .map_err(|e| format!("{e:?}"))?;
-    let t = topic(&mut node, "cmd_vel", ros_type::<Twist>(), &reliable)?;
-    let cmd = node
-        .create_publisher::<Twist>(&t, None)
-        .map_err(|e| format!("{e:?}"))?;
+    use crate::ros2::{publisher, subscription};
+    let n = &mut node;
+    let scan = subscription::<LaserScan>(n, "scan", ros_type::<LaserScan>(), &best_effort)?;
+    let odom = subscription::<Odometry>(n, "odom", ros_type::<Odometry>(), &reliable)?;
+    let tf = subscription::<TfMessage>(n, "tf", ros_type::<TfMessage>(), &reliable)?;
+    let map = subscription::<OccupancyGrid>(n, "map", ros_type::<OccupancyGrid>(), &reliable)?;
+    let cmd = publisher::<Twist>(n, "cmd_vel", ros_type::<Twist>(), &reliable)?;
     let mut out = std::io::stdout().lock();
     // Matched before the first twist counts.
     std::thread::sleep(Duration::from_secs(2));

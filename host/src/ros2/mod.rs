@@ -229,36 +229,39 @@ fn topic_name(ns: &str, name: &str) -> Result<Name, String> {
         .map_err(|e| format!("the topic {full}: {e:?}"))
 }
 
-fn publisher<M: serde::Serialize>(
+/// Topic `name` (in the node's namespace) of type `ty` (package, name).
+fn topic(
+    node: &Node,
+    name: &str,
+    ty: (&str, &str),
+    qos: &QosProfile,
+) -> Result<rustdds::Topic, String> {
+    node.create_topic(
+        &topic_name(node.namespace(), name)?,
+        MessageTypeName::new(ty.0, ty.1),
+        qos,
+    )
+    .map_err(|e| format!("the topic {name}: {e:?}"))
+}
+
+pub(crate) fn publisher<M: serde::Serialize>(
     node: &mut Node,
     name: &str,
     ty: (&str, &str),
     qos: &QosProfile,
 ) -> Result<Pub<M>, String> {
-    let topic = node
-        .create_topic(
-            &topic_name(node.namespace(), name)?,
-            MessageTypeName::new(ty.0, ty.1),
-            qos,
-        )
-        .map_err(|e| format!("the topic {name}: {e:?}"))?;
+    let topic = topic(node, name, ty, qos)?;
     node.create_publisher::<M>(&topic, Some(qos.clone()))
         .map_err(|e| format!("publishing {name}: {e:?}"))
 }
 
-fn subscription<M: 'static>(
+pub(crate) fn subscription<M: 'static>(
     node: &mut Node,
     name: &str,
     ty: (&str, &str),
     qos: &QosProfile,
 ) -> Result<Sub<M>, String> {
-    let topic = node
-        .create_topic(
-            &topic_name(node.namespace(), name)?,
-            MessageTypeName::new(ty.0, ty.1),
-            qos,
-        )
-        .map_err(|e| format!("the topic {name}: {e:?}"))?;
+    let topic = topic(node, name, ty, qos)?;
     node.create_subscription::<M>(&topic, Some(qos.clone()))
         .map_err(|e| format!("subscribing to {name}: {e:?}"))
 }

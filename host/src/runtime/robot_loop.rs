@@ -327,16 +327,7 @@ pub fn run<P: Pilot + 'static>(
                     let at = scan.beams.last().map_or(scan.t_us, |b| b.t_us);
                     let odom = crate::geometry::pose_at(&odometry, at);
                     if let (false, Some(o)) = (mount.done(), odom) {
-                        let points: Vec<(f64, f64)> = scan
-                            .beams
-                            .iter()
-                            .filter(|b| b.range_m > 0.0 && b.range_m < scan.max_range_m)
-                            .map(|b| {
-                                let (r, a) = (f64::from(b.range_m), f64::from(b.angle_rad));
-                                (scan.sensor.x + r * a.cos(), scan.sensor.y + r * a.sin())
-                            })
-                            .collect();
-                        if let Some(why) = mount.scan(&points, o) {
+                        if let Some(why) = mount.scan(&crate::slam::mount::endpoints(&scan), o) {
                             fault = Some(why);
                         }
                     }

@@ -81,21 +81,41 @@ fn wheels(d: &Path) -> Vec<i64> {
         .collect()
 }
 
-/// The live view's address, from the run's stderr (which is then drained on a thread, so the
-/// run never blocks on it).
-fn live_view(run: &mut Child) -> String {
+/// `botlab run --config cfg` for at most two minutes, its output piped, killed if the test
+/// fails.
+fn spawn_run(cfg: &Path) -> common::Reaped {
+    common::Reaped(
+        botlab()
+            .args(["run", "--quiet", "--max-seconds", "120", "--config"])
+            .arg(cfg)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+/// The rest of the first line of the run's stderr after `marker` (the stderr is then
+/// drained on a thread, so the run never blocks on it).
+fn stderr_after(run: &mut Child, marker: &str) -> String {
     let mut err = std::io::BufReader::new(run.stderr.take().unwrap());
     let mut line = String::new();
-    let addr = loop {
+    let rest = loop {
         line.clear();
         let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
-        assert!(n > 0, "no live view address");
-        if let Some(rest) = line.split("live view on ws://").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_string();
+        assert!(n > 0, "the run never said `{marker}`");
+        if let Some(rest) = line.split(marker).nth(1) {
+            break rest.to_string();
         }
     };
     std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
-    addr
+    rest
+}
+
+/// The live view's address, from the run's stderr.
+fn live_view(run: &mut Child) -> String {
+    let rest = stderr_after(run, "live view on ws://");
+    rest.split_whitespace().next().unwrap().to_string()
 }
 
 /// Connects to the live view at `addr` with the `foxglove.sdk.v1` subprotocol and returns

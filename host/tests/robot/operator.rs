@@ -186,15 +186,7 @@ fn a_foxglove_client_drives_the_robot_by_teleop_and_stops_it_by_service() {
         "[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"idle\"\n[log]\ndir = \"out\"\n[viz]\nbind = \"127.0.0.1:0\"\n",
     )
     .unwrap();
-    let mut run = common::Reaped(
-        botlab()
-            .args(["run", "--quiet", "--max-seconds", "120", "--config"])
-            .arg(&cfg)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
+    let mut run = spawn_run(&cfg);
     let addr = live_view(&mut run.0);
     let mut fox = Fox::connect(&addr);
     let caps = fox.server_info["capabilities"].to_string();

@@ -58,26 +58,8 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
         format!("[mcu]\nport = \"tty\"\n[lidar]\nport = \"lidar\"\nmodel = \"a1\"\nmount = [0.0, 0.0, 3.141592653589793]\n[task]\nkind = \"idle\"\n[log]\ndir = \"out\"\nprofile = \"ros2\"\n[viz]\nbind = \"\"\n[ros2]\nenabled = true\ndomain_id = {domain}\n"),
     )
     .unwrap();
-    let mut run = common::Reaped(
-        botlab()
-            .args(["run", "--quiet", "--max-seconds", "120", "--config"])
-            .arg(&cfg)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    );
-    let mut err = std::io::BufReader::new(run.0.stderr.take().unwrap());
-    let mut line = String::new();
-    loop {
-        line.clear();
-        let n = std::io::BufRead::read_line(&mut err, &mut line).unwrap();
-        assert!(n > 0, "never on the graph");
-        if line.contains("on the ROS 2 graph") {
-            break;
-        }
-    }
-    std::thread::spawn(move || std::io::copy(&mut err, &mut std::io::sink()));
+    let mut run = spawn_run(&cfg);
+    stderr_after(&mut run.0, "on the ROS 2 graph");
     // Give SLAM a few scans and a map before the peer looks.
     std::thread::sleep(Duration::from_secs(3));
     // A goal in the next corridor cell: the maze's first cell opens to +x or to +y.

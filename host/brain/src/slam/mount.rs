@@ -126,6 +126,21 @@ fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
     Some(x)
 }
 
+/// A scan's hits in the robot frame, as the configured mount places them: what
+/// [`MountCalibration::add`] and [`MountMonitor::scan`] take. Not deskewed: the odometry's
+/// motion through a scan is in the robot's frame, the points in the doubted mount's; the
+/// same skew in both scans of a pair cancels.
+pub fn endpoints(scan: &crate::slam::LaserScan) -> Vec<(f64, f64)> {
+    scan.beams
+        .iter()
+        .filter(|b| b.range_m > 0.0 && b.range_m < scan.max_range_m)
+        .map(|b| {
+            let (r, a) = (f64::from(b.range_m), f64::from(b.angle_rad));
+            (scan.sensor.x + r * a.cos(), scan.sensor.y + r * a.sin())
+        })
+        .collect()
+}
+
 /// What the scans say of the lidar's yaw.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MountEstimate {
@@ -217,77 +232,6 @@ impl MountCalibration {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The endpoints a lidar at the robot's centre sees of a 4 x 3 m room's walls from
-    /// `robot`, turned by `phi` (a mount wrong by `phi`).
-    fn scan(robot: &Pose, phi: f64) -> Vec<(f64, f64)> {
-        (0..360)
-            .filter_map(|k| {
-                let a = (k as f64).to_radians();
-                let dir = robot.theta + a;
-                let (dx, dy) = (dir.cos(), dir.sin());
-                // The nearest wall of x in [-2, 2], y in [-1.5, 1.5] along the beam.
-                let tx = if dx > 0.0 {
-                    (2.0 - robot.x) / dx
-                } else {
-                    (-2.0 - robot.x) / dx
-                };
-                let ty = if dy > 0.0 {
-                    (1.5 - robot.y) / dy
-                } else {
-                    (-1.5 - robot.y) / dy
-                };
-                let r = tx.min(ty);
-                (r.is_finite() && r > 0.1).then(|| {
-                    let b = a + phi;
-                    (r * b.cos(), r * b.sin())
-                })
-            })
-            .collect()
-    }
-
-    #[test]
-    fn icp_finds_a_known_motion() {
-        let a = Pose::new(0.0, 0.0, 0.0);
-        let b = Pose::new(0.05, 0.01, 0.03);
-        let m = align(&scan(&a, 0.0), &scan(&b, 0.0), 30, 0.25).unwrap();
-        assert!(m.pose.distance(&a.between(&b)) < 0.005, "{m:?}");
-        assert!(wrap(m.pose.theta - 0.03).abs() < 0.005, "{m:?}");
-    }
-
-    #[test]
-    fn driving_a_little_measures_a_wrong_mounts_yaw() {
-        for phi in [0.0, 0.5, -1.2, std::f64::consts::PI - 0.3] {
-            let mut cal = MountCalibration::default();
-            for k in 0..20 {
-                // Forward along a slight curve, as a robot drives.
-                let robot = Pose::new(-0.5 + 0.045 * k as f64, 0.1, 0.05 * (k as f64 * 0.3).sin());
-                cal.add(&scan(&robot, phi), robot);
-            }
-            let e = cal
-                .estimate()
-                .unwrap_or_else(|| panic!("phi {phi}: {} pairs", cal.angles.len()));
-            assert!(
-                wrap(e.yaw_error_rad - phi).abs() < 2f64.to_radians(),
-                "phi {phi}: {e:?}"
-            );
-            assert!(e.pairs >= 10, "{e:?}");
-        }
-    }
-
-    #[test]
-    fn standing_still_gives_no_estimate() {
-        let mut cal = MountCalibration::default();
-        for _ in 0..20 {
-            cal.add(&scan(&Pose::default(), 0.3), Pose::default());
-        }
-        assert_eq!(cal.estimate(), None);
-    }
-}
-
 /// The mount's check while the robot runs: the first pairs of scans once it drives (at most
 /// [`MountMonitor::PAIRS`], then it rests: the mount does not change) against the wheels. A
 /// yaw that the pairs agree is off by more than [`MountMonitor::LIMIT_RAD`] is a fault.
@@ -338,56 +282,4 @@ impl MountMonitor {
 }
 
 #[cfg(test)]
-mod monitor_tests {
-    use super::tests_support::room_scan;
-    use super::*;
-
-    #[test]
-    fn a_lidar_turned_half_round_is_a_fault_and_a_right_one_is_not() {
-        for (phi, fault) in [(std::f64::consts::PI, true), (0.0, false), (0.1, false)] {
-            let mut m = MountMonitor::default();
-            let mut said = None;
-            for k in 0..60 {
-                let robot = Pose::new(-0.8 + 0.02 * k as f64, 0.0, 0.0);
-                said = said.or(m.scan(&room_scan(&robot, phi), robot));
-            }
-            assert_eq!(said.is_some(), fault, "phi {phi}: {said:?}");
-            assert!(m.done(), "phi {phi}: it rests after its pairs");
-            if let Some(s) = said {
-                assert!(s.contains("is [lidar] mount right?"), "{s}");
-            }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests_support {
-    use super::*;
-
-    /// The endpoints a lidar at the robot's centre sees of a 4 x 3 m room's walls from
-    /// `robot`, turned by `phi` (a mount wrong by `phi`).
-    pub fn room_scan(robot: &Pose, phi: f64) -> Vec<(f64, f64)> {
-        (0..360)
-            .filter_map(|k| {
-                let a = (k as f64).to_radians();
-                let dir = robot.theta + a;
-                let (dx, dy) = (dir.cos(), dir.sin());
-                let tx = if dx > 0.0 {
-                    (2.0 - robot.x) / dx
-                } else {
-                    (-2.0 - robot.x) / dx
-                };
-                let ty = if dy > 0.0 {
-                    (1.5 - robot.y) / dy
-                } else {
-                    (-1.5 - robot.y) / dy
-                };
-                let r = tx.min(ty);
-                (r.is_finite() && r > 0.1).then(|| {
-                    let b = a + phi;
-                    (r * b.cos(), r * b.sin())
-                })
-            })
-            .collect()
-    }
-}
+mod tests;

@@ -40,19 +40,7 @@ impl Observer for Collect {
                 let Some(at) = botlab::geometry::pose_at(self.odometry.make_contiguous(), t) else {
                     return;
                 };
-                // The endpoints in the robot frame, as the configured mount places them. (Not
-                // deskewed: the odometry's motion through a scan is in the robot's frame, the
-                // points in the doubted mount's; the same skew in both scans of a pair cancels.)
-                let points: Vec<(f64, f64)> = s
-                    .beams
-                    .iter()
-                    .filter(|b| b.range_m > 0.0 && b.range_m < s.max_range_m)
-                    .map(|b| {
-                        let (r, a) = (f64::from(b.range_m), f64::from(b.angle_rad));
-                        (s.sensor.x + r * a.cos(), s.sensor.y + r * a.sin())
-                    })
-                    .collect();
-                self.cal.add(&points, at);
+                self.cal.add(&botlab::slam::mount::endpoints(s), at);
                 self.scans += 1;
             }
             Input::Reference(_) => {}
