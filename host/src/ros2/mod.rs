@@ -138,6 +138,28 @@ impl Ros2Bridge {
         })
     }
 
+    /// [`Ros2Bridge::start`], saying on stderr where it joined, or why not (and that the
+    /// robot runs on without it).
+    pub fn join(
+        config: &Ros2Config,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+    ) -> Option<Self> {
+        match Self::start(config, laser, operator) {
+            Ok(b) => {
+                eprintln!(
+                    "botlab: on the ROS 2 graph: domain {}, namespace {}",
+                    config.domain_id, config.namespace
+                );
+                Some(b)
+            }
+            Err(e) => {
+                eprintln!("botlab: warning: {e}; the robot runs without ROS 2");
+                None
+            }
+        }
+    }
+
     /// Hands `m` to the node; never waits (a full queue drops it, and counts).
     pub fn send(&self, m: Outgoing) {
         match self.tx.try_send(m) {

@@ -330,16 +330,8 @@ pub fn run(
                 .lidar
                 .map_or(Pose::default(), |l| l.mount);
             let laser = Pose::new(lidar.x, lidar.y, 0.0);
-            match crate::ros2::Ros2Bridge::start(&c, laser, None) {
-                Ok(b) => {
-                    eprintln!("botlab: on the ROS 2 graph: domain {domain_id}");
-                    Some(crate::ros2::Ros2Feed::new(Some(b), None))
-                }
-                Err(e) => {
-                    eprintln!("botlab: warning: {e}; the run goes on without ROS 2");
-                    None
-                }
-            }
+            crate::ros2::Ros2Bridge::join(&c, laser, None)
+                .map(|b| crate::ros2::Ros2Feed::new(Some(b), None))
         }),
         paced_from: (cfg.viz.is_some() || cfg.ros2_domain.is_some()).then(Instant::now),
         truth: Vec::new(),

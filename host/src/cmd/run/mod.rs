@@ -252,19 +252,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 domain_id: c.ros2.domain_id,
                 namespace: c.ros2.namespace.clone(),
             };
-            match botlab::ros2::Ros2Bridge::start(&cfg, laser, operated.then(|| operator.clone())) {
-                Ok(b) => {
-                    eprintln!(
-                        "botlab: on the ROS 2 graph: domain {}, namespace {}",
-                        cfg.domain_id, cfg.namespace
-                    );
-                    Some(b)
-                }
-                Err(e) => {
-                    eprintln!("botlab: warning: {e}; the robot runs without ROS 2");
-                    None
-                }
-            }
+            botlab::ros2::Ros2Bridge::join(&cfg, laser, operated.then(|| operator.clone()))
         } else {
             None
         };
