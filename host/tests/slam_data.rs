@@ -89,6 +89,55 @@ fn full_slam_tracks_the_courses_slam_pose_on_the_botlab_log_and_repeats_exactly(
     botlab_no_data,
     ignore = "needs the data sets: set BOTLAB_DATA (see README)"
 )]
+fn botlab_slam_by_default_picks_the_filter_on_the_botlab_log_and_the_graph_on_intel() {
+    let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
+        return;
+    };
+    let out = std::env::temp_dir().join(format!("botlab-auto-{}", std::process::id()));
+    let slam = |log: &str, extra: &[&str]| -> serde_json::Value {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_botlab"))
+            .args(["slam", "--json", "--log"])
+            .arg(dir.join(log))
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let s = slam("botlab/logs/maebot_f18_convex.log", &[]);
+    assert_eq!(s["mode"], "filter", "{s}");
+    let ate = s["vs_reference"]["ate_m"].as_f64().unwrap();
+    println!("BotLab log, botlab slam's default: ATE {ate:.4} m");
+    assert!(ate < 0.02, "{s}");
+    let _ = std::fs::remove_dir_all(&out);
+    // The choice, without the graph's run: Intel's and ACES's robots leave their first
+    // view by far, the BotLab log's stays well inside it.
+    for (log, leaves) in [
+        ("carmen/intel.clf.gz", true),
+        ("carmen/aces.clf.gz", true),
+        ("botlab/logs/maebot_f18_convex.log", false),
+    ] {
+        let e = logs::read(&dir.join(log), &LcmConfig::default())
+            .unwrap()
+            .extent();
+        println!("{log}: {e:?}");
+        assert_eq!(e.leaves_its_first_view(), leaves, "{log}: {e:?}");
+        let margin = if leaves {
+            e.reach_m / e.view_m
+        } else {
+            e.view_m / e.reach_m
+        };
+        assert!(margin > 1.5, "{log}: {e:?}");
+    }
+}
+
+#[test]
+#[cfg_attr(
+    botlab_no_data,
+    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
+)]
 fn full_slam_on_the_start_of_intel_beats_the_scan_matching_baseline() {
     let Some(dir) = data_dir(&["botlab/logs", "carmen"]) else {
         return;

@@ -25,6 +25,9 @@ pub enum Sensor {
 /// What `botlab slam` runs (the brain's [`Mode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ModeArg {
+    /// `filter` where the robot stays within its lidar's view of where it started (a room,
+    /// an arena: no loop to close), `full` where it goes further (a building).
+    Auto,
     /// Map from the log's reference poses.
     Map,
     /// Localise in a given map (MCL).
@@ -44,7 +47,7 @@ impl From<ModeArg> for Mode {
         match m {
             ModeArg::Map => Mode::Map,
             ModeArg::Localize => Mode::Localize,
-            ModeArg::Full | ModeArg::Filter => Mode::Full,
+            ModeArg::Auto | ModeArg::Full | ModeArg::Filter => Mode::Full,
             ModeArg::Odometry => Mode::Odometry,
         }
     }
@@ -59,7 +62,7 @@ pub struct SlamArgs {
     #[arg(long)]
     map: Option<PathBuf>,
     /// What to run.
-    #[arg(long, value_enum, default_value = "full")]
+    #[arg(long, value_enum, default_value = "auto")]
     mode: ModeArg,
     /// Particles (1 to 100000).
     #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
@@ -129,7 +132,7 @@ pub struct SlamArgs {
     quiet: bool,
 }
 
-pub fn run(a: SlamArgs) -> Result<ExitCode> {
+pub fn run(mut a: SlamArgs) -> Result<ExitCode> {
     super::writable_dir(&a.out)?;
     let log = logs::read(&a.log, &LcmConfig::default())?;
     for w in &log.warnings {
@@ -143,6 +146,14 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         }
         None => None,
     };
+    let chosen = (a.mode == ModeArg::Auto).then(|| choose_mode(&log, a.map.is_some()));
+    if let Some(c) = &chosen {
+        a.mode = c.mode;
+        if !a.json {
+            println!("{c}");
+        }
+    }
+    let chosen = chosen.map(|c| c.why());
     let mode = Mode::from(a.mode);
     if mode == Mode::Localize && map.is_none() {
         bail!("--mode localize needs --map");
@@ -151,7 +162,7 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         if a.map.is_some() {
             bail!("--mode full builds its map from nothing; give --mode filter to continue a map, or --mode localize to localise in one");
         }
-        return run_graph(&a, &log);
+        return run_graph(&a, &log, chosen);
     }
     let kind = match a.sensor {
         Sensor::Endpoint => SensorKind::Endpoint,
@@ -219,6 +230,7 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
     let summary = serde_json::json!({
         "log": a.log.display().to_string(),
         "mode": format!("{:?}", a.mode).to_lowercase(),
+        "mode_chosen_because": chosen,
         "particles": a.particles,
         "seed": a.seed,
         "stats": slam.stats,
@@ -249,6 +261,64 @@ pub fn run(a: SlamArgs) -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What `--mode auto` chose, and the figures it chose by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Chosen {
+    mode: ModeArg,
+    /// A map was given to continue.
+    with_map: bool,
+    extent: logs::Extent,
+}
+
+impl Chosen {
+    fn why(&self) -> String {
+        if self.with_map {
+            return "a map was given to continue".into();
+        }
+        let (rel, what) = if self.mode == ModeArg::Filter {
+            ("within", "no loop to close")
+        } else {
+            ("beyond", "loops to close")
+        };
+        format!(
+            "the robot goes at most {:.1} m from its start, {rel} the {:.1} m its lidar sees: {what}",
+            self.extent.reach_m, self.extent.view_m
+        )
+    }
+}
+
+impl std::fmt::Display for Chosen {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = if self.mode == ModeArg::Filter {
+            "filter"
+        } else {
+            "full"
+        };
+        write!(
+            f,
+            "mode {name} (auto: {}; --mode picks another)",
+            self.why()
+        )
+    }
+}
+
+/// `--mode auto`: the particle filter where the robot stays within what its lidar saw from
+/// the start, graph SLAM where it leaves that view ([`logs::Extent`]); a map to continue is
+/// the filter's.
+fn choose_mode(log: &logs::Log, with_map: bool) -> Chosen {
+    let extent = log.extent();
+    let mode = if with_map || !extent.leaves_its_first_view() {
+        ModeArg::Filter
+    } else {
+        ModeArg::Full
+    };
+    Chosen {
+        mode,
+        with_map,
+        extent,
+    }
 }
 
 /// The log's span, s (the readers bound every time, so the difference is exact).
@@ -304,7 +374,7 @@ fn vs_reference(
 }
 
 /// `--mode full`: graph SLAM.
-fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
+fn run_graph(a: &SlamArgs, log: &logs::Log, chosen: Option<String>) -> Result<ExitCode> {
     let config = GraphConfig {
         mapping: botlab::slam::MappingConfig {
             hit: a.hit,
@@ -367,6 +437,7 @@ fn run_graph(a: &SlamArgs, log: &logs::Log) -> Result<ExitCode> {
     let summary = serde_json::json!({
         "log": a.log.display().to_string(),
         "mode": "full",
+        "mode_chosen_because": chosen,
         "seed": a.seed,
         "stats": slam.stats,
         "solve_mean_ms": solve_mean_ms,

@@ -60,8 +60,53 @@ impl Log {
             .collect()
     }
 
+    /// How far the robot goes against how far its lidar sees.
+    pub fn extent(&self) -> Extent {
+        let odometry = self.odometry();
+        let reach_m = odometry.first().map_or(0.0, |s| {
+            odometry
+                .iter()
+                .map(|o| o.pose.distance(&s.pose))
+                .fold(0.0, f64::max)
+        });
+        let mut longest: Vec<f64> = self
+            .scans()
+            .filter_map(|s| {
+                s.beams
+                    .iter()
+                    .filter(|b| b.range_m > 0.0 && b.range_m < s.max_range_m)
+                    .map(|b| f64::from(b.range_m))
+                    .reduce(f64::max)
+            })
+            .collect();
+        longest.sort_by(f64::total_cmp);
+        Extent {
+            reach_m,
+            view_m: longest.get(longest.len() / 2).copied().unwrap_or(0.0),
+        }
+    }
+
     fn sort(&mut self) {
         self.events.sort_by_key(Event::t_us);
+    }
+}
+
+/// How far a log's robot goes against how far its lidar sees ([`Log::extent`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extent {
+    /// The furthest the odometry goes from where it starts, m.
+    pub reach_m: f64,
+    /// The median over scans of the longest hit, m.
+    pub view_m: f64,
+}
+
+impl Extent {
+    /// The robot leaves the view it had at its start: there are loops to close (a
+    /// building), where graph SLAM is the better choice; otherwise every scan sees most of
+    /// what the first saw (a room, an arena), and the particle filter's one map localises
+    /// best.
+    pub fn leaves_its_first_view(&self) -> bool {
+        self.reach_m > self.view_m
     }
 }
 

@@ -55,6 +55,71 @@ fn carmen_pose_of_1e300_or_nan_is_skipped_with_a_warning_not_a_panic() {
     }
 }
 
+/// `slam --json` on `log`, its summary.
+fn slam_summary(d: &std::path::Path, log: &str) -> serde_json::Value {
+    let out = run(&[
+        "slam",
+        "--log",
+        log,
+        "--out",
+        d.join("out").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn slam_picks_the_filter_in_a_room_and_the_graph_down_a_building_and_says_why() {
+    let d = scratch("auto-mode");
+    // Walls 1.0 to 1.9 m away (a log's longest reading is taken as no return when many
+    // share it, so these differ).
+    let ranges: Vec<String> = (0..180)
+        .map(|i| format!("{:.3}", 1.0 + 0.005 * i as f64))
+        .collect();
+    let ranges = ranges.join(" ");
+    let log = |step_m: f64| -> String {
+        (0..10)
+            .map(|k| {
+                let x = k as f64 * step_m;
+                let t = 100.0 + k as f64 * 0.2;
+                format!("FLASER 180 {ranges} {x} 0 0 {x} 0 0 {t} host {t}\n")
+            })
+            .collect()
+    };
+    // 9 cm in a room: the filter.
+    let room = file(&d, "room.clf", &log(0.01));
+    let s = slam_summary(&d, &room);
+    assert_eq!(s["mode"], "filter", "{s}");
+    let why = s["mode_chosen_because"].as_str().unwrap();
+    assert!(why.contains("0.1 m") && why.contains("1.9 m"), "{why}");
+    // 9 m: the graph.
+    let hall = file(&d, "hall.clf", &log(1.0));
+    let s = slam_summary(&d, &hall);
+    assert_eq!(s["mode"], "full", "{s}");
+    let why = s["mode_chosen_because"].as_str().unwrap();
+    assert!(why.contains("9.0 m") && why.contains("beyond"), "{why}");
+    // A mode asked for is the mode run, with no reason given.
+    let out = run(&[
+        "slam",
+        "--log",
+        &hall,
+        "--mode",
+        "filter",
+        "--out",
+        d.join("out").to_str().unwrap(),
+        "--json",
+    ]);
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["mode"], "filter", "{s}");
+    assert!(s["mode_chosen_because"].is_null(), "{s}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 #[test]
 fn a_log_with_no_scans_says_what_was_skipped() {
     let d = scratch("empty-log");
