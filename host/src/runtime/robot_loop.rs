@@ -32,6 +32,10 @@ pub struct LoopConfig {
     /// A lidar that has given no scan for this long (or says it is gone) stops the wheels
     /// until it is back: driving on odometry alone is driving blind, us.
     pub lidar_timeout_us: u64,
+    /// Check the lidar's mount against the wheels while the robot drives, and stop with a
+    /// fault when they disagree ([`crate::slam::mount::MountMonitor`]); off while the mount
+    /// is being measured.
+    pub check_mount: bool,
 }
 
 impl Default for LoopConfig {
@@ -43,6 +47,7 @@ impl Default for LoopConfig {
             end_us: None,
             linger_us: 1_000_000,
             lidar_timeout_us: 500_000,
+            check_mount: true,
         }
     }
 }
@@ -326,7 +331,7 @@ pub fn run<P: Pilot + 'static>(
                     // The mount's check, while it looks: the scan against the wheels.
                     let at = scan.beams.last().map_or(scan.t_us, |b| b.t_us);
                     let odom = crate::geometry::pose_at(&odometry, at);
-                    if let (false, Some(o)) = (mount.done(), odom) {
+                    if let (true, false, Some(o)) = (config.check_mount, mount.done(), odom) {
                         if let Some(why) = mount.scan(&crate::slam::mount::endpoints(&scan), o) {
                             fault = Some(why);
                         }

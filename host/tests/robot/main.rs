@@ -347,49 +347,60 @@ fn the_arm_and_the_camera_as_the_robot_has_them() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// `botlab run --calibrate-lidar` against the emulated RPLidar mounted at other yaws than
-/// the configuration says: it drives 0.24 m ahead and back in the open arena and prints the
-/// yaw the scans show against the wheels, within 2 degrees of the true one.
+/// `botlab run --calibrate-lidar` against the emulated RPLidar mounted elsewhere than the
+/// configuration says (at the centre, yaw 0): it drives 0.24 m ahead and back and turns on
+/// the spot in the open arena, and prints the mount the scans show against the wheels: the
+/// yaw within 2 degrees of the true one, the position within 1 cm.
 #[test]
-fn calibrate_lidar_measures_the_yaw_of_a_lidar_mounted_otherwise() {
-    for (k, yaw) in [2.0f64, -0.5].into_iter().enumerate() {
-        let d = dir(&format!("calibrate-{k}"));
-        let mut sim = common::Reaped(common::serve(
-            &d,
-            "arena",
-            true,
-            &["--lidar-mount", &format!("0,0,{yaw}")],
-        ));
-        let out = botlab()
-            .args(["run", "--calibrate-lidar", "--config"])
-            .arg(config(&d, ""))
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "{text}{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let line = text
-            .lines()
-            .find(|l| l.starts_with("[lidar] mount = ["))
-            .unwrap_or_else(|| panic!("{text}"));
-        let inside = line.split("mount = [").nth(1).unwrap();
-        let measured: f64 = inside
-            .split([',', ']'])
-            .nth(2)
-            .unwrap()
-            .trim()
-            .parse()
-            .unwrap();
-        let off = botlab::geometry::wrap(measured - yaw).abs().to_degrees();
-        println!("true yaw {yaw}: {text}");
-        assert!(off < 2.0, "{off:.2} degrees off: {text}");
-        kill(&sim.0, "TERM");
-        wait(&mut sim.0, Duration::from_secs(10));
-        let _ = std::fs::remove_dir_all(&d);
-    }
+fn calibrate_lidar_measures_the_mount_of_a_lidar_mounted_otherwise() {
+    // Both at once: each run takes 18 s of the wall clock.
+    std::thread::scope(|s| {
+        for (k, mount) in [(0.06, -0.03, 2.0f64), (-0.09, 0.04, -0.5)]
+            .into_iter()
+            .enumerate()
+        {
+            s.spawn(move || calibrate_one(k, mount));
+        }
+    });
+}
+
+fn calibrate_one(k: usize, (x, y, yaw): (f64, f64, f64)) {
+    let d = dir(&format!("calibrate-{k}"));
+    let mut sim = common::Reaped(common::serve(
+        &d,
+        "arena",
+        true,
+        &["--lidar-mount", &format!("{x},{y},{yaw}")],
+    ));
+    let out = botlab()
+        .args(["run", "--calibrate-lidar", "--config"])
+        .arg(config(&d, ""))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("[lidar] mount = ["))
+        .unwrap_or_else(|| panic!("{text}"));
+    let inside = line.split("mount = [").nth(1).unwrap();
+    let m: Vec<f64> = inside
+        .split([',', ']'])
+        .take(3)
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    println!("true mount ({x}, {y}, {yaw}): {text}");
+    let off = botlab::geometry::wrap(m[2] - yaw).abs().to_degrees();
+    assert!(off < 2.0, "yaw {off:.2} degrees off: {text}");
+    let off = (m[0] - x).hypot(m[1] - y);
+    assert!(off < 0.01, "position {:.1} mm off: {text}", off * 1e3);
+    kill(&sim.0, "TERM");
+    wait(&mut sim.0, Duration::from_secs(10));
+    let _ = std::fs::remove_dir_all(&d);
 }
 
 /// The README's example config with the lidar's mount left at yaw 0, against the emulated

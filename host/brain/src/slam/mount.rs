@@ -7,6 +7,13 @@
 //! between them, measures `phi`; the true yaw is the configured one less it. Pairs whose
 //! alignment does not show the odometry's length (a corridor, where sliding along is free;
 //! a failed alignment) are left out, and the estimate is the circular mean of the rest.
+//!
+//! The offset comes from turning on the spot. With the configured mount `(t_c, yaw_c)` and
+//! the true one `(t, yaw)`, the configured frame is the true robot frame moved by
+//! `C = (R(phi), t_c - R(phi) t)`, so two scans show the motion `C B C^-1` for the wheels'
+//! motion `B`: its turn is the wheels' turn, its translation `R(phi) t_B + (I - R_B) u` with
+//! `u = t_c - R(phi) t`. Scans taken at rest a quarter turn apart give `(I - R_B) u`, a
+//! well-conditioned system for `u`, and `t = R(-phi) (t_c - u)`.
 
 use crate::geometry::{wrap, Pose};
 
@@ -152,12 +159,28 @@ pub struct MountEstimate {
     pub spread_rad: f64,
 }
 
-/// Collects scans and the odometry at each; [`MountCalibration::estimate`] gives the yaw.
+/// What the scans taken at rest say of the lidar's position on the robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffsetEstimate {
+    /// The lidar's position in the robot's frame, m.
+    pub x_m: f64,
+    /// See `x_m`.
+    pub y_m: f64,
+    /// Pairs of scans (taken at rest, a turn apart) it rests on.
+    pub pairs: usize,
+    /// How far the pairs' own solutions lie from it (RMS), m.
+    pub spread_m: f64,
+}
+
+/// Collects scans and the odometry at each; [`MountCalibration::estimate`] gives the yaw,
+/// [`MountCalibration::offset`] the position.
 #[derive(Debug, Clone, Default)]
 pub struct MountCalibration {
     /// The recent scans (their kept points) and the odometry at each.
     recent: std::collections::VecDeque<(Vec<(f64, f64)>, Pose)>,
     angles: Vec<f64>,
+    /// Scans taken at rest, one for each place and heading, with the odometry at each.
+    still: Vec<(Vec<(f64, f64)>, Pose)>,
 }
 
 /// Between the scans of a pair, m of driving (a longer baseline turns the alignment's
@@ -168,18 +191,30 @@ const RECENT: usize = 64;
 /// Points kept of a scan (evenly), for the alignment: all of an RPLidar's revolution
 /// (point-to-point alignment of sparser samples of a wall slides short of the motion).
 const POINTS: usize = 400;
+/// Scans at rest kept for the offset.
+const STILL: usize = 16;
+/// Two scans at rest are a pair for the offset when the robot turned between them by this
+/// much (rad; `I - R` of a smaller turn amplifies the alignment's error, a larger one
+/// leaves the first guess too far for the alignment to find) and moved at most
+/// [`STILL_MOVE_M`].
+const STILL_TURN: std::ops::RangeInclusive<f64> = 0.6..=2.2;
+const STILL_MOVE_M: f64 = 0.05;
+
+fn kept(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let step = points.len().div_ceil(POINTS).max(1);
+    points
+        .iter()
+        .step_by(step)
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect()
+}
 
 impl MountCalibration {
     /// A scan's endpoints in the robot frame (as the configured mount places them) and the
     /// odometry at the scan's time: paired with the newest earlier scan [`STEP_M`] away.
     pub fn add(&mut self, points: &[(f64, f64)], odometry: Pose) {
-        let step = points.len().div_ceil(POINTS).max(1);
-        let kept: Vec<(f64, f64)> = points
-            .iter()
-            .step_by(step)
-            .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite())
-            .collect();
+        let kept = kept(points);
         let earlier = self
             .recent
             .iter()
@@ -211,6 +246,99 @@ impl MountCalibration {
             self.recent.pop_front();
         }
         self.recent.push_back((kept, odometry));
+    }
+
+    /// A scan taken with the robot at rest (the odometry the same at its first and last
+    /// beam), for the offset: kept when the robot has turned or moved since the last one
+    /// kept.
+    pub fn add_still(&mut self, points: &[(f64, f64)], odometry: Pose) {
+        let new_place = self.still.last().is_none_or(|(_, at)| {
+            at.distance(&odometry) > 0.02 || wrap(at.theta - odometry.theta).abs() > 0.3
+        });
+        if new_place && self.still.len() < STILL {
+            self.still.push((kept(points), odometry));
+        }
+    }
+
+    /// The lidar's position, given the configured mount `(x, y, yaw)` and the yaw's error
+    /// ([`MountEstimate::yaw_error_rad`]): from the pairs of scans at rest that the robot
+    /// turned between on the spot, at least 2.
+    pub fn offset(&self, configured: Pose, yaw_error_rad: f64) -> Option<OffsetEstimate> {
+        let phi = yaw_error_rad;
+        let (c, s) = (phi.cos(), phi.sin());
+        let rot = |(x, y): (f64, f64)| (c * x - s * y, s * x + c * y);
+        // If the configured position were right: `u = t_c - R(phi) t_c`.
+        let t_c = (configured.x, configured.y);
+        let r = rot(t_c);
+        let mut u = (t_c.0 - r.0, t_c.1 - r.1);
+        let mut solved = Vec::new();
+        // Twice: the second from the first's offset, a closer first guess for each
+        // alignment.
+        for _ in 0..2 {
+            solved = self.still_pairs(u, &rot);
+            let w: f64 = solved.iter().map(|(_, w)| w).sum();
+            if solved.len() < 2 || w <= 0.0 {
+                return None;
+            }
+            u = solved.iter().fold((0.0, 0.0), |a, (uk, wk)| {
+                (a.0 + uk.0 * wk / w, a.1 + uk.1 * wk / w)
+            });
+        }
+        let spread = (solved
+            .iter()
+            .map(|(uk, _)| (uk.0 - u.0).powi(2) + (uk.1 - u.1).powi(2))
+            .sum::<f64>()
+            / solved.len() as f64)
+            .sqrt();
+        // `t = R(-phi) (t_c - u)`.
+        let (dx, dy) = (t_c.0 - u.0, t_c.1 - u.1);
+        Some(OffsetEstimate {
+            x_m: c * dx + s * dy,
+            y_m: -s * dx + c * dy,
+            pairs: solved.len(),
+            spread_m: spread,
+        })
+    }
+
+    /// Each pair of scans at rest a turn apart: its own `u` and its weight (`|I - R|^2`).
+    fn still_pairs(
+        &self,
+        u: (f64, f64),
+        rot: &impl Fn((f64, f64)) -> (f64, f64),
+    ) -> Vec<((f64, f64), f64)> {
+        let mut out = Vec::new();
+        for (i, (reference, a)) in self.still.iter().enumerate() {
+            for (moving, b) in &self.still[i + 1..] {
+                let d = a.between(b);
+                if !STILL_TURN.contains(&d.theta.abs()) || d.x.hypot(d.y) > STILL_MOVE_M {
+                    continue;
+                }
+                // The motion the scans should show: `R(phi) t_B + (I - R_B) u`.
+                let (tb, (ct, st)) = (rot((d.x, d.y)), (d.theta.cos(), d.theta.sin()));
+                let guess = Pose::new(
+                    tb.0 + (1.0 - ct) * u.0 + st * u.1,
+                    tb.1 - st * u.0 + (1.0 - ct) * u.1,
+                    d.theta,
+                );
+                let Some(al) = align_from(reference, moving, guess, 40, 0.25) else {
+                    continue;
+                };
+                if al.rms_m > 0.03 || wrap(al.pose.theta - d.theta).abs() > 0.1 {
+                    continue;
+                }
+                // The scans' own turn (the mount leaves turns alone, and they measure it
+                // better than the wheels), then `(I - R) u_k = t_A - R(phi) t_B`.
+                let (ct, st) = (al.pose.theta.cos(), al.pose.theta.sin());
+                let r = (al.pose.x - tb.0, al.pose.y - tb.1);
+                let w = (1.0 - ct).powi(2) + st * st;
+                let uk = (
+                    ((1.0 - ct) * r.0 - st * r.1) / w,
+                    (st * r.0 + (1.0 - ct) * r.1) / w,
+                );
+                out.push((uk, w));
+            }
+        }
+        out
     }
 
     /// The estimate, from at least 5 pairs.

@@ -1,5 +1,6 @@
-//! `botlab run --calibrate-lidar`: the robot drives a little ([`CalibratePilot`]) and the
-//! scans against the wheels give the lidar's yaw ([`MountCalibration`]).
+//! `botlab run --calibrate-lidar`: the robot drives a little and turns on the spot
+//! ([`CalibratePilot`]), and the scans against the wheels give the lidar's yaw and position
+//! ([`MountCalibration`]).
 
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -36,11 +37,21 @@ impl Observer for Collect {
                 self.odometry.push_back(*o);
             }
             Input::Scan(s) => {
-                let t = s.beams.last().map_or(s.t_us, |b| b.t_us);
-                let Some(at) = botlab::geometry::pose_at(self.odometry.make_contiguous(), t) else {
+                let Some((first, last)) =
+                    botlab::slam::scan::span_poses(self.odometry.make_contiguous(), s)
+                else {
                     return;
                 };
-                self.cal.add(&botlab::slam::mount::endpoints(s), at);
+                let points = botlab::slam::mount::endpoints(s);
+                let turn = botlab::geometry::wrap(last.theta - first.theta).abs();
+                if turn < 0.002 && first.distance(&last) < 0.001 {
+                    self.cal.add_still(&points, last);
+                }
+                // Not a scan taken while turning: the turn skews it (its points are in the
+                // doubted mount's frame, so it cannot be deskewed).
+                if turn < 0.02 {
+                    self.cal.add(&points, last);
+                }
                 self.scans += 1;
             }
             Input::Reference(_) => {}
@@ -59,7 +70,9 @@ pub(super) fn run(
     clock: Arc<WallClock>,
     term: &Arc<AtomicBool>,
 ) -> Result<ExitCode> {
-    eprintln!("botlab: calibrating the lidar's mount: driving 0.24 m ahead and back");
+    eprintln!(
+        "botlab: calibrating the lidar's mount: driving 0.24 m ahead and back, then a turn on the spot"
+    );
     let mut brain = Brain {
         slam: None,
         pilot: CalibratePilot::default(),
@@ -83,6 +96,8 @@ pub(super) fn run(
         &LoopConfig {
             tick_us: 5_000,
             linger_us: 500_000,
+            // The mount is what is measured: its check would stop the run it is measured by.
+            check_mount: false,
             ..LoopConfig::default()
         },
         &mut observer,
@@ -108,6 +123,22 @@ pub(super) fn run(
         e.pairs,
         e.spread_rad.to_degrees()
     );
-    println!("[lidar] mount = [{x}, {y}, {measured:.4}]   # the offset as configured: this measures the yaw");
+    let configured = botlab::geometry::Pose::new(x, y, yaw);
+    let Some(o) = observer.cal.offset(configured, e.yaw_error_rad) else {
+        println!("[lidar] mount = [{x}, {y}, {measured:.4}]   # the position as configured: too few scans at rest a turn apart matched to measure it");
+        eprintln!("botlab: the position is not measured: too few pairs of scans taken at rest a turn apart matched (did the robot turn on the spot?)");
+        return Ok(ExitCode::FAILURE);
+    };
+    println!(
+        "lidar position: configured ({x:.3}, {y:.3}) m, measured ({:.3}, {:.3}) m (from {} pairs of scans at rest a turn apart, spread {:.1} mm)",
+        o.x_m,
+        o.y_m,
+        o.pairs,
+        o.spread_m * 1e3
+    );
+    println!(
+        "[lidar] mount = [{:.3}, {:.3}, {measured:.4}]",
+        o.x_m, o.y_m
+    );
     Ok(ExitCode::SUCCESS)
 }
