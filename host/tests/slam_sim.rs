@@ -136,3 +136,75 @@ fn the_kidnapped_robot_recovers_within_10_s_of_motion() {
     );
     assert!(took <= 10.0, "took {took} s");
 }
+
+/// Graph SLAM over a recording of a robot following walls through `gen:building:SEED`
+/// (150 m of corridor and more: the big loop round the outer wall, small ones round
+/// blocks), with the scans between `outage` (start, seconds) dropped, as a lidar that
+/// dropped out; its ATE against the truth and its counts.
+fn building_run(
+    seed: u64,
+    config: SimConfig,
+    seconds: f64,
+    outage: Option<(f64, f64)>,
+) -> (truth::TruthResult, botlab::slam::GraphStats) {
+    let world =
+        botlab_sim::worldgen::generate(botlab_sim::worldgen::WorldKind::Building, seed, None);
+    let mut log = record(
+        world,
+        config,
+        &RecordConfig {
+            seconds,
+            speed_m_s: 0.35,
+            kidnap: None,
+            follow_walls_s: Some(250.0),
+        },
+    );
+    if let Some((t, len)) = outage {
+        let (a, b) = ((t * 1e6) as i64, ((t + len) * 1e6) as i64);
+        log.events
+            .retain(|e| !matches!(e, botlab::logs::Event::Scan(s) if s.t_us >= a && s.t_us < b));
+    }
+    let mut g = botlab::slam::GraphSlam::new(botlab::slam::GraphConfig::default(), None);
+    for e in &log.events {
+        g.process(e);
+    }
+    g.finish();
+    let r = truth::evaluate(&g.trajectory(), &log.reference(), 1.0);
+    (r, g.stats.clone())
+}
+
+/// The big loop closes: 600 s round a building (the outer wall's loop of about 100 m, then
+/// a block's), ATE within 5 cm. Then with a cheaper lidar (6 m, 3 cm noise), worse wheels and
+/// a 40 s dropout of the lidar on the big loop's first lap: the robot is tens of metres from
+/// where a match into the submaps it left would put it (it once ended 8 m off on average,
+/// 39 m at worst); now the stretch starts new submaps, and loop closure ties them back.
+#[test]
+fn graph_slam_closes_a_buildings_big_loop_even_after_the_lidar_drops_out() {
+    let (r, st) = building_run(1, SimConfig::default(), 600.0, None);
+    println!(
+        "building 1: ATE {:.3} m, {} loop closures",
+        r.ate_m, st.loop_closures
+    );
+    assert!(r.poses > 4000, "{r:?}");
+    assert!(r.ate_m < 0.05, "{r:?} {st:?}");
+    let mut worse = SimConfig {
+        seed: 1,
+        ..SimConfig::default()
+    };
+    worse.robot.slip_std = 0.05;
+    worse.robot.gyro_bias_rad_s = 0.01;
+    if let Some(l) = worse.lidar.as_mut() {
+        l.max_range_m = 6.0;
+        l.range_noise_m = 0.03;
+    }
+    let (r, st) = building_run(1, worse, 700.0, Some((120.0, 40.0)));
+    println!(
+        "building 1, a worse robot, the lidar out for 40 s: ATE {:.3} m (max {:.3}), {} blind stretches, {} loop closures",
+        r.ate_m, r.distance_error_m.max, st.blind_stretches, st.loop_closures
+    );
+    assert_eq!(st.blind_stretches, 1, "{st:?}");
+    assert!(
+        r.ate_m < 0.15 && r.distance_error_m.max < 0.6,
+        "{r:?} {st:?}"
+    );
+}

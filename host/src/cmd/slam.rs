@@ -121,6 +121,12 @@ pub struct SlamArgs {
     /// Graph SLAM: the loop-closure search's half-width, m (0.1 to 20).
     #[arg(long, value_parser = |s: &str| super::num::in_range(s, 0.1, 20.0))]
     loop_window: Option<f64>,
+    /// Graph SLAM: global search once the local search has found nothing for this many
+    /// nodes running (1 to 100000): a node against one whole finished submap at a time,
+    /// every heading, taken when three such matches over 4 m agree. Off by default: in a
+    /// building of repeating blocks it can take a false closure.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    global_search: Option<u32>,
     /// Graph SLAM: nodes a submap takes before the next starts (2 to 1000).
     #[arg(long, value_parser = clap::value_parser!(u16).range(2..=1000))]
     submap_nodes: Option<u16>,
@@ -396,6 +402,9 @@ fn run_graph(a: &SlamArgs, log: &logs::Log, chosen: Option<String>) -> Result<Ex
     if let Some(v) = a.loop_window {
         config.loops.window.xy_m = v;
     }
+    if let Some(v) = a.global_search {
+        config.loops.global_after = v as usize;
+    }
     if let Some(v) = a.submap_nodes {
         config.local.nodes_per_submap = usize::from(v);
     }
@@ -456,6 +465,18 @@ fn run_graph(a: &SlamArgs, log: &logs::Log, chosen: Option<String>) -> Result<Ex
             "{} scans in {:.2} s ({:.0}x real time); {} nodes, {} submaps, {} loop closures of {} searches ({} too far from the estimate); {} optimisations, {:.1} ms each on average (max {:.1}); wrote {}",
             st.scans, wall_s, span / wall_s.max(1e-9), st.nodes, st.submaps, st.loop_closures, st.loop_searches, st.loop_too_far, st.optimisations, solve_mean_ms, solve_max_ms, a.out.display()
         );
+        if st.blind_stretches > 0 {
+            println!(
+                "{} blind stretches (gaps in the scans over which the robot moved more than {} m): new submaps after each, joined by loop closure",
+                st.blind_stretches, slam.config.local.blind_m
+            );
+        }
+        if st.global_searches > 0 {
+            println!(
+                "global search: {} searches, {} closures",
+                st.global_searches, st.global_closures
+            );
+        }
         if let Some(r) = vs_reference {
             println!(
                 "vs the log's reference ({} poses): distance {:.3} +- {:.3} m (max {:.3}), angle {:.3} +- {:.3} rad, ATE {:.3} m",

@@ -6,7 +6,7 @@
 use botlab_sim::{Sim, SimConfig, World};
 
 use super::{Event, Log};
-use crate::pilot::WanderPilot;
+use crate::pilot::{Hand, Pilot, WallFollowPilot, WanderPilot};
 use crate::runtime::robot_loop::{self, Brain, Devices, LoopConfig, Observer, Tick};
 use crate::runtime::sim::SimRig;
 use crate::runtime::Lidar;
@@ -21,6 +21,9 @@ pub struct RecordConfig {
     pub speed_m_s: f32,
     /// Teleport the robot at this time to this pose (the kidnapped robot).
     pub kidnap: Option<(f64, Pose)>,
+    /// Follow walls instead of wandering ([`WallFollowPilot`]): the right hand first, the
+    /// hands changed after this many seconds each.
+    pub follow_walls_s: Option<f64>,
 }
 
 impl Default for RecordConfig {
@@ -29,6 +32,7 @@ impl Default for RecordConfig {
             seconds: 60.0,
             speed_m_s: 0.25,
             kidnap: None,
+            follow_walls_s: None,
         }
     }
 }
@@ -63,11 +67,26 @@ impl Observer for Recorder {
 
 /// Runs the simulator in `world` through the robot loop and records its log.
 pub fn record(world: World, config: SimConfig, rc: &RecordConfig) -> Log {
+    let (speed, radius) = (f64::from(rc.speed_m_s), config.robot.body_radius_m);
+    match rc.follow_walls_s {
+        Some(s) => record_with(
+            WallFollowPilot::new(speed, radius, 0.5, Hand::Right, (s * 1e6) as u64),
+            world,
+            config,
+            rc,
+        ),
+        None => record_with(WanderPilot::new(speed, radius), world, config, rc),
+    }
+}
+
+fn record_with<P: Pilot + 'static>(
+    pilot: P,
+    world: World,
+    config: SimConfig,
+    rc: &RecordConfig,
+) -> Log {
     let rig = SimRig::new(Sim::new(world, config));
-    let mut brain = Brain {
-        slam: None,
-        pilot: WanderPilot::new(f64::from(rc.speed_m_s), config.robot.body_radius_m),
-    };
+    let mut brain = Brain { slam: None, pilot };
     let mut recorder = Recorder {
         rig: rig.clone(),
         log: Log::default(),

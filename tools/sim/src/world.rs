@@ -52,7 +52,7 @@ pub enum WorldError {
     #[error("{0}")]
     Generated(String),
     /// Neither a shipped world nor a file with a known extension.
-    #[error("unknown world `{0}`: give a shipped world (maze, arena), gen:KIND:SEED (maze, rooms, office, arena) or a .map or .yaml file")]
+    #[error("unknown world `{0}`: give a shipped world (maze, arena), gen:KIND:SEED (maze, rooms, office, arena, building) or a .map or .yaml file")]
     Unknown(String),
     /// The start pose is not a finite pose on the map.
     #[error(

@@ -1,7 +1,8 @@
 //! Generated worlds, so exploration is checked on more than the shipped two: perfect mazes
 //! with extra openings and corridors from 0.35 to 0.8 m, rooms joined by doors, offices
-//! (a corridor with rooms on both sides and boxes in them), and open arenas with pillars
-//! and clutter. A kind and a seed give the same world on every machine. Walls are 0.1 m;
+//! (a corridor with rooms on both sides and boxes in them), open arenas with pillars and
+//! clutter, and buildings (corridors around a grid of blocks: one big loop around them all, a
+//! small one around each block, 150 m of corridor and more). A kind and a seed give the same world on every machine. Walls are 0.1 m;
 //! cells 5 cm; the robot (0.1 m radius) starts in free space, and every generated world is
 //! checked to be connected from there.
 
@@ -25,6 +26,8 @@ pub enum WorldKind {
     Office,
     /// An open room with pillars and clutter.
     Arena,
+    /// Corridors around a grid of solid blocks, doorways and niches along their walls.
+    Building,
 }
 
 impl std::str::FromStr for WorldKind {
@@ -35,9 +38,10 @@ impl std::str::FromStr for WorldKind {
             "rooms" => Self::Rooms,
             "office" => Self::Office,
             "arena" => Self::Arena,
+            "building" => Self::Building,
             _ => {
                 return Err(format!(
-                    "`{s}` is not a world kind (maze, rooms, office, arena)"
+                    "`{s}` is not a world kind (maze, rooms, office, arena, building)"
                 ))
             }
         })
@@ -263,6 +267,48 @@ pub fn generate(kind: WorldKind, seed: u64, size_m: Option<f64>) -> World {
             }
             (c, Pose::new(s / 2.0, s / 2.0, 0.0), "arena")
         }
+        WorldKind::Building => {
+            // Blocks across (`size_m` / 10, so the default 30 m is 3 x 2), each 7 to 9 m a
+            // side, with corridors of 1.4 to 2 m between them and around them: at least
+            // 150 m of corridor.
+            let nx = ((size_m.unwrap_or(30.0) / 10.0).round() as usize).clamp(2, 6);
+            let ny = (nx - 1).max(2);
+            let corridor = uniform(&mut rng, 1.4, 2.0);
+            let bw: Vec<f64> = (0..nx).map(|_| uniform(&mut rng, 7.0, 9.0)).collect();
+            let bh: Vec<f64> = (0..ny).map(|_| uniform(&mut rng, 7.0, 9.0)).collect();
+            let w = bw.iter().sum::<f64>() + corridor * (nx + 1) as f64;
+            let h = bh.iter().sum::<f64>() + corridor * (ny + 1) as f64;
+            let mut c = Canvas::new(w, h);
+            let mut y = corridor;
+            for &hb in &bh {
+                let mut x = corridor;
+                for &wb in &bw {
+                    c.rect(x, y, x + wb, y + hb, WALL);
+                    // Doorways and niches along each side: something for a scan to place
+                    // the robot along the corridor by.
+                    for side in 0..4 {
+                        let len = if side % 2 == 0 { wb } else { hb };
+                        let mut at = uniform(&mut rng, 0.5, 2.5);
+                        while at < len - 1.5 {
+                            let (nw, nd) =
+                                (uniform(&mut rng, 0.6, 1.2), uniform(&mut rng, 0.3, 0.8));
+                            let (x0, y0, x1, y1) = match side {
+                                0 => (x + at, y, x + at + nw, y + nd),
+                                1 => (x + wb - nd, y + at, x + wb, y + at + nw),
+                                2 => (x + at, y + hb - nd, x + at + nw, y + hb),
+                                _ => (x, y + at, x + nd, y + at + nw),
+                            };
+                            c.rect(x0, y0, x1, y1, FREE);
+                            at += nw + uniform(&mut rng, 1.5, 4.0);
+                        }
+                    }
+                    x += wb + corridor;
+                }
+                y += hb + corridor;
+            }
+            let s = corridor / 2.0;
+            (c, Pose::new(corridor + 1.0, s, 0.0), "building")
+        }
     };
     let name = format!("gen:{name}:{seed}");
     let w = World::from_grid(&name, canvas.grid, WorldConfig::default());
@@ -298,12 +344,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_building_has_150_m_of_corridor_around_its_blocks() {
+        for seed in 1..=6 {
+            let w = generate(WorldKind::Building, seed, None);
+            let g = &w.grid;
+            // Free cells over the corridor's width: the corridor's length (niches add a
+            // little).
+            let free = g.cells.iter().filter(|&&v| v < 0).count() as f64 * RES * RES;
+            let (wm, hm) = (g.width as f64 * RES, g.height as f64 * RES);
+            assert!(wm > 25.0 && hm > 17.0, "seed {seed}: {wm} x {hm} m");
+            // The narrowest corridor is 1.4 m: at least 150 m of it.
+            assert!(free > 150.0 * 1.4, "seed {seed}: {free} m^2 free");
+        }
+    }
+
+    #[test]
     fn every_kind_is_connected_from_its_start_and_repeats_per_seed() {
         for kind in [
             WorldKind::Maze,
             WorldKind::Rooms,
             WorldKind::Office,
             WorldKind::Arena,
+            WorldKind::Building,
         ] {
             for seed in 1..=6 {
                 let w = generate(kind, seed, None);

@@ -17,6 +17,7 @@ pub mod operated;
 pub mod setup;
 pub mod square;
 pub mod teleop;
+pub mod wall_follow;
 pub mod wander;
 
 pub use blocks::{BlockPilot, BlockTaskConfig, TreasurePilot};
@@ -25,6 +26,7 @@ pub use operated::{OperatedPilot, OperatorCommand, OperatorState, TaskChoice};
 pub use setup::{PilotSetup, Task};
 pub use square::SquarePilot;
 pub use teleop::{IdlePilot, TeleopPilot};
+pub use wall_follow::{Hand, WallFollowPilot};
 pub use wander::WanderPilot;
 
 use crate::geometry::Pose;

@@ -74,7 +74,7 @@ pub enum SimCmd {
     /// Record a wandering robot's scans, odometry and true pose as MCAP (a log with ground
     /// truth for `botlab slam` and `botlab eval`).
     Record(RecordArgs),
-    /// Generate a world (maze, rooms, office, arena) from a seed, as a BotLab .map and a
+    /// Generate a world (maze, rooms, office, arena, building) from a seed, as a BotLab .map and a
     /// picture beside it; `--world gen:KIND:SEED` runs one directly.
     World(WorldGenArgs),
     /// Simple Block Pickup: carry the scenario's blocks to its drop zone with the arm and

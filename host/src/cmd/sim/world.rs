@@ -74,6 +74,11 @@ pub struct RecordArgs {
     /// Teleport the robot at `T,X,Y,THETA` (s, m, m, rad): the kidnapped robot.
     #[arg(long, allow_hyphen_values = true)]
     kidnap: Option<String>,
+    /// Follow walls instead of wandering, changing hands every SECONDS (1 to 3600): the
+    /// right hand first. In a `gen:building` world the right hand goes round the outer wall
+    /// (the big loop), the left round one block (a small loop).
+    #[arg(long, value_name = "SECONDS", value_parser = |s: &str| num::in_range(s, 1.0, 3600.0))]
+    follow_walls: Option<f64>,
     /// The MCAP file to write (with `--profile ros2`: a new rosbag2 folder).
     #[arg(long)]
     out: PathBuf,
@@ -117,6 +122,7 @@ pub(super) fn record(a: RecordArgs) -> Result<ExitCode> {
     let rc = botlab::logs::sim::RecordConfig {
         seconds: a.seconds,
         kidnap,
+        follow_walls_s: a.follow_walls,
         ..Default::default()
     };
     let log = botlab::logs::sim::record(world, config, &rc);

@@ -63,6 +63,12 @@ pub struct LocalConfig {
     /// Information of a node's pose in its submaps (x, y, theta): the edges the front end
     /// adds to the pose graph.
     pub information: [f64; 3],
+    /// A gap in the scans over which the odometry moved further than this (m) is a blind
+    /// stretch (a lidar that dropped out): the robot is not matched into the submaps it left
+    /// (it may be metres from them, and a match there would tie it to the wrong place), new
+    /// submaps start, and only a weak edge, as uncertain as odometry alone, joins the two
+    /// sides; loop closure ties them again.
+    pub blind_m: f64,
 }
 
 impl Default for LocalConfig {
@@ -91,11 +97,14 @@ impl Default for LocalConfig {
             max_speed_m_s: 2.0,
             max_submap_cells: 16 << 20,
             information: [1e4, 1e4, 1e5],
+            blind_m: 1.0,
         }
     }
 }
 
-/// Loop closure: nodes searched against finished submaps nearby, by branch and bound.
+/// Loop closure: nodes searched against finished submaps nearby, by branch and bound; the
+/// search reaches further (the radius grows by the window) as the drift distance since the
+/// submap grows, and when no closure comes for long, whole submaps are searched (global).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopClosureConfig {
     /// Submaps whose centre is within this of the node, m.
@@ -132,6 +141,34 @@ pub struct LoopClosureConfig {
     pub information: [f64; 3],
     /// Finished submaps whose pooled fields are kept for the searches.
     pub pooled_cache: usize,
+    /// A blind stretch (see [`LocalConfig::blind_m`]) counts this many times its length as
+    /// drift distance: odometry alone drifts an order of magnitude faster than scan matching.
+    pub blind_drift: f64,
+    /// Global search: once the local search has found nothing for this many nodes running
+    /// (it searched, and the robot is not where the graph thinks), every
+    /// [`LoopClosureConfig::global_every`]-th node is searched against one whole finished
+    /// submap (in turn), every heading, as Cartographer's global constraint search does:
+    /// the loop the local window cannot reach (`usize::MAX`, the default: never). Off by
+    /// default: in a building of repeating blocks three matches along one corridor agree
+    /// with each other as well in the corridor beside it, and a false closure moves the
+    /// map by tens of metres (`botlab slam --global-search 30` turns it on).
+    pub global_after: usize,
+    /// See `global_after`.
+    pub global_every: usize,
+    /// The least score of a global match.
+    pub global_min_score: f64,
+    /// A global match is a candidate until another, from a later node, agrees with it: the
+    /// two matches place the two nodes as the trajectory between them does, within this
+    /// much (m, plus `global_agree.1` per m travelled between them; rad). Buildings repeat
+    /// themselves; two places that agree by chance are far rarer than one.
+    pub global_agree: (f64, f64, f64),
+    /// Candidates older than this many nodes are forgotten.
+    pub global_keep: usize,
+    /// Global matches that must agree (this one and earlier candidates) before they are
+    /// taken, spread over at least `global_span_m` of the way.
+    pub global_confirm: usize,
+    /// See `global_confirm`, m.
+    pub global_span_m: f64,
 }
 
 impl Default for LoopClosureConfig {
@@ -158,6 +195,14 @@ impl Default for LoopClosureConfig {
             every: 3,
             information: [1e4, 1e4, 1e5],
             pooled_cache: 16,
+            blind_drift: 10.0,
+            global_after: usize::MAX,
+            global_every: 5,
+            global_min_score: 0.7,
+            global_agree: (0.3, 0.02, 0.1),
+            global_keep: 150,
+            global_confirm: 3,
+            global_span_m: 4.0,
         }
     }
 }

@@ -54,7 +54,16 @@ impl GraphSlam {
         let d = last_odom.between(&o1);
         let dt = ((t1 - last_t) as f64 * 1e-6).max(0.1);
         let gap = t1 - last_t > c.local.max_gap_us;
-        let pose = if d.x.hypot(d.y) / dt > c.local.max_speed_m_s || gap {
+        let pose = if gap
+            && d.x.hypot(d.y) > c.local.blind_m
+            && d.x.hypot(d.y) / dt <= c.local.max_speed_m_s
+        {
+            // A blind stretch: the robot drove on without scans. Where the odometry says,
+            // the start of new submaps.
+            self.stats.blind_stretches += 1;
+            self.local.blind = true;
+            last_pose.compose(&d)
+        } else if d.x.hypot(d.y) / dt > c.local.max_speed_m_s || gap {
             // The odometry jumped (a glitch, or motion logged late after a gap), or the log
             // has a gap (the odometry of the first scan after it may be stale): match from
             // where the odometry says, from its turn alone and from where the robot was, in
@@ -80,7 +89,10 @@ impl GraphSlam {
         };
         let moved = node_pose.between(&pose);
         let (dmin, amin, tmax) = c.local.node_every;
-        if moved.x.hypot(moved.y) >= dmin || moved.theta.abs() >= amin || scan.t_us - node_t >= tmax
+        if moved.x.hypot(moved.y) >= dmin
+            || moved.theta.abs() >= amin
+            || scan.t_us - node_t >= tmax
+            || self.local.blind
         {
             self.add_node(pose, scan, skew, stamp, &points);
         } else {
@@ -138,11 +150,34 @@ impl GraphSlam {
         };
         let c = self.config;
         let id = self.graph.nodes.len();
+        let blind = std::mem::take(&mut self.local.blind);
+        let stretch = if blind { c.loops.blind_drift } else { 1.0 };
         let travelled = self
             .graph
             .nodes
             .last()
-            .map_or(0.0, |n| n.travelled + n.pose.distance(&pose));
+            .map_or(0.0, |n| n.travelled + stretch * n.pose.distance(&pose));
+        if blind {
+            // Nothing the robot saw before joins what it sees now but a weak edge, as
+            // uncertain as the drift distance the stretch counts for; new submaps.
+            for s in self.graph.submaps.iter_mut().filter(|s| !s.finished) {
+                s.finish();
+            }
+            if let Some(prev) = self.graph.nodes.last() {
+                let measured = prev.pose.between(&pose);
+                let drift = travelled - prev.travelled;
+                let (w, g) = (c.loops.window_min, c.loops.window_growth);
+                let sxy = w.xy_m + g.0 * drift;
+                let sth = (w.theta_rad + g.1 * drift).min(std::f64::consts::PI);
+                self.graph.edges.push(Edge {
+                    from: id - 1,
+                    to: id,
+                    measured,
+                    information: [1.0 / (sxy * sxy), 1.0 / (sxy * sxy), 1.0 / (sth * sth)],
+                    kernel: None,
+                });
+            }
+        }
         self.graph.nodes.push(Node {
             pose,
             travelled,

@@ -26,6 +26,7 @@ pub mod pose_graph;
 pub mod submap;
 
 pub use config::{GraphConfig, LocalConfig, LoopClosureConfig, OptimizerConfig};
+pub use optimizer::Kernel;
 pub use pose_graph::{drift_distances, Pending, SolveJob, Solved};
 
 use botlab_map::OccupancyGrid;
@@ -62,6 +63,13 @@ pub struct GraphStats {
     pub solve_us: Vec<u64>,
     /// Odometry glitches (implausible speed) not used for the prediction.
     pub odometry_glitches: usize,
+    /// Blind stretches: gaps in the scans over which the robot moved (see
+    /// [`LocalConfig::blind_m`]).
+    pub blind_stretches: usize,
+    /// Global searches (a node against one whole submap).
+    pub global_searches: usize,
+    /// Global matches that another agreed with, accepted as loop closures.
+    pub global_closures: usize,
 }
 
 struct Node {
@@ -91,6 +99,8 @@ struct LocalTrajectoryBuilder {
     origin: Option<Pose>,
     /// The older active submap's pooled field: (submap, its nodes then, the pyramid).
     local_pooled: Option<(usize, usize, Pooled)>,
+    /// A blind stretch just ended: the next node starts new submaps.
+    blind: bool,
 }
 
 /// The back end's state ([`pose_graph`]): the nodes and submaps, the edges between them,
@@ -114,6 +124,15 @@ struct PoseGraph {
     clock: Option<Clock>,
     executor: Option<Box<dyn FnMut(SolveJob) -> Pending>>,
     solving: Option<Solving>,
+    /// The last node a loop closure was accepted for.
+    last_closure: usize,
+    /// Nodes since then whose local search found nothing.
+    local_failures: usize,
+    /// The finished submap the next global search takes (in turn).
+    global_next: usize,
+    /// Global matches waiting for another to agree: (node, submap, the node's pose in the
+    /// submap's anchor frame).
+    candidates: Vec<(usize, usize, Pose)>,
 }
 
 /// Graph SLAM over a stream of [`Input`]s: the local trajectory builder's state and the
@@ -150,6 +169,7 @@ impl GraphSlam {
                 start,
                 origin: None,
                 local_pooled: None,
+                blind: false,
             },
             graph: PoseGraph {
                 nodes: Vec::new(),
@@ -164,6 +184,10 @@ impl GraphSlam {
                 clock: None,
                 executor: None,
                 solving: None,
+                last_closure: 0,
+                local_failures: 0,
+                global_next: 0,
+                candidates: Vec::new(),
             },
             trajectory: Vec::new(),
         }

@@ -78,7 +78,8 @@ pub(super) struct Solving {
 }
 
 impl GraphSlam {
-    /// Searches finished submaps near node `id` and adds the matches as edges.
+    /// Searches finished submaps near node `id` and adds the matches as edges; then, when
+    /// none has come for long, one whole submap ([`GraphSlam::global_search`]).
     pub(super) fn close_loops(&mut self, id: usize, points: &[(f64, f64)]) {
         let c = self.config;
         let pose = self.graph.nodes[id].pose;
@@ -88,8 +89,33 @@ impl GraphSlam {
         if points.len() < c.loops.min_points {
             return;
         }
-        // The nearest finished submaps within the radius, nearest first.
-        let mut near: Vec<(f64, usize)> = self
+        if !self.graph.submaps.iter().any(|s| s.finished) {
+            return;
+        }
+        // Beyond this drift distance no offset is too far.
+        let widest = (c.loops.window.xy_m * std::f64::consts::SQRT_2 / c.loops.max_offset
+            - c.loops.window_min.xy_m)
+            / c.loops.window_growth.0;
+        let drift = {
+            let travelled = |i: usize| self.graph.nodes[i].travelled;
+            drift_distances(&travelled, &self.graph.ties, id, widest)
+        };
+        // The window for submap `k`: it widens with the drift distance since the robot left
+        // it, as the drift does.
+        let window_for = |k: usize| {
+            let since = self.graph.nodes[id].travelled
+                - self.graph.nodes[self.graph.submap_last_node[k]].travelled;
+            Window {
+                penalty: c.loops.window.penalty,
+                xy_m: (c.loops.window_min.xy_m + c.loops.window_growth.0 * since)
+                    .min(c.loops.window.xy_m),
+                theta_rad: (c.loops.window_min.theta_rad + c.loops.window_growth.1 * since)
+                    .min(c.loops.window.theta_rad),
+            }
+        };
+        // The nearest finished submaps within the radius (grown by the window: a submap
+        // the drift may have moved away is still reached), nearest first.
+        let mut near: Vec<(f64, usize, Window)> = self
             .graph
             .submaps
             .iter()
@@ -98,70 +124,30 @@ impl GraphSlam {
             .map(|(k, s)| {
                 let a = self.graph.nodes[s.anchor].pose;
                 let centre = a.compose(&Pose::new(s.centre.0, s.centre.1, 0.0));
-                (centre.distance(&pose), k)
+                (centre.distance(&pose), k, window_for(k))
             })
-            .filter(|(d, _)| *d <= c.loops.radius_m)
+            .filter(|(d, _, w)| *d <= c.loops.radius_m + w.xy_m)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         near.truncate(c.loops.submaps_per_node.max(1));
-        // Beyond this drift distance no offset is too far.
-        let widest = (c.loops.window.xy_m * std::f64::consts::SQRT_2 / c.loops.max_offset
-            - c.loops.window_min.xy_m)
-            / c.loops.window_growth.0;
-        let drift = if near.is_empty() {
-            Vec::new()
-        } else {
-            let travelled = |i: usize| self.graph.nodes[i].travelled;
-            drift_distances(&travelled, &self.graph.ties, id, widest)
-        };
-        for (_, k) in near {
+        let closures = self.stats.loop_closures;
+        for (_, k, window) in near {
             let s = &self.graph.submaps[k];
             let anchor = self.graph.nodes[s.anchor].pose;
-            let since = self.graph.nodes[id].travelled
-                - self.graph.nodes[self.graph.submap_last_node[k]].travelled;
             let tied = drift[s.anchor..=self.graph.submap_last_node[k]]
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min);
             let max_offset =
                 c.loops.max_offset * (c.loops.window_min.xy_m + c.loops.window_growth.0 * tied);
-            let window = Window {
-                penalty: c.loops.window.penalty,
-                xy_m: (c.loops.window_min.xy_m + c.loops.window_growth.0 * since)
-                    .min(c.loops.window.xy_m),
-                theta_rad: (c.loops.window_min.theta_rad + c.loops.window_growth.1 * since)
-                    .min(c.loops.window.theta_rad),
-            };
             let levels = levels_for(window.xy_m, c.local.resolution_m);
             self.stats.loop_searches += 1;
-            // Any cached pooling with at least the levels needed serves (a higher top level
-            // only starts the search coarser).
-            match self
-                .graph
-                .pooled
-                .iter()
-                .position(|(i, p)| *i == k && p.levels() >= levels)
-            {
-                Some(at) => {
-                    let hit = self.graph.pooled.remove(at);
-                    self.graph.pooled.push(hit);
-                }
-                None => {
-                    self.graph.pooled.retain(|(i, _)| *i != k);
-                    if self.graph.pooled.len() >= c.loops.pooled_cache.max(1) {
-                        self.graph.pooled.remove(0);
-                    }
-                    self.graph.pooled.push((k, Pooled::new(&s.field, levels)));
-                }
-            }
-            let Some((_, pooled)) = self.graph.pooled.last() else {
-                continue;
-            };
             let guess = anchor.between(&pose);
-            let Some(m) = search(&s.field, pooled, points, &guess, &window, c.loops.min_score)
+            let Some(m) = self.search_in(k, levels, points, &guess, &window, c.loops.min_score)
             else {
                 continue;
             };
+            let s = &self.graph.submaps[k];
             // Refined with every point.
             let fine = s.refine(all, &m.pose, &m.pose, (0.0, 0.0));
             // The geometric check: refinement stays near the match and keeps its score.
@@ -174,31 +160,197 @@ impl GraphSlam {
                 self.stats.loop_too_far += 1;
                 continue;
             }
-            self.graph.edges.push(Edge {
-                from: s.anchor,
-                to: id,
-                measured: fine.pose,
-                information: c.loops.information,
-                kernel: Some(c.optimizer.kernel),
-            });
-            self.stats.loop_closures += 1;
-            self.graph.loops_pending += 1;
-            // The tie goes to the submap's node nearest to where the match puts this one.
-            let member = (s.anchor..=self.graph.submap_last_node[k])
-                .min_by(|&a, &b| {
-                    let da = anchor
-                        .between(&self.graph.nodes[a].pose)
-                        .distance(&fine.pose);
-                    let db = anchor
-                        .between(&self.graph.nodes[b].pose)
-                        .distance(&fine.pose);
-                    da.total_cmp(&db).then(a.cmp(&b))
-                })
-                .unwrap_or(s.anchor);
-            self.graph
-                .ties_pending
-                .push((member, id, self.graph.edges.len() - 1));
+            self.add_closure(id, k, fine.pose);
         }
+        // Nothing found, whether or not a submap was within reach: where the drift has
+        // carried the estimate away from the map, nothing is.
+        if self.stats.loop_closures > closures {
+            self.graph.local_failures = 0;
+        } else {
+            self.graph.local_failures += 1;
+        }
+        self.global_search(id, points, all, &drift);
+    }
+
+    /// A search of submap `k` (its pooled field cached, with at least `levels`).
+    fn search_in(
+        &mut self,
+        k: usize,
+        levels: usize,
+        points: &[(f64, f64)],
+        guess: &Pose,
+        window: &Window,
+        min_score: f64,
+    ) -> Option<super::matcher::Match> {
+        let cache = self.config.loops.pooled_cache.max(1);
+        let s = &self.graph.submaps[k];
+        // Any cached pooling with at least the levels needed serves (a higher top level
+        // only starts the search coarser).
+        match self
+            .graph
+            .pooled
+            .iter()
+            .position(|(i, p)| *i == k && p.levels() >= levels)
+        {
+            Some(at) => {
+                let hit = self.graph.pooled.remove(at);
+                self.graph.pooled.push(hit);
+            }
+            None => {
+                self.graph.pooled.retain(|(i, _)| *i != k);
+                if self.graph.pooled.len() >= cache {
+                    self.graph.pooled.remove(0);
+                }
+                self.graph.pooled.push((k, Pooled::new(&s.field, levels)));
+            }
+        }
+        let (_, pooled) = self.graph.pooled.last()?;
+        search(&s.field, pooled, points, guess, window, min_score)
+    }
+
+    /// Global search, once the local search has failed for
+    /// [`LoopClosureConfig::global_after`](super::LoopClosureConfig) nodes running: node `id`
+    /// against one whole finished submap (each in turn), every heading. A match is a
+    /// candidate until a later one agrees with it (both place their nodes as the trajectory
+    /// between them does); then both are loop closures.
+    fn global_search(
+        &mut self,
+        id: usize,
+        points: &[(f64, f64)],
+        all: &[(f64, f64)],
+        drift: &[f64],
+    ) {
+        let c = self.config.loops;
+        if self.graph.local_failures < c.global_after || !id.is_multiple_of(c.global_every.max(1)) {
+            return;
+        }
+        // Not the submaps of the robot's last stretch: the local search has those.
+        let pool: Vec<usize> = (0..self.graph.submaps.len())
+            .filter(|&k| {
+                self.graph.submaps[k].finished
+                    && self.graph.submap_last_node[k] + c.global_after < id
+            })
+            .collect();
+        if pool.is_empty() {
+            return;
+        }
+        let k = pool[self.graph.global_next % pool.len()];
+        self.graph.global_next += 1;
+        let s = &self.graph.submaps[k];
+        let f = &s.field;
+        let (w, h) = (
+            f.size.0 as f64 * f.resolution,
+            f.size.1 as f64 * f.resolution,
+        );
+        let anchor = self.graph.nodes[s.anchor].pose;
+        let pose = self.graph.nodes[id].pose;
+        let guess = Pose::new(
+            f.origin.0 + w / 2.0,
+            f.origin.1 + h / 2.0,
+            anchor.between(&pose).theta,
+        );
+        let window = Window {
+            xy_m: w.max(h) / 2.0,
+            theta_rad: std::f64::consts::PI,
+            penalty: (0.0, 0.0),
+        };
+        let res = self.config.local.resolution_m;
+        self.stats.global_searches += 1;
+        let levels = levels_for(window.xy_m, res);
+        let Some(m) = self.search_in(k, levels, points, &guess, &window, c.global_min_score) else {
+            return;
+        };
+        let fine = self.graph.submaps[k].refine(all, &m.pose, &m.pose, (0.0, 0.0));
+        if fine.score < c.global_min_score || fine.pose.distance(&m.pose) > 2.0 * res {
+            return;
+        }
+        // No further from the estimate than the drift since the submap's place allows (as
+        // for the local search): without it, a corridor like another is a closure.
+        let first = self.graph.submaps[k].anchor;
+        let tied = drift[first..=self.graph.submap_last_node[k]]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let max_offset = c.max_offset * (c.window_min.xy_m + c.window_growth.0 * tied);
+        if anchor.between(&pose).distance(&fine.pose) > max_offset {
+            self.stats.loop_too_far += 1;
+            return;
+        }
+        self.graph
+            .candidates
+            .retain(|&(n, _, _)| n + c.global_keep >= id);
+        let here = anchor.compose(&fine.pose);
+        let nodes = &self.graph.nodes;
+        let submaps = &self.graph.submaps;
+        // The candidates that agree with this one: each pair of matches places its two
+        // nodes as the trajectory between them does.
+        let agree = |a: (usize, usize, Pose), b: (usize, usize, Pose)| {
+            let pa = nodes[submaps[a.1].anchor].pose.compose(&a.2);
+            let pb = nodes[submaps[b.1].anchor].pose.compose(&b.2);
+            let implied = pa.between(&pb);
+            let held = nodes[a.0].pose.between(&nodes[b.0].pose);
+            let along = (nodes[b.0].travelled - nodes[a.0].travelled).abs();
+            implied.distance(&held) <= c.global_agree.0 + c.global_agree.1 * along
+                && crate::geometry::wrap(implied.theta - held.theta).abs() <= c.global_agree.2
+        };
+        let this = (id, k, fine.pose);
+        let _ = here;
+        let agreeing: Vec<(usize, usize, Pose)> = self
+            .graph
+            .candidates
+            .iter()
+            .copied()
+            .filter(|&a| agree(a, this))
+            .collect();
+        // Enough of them, spread along the way (overlapping scans of one corridor agree
+        // with each other wherever they are matched): the closure is taken.
+        let span = agreeing
+            .first()
+            .map_or(0.0, |a| nodes[id].pose.distance(&nodes[a.0].pose));
+        if agreeing.len() + 1 >= c.global_confirm && span >= c.global_span_m {
+            for (n, k2, p2) in agreeing {
+                self.add_closure(n, k2, p2);
+                self.stats.global_closures += 1;
+            }
+            self.add_closure(id, k, fine.pose);
+            self.stats.global_closures += 1;
+            self.graph.candidates.clear();
+        } else {
+            self.graph.candidates.push(this);
+        }
+    }
+
+    /// Node `id` seen from submap `k`'s anchor at `measured`: a loop closure edge, and its
+    /// tie for the drift distances.
+    fn add_closure(&mut self, id: usize, k: usize, measured: Pose) {
+        let c = self.config;
+        let s = &self.graph.submaps[k];
+        let anchor = self.graph.nodes[s.anchor].pose;
+        self.graph.edges.push(Edge {
+            from: s.anchor,
+            to: id,
+            measured,
+            information: c.loops.information,
+            kernel: Some(c.optimizer.kernel),
+        });
+        self.stats.loop_closures += 1;
+        self.graph.loops_pending += 1;
+        self.graph.last_closure = self.graph.last_closure.max(id);
+        // The tie goes to the submap's node nearest to where the match puts this one.
+        let member = (s.anchor..=self.graph.submap_last_node[k])
+            .min_by(|&a, &b| {
+                let da = anchor
+                    .between(&self.graph.nodes[a].pose)
+                    .distance(&measured);
+                let db = anchor
+                    .between(&self.graph.nodes[b].pose)
+                    .distance(&measured);
+                da.total_cmp(&db).then(a.cmp(&b))
+            })
+            .unwrap_or(s.anchor);
+        self.graph
+            .ties_pending
+            .push((member, id, self.graph.edges.len() - 1));
     }
 
     /// Starts an optimisation of the graph as it stands, through the executor (or here,
