@@ -102,9 +102,9 @@ impl Default for LocalConfig {
     }
 }
 
-/// Loop closure: nodes searched against finished submaps nearby, by branch and bound; the
-/// search reaches further (the radius grows by the window) as the drift distance since the
-/// submap grows, and when no closure comes for long, whole submaps are searched (global).
+/// Loop closure: nodes searched against finished submaps nearby, by branch and bound, in a
+/// window that grows with the drift distance since the submap; with `global_after` set,
+/// whole submaps are searched once the local search keeps failing (global).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopClosureConfig {
     /// Submaps whose centre is within this of the node, m.

@@ -113,8 +113,7 @@ impl GraphSlam {
                     .min(c.loops.window.theta_rad),
             }
         };
-        // The nearest finished submaps within the radius (grown by the window: a submap
-        // the drift may have moved away is still reached), nearest first.
+        // The nearest finished submaps within the radius, nearest first.
         let mut near: Vec<(f64, usize, Window)> = self
             .graph
             .submaps
@@ -126,7 +125,7 @@ impl GraphSlam {
                 let centre = a.compose(&Pose::new(s.centre.0, s.centre.1, 0.0));
                 (centre.distance(&pose), k, window_for(k))
             })
-            .filter(|(d, _, w)| *d <= c.loops.radius_m + w.xy_m)
+            .filter(|(d, _, _)| *d <= c.loops.radius_m)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         near.truncate(c.loops.submaps_per_node.max(1));
