@@ -10,6 +10,9 @@ use botlab_sim::{World, WorldConfig};
 use crate::brain::pilot::blocks::Zone;
 use crate::geometry::Pose;
 
+mod generate;
+pub use generate::generated;
+
 /// A scenario file as written.
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -95,7 +98,16 @@ pub enum ScenarioError {
 
 impl Scenario {
     /// Reads and checks a scenario file; the world's path is relative to the file.
+    /// `gen:N` is generated scenario N ([`generated`]).
     pub fn open(path: &Path) -> Result<Self, ScenarioError> {
+        if let Some(n) = path.to_str().and_then(|p| p.strip_prefix("gen:")) {
+            let n = n.parse::<u64>().map_err(|_| ScenarioError::Value {
+                path: path.display().to_string(),
+                field: "gen".into(),
+                message: "expected gen:N with N a whole number".into(),
+            })?;
+            return generated(n);
+        }
         let text = botlab_map::limits::read_config(path).map_err(|source| ScenarioError::Io {
             path: path.display().to_string(),
             source,
@@ -105,6 +117,11 @@ impl Scenario {
 
     /// Checks a scenario's text; `path` names it in errors and anchors a relative world.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        Self::parse_in(text, path, None)
+    }
+
+    /// [`Scenario::parse`], in `world` when given (its `world` key then only names it).
+    fn parse_in(text: &str, path: &Path, given: Option<World>) -> Result<Self, ScenarioError> {
         let p = path.display().to_string();
         let f: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: p.clone(),
@@ -137,8 +154,9 @@ impl Scenario {
             };
             full.display().to_string()
         };
-        let mut world = match spec.strip_prefix("gen:") {
-            Some(rest) => {
+        let mut world = match (given, spec.strip_prefix("gen:")) {
+            (Some(w), _) => w,
+            (None, Some(rest)) => {
                 let (kind, seed) = rest
                     .split_once(':')
                     .ok_or_else(|| value("world".into(), "expected gen:KIND:SEED"))?;
@@ -150,7 +168,7 @@ impl Scenario {
                     .map_err(|_| value("world".into(), "the seed must be a whole number"))?;
                 botlab_sim::worldgen::generate(kind, seed, None)
             }
-            None => World::open(&spec, WorldConfig::default()).map_err(|source| {
+            (None, None) => World::open(&spec, WorldConfig::default()).map_err(|source| {
                 ScenarioError::World {
                     path: p.clone(),
                     source,

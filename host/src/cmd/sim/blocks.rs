@@ -21,8 +21,10 @@ pub struct TreasureArgs {
 
 #[derive(Args)]
 pub struct BlockArgs {
-    /// The scenario (TOML: world, start, drop_zone, [[block]] x y yaw tag) [default: the
-    /// shipped tools/sim/scenarios/pickup.toml or treasure.toml].
+    /// The scenario (TOML: world, start, drop_zone, [[block]] x y yaw tag), or `gen:N` for
+    /// generated scenario N (a small rooms, maze or office world, the drop zone in a corner,
+    /// blocks in corners, dead ends and beside walls) [default: the shipped
+    /// tools/sim/scenarios/pickup.toml or treasure.toml].
     #[arg(long)]
     scenario: Option<PathBuf>,
     /// The seed.
