@@ -185,7 +185,8 @@ mod tests {
         assert!(w < -0.1, "{w}");
         // At its distance: straight on.
         let (v, w) = step(&mut p, 2_000_000, &corridor(1.0, 0.5));
-        assert!((v - 0.25).abs() < 1e-9 && w.abs() < 1e-6, "{v} {w}");
+        // (The scan is in f32: straight within its rounding.)
+        assert!((v - 0.25).abs() < 1e-6 && w.abs() < 1e-6, "{v} {w}");
         // After 10 s the left hand: the left wall at 0.3 m, turn right (away).
         assert_eq!(p.hand(10_500_000), Hand::Left);
         let (_, w) = step(&mut p, 10_500_000, &corridor(0.3, 1.2));
