@@ -278,7 +278,6 @@ impl GraphSlam {
         self.graph
             .candidates
             .retain(|&(n, _, _)| n + c.global_keep >= id);
-        let here = anchor.compose(&fine.pose);
         let nodes = &self.graph.nodes;
         let submaps = &self.graph.submaps;
         // The candidates that agree with this one: each pair of matches places its two
@@ -293,7 +292,6 @@ impl GraphSlam {
                 && crate::geometry::wrap(implied.theta - held.theta).abs() <= c.global_agree.2
         };
         let this = (id, k, fine.pose);
-        let _ = here;
         let agreeing: Vec<(usize, usize, Pose)> = self
             .graph
             .candidates
