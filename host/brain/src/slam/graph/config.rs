@@ -207,6 +207,17 @@ impl Default for LoopClosureConfig {
     }
 }
 
+impl LoopClosureConfig {
+    /// How uncertain a pose is after `drift_m` of drift distance: the narrowest window
+    /// widened by the growth (m, rad), uncapped.
+    pub fn uncertainty(&self, drift_m: f64) -> (f64, f64) {
+        (
+            self.window_min.xy_m + self.window_growth.0 * drift_m,
+            self.window_min.theta_rad + self.window_growth.1 * drift_m,
+        )
+    }
+}
+
 /// The pose graph's optimisation (sparse pose adjustment).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OptimizerConfig {

@@ -165,10 +165,8 @@ impl GraphSlam {
             }
             if let Some(prev) = self.graph.nodes.last() {
                 let measured = prev.pose.between(&pose);
-                let drift = travelled - prev.travelled;
-                let (w, g) = (c.loops.window_min, c.loops.window_growth);
-                let sxy = w.xy_m + g.0 * drift;
-                let sth = (w.theta_rad + g.1 * drift).min(std::f64::consts::PI);
+                let (sxy, sth) = c.loops.uncertainty(travelled - prev.travelled);
+                let sth = sth.min(std::f64::consts::PI);
                 self.graph.edges.push(Edge {
                     from: id - 1,
                     to: id,

@@ -26,7 +26,6 @@ pub mod pose_graph;
 pub mod submap;
 
 pub use config::{GraphConfig, LocalConfig, LoopClosureConfig, OptimizerConfig};
-pub use optimizer::Kernel;
 pub use pose_graph::{drift_distances, Pending, SolveJob, Solved};
 
 use botlab_map::OccupancyGrid;
@@ -124,9 +123,7 @@ struct PoseGraph {
     clock: Option<Clock>,
     executor: Option<Box<dyn FnMut(SolveJob) -> Pending>>,
     solving: Option<Solving>,
-    /// The last node a loop closure was accepted for.
-    last_closure: usize,
-    /// Nodes since then whose local search found nothing.
+    /// Nodes since the last loop closure whose local search found nothing.
     local_failures: usize,
     /// The finished submap the next global search takes (in turn).
     global_next: usize,
@@ -184,7 +181,6 @@ impl GraphSlam {
                 clock: None,
                 executor: None,
                 solving: None,
-                last_closure: 0,
                 local_failures: 0,
                 global_next: 0,
                 candidates: Vec::new(),

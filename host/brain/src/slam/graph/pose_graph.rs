@@ -89,32 +89,8 @@ impl GraphSlam {
         if points.len() < c.loops.min_points {
             return;
         }
-        if !self.graph.submaps.iter().any(|s| s.finished) {
-            return;
-        }
-        // Beyond this drift distance no offset is too far.
-        let widest = (c.loops.window.xy_m * std::f64::consts::SQRT_2 / c.loops.max_offset
-            - c.loops.window_min.xy_m)
-            / c.loops.window_growth.0;
-        let drift = {
-            let travelled = |i: usize| self.graph.nodes[i].travelled;
-            drift_distances(&travelled, &self.graph.ties, id, widest)
-        };
-        // The window for submap `k`: it widens with the drift distance since the robot left
-        // it, as the drift does.
-        let window_for = |k: usize| {
-            let since = self.graph.nodes[id].travelled
-                - self.graph.nodes[self.graph.submap_last_node[k]].travelled;
-            Window {
-                penalty: c.loops.window.penalty,
-                xy_m: (c.loops.window_min.xy_m + c.loops.window_growth.0 * since)
-                    .min(c.loops.window.xy_m),
-                theta_rad: (c.loops.window_min.theta_rad + c.loops.window_growth.1 * since)
-                    .min(c.loops.window.theta_rad),
-            }
-        };
         // The nearest finished submaps within the radius, nearest first.
-        let mut near: Vec<(f64, usize, Window)> = self
+        let mut near: Vec<(f64, usize)> = self
             .graph
             .submaps
             .iter()
@@ -123,22 +99,31 @@ impl GraphSlam {
             .map(|(k, s)| {
                 let a = self.graph.nodes[s.anchor].pose;
                 let centre = a.compose(&Pose::new(s.centre.0, s.centre.1, 0.0));
-                (centre.distance(&pose), k, window_for(k))
+                (centre.distance(&pose), k)
             })
-            .filter(|(d, _, _)| *d <= c.loops.radius_m)
+            .filter(|(d, _)| *d <= c.loops.radius_m)
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         near.truncate(c.loops.submaps_per_node.max(1));
+        let drift = if near.is_empty() {
+            Vec::new()
+        } else {
+            self.drift_from(id)
+        };
         let closures = self.stats.loop_closures;
-        for (_, k, window) in near {
+        for (_, k) in near {
             let s = &self.graph.submaps[k];
             let anchor = self.graph.nodes[s.anchor].pose;
-            let tied = drift[s.anchor..=self.graph.submap_last_node[k]]
-                .iter()
-                .copied()
-                .fold(f64::INFINITY, f64::min);
-            let max_offset =
-                c.loops.max_offset * (c.loops.window_min.xy_m + c.loops.window_growth.0 * tied);
+            let since = self.graph.nodes[id].travelled
+                - self.graph.nodes[self.graph.submap_last_node[k]].travelled;
+            let max_offset = c.loops.max_offset * c.loops.uncertainty(self.tied(&drift, k)).0;
+            // The window widens with the drift distance since the robot left the submap.
+            let (xy_m, theta_rad) = c.loops.uncertainty(since);
+            let window = Window {
+                penalty: c.loops.window.penalty,
+                xy_m: xy_m.min(c.loops.window.xy_m),
+                theta_rad: theta_rad.min(c.loops.window.theta_rad),
+            };
             let levels = levels_for(window.xy_m, c.local.resolution_m);
             self.stats.loop_searches += 1;
             let guess = anchor.between(&pose);
@@ -168,7 +153,41 @@ impl GraphSlam {
         } else {
             self.graph.local_failures += 1;
         }
-        self.global_search(id, points, all, &drift);
+        if self.global_due(id) {
+            let drift = if drift.is_empty() {
+                self.drift_from(id)
+            } else {
+                drift
+            };
+            self.global_search(id, points, all, &drift);
+        }
+    }
+
+    /// The drift distances from node `id` ([`drift_distances`]), up to where no offset is
+    /// too far any more.
+    fn drift_from(&self, id: usize) -> Vec<f64> {
+        let c = self.config.loops;
+        let widest = (c.window.xy_m * std::f64::consts::SQRT_2 / c.max_offset - c.window_min.xy_m)
+            / c.window_growth.0;
+        let travelled = |i: usize| self.graph.nodes[i].travelled;
+        drift_distances(&travelled, &self.graph.ties, id, widest)
+    }
+
+    /// The least drift distance from the node `drift` was computed for to any node of
+    /// submap `k`, m: how far the robot's way back to the submap's place has let drift grow.
+    fn tied(&self, drift: &[f64], k: usize) -> f64 {
+        drift[self.graph.submaps[k].anchor..=self.graph.submap_last_node[k]]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether node `id` takes a global search: the local search has failed for
+    /// [`LoopClosureConfig::global_after`](super::LoopClosureConfig) nodes running, and it
+    /// is an `global_every`-th node.
+    fn global_due(&self, id: usize) -> bool {
+        let c = self.config.loops;
+        self.graph.local_failures >= c.global_after && id.is_multiple_of(c.global_every.max(1))
     }
 
     /// A search of submap `k` (its pooled field cached, with at least `levels`).
@@ -207,9 +226,8 @@ impl GraphSlam {
         search(&s.field, pooled, points, guess, window, min_score)
     }
 
-    /// Global search, once the local search has failed for
-    /// [`LoopClosureConfig::global_after`](super::LoopClosureConfig) nodes running: node `id`
-    /// against one whole finished submap (each in turn), every heading. A match is a
+    /// Global search ([`GraphSlam::global_due`]): node `id` against one whole finished
+    /// submap (each in turn), every heading. A match is a
     /// candidate until a later one agrees with it (both place their nodes as the trajectory
     /// between them does); then both are loop closures.
     fn global_search(
@@ -220,9 +238,6 @@ impl GraphSlam {
         drift: &[f64],
     ) {
         let c = self.config.loops;
-        if self.graph.local_failures < c.global_after || !id.is_multiple_of(c.global_every.max(1)) {
-            return;
-        }
         // Not the submaps of the robot's last stretch: the local search has those.
         let pool: Vec<usize> = (0..self.graph.submaps.len())
             .filter(|&k| {
@@ -265,12 +280,7 @@ impl GraphSlam {
         }
         // No further from the estimate than the drift since the submap's place allows (as
         // for the local search): without it, a corridor like another is a closure.
-        let first = self.graph.submaps[k].anchor;
-        let tied = drift[first..=self.graph.submap_last_node[k]]
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min);
-        let max_offset = c.max_offset * (c.window_min.xy_m + c.window_growth.0 * tied);
+        let max_offset = c.max_offset * c.uncertainty(self.tied(drift, k)).0;
         if anchor.between(&pose).distance(&fine.pose) > max_offset {
             self.stats.loop_too_far += 1;
             return;
@@ -332,7 +342,6 @@ impl GraphSlam {
         });
         self.stats.loop_closures += 1;
         self.graph.loops_pending += 1;
-        self.graph.last_closure = self.graph.last_closure.max(id);
         // The tie goes to the submap's node nearest to where the match puts this one.
         let member = (s.anchor..=self.graph.submap_last_node[k])
             .min_by(|&a, &b| {
