@@ -55,16 +55,19 @@ fn carmen_pose_of_1e300_or_nan_is_skipped_with_a_warning_not_a_panic() {
     }
 }
 
-/// `slam --json` on `log`, its summary.
-fn slam_summary(d: &std::path::Path, log: &str) -> serde_json::Value {
-    let out = run(&[
+/// `slam --json` on `log` with `extra` arguments, its summary.
+fn slam_summary(d: &std::path::Path, log: &str, extra: &[&str]) -> serde_json::Value {
+    let out_dir = d.join("out");
+    let mut args = vec![
         "slam",
         "--log",
         log,
         "--out",
-        d.join("out").to_str().unwrap(),
+        out_dir.to_str().unwrap(),
         "--json",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let out = run(&args);
     assert!(
         out.status.success(),
         "{}",
@@ -93,28 +96,18 @@ fn slam_picks_the_filter_in_a_room_and_the_graph_down_a_building_and_says_why() 
     };
     // 9 cm in a room: the filter.
     let room = file(&d, "room.clf", &log(0.01));
-    let s = slam_summary(&d, &room);
+    let s = slam_summary(&d, &room, &[]);
     assert_eq!(s["mode"], "filter", "{s}");
     let why = s["mode_chosen_because"].as_str().unwrap();
     assert!(why.contains("0.1 m") && why.contains("1.9 m"), "{why}");
     // 9 m: the graph.
     let hall = file(&d, "hall.clf", &log(1.0));
-    let s = slam_summary(&d, &hall);
+    let s = slam_summary(&d, &hall, &[]);
     assert_eq!(s["mode"], "full", "{s}");
     let why = s["mode_chosen_because"].as_str().unwrap();
     assert!(why.contains("9.0 m") && why.contains("beyond"), "{why}");
     // A mode asked for is the mode run, with no reason given.
-    let out = run(&[
-        "slam",
-        "--log",
-        &hall,
-        "--mode",
-        "filter",
-        "--out",
-        d.join("out").to_str().unwrap(),
-        "--json",
-    ]);
-    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let s = slam_summary(&d, &hall, &["--mode", "filter"]);
     assert_eq!(s["mode"], "filter", "{s}");
     assert!(s["mode_chosen_because"].is_null(), "{s}");
     let _ = std::fs::remove_dir_all(&d);

@@ -47,11 +47,9 @@ fn classify(sides: [bool; 4]) -> Option<Place> {
     }
 }
 
-/// A place the robot can reach and face from 0.22 m away, where a thing of clearance
-/// `clear` (m, to the nearest wall: at least `clear.0`, under `clear.1`) fits.
-fn places(w: &World, clear: (f64, f64)) -> Vec<(f64, f64, Place)> {
-    let radius = botlab_sim::robot::RobotConfig::default().body_radius_m;
-    let reach = w.reachable_cells(radius + 0.02);
+/// A place the robot can reach (`reach`, per cell) and face from 0.22 m away, where a thing
+/// of clearance `clear` (m, to the nearest wall: at least `clear.0`, under `clear.1`) fits.
+fn places(w: &World, reach: &[bool], clear: (f64, f64)) -> Vec<(f64, f64, Place)> {
     let g = &w.grid;
     let mut out = Vec::new();
     for cy in 0..g.height as i32 {
@@ -105,14 +103,16 @@ pub fn generated(n: u64) -> Result<Scenario, ScenarioError> {
     };
     // The drop zone (0.15 m): its centre 0.1 to 0.14 m from the walls of a corner, 1 m from
     // the start at least.
-    let zones = places(&world, (0.1, 0.14));
+    let radius = botlab_sim::robot::RobotConfig::default().body_radius_m;
+    let reach = world.reachable_cells(radius + 0.02);
+    let zones = places(&world, &reach, (0.1, 0.14));
     let zone = pick(
         &zones,
         &[Place::Corner, Place::DeadEnd],
         &[(start.x, start.y, 1.0)],
     )
     .ok_or_else(|| fail(format!("gen:{kind_name}:{n} has no corner for a drop zone")))?;
-    let spots = places(&world, (0.045, 0.09));
+    let spots = places(&world, &reach, (0.045, 0.09));
     let mut taken = vec![(start.x, start.y, 0.5), (zone.0, zone.1, 1.0)];
     let mut blocks = Vec::new();
     for want in [
