@@ -13,6 +13,9 @@ use crate::slam::mcl::{
 use crate::slam::scan::deskewed_endpoints;
 use crate::slam::{Mapper, MappingConfig, Pose, Stamped};
 
+/// Passes over the log for the mapping figure.
+pub const MAPPING_PASSES: usize = 5;
+
 /// One row.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct McLRow {
@@ -31,8 +34,11 @@ pub struct McLRow {
 pub struct McLBench {
     /// Filter updates.
     pub mcl: Vec<McLRow>,
-    /// Mean time to integrate one scan into the map, us.
+    /// Mean time to integrate one scan into the map, us (the median of
+    /// [`MAPPING_PASSES`] passes over the log).
     pub mapping_us_per_scan: f64,
+    /// The sensor models' inner loop (`Plain`, `Avx2`, `Neon`: see `slam::mcl::beams`).
+    pub lanes: String,
     /// Scans mapped.
     pub scans_mapped: usize,
 }
@@ -45,23 +51,32 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
     if reference.is_empty() || scans.is_empty() {
         return None;
     }
-    // The map from the reference poses, timing each scan's update.
-    let mut mapper = Mapper::new(
-        MappingConfig::default(),
-        (reference[0].pose.x, reference[0].pose.y),
-    );
-    let mut mapping_s = 0.0;
+    // The map from the reference poses, timing each scan's update; the median of a few
+    // passes over the log (one pass is over in tens of milliseconds).
+    let mut passes = Vec::new();
     let mut mapped = 0;
-    for s in &scans {
-        let (t0, t1) = s.span_us();
-        let (Some(a), Some(b)) = (pose_at(&reference, t0), pose_at(&reference, t1)) else {
-            continue;
-        };
-        let start = Instant::now();
-        mapper.update(s, &a, &b);
-        mapping_s += start.elapsed().as_secs_f64();
-        mapped += 1;
+    let mut mapper = None;
+    for _ in 0..MAPPING_PASSES {
+        let mut m = Mapper::new(
+            MappingConfig::default(),
+            (reference[0].pose.x, reference[0].pose.y),
+        );
+        let mut mapping_s = 0.0;
+        mapped = 0;
+        for s in &scans {
+            let (t0, t1) = s.span_us();
+            let (Some(a), Some(b)) = (pose_at(&reference, t0), pose_at(&reference, t1)) else {
+                continue;
+            };
+            let start = Instant::now();
+            m.update(s, &a, &b);
+            mapping_s += start.elapsed().as_secs_f64();
+            mapped += 1;
+        }
+        passes.push(mapping_s * 1e6 / mapped.max(1) as f64);
+        mapper = Some(m);
     }
+    let mapper = mapper?;
     // A scan from the middle of the log, deskewed by the odometry.
     let scan = scans[scans.len() / 2];
     let (t0, t1) = scan.span_us();
@@ -73,12 +88,14 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
     let at = pose_at(&reference, scan.t_us).unwrap_or_default();
     let motion = Motion::between(&Pose::default(), &Pose::new(0.02, 0.0, 0.01));
     let mut rows = Vec::new();
+    let mut lanes = String::new();
     for kind in [SensorKind::LikelihoodField, SensorKind::Endpoint] {
         let sensor = SensorConfig {
             kind,
             ..SensorConfig::default()
         };
         let map = ScoreMap::new(&mapper.grid, &sensor);
+        lanes = format!("{:?}", map.lanes());
         let prepared = PreparedScan::new(&endpoints, (0.0, 0.0), &map, 1);
         for &n in counts {
             let mut rng = Rng::new(7);
@@ -109,7 +126,8 @@ pub fn run(log: &Log, counts: &[usize], repeats: usize) -> Option<McLBench> {
     }
     Some(McLBench {
         mcl: rows,
-        mapping_us_per_scan: mapping_s * 1e6 / mapped.max(1) as f64,
+        mapping_us_per_scan: crate::stats::middle(&passes),
+        lanes,
         scans_mapped: mapped,
     })
 }

@@ -285,7 +285,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {
-                println!("MCL update (action + sensor + estimate + resample), median of {repeats}, one core:");
+                println!("MCL update (action + sensor + estimate + resample), median of {repeats}, one core, {} beam loop:", r.lanes);
                 for row in &r.mcl {
                     println!(
                         "  {:<8} {:>5} particles x {} beams: {:8.3} ms",
@@ -293,10 +293,11 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
                     );
                 }
                 println!(
-                    "mapping: {:.1} us per scan ({} scans of {})",
+                    "mapping: {:.1} us per scan ({} scans of {}, median of {} passes)",
                     r.mapping_us_per_scan,
                     r.scans_mapped,
-                    path.display()
+                    path.display(),
+                    bench::mcl::MAPPING_PASSES
                 );
             }
             Ok(ExitCode::SUCCESS)

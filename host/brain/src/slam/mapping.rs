@@ -58,6 +58,13 @@ pub struct Mapper {
     pub skipped_scans: usize,
 }
 
+/// `v.floor() as i32` for `v` within i32's range, as a truncation and a compare: without
+/// SSE4.1 (x86_64's baseline) `floor` is a call into libm, a tenth of the mapping's time.
+fn floor(v: f64) -> i32 {
+    let t = v as i32;
+    t - i32::from(f64::from(t) > v)
+}
+
 impl Mapper {
     /// A mapper starting with an empty grid centred on `centre`.
     pub fn new(config: MappingConfig, centre: (f64, f64)) -> Self {
@@ -110,8 +117,8 @@ impl Mapper {
         let inv = 1.0 / g.resolution_m;
         let cell = |p: (f64, f64)| {
             (
-                ((p.0 - g.origin_x_m) * inv).floor() as i32,
-                ((p.1 - g.origin_y_m) * inv).floor() as i32,
+                floor((p.0 - g.origin_x_m) * inv),
+                floor((p.1 - g.origin_y_m) * inv),
             )
         };
         let cells = &mut g.cells;

@@ -1,7 +1,7 @@
 //! Laser scans as SLAM sees them: beams in the robot's frame with their own times, whatever
 //! the source (a BotLab log's clockwise RPLidar, a CARMEN log's SICK, the simulator).
 
-use crate::geometry::{pose_at, Pose, Stamped};
+use crate::geometry::{pose_at, wrap, Pose, Stamped};
 
 /// One beam.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +86,7 @@ pub fn place_beams(
     let (t0, t1) = scan.span_us();
     let span = (t1 - t0).max(1) as f64;
     let mut out = Vec::with_capacity(scan.beams.len());
+    let on_axle = scan.sensor.x == 0.0 && scan.sensor.y == 0.0;
     for b in &scan.beams {
         let (r, hit) = if b.range_m > 0.0 && b.range_m <= scan.max_range_m {
             if b.range_m < min_range_m {
@@ -99,14 +100,17 @@ pub fn place_beams(
         };
         let f = ((b.t_us - t0) as f64 / span).clamp(0.0, 1.0);
         let robot = start.lerp(end, f);
-        let sensor = robot.compose(&scan.sensor);
-        let a = sensor.theta + f64::from(b.angle_rad);
+        // A lidar on the axle (the usual mount) needs no turn of its offset: the same
+        // numbers as `compose`, without its sine and cosine.
+        let sensor = if on_axle {
+            Pose::new(robot.x, robot.y, wrap(robot.theta + scan.sensor.theta))
+        } else {
+            robot.compose(&scan.sensor)
+        };
+        let (sin, cos) = (sensor.theta + f64::from(b.angle_rad)).sin_cos();
         out.push(PlacedBeam {
             from: (sensor.x, sensor.y),
-            to: (
-                sensor.x + f64::from(r) * a.cos(),
-                sensor.y + f64::from(r) * a.sin(),
-            ),
+            to: (sensor.x + f64::from(r) * cos, sensor.y + f64::from(r) * sin),
             hit,
         });
     }

@@ -6,7 +6,7 @@ use crate::rng::Rng;
 
 use super::action::{sample, ActionConfig, Motion};
 use super::resample::{low_variance, normalize};
-use super::sensor::{score, PreparedScan, ScoreMap};
+use super::sensor::{heading_bin, score, PreparedScan, ScoreMap, HEADING_BINS};
 
 /// Filter parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,10 +112,7 @@ impl ParticleFilter {
         let k = self.config.sharpness;
         let mut best = f32::NEG_INFINITY;
         // Score in heading order, so each heading bin's rotated scan is computed once.
-        let mut order: Vec<usize> = (0..self.particles.len()).collect();
-        order
-            .sort_unstable_by(|&a, &b| self.particles[a].theta.total_cmp(&self.particles[b].theta));
-        for &i in &order {
+        for i in by_heading_bin(&self.particles) {
             let p = &self.particles[i];
             let s = score(map, scan, p);
             self.scores[i] = s.unwrap_or(f32::NEG_INFINITY);
@@ -155,6 +152,25 @@ impl ParticleFilter {
         }
         Pose::new(x / w, y / w, s.atan2(c))
     }
+}
+
+/// The particles' indices grouped by heading bin (a counting sort: any order within a bin),
+/// so the sensor model rotates the scan once per bin. The scores do not depend on the order.
+fn by_heading_bin(particles: &[Pose]) -> Vec<usize> {
+    let bins: Vec<usize> = particles.iter().map(|p| heading_bin(p.theta)).collect();
+    let mut next = vec![0usize; HEADING_BINS as usize + 1];
+    for &b in &bins {
+        next[b + 1] += 1;
+    }
+    for b in 1..next.len() {
+        next[b] += next[b - 1];
+    }
+    let mut order = vec![0; particles.len()];
+    for (i, &b) in bins.iter().enumerate() {
+        order[next[b]] = i;
+        next[b] += 1;
+    }
+    order
 }
 
 #[cfg(test)]

@@ -1,7 +1,8 @@
 //! Monte Carlo localisation (report section II-B2), one piece per file: the action model,
-//! the sensor models, resampling and the filter.
+//! the sensor models (their inner loops, plain and SIMD, in `beams`), resampling and the filter.
 
 pub mod action;
+pub mod beams;
 pub mod filter;
 pub mod resample;
 pub mod sensor;

@@ -12,6 +12,7 @@
 
 use botlab_map::OccupancyGrid;
 
+use super::beams::{Endpoint, EndpointBeams, Field, Lanes, TABLE_PAD};
 use crate::geometry::Pose;
 
 /// Which model.
@@ -66,15 +67,20 @@ pub struct ScoreMap {
     origin: (f32, f32),
     inv_res: f32,
     res: f32,
-    /// Score per cell when a beam ends there, quantised to a byte (`q_lo + q_step * q`), so
-    /// the table of a 10 m map fits the first-level cache and scores add as integers.
+    /// Likelihood field: score per cell when a beam ends there, quantised to a byte
+    /// (`q_lo + q_step * q`), so the table of a 10 m map fits the first-level cache and
+    /// scores add as integers (empty for the endpoint model). Both tables end in
+    /// [`TABLE_PAD`] spare bytes.
     end: Vec<u8>,
     q_lo: f32,
     q_step: f32,
     /// Endpoint model: 1 where a cell is an obstacle (empty for the likelihood field).
     occupied: Vec<u8>,
     kind: SensorKind,
-    behind: u8,
+    /// Endpoint model: the bytes of a hit, of an endpoint just behind an obstacle, of a miss.
+    hit_behind_miss: (u32, u32, u32),
+    /// The inner loop that scores beams.
+    lanes: Lanes,
 }
 
 /// Chamfer (3-4) distance to the nearest obstacle, in cells (approximately).
@@ -172,17 +178,19 @@ impl ScoreMap {
         let q = |v: f32| ((v - lo) / step).round().clamp(0.0, 255.0) as u8;
         let shift = grid.width.max(1).next_power_of_two().trailing_zeros();
         let pad = |v: &[u8]| {
-            let mut out = vec![0u8; grid.height << shift];
+            let mut out = vec![0u8; (grid.height << shift) + TABLE_PAD];
             for (row, src) in v.chunks(grid.width.max(1)).enumerate() {
                 out[row << shift..(row << shift) + src.len()].copy_from_slice(src);
             }
             out
         };
-        let end_q: Vec<u8> = end.iter().map(|&v| q(v)).collect();
-        // Only the endpoint model reads it; the field would copy a whole map for nothing.
-        let occupied = match cfg.kind {
-            SensorKind::Endpoint => pad(&occupied),
-            SensorKind::LikelihoodField => Vec::new(),
+        // Each model reads one table; the other would copy a whole map for nothing.
+        let (end, occupied) = match cfg.kind {
+            SensorKind::Endpoint => (Vec::new(), pad(&occupied)),
+            SensorKind::LikelihoodField => {
+                let end_q: Vec<u8> = end.iter().map(|&v| q(v)).collect();
+                (pad(&end_q), Vec::new())
+            }
         };
         Self {
             width: grid.width as i32,
@@ -191,13 +199,30 @@ impl ScoreMap {
             origin: (grid.origin_x_m as f32, grid.origin_y_m as f32),
             inv_res: (1.0 / grid.resolution_m) as f32,
             res: grid.resolution_m as f32,
-            end: pad(&end_q),
+            end,
             q_lo: lo,
             q_step: step,
             occupied,
             kind: cfg.kind,
-            behind: q(cfg.s_behind),
+            hit_behind_miss: (
+                q(cfg.s_hit).into(),
+                q(cfg.s_behind).into(),
+                q(cfg.s_miss).into(),
+            ),
+            lanes: Lanes::detect(),
         }
+    }
+
+    /// The same map scored with another inner loop (the plain one where this CPU lacks it):
+    /// every loop gives the same scores.
+    pub fn with_lanes(mut self, lanes: Lanes) -> Self {
+        self.lanes = lanes.or_plain();
+        self
+    }
+
+    /// The inner loop that scores beams.
+    pub fn lanes(&self) -> Lanes {
+        self.lanes
     }
 }
 
@@ -215,45 +240,49 @@ pub struct PreparedScan {
     /// Endpoints rotated to a heading bin, in 1/128 cell, cached per bin (particles
     /// cluster in a few bins, so most particles reuse a rotation).
     rotated: std::cell::RefCell<Vec<RotatedBin>>,
-    /// The longest beam, cells (any rotation stays within it).
-    reach: f32,
 }
 
-/// A heading bin and the endpoints rotated to it (1/128 cell).
-type RotatedBin = (u32, Vec<(i32, i32)>);
+/// A heading bin and the endpoints rotated to it (x and y, 1/128 cell).
+type RotatedBin = (u32, Vec<i32>, Vec<i32>);
 
 /// Heading bins per turn for the rotated-endpoint cache: at most 0.09 degrees off, 2 cm at
 /// 12 m.
-const HEADING_BINS: f64 = 2048.0;
+pub const HEADING_BINS: f64 = 2048.0;
 /// Slots of the cache (direct-mapped by bin).
 const CACHE_SLOTS: usize = 64;
 
 /// Fixed point of the likelihood field's inner loop: 1/128 cell.
 const BEAM_Q: f32 = 128.0;
 
+/// The likelihood field's heading bin of `theta`, `0..HEADING_BINS`: particles in one bin
+/// share one rotation of the scan, so scoring them bin by bin rotates it once per bin.
+pub fn heading_bin(theta: f64) -> usize {
+    let turns = theta.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
+    ((turns * HEADING_BINS).round() as usize) % HEADING_BINS as usize
+}
+
 impl PreparedScan {
     /// Runs `f` on the endpoints rotated to the heading bin of `theta`.
-    fn with_rotated<R>(&self, theta: f64, f: impl FnOnce(&[(i32, i32)]) -> R) -> R {
-        let turns = theta.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
-        let bin = ((turns * HEADING_BINS).round() as u32) % HEADING_BINS as u32;
+    fn with_rotated<R>(&self, theta: f64, f: impl FnOnce(&[i32], &[i32]) -> R) -> R {
+        let bin = heading_bin(theta) as u32;
         let mut cache = self.rotated.borrow_mut();
         if cache.is_empty() {
-            cache.resize(CACHE_SLOTS, (u32::MAX, Vec::new()));
+            cache.resize(CACHE_SLOTS, (u32::MAX, Vec::new(), Vec::new()));
         }
         let slot = &mut cache[bin as usize % CACHE_SLOTS];
         if slot.0 != bin {
             let a = f64::from(bin) / HEADING_BINS * std::f64::consts::TAU;
             let (s, c) = (a.sin() as f32, a.cos() as f32);
-            slot.1.clear();
-            slot.1.extend(self.ex.iter().zip(&self.ey).map(|(&x, &y)| {
+            let rotated = self.ex.iter().zip(&self.ey).map(|(&x, &y)| {
                 (
                     ((c * x - s * y) * BEAM_Q) as i32,
                     ((s * x + c * y) * BEAM_Q) as i32,
                 )
-            }));
+            });
+            (slot.1, slot.2) = rotated.unzip();
             slot.0 = bin;
         }
-        f(&slot.1)
+        f(&slot.1, &slot.2)
     }
 }
 
@@ -271,7 +300,6 @@ impl PreparedScan {
         for &(x, y) in endpoints.iter().step_by(stride.max(1)) {
             s.ex.push(x * k);
             s.ey.push(y * k);
-            s.reach = s.reach.max((x * x + y * y).sqrt() * k + 1.0);
             // The "behind" point: only the endpoint model reads it.
             if map.kind == SensorKind::Endpoint {
                 let (dx, dy) = (x - sensor.0, y - sensor.1);
@@ -297,78 +325,38 @@ impl PreparedScan {
 /// The score (mean log-likelihood over usable beams) of `scan` seen from `pose`; `None` when
 /// no beam lands in the map.
 pub fn score(map: &ScoreMap, scan: &PreparedScan, pose: &Pose) -> Option<f32> {
-    let (s, c) = (pose.theta.sin() as f32, pose.theta.cos() as f32);
     // The particle in cell units; a beam's cell is then a rotation and two truncations.
     let gx = (pose.x as f32 - map.origin.0) * map.inv_res;
     let gy = (pose.y as f32 - map.origin.1) * map.inv_res;
-    let (w, h) = (map.width as u32, map.height as u32);
-    let cell = |x: f32, y: f32| -> Option<usize> {
-        // `as` saturates, and a negative coordinate becomes a huge u32: one compare each.
-        // (Points within one cell left of or below the grid land in its first column or
-        // row, which is where a grid's unknown border is.)
-        let (cx, cy) = (x as i32 as u32, y as i32 as u32);
-        (cx < w && cy < h).then(|| ((cy << map.shift) | cx) as usize)
-    };
-    let mut sum = 0u32;
-    let mut n = 0u32;
-    if map.kind == SensorKind::Endpoint {
-        for k in 0..scan.ex.len() {
-            let (bx, by) = (scan.ex[k], scan.ey[k]);
-            let Some(i) = cell(gx + c * bx - s * by, gy + s * bx + c * by) else {
-                continue;
-            };
-            let mut v = map.end[i];
-            if map.occupied[i] == 0 {
-                let (qx, qy) = (scan.bx[k], scan.by[k]);
-                if let Some(j) = cell(gx + c * qx - s * qy, gy + s * qx + c * qy) {
-                    if map.occupied[j] != 0 {
-                        v = map.behind;
-                    }
-                }
-            }
-            sum += u32::from(v);
-            n += 1;
-        }
+    let (sum, n) = if map.kind == SensorKind::Endpoint {
+        let e = Endpoint {
+            occupied: &map.occupied,
+            shift: map.shift,
+            size: (map.width as u32, map.height as u32),
+            at: (gx, gy),
+            sin_cos: (pose.theta.sin() as f32, pose.theta.cos() as f32),
+            hit_behind_miss: map.hit_behind_miss,
+        };
+        let beams = EndpointBeams {
+            ex: &scan.ex,
+            ey: &scan.ey,
+            bx: &scan.bx,
+            by: &scan.by,
+        };
+        e.sum(map.lanes, beams)
     } else {
-        // Branch-free, in fixed point, with the endpoints pre-rotated to the particle's
-        // heading bin: an add, two clamps and a read per beam. An endpoint off the grid
-        // scores as the nearest border cell (far from any obstacle, as AMCL scores it), so
-        // every beam counts.
-        let (wm, hm) = (map.width - 1, map.height - 1);
-        let (gxq, gyq) = ((gx * BEAM_Q) as i32, (gy * BEAM_Q) as i32);
-        let table = &map.end[..];
-        let shift = map.shift;
-        // Whole scan inside the grid from here (the usual case): no clamping.
-        let r = scan.reach;
-        let inside = gx - r >= 0.0 && gy - r >= 0.0 && gx + r < wm as f32 && gy + r < hm as f32;
-        sum = scan.with_rotated(pose.theta, |rot| {
-            let mut acc = 0u32;
-            if inside {
-                for &(bx, by) in rot {
-                    let (cx, cy) = ((gxq + bx) >> 7, (gyq + by) >> 7);
-                    acc += u32::from(
-                        table
-                            .get(((cy << shift) | cx) as usize)
-                            .copied()
-                            .unwrap_or(0),
-                    );
-                }
-            } else {
-                for &(bx, by) in rot {
-                    let cx = ((gxq + bx) >> 7).max(0).min(wm);
-                    let cy = ((gyq + by) >> 7).max(0).min(hm);
-                    acc += u32::from(
-                        table
-                            .get(((cy << shift) | cx) as usize)
-                            .copied()
-                            .unwrap_or(0),
-                    );
-                }
-            }
-            acc
-        });
-        n = scan.ex.len() as u32;
-    }
+        // In fixed point, with the endpoints pre-rotated to the particle's heading bin: an
+        // add, two clamps and a read per beam. An endpoint off the grid scores as the nearest
+        // border cell (far from any obstacle, as AMCL scores it), so every beam counts.
+        let f = Field {
+            table: &map.end,
+            shift: map.shift,
+            last: (map.width - 1, map.height - 1),
+            at: ((gx * BEAM_Q) as i32, (gy * BEAM_Q) as i32),
+        };
+        let sum = scan.with_rotated(pose.theta, |xs, ys| f.sum(map.lanes, xs, ys));
+        (sum, scan.ex.len() as u32)
+    };
     (n > 0).then(|| map.q_lo + map.q_step * (sum as f32 / n as f32))
 }
 
@@ -408,6 +396,55 @@ mod tests {
                 assert!((at(0.05) - 0.5).abs() < 1e-6, "{}", at(0.05));
                 assert!((at(-0.2) - 1.5).abs() < 1e-6);
             }
+        }
+    }
+
+    #[test]
+    fn every_inner_loop_gives_the_plain_loops_scores() {
+        // A cluttered map, scans of 1 to 301 beams reaching past it, and poses inside, at
+        // its edges and off it: the SIMD loop this CPU has must match the plain one exactly.
+        let mut rng = crate::rng::Rng::new(11);
+        let mut g = OccupancyGrid::new(97, 71, 0.05, -2.0, -1.5);
+        for v in g.cells.iter_mut() {
+            *v = if rng.chance(0.2) { 100 } else { -100 };
+        }
+        for kind in [SensorKind::Endpoint, SensorKind::LikelihoodField] {
+            let cfg = SensorConfig {
+                kind,
+                ..SensorConfig::default()
+            };
+            let fast = ScoreMap::new(&g, &cfg);
+            let plain = fast.clone().with_lanes(Lanes::Plain);
+            assert_eq!(plain.lanes(), Lanes::Plain);
+            assert_eq!(fast.lanes(), Lanes::detect());
+            // Under qemu-aarch64 in CI: the NEON loop is the one compared.
+            #[cfg(target_arch = "aarch64")]
+            assert_eq!(fast.lanes(), Lanes::Neon);
+            let mut compared = 0;
+            for beams in [1, 7, 8, 9, 64, 301] {
+                let endpoints: Vec<(f32, f32)> = (0..beams)
+                    .map(|_| {
+                        let (a, r) = (rng.uniform() * 6.3, 0.1 + rng.uniform() * 6.0);
+                        ((r * a.cos()) as f32, (r * a.sin()) as f32)
+                    })
+                    .collect();
+                let scan = PreparedScan::new(&endpoints, (0.05, -0.02), &fast, 1);
+                for _ in 0..200 {
+                    let pose = Pose::new(
+                        -4.0 + rng.uniform() * 12.0,
+                        -3.5 + rng.uniform() * 9.0,
+                        rng.uniform() * 12.0 - 6.0,
+                    );
+                    let (a, b) = (score(&fast, &scan, &pose), score(&plain, &scan, &pose));
+                    assert_eq!(
+                        a.map(f32::to_bits),
+                        b.map(f32::to_bits),
+                        "{kind:?} {beams} beams at {pose:?}: {a:?} vs {b:?}"
+                    );
+                    compared += usize::from(a.is_some());
+                }
+            }
+            assert!(compared > 600, "{kind:?}: only {compared} poses scored");
         }
     }
 }
