@@ -16,6 +16,7 @@
 //! runs changes nothing; the same events and configuration give the same trajectory, bit for
 //! bit.
 
+pub mod cholesky;
 pub mod config;
 pub mod field;
 pub mod local;

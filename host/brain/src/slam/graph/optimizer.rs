@@ -1,12 +1,10 @@
 //! Sparse pose adjustment on SE(2) (Konolige et al. 2010): Levenberg-Marquardt over the
-//! poses of a graph, each step solved by a sparse Cholesky factorisation (`faer`, with its
-//! fill-reducing ordering; the symbolic factorisation is kept while the graph's shape stays
-//! the same), loop closures under a Huber kernel so that a false one cannot bend the map.
+//! poses of a graph, each step solved by a sparse Cholesky factorisation in 3x3 blocks
+//! ([`cholesky`](super::cholesky): a minimum-degree ordering, the symbolic factorisation kept
+//! while the graph's shape stays the same), loop closures under a Huber kernel so that a
+//! false one cannot bend the map.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{SparseColMat, Triplet};
-use faer::{Mat, Side};
+use super::cholesky::{Block, CholeskyError, Factor, Symbolic};
 
 use crate::geometry::{wrap, Pose};
 
@@ -108,7 +106,8 @@ pub fn cost(poses: &[Pose], edges: &[Edge]) -> f64 {
 /// The optimiser: holds the symbolic factorisation between calls.
 #[derive(Default)]
 pub struct Optimizer {
-    symbolic: Option<(usize, usize, SymbolicLlt<usize>)>,
+    /// The symbolic factorisation and the (nodes, blocks) it was made for.
+    symbolic: Option<(usize, usize, Symbolic)>,
 }
 
 impl std::fmt::Debug for Optimizer {
@@ -181,53 +180,62 @@ impl Optimizer {
             for p in 1..n {
                 blocks.entry((p, p)).or_insert([[0.0; 3]; 3]);
             }
+            let key = (n - 1, blocks.len());
+            if self.symbolic.as_ref().is_none_or(|s| (s.0, s.1) != key) {
+                let pairs = blocks
+                    .keys()
+                    .filter(|(p, q)| p != q)
+                    .map(|&(p, q)| (p - 1, q - 1));
+                self.symbolic = Some((key.0, key.1, Symbolic::new(n - 1, pairs)));
+            }
             let mut accepted = false;
             for _ in 0..8 {
-                let mut trip = Vec::with_capacity(blocks.len() * 9);
-                for (&(p, q), blk) in &blocks {
-                    for (r, blk_row) in blk.iter().enumerate() {
-                        for (c, &value) in blk_row.iter().enumerate() {
-                            let (row, col) = (3 * (p - 1) + r, 3 * (q - 1) + c);
-                            if row < col {
-                                continue;
-                            }
-                            let mut v = value;
-                            if row == col {
-                                v += lambda * v.abs().max(1e-6) + 1e-9;
-                            }
-                            trip.push(Triplet::new(row, col, v));
+                let diag: Vec<Block> = (1..n)
+                    .map(|p| {
+                        let mut d = blocks[&(p, p)];
+                        for (k, row) in d.iter_mut().enumerate() {
+                            row[k] += lambda * row[k].abs().max(1e-6) + 1e-9;
                         }
-                    }
-                }
-                let Ok(h) = SparseColMat::<usize, f64>::try_new_from_triplets(vars, vars, &trip)
-                else {
+                        d
+                    })
+                    .collect();
+                let lower = || {
+                    blocks
+                        .iter()
+                        .filter(|((p, q), _)| p != q)
+                        .map(|(&(p, q), &blk)| (p - 1, q - 1, blk))
+                };
+                let Some((_, _, sym)) = self.symbolic.as_ref() else {
                     return out;
                 };
-                let key = (vars, trip.len());
-                if self.symbolic.as_ref().is_none_or(|s| (s.0, s.1) != key) {
-                    let Ok(sym) = SymbolicLlt::try_new(h.symbolic(), Side::Lower) else {
-                        return out;
-                    };
-                    self.symbolic = Some((key.0, key.1, sym));
-                }
-                let sym = self.symbolic.as_ref().map(|s| s.2.clone());
-                let Some(sym) = sym else { return out };
-                let Ok(llt) = Llt::try_new_with_symbolic(sym, h.as_ref(), Side::Lower) else {
+                let llt = match Factor::new(sym, &diag, lower()) {
+                    // Same counts, another shape: a new symbolic factorisation.
+                    Err(CholeskyError::OutsideStructure) => {
+                        let pairs = lower().map(|(p, q, _)| (p, q));
+                        self.symbolic = Some((key.0, key.1, Symbolic::new(n - 1, pairs)));
+                        let Some((_, _, sym)) = self.symbolic.as_ref() else {
+                            return out;
+                        };
+                        Factor::new(sym, &diag, lower())
+                    }
+                    r => r,
+                };
+                let Ok(llt) = llt else {
                     lambda *= 10.0;
                     continue;
                 };
-                let mut dx = Mat::<f64>::from_fn(vars, 1, |i, _| -b[i]);
-                llt.solve_in_place(dx.as_mut());
+                let mut dx: Vec<f64> = b.iter().map(|v| -v).collect();
+                llt.solve_in_place(&mut dx);
                 let mut next = poses.to_vec();
                 for (p, pose) in next.iter_mut().enumerate().skip(1) {
                     let k = 3 * (p - 1);
-                    pose.x += dx[(k, 0)];
-                    pose.y += dx[(k + 1, 0)];
-                    pose.theta = wrap(pose.theta + dx[(k + 2, 0)]);
+                    pose.x += dx[k];
+                    pose.y += dx[k + 1];
+                    pose.theta = wrap(pose.theta + dx[k + 2]);
                 }
                 let c = cost(&next, edges);
                 if c.is_finite() && c <= current {
-                    let step: f64 = (0..vars).map(|i| dx[(i, 0)].abs()).fold(0.0, f64::max);
+                    let step: f64 = dx.iter().map(|v| v.abs()).fold(0.0, f64::max);
                     poses.copy_from_slice(&next);
                     let rel = (current - c) / current.max(1e-12);
                     current = c;
