@@ -21,7 +21,7 @@ enum Command {
     PlanTest(cmd::plan::PlanTestArgs),
     /// Plan one path on a map.
     Plan(cmd::plan::PlanArgs),
-    /// Measure speed: `protocol`, `astar`, `mcl`, `sim`, `lidar`, `apriltag`, `ros2`.
+    /// Measure speed: `protocol`, `astar`, `mcl`, `robot`, `sim`, `lidar`, `apriltag`, `ros2`.
     Bench {
         #[command(subcommand)]
         what: cmd::bench::BenchCmd,

@@ -7,6 +7,7 @@ pub mod astar;
 pub mod lidar;
 pub mod mcl;
 pub mod protocol;
+pub mod robot;
 #[cfg(all(feature = "ros2", feature = "sim"))]
 pub mod ros2;
 #[cfg(feature = "sim")]

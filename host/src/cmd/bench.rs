@@ -11,6 +11,17 @@ use botlab::bench;
 
 use super::plan::load_cases;
 
+/// The tasks `bench robot` runs (those that need no drop zone or goal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchTask {
+    /// Explore, map, come home.
+    Explore,
+    /// Stand still.
+    Idle,
+    /// Laps of a square.
+    DriveSquare,
+}
+
 /// `path` if it exists, else an error that says how to point at the data.
 fn data_path(path: PathBuf, given: bool) -> Result<PathBuf> {
     if given || path.exists() {
@@ -166,6 +177,21 @@ pub enum BenchCmd {
         /// Simulated seconds per run (at most a day).
         #[arg(long, default_value_t = 60.0, value_parser = super::num::seconds)]
         seconds: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The robot loop's whole work per tick (SLAM, planning, the follower, exploration, the
+    /// live view and its recording) from a log replayed as the devices: mean, p99 and the
+    /// share of one core at the robot's real rates.
+    Robot {
+        /// The log (default: $BOTLAB_DATA/botlab/logs/maebot_f18_convex.log); any `slam --log`
+        /// reads.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// The task the pilot runs.
+        #[arg(long, value_enum, default_value_t = BenchTask::Explore)]
+        task: BenchTask,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -327,6 +353,48 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
                         s.scans
                     );
                 }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCmd::Robot { log, task, json } => {
+            let given = log.is_some();
+            let path = data_path(
+                log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log")),
+                given,
+            )?;
+            let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
+            let task = match task {
+                BenchTask::Explore => botlab::runtime::session::Task::Explore,
+                BenchTask::Idle => botlab::runtime::session::Task::Idle,
+                BenchTask::DriveSquare => botlab::runtime::session::Task::DriveSquare,
+            };
+            let Some(r) = bench::robot::run(&l, task).map_err(anyhow::Error::msg)? else {
+                anyhow::bail!("{}: needs odometry and scans", path.display());
+            };
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "robot loop ({}, {}), {} ticks of {} us over {:.1} s of {}:",
+                    r.task,
+                    if r.live_view {
+                        "live view served and recorded"
+                    } else {
+                        "no live view"
+                    },
+                    r.ticks,
+                    r.tick_us,
+                    r.robot_s,
+                    path.display()
+                );
+                println!(
+                    "  per tick: mean {:.1} us, p99 {:.1} us, max {:.0} us; ticks with a scan ({}): mean {:.0} us",
+                    r.mean_us, r.p99_us, r.max_us, r.scans, r.scan_tick_mean_us
+                );
+                println!(
+                    "  at the robot's rates: {:.1} % of one core",
+                    r.core_share * 100.0
+                );
             }
             Ok(ExitCode::SUCCESS)
         }
