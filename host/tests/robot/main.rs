@@ -151,6 +151,7 @@ fn advertised(addr: &str) -> Vec<String> {
 }
 
 #[test]
+#[ignore = "2.5 minutes of real time: .ci/run runs it (cargo test --workspace --test robot -- --ignored)"]
 fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
     let (a, b, c) = (dir("complete"), dir("outage"), dir("sigterm"));
     let mut sims = [
