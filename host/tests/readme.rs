@@ -59,10 +59,7 @@ fn script(block: &[String]) -> String {
 }
 
 #[test]
-#[cfg_attr(
-    botlab_no_data,
-    ignore = "needs the data sets: set BOTLAB_DATA (see README)"
-)]
+#[ignore = "three minutes of SLAM and simulation on the data sets, run with the release build in .ci/run: cargo test --release -p botlab --test readme -- --ignored"]
 fn every_command_of_the_readme_runs_as_written() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
@@ -75,6 +72,11 @@ fn every_command_of_the_readme_runs_as_written() {
     let data: PathBuf = std::env::var_os("BOTLAB_DATA")
         .map(Into::into)
         .unwrap_or_else(|| root.join("../shared/data"));
+    assert!(
+        data.is_dir(),
+        "{}: no data sets here (set BOTLAB_DATA; see README)",
+        data.display()
+    );
     let shared = tmp.join("shared");
     std::fs::create_dir_all(&shared).unwrap();
     std::os::unix::fs::symlink(std::fs::canonicalize(&data).unwrap(), shared.join("data")).unwrap();
