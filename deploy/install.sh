@@ -2,7 +2,7 @@
 # Installs botlab on a Raspberry Pi (or any Debian-like robot computer) as a systemd
 # service: the binary, a system user of its own, the udev names, the configuration (kept if
 # one is there) and the unit. Run from the project root as root, after building:
-#   cargo build --release --target aarch64-unknown-linux-gnu -p botlab --no-default-features --features viz   (on a laptop)
+#   cargo build --release --target aarch64-unknown-linux-gnu -p botlab --no-default-features --features viz,pi,ros2   (on a laptop)
 #   sudo deploy/install.sh target/aarch64-unknown-linux-gnu/release/botlab
 set -euo pipefail
 bin="${1:-target/release/botlab}"
@@ -11,6 +11,8 @@ here="$(cd "$(dirname "$0")" && pwd)"
 [ -x "$bin" ] || { echo "install.sh: $bin is not an executable; build it first" >&2; exit 1; }
 
 install -m 0755 "$bin" /usr/local/bin/botlab
+# Without its line tables (most of the file): a panic's backtrace still names its functions.
+if command -v strip >/dev/null; then strip --strip-debug /usr/local/bin/botlab; fi
 id botlab >/dev/null 2>&1 || useradd --system --home-dir /var/lib/botlab --shell /usr/sbin/nologin --groups dialout botlab
 install -d -m 0755 /etc/botlab
 if [ ! -e /etc/botlab/botlab.toml ]; then

@@ -112,6 +112,11 @@ pub(super) fn mission(mut a: MissionArgs, task: botlab::runtime::Task) -> Result
         botlab::runtime::Task::DriveSquare => "arena",
         botlab::runtime::Task::Explore => "maze",
     };
+    if a.ros2.is_some() && !cfg!(feature = "ros2") {
+        anyhow::bail!(
+            "--ros2 needs a build with the ros2 feature: cargo run --release -p botlab --features ros2 -- sim explore --ros2 ..."
+        );
+    }
     let cfg = botlab::runtime::MissionConfig {
         seed: a.world.seed,
         max_sim_s: a.max_sim_s,
