@@ -59,7 +59,7 @@ fn script(block: &[String]) -> String {
 }
 
 #[test]
-#[ignore = "three minutes of SLAM and simulation on the data sets, run with the release build in .ci/run: cargo test --release -p botlab --test readme -- --ignored"]
+#[ignore = "three minutes of SLAM and simulation on the data sets, in a .ci/run step of its own: cargo test --workspace --test readme -- --ignored"]
 fn every_command_of_the_readme_runs_as_written() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
