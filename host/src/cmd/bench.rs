@@ -22,6 +22,17 @@ pub enum BenchTask {
     DriveSquare,
 }
 
+/// The log `bench mcl` and `bench robot` read: `log`, or the BotLab log in the data sets.
+fn bench_log(log: Option<PathBuf>) -> Result<(PathBuf, botlab::logs::Log)> {
+    let given = log.is_some();
+    let path = data_path(
+        log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log")),
+        given,
+    )?;
+    let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
+    Ok((path, l))
+}
+
 /// `path` if it exists, else an error that says how to point at the data.
 fn data_path(path: PathBuf, given: bool) -> Result<PathBuf> {
     if given || path.exists() {
@@ -295,12 +306,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
         }
         BenchCmd::Astar { dir, repeats, json } => astar(dir, usize::from(repeats), json),
         BenchCmd::Mcl { log, repeats, json } => {
-            let given = log.is_some();
-            let path = data_path(
-                log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log")),
-                given,
-            )?;
-            let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
+            let (path, l) = bench_log(log)?;
             let Some(r) = bench::mcl::run(&l, &[100, 300, 500, 1000, 5000], usize::from(repeats))
             else {
                 anyhow::bail!(
@@ -357,12 +363,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         BenchCmd::Robot { log, task, json } => {
-            let given = log.is_some();
-            let path = data_path(
-                log.unwrap_or_else(|| super::data_dir().join("botlab/logs/maebot_f18_convex.log")),
-                given,
-            )?;
-            let l = botlab::logs::read(&path, &botlab::logs::lcm::LcmConfig::default())?;
+            let (path, l) = bench_log(log)?;
             let task = match task {
                 BenchTask::Explore => botlab::runtime::session::Task::Explore,
                 BenchTask::Idle => botlab::runtime::session::Task::Idle,
