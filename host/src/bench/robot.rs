@@ -83,23 +83,24 @@ impl Replay {
     }
 }
 
-/// A clock that jumps to each tick and times the work between its waits.
-struct TimingClock {
-    now_us: u64,
+/// A clock that jumps to each tick, shares its time with the devices (the loop holds the
+/// clock mutably) and times the work between its waits.
+struct TimingClock<'a> {
+    now: &'a std::cell::Cell<u64>,
     since: Option<Instant>,
     work_us: Vec<f64>,
 }
 
-impl LoopClock for TimingClock {
+impl LoopClock for TimingClock<'_> {
     fn now_us(&self) -> u64 {
-        self.now_us
+        self.now.get()
     }
 
     fn wait_until(&mut self, t_us: u64) {
         if let Some(t) = self.since {
             self.work_us.push(t.elapsed().as_secs_f64() * 1e6);
         }
-        self.now_us = self.now_us.max(t_us);
+        self.now.set(self.now.get().max(t_us));
         self.since = Some(Instant::now());
     }
 }
@@ -154,23 +155,6 @@ impl Lidar for ReplayLidar<'_> {
             self.next += 1;
         }
         Ok(())
-    }
-}
-
-/// The clock's time, shared with the devices (the loop holds the clock mutably).
-struct SharedClock<'a> {
-    inner: TimingClock,
-    now: &'a std::cell::Cell<u64>,
-}
-
-impl LoopClock for SharedClock<'_> {
-    fn now_us(&self) -> u64 {
-        self.inner.now_us()
-    }
-
-    fn wait_until(&mut self, t_us: u64) {
-        self.inner.wait_until(t_us);
-        self.now.set(self.inner.now_us);
     }
 }
 
@@ -230,13 +214,10 @@ pub fn run(log: &Log, task: Task) -> Result<Option<RobotBench>, String> {
         ..LoopConfig::default()
     };
     let now = std::cell::Cell::new(0);
-    let mut clock = SharedClock {
-        inner: TimingClock {
-            now_us: 0,
-            since: None,
-            work_us: Vec::new(),
-        },
+    let mut clock = TimingClock {
         now: &now,
+        since: None,
+        work_us: Vec::new(),
     };
     let mut mcu = ReplayMcu {
         odometry: &replay.odometry,
@@ -279,7 +260,7 @@ pub fn run(log: &Log, task: Task) -> Result<Option<RobotBench>, String> {
         recording.finish()?;
         watch.viz.stop();
     }
-    let work = clock.inner.work_us;
+    let work = clock.work_us;
     if work.is_empty() {
         return Ok(None);
     }

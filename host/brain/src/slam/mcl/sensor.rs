@@ -137,9 +137,12 @@ impl ScoreMap {
     pub fn new(grid: &OccupancyGrid, cfg: &SensorConfig) -> Self {
         let occupied: Vec<u8> = grid.cells.iter().map(|&v| u8::from(v > 0)).collect();
         let end: Vec<f32> = match cfg.kind {
-            SensorKind::Endpoint => occupied
-                .iter()
-                .map(|&o| if o != 0 { cfg.s_hit } else { cfg.s_miss })
+            // Its scores come from the occupancy table itself: only the values present
+            // (which set the quantisation's range), not a map of them.
+            SensorKind::Endpoint => [(true, cfg.s_hit), (false, cfg.s_miss)]
+                .into_iter()
+                .filter(|&(hit, _)| occupied.iter().any(|&o| (o != 0) == hit))
+                .map(|(_, v)| v)
                 .collect(),
             SensorKind::LikelihoodField => {
                 let d = distance_cells(&occupied, grid.width, grid.height);
