@@ -128,10 +128,9 @@ impl Writer {
 
     /// Records a scan (in the robot's frame `base_link`).
     pub fn scan(&mut self, s: &LaserScan) {
-        let (a0, a1) = match (s.beams.first(), s.beams.last()) {
-            (Some(a), Some(b)) => (a.angle_rad, b.angle_rad),
-            _ => (0.0, 0.0),
-        };
+        // Even from the first to the last, the way the beams turn, for Foxglove; the
+        // exact angles follow in `angles`.
+        let (a0, a1) = s.even_sweep();
         let v = json!({
             "timestamp": stamp(s.t_us), "frame_id": "base_link", "pose": pose_json(&s.sensor),
             "start_angle": a0, "end_angle": a1,

@@ -279,9 +279,9 @@ pub struct TfMessage {
 pub struct LaserScan {
     /// The scan's first beam's time, frame `laser`.
     pub header: Header,
-    /// The first beam's angle, rad.
+    /// The first beam's angle (of the evenly spaced ones nearest the beams'), rad.
     pub angle_min: f32,
-    /// The last beam's angle, rad.
+    /// The last beam's angle (below the first for a clockwise lidar), rad.
     pub angle_max: f32,
     /// Between beams, rad (negative for a lidar that turns clockwise).
     pub angle_increment: f32,
@@ -306,22 +306,15 @@ impl LaserScan {
         let n = scan.beams.len();
         let first = scan.beams.first();
         let t0 = first.map_or(scan.t_us, |b| b.t_us);
-        let a0 = first.map_or(0.0, |b| b.angle_rad);
-        // The sweep from the first beam to the last, unwrapped the way the beams turn.
-        let turned: f32 = scan
-            .beams
-            .windows(2)
-            .map(|w| {
-                let d = w[1].angle_rad - w[0].angle_rad;
-                (d + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
-            })
-            .sum();
+        // Evenly spaced the nearest to the beams' own angles, the way the beams turn.
+        let (a0, a1) = scan.even_sweep();
+        let turned = (a1 - a0) as f32;
         let steps = n.saturating_sub(1).max(1) as f32;
         let dt = scan.beams.last().map_or(0, |b| b.t_us - t0).max(0) as f32 * 1e-6 / steps;
         Self {
             header: Header::new(t0, "laser"),
-            angle_min: a0,
-            angle_max: a0 + turned,
+            angle_min: a0 as f32,
+            angle_max: a1 as f32,
             angle_increment: turned / steps,
             time_increment: dt,
             scan_time: scan_time_s,

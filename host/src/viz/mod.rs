@@ -220,24 +220,16 @@ impl Viz {
     pub fn scan(&mut self, scan: &LaserScan) {
         let t = self.time(scan.t_us);
         if self.scan.has_sinks() {
-            let n = scan.beams.len();
-            let (a0, a1) = match (scan.beams.first(), scan.beams.last()) {
-                (Some(a), Some(b)) => (f64::from(a.angle_rad), f64::from(b.angle_rad)),
-                _ => (0.0, 0.0),
-            };
-            // The message assumes even spacing from the first to the last angle; the beams
-            // turn one way, so unwrap the last past the first.
-            let turn = if n > 1 && a1 < a0 {
-                a1 + std::f64::consts::TAU
-            } else {
-                a1
-            };
+            // The message spaces the beams evenly from its first angle to its last, so
+            // those follow the way the lidar turns (a clockwise one's end is below its
+            // start); the exact angles are on `/botlab/scan`.
+            let (a0, a1) = scan.even_sweep();
             let msg = FgLaserScan {
                 timestamp: Some(stamp(scan.t_us)),
                 frame_id: "base_link".into(),
                 pose: Some(fg_pose(&scan.sensor)),
                 start_angle: a0,
-                end_angle: turn,
+                end_angle: a1,
                 ranges: scan.beams.iter().map(|b| f64::from(b.range_m)).collect(),
                 intensities: Vec::new(),
             };

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+#[path = "../common/mod.rs"]
+mod common;
 mod logs;
 mod maps;
 
@@ -342,4 +344,32 @@ fn sim_explore_twice_with_one_seed_writes_the_same_bytes() {
         v
     };
     assert_eq!(summary(&a), summary(&b));
+}
+
+/// A `sim explore` recording (the simulator's counter-clockwise lidar) as Foxglove reads it,
+/// through the PyPI `mcap` reader and Foxglove's own schemas: every channel decodes and each
+/// scan's points are where `botlab slam` reads them from the same file.
+#[test]
+fn a_sim_recording_reads_in_foxglove_as_botlab_reads_it() {
+    let d = scratch("foxglove-sim");
+    let out = d.join("out");
+    let o = run(&[
+        "sim",
+        "explore",
+        "--world",
+        "arena",
+        "--max-sim-s",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.code().is_some(), "{o:?}");
+    let Some((topics, worst)) = common::foxglove_reads_as_botlab_does(&out.join("run.mcap")) else {
+        return;
+    };
+    for t in ["/scan", "/odom", "/pose", "/tf", "/botlab/scan"] {
+        assert!(topics.iter().any(|x| x == t), "{t} not in {topics:?}");
+    }
+    println!("{topics:?}: worst beam {:.3} mm", worst * 1e3);
+    let _ = std::fs::remove_dir_all(&d);
 }

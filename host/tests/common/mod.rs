@@ -104,3 +104,92 @@ pub fn data_dir(needs: &[&str]) -> Option<PathBuf> {
         None
     }
 }
+
+/// A Python with the peers' packages (each of `imports` importable): `BOTLAB_PY`, as
+/// `.ci/run` sets it to its venv's, else `python3`. Without one the test skips and says so;
+/// under CI it fails instead.
+pub fn peer_python(imports: &[&str]) -> Option<PathBuf> {
+    let py: PathBuf = std::env::var_os("BOTLAB_PY")
+        .map(Into::into)
+        .unwrap_or_else(|| "python3".into());
+    let ok = Command::new(&py)
+        .args(["-c", &format!("import {}", imports.join(", "))])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(py);
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{} lacks one of {imports:?}, and under CI the peer tests must not skip",
+        py.display()
+    );
+    eprintln!("SKIPPED: no Python with {imports:?} (set BOTLAB_PY)");
+    None
+}
+
+/// Checks the recording at `path` as Foxglove reads it, through the PyPI `mcap` reader and
+/// Foxglove's own protobuf schemas (`tests/peers/mcap_peer.py`): every channel decodes,
+/// counts as the summary says, has increasing log times and Foxglove's fields; every
+/// `/scan` (a `foxglove.LaserScan`, evenly spaced from `start_angle` to `end_angle`) puts
+/// each beam within 1 mm of where `botlab slam` puts it from the same file. Returns the
+/// topics and the worst distance, m (`None` when there is no peer, and the test skips).
+pub fn foxglove_reads_as_botlab_does(path: &Path) -> Option<(Vec<String>, f64)> {
+    let py = peer_python(&["mcap", "foxglove_schemas_protobuf"])?;
+    let peer = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/mcap_peer.py");
+    let out = Command::new(py).arg(peer).arg(path).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let channels = v["channels"].as_object().unwrap();
+    for (topic, c) in channels {
+        assert!(c["count"].as_u64().unwrap() > 0, "{topic}: {c}");
+        assert_eq!(c["count"], c["summary_count"], "{topic}: {c}");
+        assert_eq!(c["increasing"], true, "{topic}: log times go back: {c}");
+        if c["message_encoding"] == "protobuf" {
+            assert_eq!(
+                c["schema_matches"], true,
+                "{topic}: not Foxglove's fields: {c}"
+            );
+        }
+    }
+    let log = botlab::logs::read(path, &Default::default()).unwrap();
+    assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+    let ours: Vec<_> = log
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            botlab::logs::Event::Scan(s) => Some(s),
+            _ => None,
+        })
+        .collect();
+    let theirs = v["scans"].as_array().unwrap();
+    assert_eq!(ours.len(), theirs.len(), "scans read");
+    assert!(!ours.is_empty());
+    let mut worst = 0.0f64;
+    for (s, t) in ours.iter().zip(theirs) {
+        let pts = t["points"].as_array().unwrap();
+        assert_eq!(pts.len(), s.beams.len(), "beams at {}", s.t_us);
+        for (b, p) in s.beams.iter().zip(pts) {
+            if b.range_m <= 0.0 {
+                assert!(p.is_null(), "{p} for a beam with no return");
+                continue;
+            }
+            let (r, a) = (f64::from(b.range_m), f64::from(b.angle_rad));
+            let (x, y) = (s.sensor.x + r * a.cos(), s.sensor.y + r * a.sin());
+            let d = (p[0].as_f64().unwrap() - x).hypot(p[1].as_f64().unwrap() - y);
+            worst = worst.max(d);
+        }
+    }
+    assert!(
+        worst < 1e-3,
+        "{}: a beam {:.1} mm from where botlab puts it",
+        path.display(),
+        worst * 1e3
+    );
+    Some((channels.keys().cloned().collect(), worst))
+}

@@ -239,6 +239,10 @@ fn the_robot_explores_the_maze_over_its_devices_and_stops_on_sigterm() {
         ] {
             assert!(topics.contains(t), "{t} missing from {topics:?}");
         }
+        // And as Foxglove reads it (a backwards lidar turning clockwise, mount yaw pi).
+        if let Some((_, worst)) = common::foxglove_reads_as_botlab_does(&d.join("out/run.mcap")) {
+            println!("Foxglove's points: worst beam {:.3} mm", worst * 1e3);
+        }
         for f in [
             "map.map",
             "map.pgm",
@@ -437,6 +441,11 @@ fn a_lidar_mounted_otherwise_than_configured_stops_the_run_and_says_why() {
         start.elapsed()
     );
     println!("{why} after {:?}", start.elapsed());
+    // Its recording as Foxglove reads it: the emulated RPLidar turns clockwise, so each
+    // LaserScan's end angle is below its start (once drawn as a 1.2 degree sliver).
+    if let Some((topics, worst)) = common::foxglove_reads_as_botlab_does(&d.join("out/run.mcap")) {
+        println!("{topics:?}: worst beam {:.3} mm", worst * 1e3);
+    }
     kill(&sim.0, "TERM");
     wait(&mut sim.0, Duration::from_secs(10));
     let _ = std::fs::remove_dir_all(&d);

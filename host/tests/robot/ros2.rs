@@ -2,27 +2,9 @@
 
 use super::*;
 
-/// The Python with the ROS 2 peer's packages (`cyclonedds`, `rosbags`): `BOTLAB_PY`, as
-/// `.ci/run` sets it to its venv's; without one the test skips, and says so (under CI it
-/// fails instead).
+/// The Python with the ROS 2 peer's packages (`cyclonedds`, `rosbags`).
 fn peer_python() -> Option<PathBuf> {
-    let py: PathBuf = std::env::var_os("BOTLAB_PY")
-        .map(Into::into)
-        .unwrap_or_else(|| "python3".into());
-    let ok = std::process::Command::new(&py)
-        .args(["-c", "import cyclonedds, rosbags"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(py);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "{} lacks cyclonedds or rosbags, and under CI the ROS 2 peer test must not skip",
-        py.display()
-    );
-    eprintln!("SKIPPED: no Python with cyclonedds and rosbags (set BOTLAB_PY)");
-    None
+    common::peer_python(&["cyclonedds", "rosbags"])
 }
 
 /// The last pose of a TUM file being written: x, y (m), heading (rad).

@@ -36,6 +36,45 @@ impl LaserScan {
             _ => (self.t_us, self.t_us),
         }
     }
+
+    /// The evenly spaced angles that come nearest the beams' own, as a first angle and a
+    /// last (rad), for formats that give only those two (a `foxglove.LaserScan`): a line
+    /// fitted by least squares to the beams' angles unwrapped the way they turn, so a
+    /// clockwise lidar's last angle is below its first. With fewer than two beams, the one
+    /// angle (or 0) twice.
+    pub fn even_sweep(&self) -> (f64, f64) {
+        let n = self.beams.len();
+        let Some(first) = self.beams.first() else {
+            return (0.0, 0.0);
+        };
+        let a0 = f64::from(first.angle_rad);
+        if n < 2 {
+            return (a0, a0);
+        }
+        // Unwrapped: each step taken as the short way round.
+        let mut unwrapped = a0;
+        let (mut sum_k, mut sum_a, mut sum_kk, mut sum_ka) = (0.0, 0.0, 0.0, 0.0);
+        for (k, w) in std::iter::once(0.0)
+            .chain(
+                self.beams
+                    .windows(2)
+                    .map(|w| wrap(f64::from(w[1].angle_rad) - f64::from(w[0].angle_rad))),
+            )
+            .enumerate()
+        {
+            unwrapped += w;
+            let k = k as f64;
+            let a = unwrapped - a0;
+            sum_k += k;
+            sum_a += a;
+            sum_kk += k * k;
+            sum_ka += k * a;
+        }
+        let nf = n as f64;
+        let step = (nf * sum_ka - sum_k * sum_a) / (nf * sum_kk - sum_k * sum_k);
+        let start = (sum_a - step * sum_k) / nf;
+        (a0 + start, a0 + start + step * (nf - 1.0))
+    }
 }
 
 /// The poses along `traj` at the scan's first and last beam; `None` until `traj` has a
@@ -214,5 +253,58 @@ mod tests {
             (e[0].0 - 0.5 - SIM_SURFACE_DEPTH_M).abs() < 1e-6
                 && (e[1].0 - 1.0 - SIM_SURFACE_DEPTH_M).abs() < 1e-6
         );
+    }
+
+    /// A full turn of `n` beams from `a0`, `step` apart, wrapped into [-pi, pi) as a lidar
+    /// driver gives them.
+    fn turn(a0: f64, step: f64, n: usize) -> LaserScan {
+        LaserScan {
+            beams: (0..n)
+                .map(|k| Beam {
+                    t_us: k as i64,
+                    angle_rad: wrap(a0 + step * k as f64) as f32,
+                    range_m: 1.0,
+                })
+                .collect(),
+            ..LaserScan::default()
+        }
+    }
+
+    #[test]
+    fn an_even_sweep_follows_the_way_the_beams_turn() {
+        let step = std::f64::consts::TAU / 300.0;
+        // Counter-clockwise from the back, and clockwise from the back (a backwards-facing
+        // RPLidar): both span 299 steps, the second downwards.
+        for (a0, s) in [(-3.0, step), (std::f64::consts::PI - 1e-4, -step)] {
+            let (start, end) = turn(a0, s, 300).even_sweep();
+            assert!(
+                (start - wrap(a0) as f32 as f64).abs() < 1e-6,
+                "start {start}"
+            );
+            assert!(
+                (end - start - 299.0 * s).abs() < 1e-5,
+                "a0 {a0}: sweep {} rad, not {}",
+                end - start,
+                299.0 * s
+            );
+        }
+        // Uneven angles: the fitted line lies among them, nearer than the worst of them.
+        let mut s = turn(0.0, -step, 100);
+        for (k, b) in s.beams.iter_mut().enumerate() {
+            b.angle_rad += if k % 2 == 0 { 1e-3 } else { -1e-3 };
+        }
+        let (start, end) = s.even_sweep();
+        let worst = s
+            .beams
+            .iter()
+            .enumerate()
+            .map(|(k, b)| {
+                let even = start + (end - start) * k as f64 / 99.0;
+                wrap(even - f64::from(b.angle_rad)).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 1.1e-3, "{worst}");
+        assert_eq!(turn(0.5, step, 1).even_sweep(), (0.5, 0.5));
+        assert_eq!(LaserScan::default().even_sweep(), (0.0, 0.0));
     }
 }
