@@ -36,6 +36,8 @@ pub mod inst {
     pub const SYNC_READ: u8 = 0x82;
     /// Write the same run of registers on several servos in one packet.
     pub const SYNC_WRITE: u8 = 0x83;
+    /// Read a run of registers of its own from each of several servos.
+    pub const BULK_READ: u8 = 0x92;
 }
 
 /// The result codes of a status packet's error byte (bits 0-6).
@@ -232,6 +234,45 @@ pub fn encode_sync_write(
     )
 }
 
+/// Read `len` bytes from `address` of each of `ids`, in one broadcast packet: each servo
+/// answers in the order of `ids`.
+pub fn encode_sync_read(
+    address: u16,
+    len: u16,
+    ids: &[u8],
+    out: &mut [u8],
+) -> Result<usize, Error> {
+    if 4 + ids.len() > MAX_PARAMS {
+        return Err(Error::TooManyParams);
+    }
+    encode(
+        BROADCAST_ID,
+        inst::SYNC_READ,
+        &[&address.to_le_bytes(), &len.to_le_bytes(), ids],
+        out,
+    )
+}
+
+/// Read each item's run (`id`, `address`, `len`), in one broadcast packet: each servo
+/// answers in the order of `items`.
+pub fn encode_bulk_read(items: &[(u8, u16, u16)], out: &mut [u8]) -> Result<usize, Error> {
+    if items.len() * 5 > MAX_PARAMS {
+        return Err(Error::TooManyParams);
+    }
+    let mut flat = [0u8; MAX_PARAMS];
+    for (chunk, (id, address, len)) in flat.chunks_exact_mut(5).zip(items) {
+        chunk[0] = *id;
+        chunk[1..3].copy_from_slice(&address.to_le_bytes());
+        chunk[3..5].copy_from_slice(&len.to_le_bytes());
+    }
+    encode(
+        BROADCAST_ID,
+        inst::BULK_READ,
+        &[&flat[..items.len() * 5]],
+        out,
+    )
+}
+
 /// A status packet from `id` with the error byte and the answer's parameters.
 pub fn encode_status(id: u8, error: u8, params: &[u8], out: &mut [u8]) -> Result<usize, Error> {
     encode(id, inst::STATUS, &[&[error], params], out)
@@ -356,9 +397,14 @@ fn decode_frame(frame: &[u8]) -> Result<Packet, Error> {
     let mut skip = false;
     for &b in &frame[8..n - 2] {
         if skip {
-            // The stuffing FD after an FF FF FD.
             skip = false;
-            continue;
+            // The stuffing FD after an FF FF FD. Any other byte there is data: the packet
+            // was sent unstuffed (Robotis' Python SDK 4.1.0 sends them so: its
+            // `addStuffing` builds the stuffed packet and drops it), which is what Robotis'
+            // own `removeStuffing` makes of it too.
+            if b == 0xFD {
+                continue;
+            }
         }
         if packet.len == MAX_PARAMS {
             return Err(Error::TooManyParams);
@@ -417,6 +463,36 @@ mod tests {
         assert_eq!(p.id, 3);
         assert_eq!(p.instruction, inst::WRITE);
         assert_eq!(&p.params()[2..], &data);
+    }
+
+    #[test]
+    fn an_unstuffed_header_inside_a_packet_is_data() {
+        // FF FF FD 07 to address 60 of id 3, as Robotis' Python SDK 4.1.0 sends it (no
+        // stuffing FD), and as the protocol has it (stuffed): the same write.
+        let (sdk, n) = bytes("FF FF FD 00 03 09 00 03 3C 00 FF FF FD 07 BD 07");
+        let p = decode(&sdk[..n]).unwrap();
+        assert_eq!(p.params(), &[0x3C, 0x00, 0xFF, 0xFF, 0xFD, 0x07]);
+        let mut out = [0u8; MAX_PACKET];
+        let m = encode_write(3, 60, &[0xFF, 0xFF, 0xFD, 0x07], &mut out).unwrap();
+        assert_eq!(m, n + 1, "one stuffing FD");
+        assert_eq!(decode(&out[..m]).unwrap(), p);
+    }
+
+    #[test]
+    fn sync_and_bulk_reads_carry_their_ids_and_runs() {
+        let mut out = [0u8; MAX_PACKET];
+        let n = encode_sync_read(132, 4, &[1, 2], &mut out).unwrap();
+        let p = decode(&out[..n]).unwrap();
+        assert_eq!((p.id, p.instruction), (BROADCAST_ID, inst::SYNC_READ));
+        assert_eq!(p.params(), &[0x84, 0, 4, 0, 1, 2]);
+        let n = encode_bulk_read(&[(1, 132, 4), (2, 146, 1)], &mut out).unwrap();
+        let p = decode(&out[..n]).unwrap();
+        assert_eq!((p.id, p.instruction), (BROADCAST_ID, inst::BULK_READ));
+        assert_eq!(p.params(), &[1, 0x84, 0, 4, 0, 2, 0x92, 0, 1, 0]);
+        assert_eq!(
+            encode_bulk_read(&[(1, 0, 1); 52], &mut out),
+            Err(Error::TooManyParams)
+        );
     }
 
     #[test]

@@ -33,7 +33,11 @@ impl SimServo {
     pub fn new(id: u8, table: &'static ControlTable) -> Self {
         let centre = table.position_of(0.0);
         let mut memory = [0u8; 256];
+        // Model number, firmware version (as a ping gives them) and id: the table's first
+        // registers on both models.
         memory[..2].copy_from_slice(&table.model_number.to_le_bytes());
+        memory[2] = FIRMWARE_VERSION;
+        memory[3] = id;
         Self {
             id,
             table,
@@ -191,6 +195,9 @@ impl SimServo {
     }
 }
 
+/// The firmware version every simulated servo reports.
+const FIRMWARE_VERSION: u8 = 0x26;
+
 /// A bus of simulated servos: bytes in (instruction packets), bytes out (status packets).
 pub struct SimServoBus {
     /// The servos.
@@ -263,6 +270,15 @@ impl SimServoBus {
         }
     }
 
+    /// Servo `id` (if there is one) answers with `len` bytes from `address`, or its error.
+    fn read_and_answer(&mut self, id: u8, address: u16, len: u16) {
+        let Some(s) = self.servo(id) else { return };
+        match s.read(address, len) {
+            Ok(data) => self.answer(id, 0, &data),
+            Err(e) => self.answer(id, e, &[]),
+        }
+    }
+
     fn execute(&mut self, p: &Packet) {
         let params = p.params();
         let u16_at = |i: usize| u16::from_le_bytes([params[i], params[i + 1]]);
@@ -277,21 +293,17 @@ impl SimServoBus {
                 for id in ids {
                     let model = self.servo(id).map_or(0, |s| s.table.model_number);
                     let [lo, hi] = model.to_le_bytes();
-                    self.answer(id, 0, &[lo, hi, 0x26]);
+                    self.answer(id, 0, &[lo, hi, FIRMWARE_VERSION]);
                 }
             }
             inst::READ if p.id != BROADCAST_ID => {
-                let Some(i) = self.servos.iter().position(|s| s.id == p.id) else {
-                    return;
-                };
                 if params.len() != 4 {
-                    self.answer(p.id, result::DATA_LENGTH, &[]);
+                    if self.servo(p.id).is_some() {
+                        self.answer(p.id, result::DATA_LENGTH, &[]);
+                    }
                     return;
                 }
-                match self.servos[i].read(u16_at(0), u16_at(2)) {
-                    Ok(data) => self.answer(p.id, 0, &data),
-                    Err(e) => self.answer(p.id, e, &[]),
-                }
+                self.read_and_answer(p.id, u16_at(0), u16_at(2));
             }
             inst::WRITE => {
                 if params.len() < 3 {
@@ -321,6 +333,21 @@ impl SimServoBus {
                     }
                 }
             }
+            // Each listed servo answers in turn, in the order listed (on a real bus each
+            // waits for the one before it); an absent one leaves no answer.
+            inst::SYNC_READ if p.id == BROADCAST_ID && params.len() >= 4 => {
+                let (address, len) = (u16_at(0), u16_at(2));
+                for &id in &params[4..] {
+                    self.read_and_answer(id, address, len);
+                }
+            }
+            inst::BULK_READ if p.id == BROADCAST_ID && params.len() % 5 == 0 => {
+                for item in params.chunks_exact(5) {
+                    let address = u16::from_le_bytes([item[1], item[2]]);
+                    let len = u16::from_le_bytes([item[3], item[4]]);
+                    self.read_and_answer(item[0], address, len);
+                }
+            }
             _ => {
                 if self.servo(p.id).is_some() {
                     self.answer(p.id, result::INSTRUCTION, &[]);
@@ -346,6 +373,30 @@ mod tests {
             .filter_map(|&b| p.push(b))
             .map(|r| r.unwrap())
             .collect()
+    }
+
+    #[test]
+    fn sync_and_bulk_reads_answer_in_the_order_asked() {
+        use botlab_dynamixel::{encode_bulk_read, encode_sync_read};
+        let mut bus = SimServoBus::mbot_arm();
+        // Ids 4, 9 (absent: no answer) and 2: their ids, from the table's address 3.
+        let a = send(&mut bus, |o| encode_sync_read(3, 1, &[4, 9, 2], o).unwrap());
+        let got: Vec<_> = a.iter().map(|p| (p.id, p.status().unwrap())).collect();
+        assert_eq!(got, [(4, (0, &[4u8][..])), (2, (0, &[2u8][..]))]);
+        // Each its own run: the model number of 1, the firmware version of 5, and a read
+        // past the table's end from 3.
+        let a = send(&mut bus, |o| {
+            encode_bulk_read(&[(1, 0, 2), (5, 2, 1), (3, 255, 2)], o).unwrap()
+        });
+        let got: Vec<_> = a.iter().map(|p| (p.id, p.status().unwrap())).collect();
+        assert_eq!(
+            got,
+            [
+                (1, (0, &[0x5E, 0x01][..])),
+                (5, (0, &[FIRMWARE_VERSION][..])),
+                (3, (result::DATA_LENGTH, &[][..]))
+            ]
+        );
     }
 
     #[test]
