@@ -341,7 +341,7 @@ impl SimServoBus {
                     self.read_and_answer(id, address, len);
                 }
             }
-            inst::BULK_READ if p.id == BROADCAST_ID && params.len() % 5 == 0 => {
+            inst::BULK_READ if p.id == BROADCAST_ID && params.len().is_multiple_of(5) => {
                 for item in params.chunks_exact(5) {
                     let address = u16::from_le_bytes([item[1], item[2]]);
                     let len = u16::from_le_bytes([item[3], item[4]]);
