@@ -14,6 +14,9 @@ use botlab_sim::rplidar::{EmulatedModel, HealthFault, RplidarOptions};
 use botlab_sim::serve::LidarServe;
 use botlab_sim::{ServeOptions, Sim, SimConfig, SimServer, World, WorldConfig};
 
+#[path = "common/mod.rs"]
+mod common;
+
 /// A 6 m room (walls 0.1 m thick), the robot at (1, 0) facing +x.
 fn room() -> World {
     let n = 120;
@@ -39,6 +42,11 @@ struct Rig {
 }
 
 fn rig(name: &str, options: RplidarOptions, model: Model) -> Rig {
+    rig_with_noise(name, options, model, 0.01)
+}
+
+/// The rig with the simulated lidar's range noise `noise_m` (standard deviation, m).
+fn rig_with_noise(name: &str, options: RplidarOptions, model: Model, noise_m: f64) -> Rig {
     let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = std::env::temp_dir().join(format!("botlab-lidar-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -47,6 +55,7 @@ fn rig(name: &str, options: RplidarOptions, model: Model) -> Rig {
     let lidar_cfg = config.lidar.as_mut().unwrap();
     lidar_cfg.clockwise = true;
     lidar_cfg.dropout = 0.0;
+    lidar_cfg.range_noise_m = noise_m;
     let mount_yaw = lidar_cfg.mount.theta;
     let server = SimServer::start(
         Sim::new(room(), config),
@@ -226,4 +235,102 @@ fn unplugged_it_comes_back() {
     let got = scans(&mut r.lidar, 3, Duration::from_secs(5));
     assert!(got.len() >= 3);
     assert!(r.lidar.stats().connects >= 2, "{:?}", r.lidar.stats());
+}
+
+/// The emulated RPLidar (an A2, clockwise, facing backwards) read by two drivers written
+/// against real units, PyPI `rplidar-roboticia` and `pyrplidar`, in standard and express
+/// scans: its info and health as the emulator gives them, and every point, placed from the
+/// robot's pose and the lidar's mount, within 5 cm of the room's walls.
+#[test]
+fn independent_rplidar_drivers_read_the_emulator_and_see_the_room() {
+    let Some(py) = common::peer_python(&["rplidar", "pyrplidar", "serial"]) else {
+        return;
+    };
+    let options = RplidarOptions {
+        model: EmulatedModel::A2,
+        ..RplidarOptions::default()
+    };
+    // Range noise of 5 mm, so that 5 cm is ten of its deviations.
+    let r = rig_with_noise("peers", options, Model::A2, 0.005);
+    // Our own driver lets go of the port first.
+    let Rig {
+        lidar,
+        server,
+        _dir,
+        _turn,
+    } = r;
+    drop(lidar);
+    let (mount, clockwise, beams) = server.with_sim(|s| {
+        let l = s.config().lidar.as_ref().unwrap();
+        (l.mount, l.clockwise, l.beams_per_rev)
+    });
+    assert!(clockwise);
+    let robot = Pose::new(1.0, 0.0, 0.0);
+    let peer = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/lidar_peer.py");
+    let path = server.lidar_path().unwrap();
+    for lib in ["roboticia", "pyrplidar"] {
+        for mode in ["standard", "express"] {
+            let out = std::process::Command::new(&py)
+                .args([peer, lib, mode])
+                .arg(&path)
+                .arg("3")
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{lib} {mode}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            // An A2 (model 0x28: family 2), firmware 1.29, hardware 7; healthy.
+            assert_eq!(v["info"]["model"].as_u64().unwrap() >> 4, 2, "{lib}: {v}");
+            assert_eq!(v["info"]["firmware"], serde_json::json!([1, 29]), "{lib}");
+            assert_eq!(v["info"]["hardware"], 7, "{lib}");
+            assert_eq!(v["info"]["serial"].as_str().unwrap().len(), 32, "{lib}");
+            assert_eq!(
+                v["health"],
+                serde_json::json!({"status": "Good", "code": 0})
+            );
+            // rplidar-roboticia 0.9.5 gives each express point the angle of the next one
+            // (`_process_express_scan` counts its points from 1): one point's step late.
+            // pyrplidar, which follows Slamtec's SDK, does not; nor do standard scans.
+            let late = if (lib, mode) == ("roboticia", "express") {
+                360.0 / f64::from(beams)
+            } else {
+                0.0
+            };
+            let revs = v["revolutions"].as_array().unwrap();
+            assert_eq!(revs.len(), 3, "{lib} {mode}");
+            let mut worst = 0.0f64;
+            for rev in revs {
+                let pts = rev.as_array().unwrap();
+                assert!(
+                    (270..=320).contains(&pts.len()),
+                    "{lib} {mode}: {} points in a turn",
+                    pts.len()
+                );
+                for p in pts {
+                    let (deg, mm) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+                    assert!((0.0..360.0).contains(&deg), "{lib} {mode}: angle {deg}");
+                    // Clockwise from the lidar's forward, which faces the mount's yaw.
+                    let a = robot.theta + mount.theta - (deg - late).to_radians();
+                    let sensor = robot.compose(&Pose::new(mount.x, mount.y, 0.0));
+                    let (x, y) = (
+                        sensor.x + mm / 1000.0 * a.cos(),
+                        sensor.y + mm / 1000.0 * a.sin(),
+                    );
+                    // The room's inner walls are at +-2.9 m.
+                    worst = worst.max((x.abs().max(y.abs()) - 2.9).abs());
+                }
+            }
+            println!(
+                "{lib} {mode}: worst point {:.1} mm off the walls",
+                worst * 1e3
+            );
+            assert!(
+                worst < 0.05,
+                "{lib} {mode}: a point {worst:.3} m off the walls"
+            );
+        }
+    }
 }
