@@ -160,6 +160,11 @@ fn main() -> ! {
             .product("botlab motor controller")
             .serial_number("rp2040")])
         .unwrap()
+        // 64-byte control packets, as the Pico SDK's TinyUSB has them: fewer transactions
+        // than usb-device's default of 8, and what rp2040js's host side needs (it takes the
+        // configuration descriptor's 9-byte header in one packet).
+        .max_packet_size_0(64)
+        .unwrap()
         .device_class(usbd_serial::USB_CLASS_CDC)
         .build();
 

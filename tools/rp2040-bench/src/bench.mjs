@@ -1,0 +1,211 @@
+#!/usr/bin/env node
+// botlab's RP2040 bench: the board's UF2 on Wokwi's rp2040js, the robot modelled around the
+// chip (robot.mjs), and its USB CDC on a pseudo-terminal, so that `botlab link` and
+// `botlab run` talk to the real image as to a Pico on a USB cable.
+//
+//   node src/bench.mjs --uf2 FILE [--bootrom FILE] [--link PATH] [--seconds S] [--events FILE]
+//
+// Everything is judged on emulated time: `--events` gets one JSON line per emulated
+// millisecond (the drive's duty, STBY, wheel speeds and travel, the LED) and one per event
+// (USB configured, a watchdog reset), each with `t_us` since power-up.
+
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import path from 'node:path';
+import { USBCDC } from 'rp2040js';
+
+import { chip, flashFromUf2 } from './boot.mjs';
+import { Drive, Mpu6050, battery, led } from './robot.mjs';
+
+const USAGE = 'usage: bench.mjs --uf2 FILE [--bootrom FILE] [--link PATH] [--seconds S] [--events FILE]';
+const MODEL_STEP_US = 20;
+const SAMPLE_US = 1000;
+
+function fail(msg) {
+  process.stderr.write(`rp2040-bench: ${msg}\n`);
+  process.exit(2);
+}
+
+function parseArgs(argv) {
+  const data = process.env.BOTLAB_DATA ?? path.join(import.meta.dirname, '../../../../shared/data');
+  const a = { bootrom: path.join(data, 'rp2040/bootrom-b1.bin'), seconds: Infinity, link: null, events: null, uf2: null };
+  for (let i = 0; i < argv.length; i++) {
+    const key = argv[i];
+    const value = argv[i + 1];
+    if (!['--uf2', '--bootrom', '--link', '--seconds', '--events'].includes(key) || value === undefined) {
+      fail(`${key}: not an option with a value\n${USAGE}`);
+    }
+    i++;
+    if (key === '--seconds') {
+      const s = Number(value);
+      if (!Number.isFinite(s) || s <= 0 || s > 86400) fail(`--seconds ${value}: not a number of seconds in (0, 86400]`);
+      a.seconds = s;
+    } else {
+      a[key.slice(2)] = value;
+    }
+  }
+  if (!a.uf2) fail(`--uf2 is needed\n${USAGE}`);
+  return a;
+}
+
+function read(file, what) {
+  try {
+    return fs.readFileSync(file);
+  } catch (e) {
+    fail(`${file}: ${e.message} (${what})`);
+  }
+}
+
+/// The host side of the chip's USB: rp2040js's CDC host for enumeration, bridged to a
+/// pseudo-terminal through socat (its stdio is the other end).
+///
+/// The bulk OUT endpoint is served here, as a host serves it: a buffer the device arms
+/// waits until the host has bytes for it. rp2040js's CDC host answers an arm at once, with
+/// whatever its FIFO holds (an empty packet when nothing), and ignores an arm that comes
+/// before it has read the configuration descriptor, which usb-device's RP2040 driver makes
+/// at bus reset: that buffer then stays armed, unanswered, and the device never hears from
+/// the host.
+class Link {
+  constructor(mcu, linkPath, onEvent) {
+    this.usb = mcu.usbCtrl;
+    this.cdc = new USBCDC(this.usb);
+    this.armed = new Map(); // endpoint -> the size of the buffer the device armed
+    this.toDevice = [];
+    this.sent = 0;
+    this.fromDevice = 0;
+    this.usb.onEndpointRead = (endpoint, size) => {
+      this.armed.set(endpoint, size);
+      this.pump();
+    };
+    this.cdc.onDeviceConnected = () => onEvent('usb-configured');
+    this.cdc.onSerialData = (bytes) => {
+      this.fromDevice += bytes.length;
+      if (this.socat) this.socat.stdin.write(Buffer.from(bytes));
+    };
+    this.socat = null;
+    if (linkPath) {
+      this.socat = spawn('socat', ['-b', '4096', `PTY,link=${linkPath},raw,echo=0`, 'STDIO'], {
+        stdio: ['pipe', 'pipe', 'inherit'],
+      });
+      this.socat.on('error', (e) => fail(`socat: ${e.message} (the Debian package socat)`));
+      this.socat.stdout.on('data', (b) => {
+        for (const x of b) this.toDevice.push(x);
+      });
+    }
+  }
+
+  /// Hands what the host sent to the device's armed OUT buffer, one packet at a time.
+  pump() {
+    const ep = this.cdc.outEndpoint;
+    if (!this.cdc.initialized || ep <= 0 || this.toDevice.length === 0 || !this.armed.has(ep)) return;
+    const size = this.armed.get(ep);
+    this.armed.delete(ep);
+    const packet = Uint8Array.from(this.toDevice.splice(0, Math.min(size, this.toDevice.length)));
+    this.sent += packet.length;
+    this.usb.endpointReadDone(ep, packet);
+  }
+
+  close() {
+    if (this.socat) this.socat.kill();
+  }
+}
+
+function main() {
+  const args = parseArgs(process.argv.slice(2));
+  const flash = (() => {
+    try {
+      return flashFromUf2(read(args.uf2, 'the board image'), args.uf2);
+    } catch (e) {
+      fail(e.message);
+    }
+  })();
+  const bootrom = read(args.bootrom, 'the RP2040 B1 boot ROM: ../shared/data/rp2040/ or BOTLAB_DATA');
+  if (bootrom.length !== 16384) fail(`${args.bootrom}: ${bootrom.length} bytes, not the 16 KiB boot ROM`);
+  const events = args.events ? fs.createWriteStream(args.events, { flags: 'wx' }) : null;
+  const log = (o) => events?.write(JSON.stringify(o) + '\n');
+
+  let offsetUs = 0; // emulated time of earlier chips (before a reset)
+  let mcu;
+  let drive;
+  let link;
+  const now = () => offsetUs + mcu.clock.nanos / 1000;
+  const onEvent = (event) => log({ t_us: Math.round(now()), event });
+
+  const power = () => {
+    mcu = (() => {
+      try {
+        return chip(flash, bootrom);
+      } catch (e) {
+        fail(`${args.uf2}: ${e.message}`);
+      }
+    })();
+    mcu.logger.currentLogLevel = 3; // errors only: rp2040js warns of every register it lacks
+    drive = new Drive(mcu);
+    new Mpu6050(mcu.i2c[0], drive);
+    battery(mcu);
+    if (link) link.close();
+    link = new Link(mcu, args.link, onEvent);
+    mcu.peripherals[0x40058].onWatchdogTrigger = () => {
+      resetPending = true;
+    };
+  };
+  let resetPending = false;
+  power();
+
+  let nextModelUs = 0;
+  let nextSampleUs = 0;
+  const cycleNanos = 1e9 / 125e6;
+  const run = () => {
+    const clock = mcu.clock;
+    for (let i = 0; i < 200000; i++) {
+      if (mcu.core.waiting) {
+        clock.tick(Math.max(clock.nanosToNextAlarm, 1000));
+      } else {
+        clock.tick(mcu.core.executeInstruction() * cycleNanos);
+      }
+      const t = now();
+      if (t >= nextModelUs) {
+        drive.step(MODEL_STEP_US * 1e-6);
+        nextModelUs += MODEL_STEP_US;
+      }
+      if (t >= nextSampleUs) {
+        const { duty, stby } = drive.inputs();
+        log({
+          t_us: Math.round(t),
+          duty: duty.map((d) => +d.toFixed(4)),
+          stby,
+          v: drive.speed.map((v) => +v.toFixed(5)),
+          d: drive.distance.map((d) => +d.toFixed(6)),
+          led: led(mcu),
+        });
+        nextSampleUs += SAMPLE_US;
+        link.pump();
+      }
+      if (resetPending) {
+        // The hardware watchdog resets the chip: RAM and peripherals fresh, the flash kept,
+        // the wheels rolling on.
+        resetPending = false;
+        onEvent('watchdog-reset');
+        const keep = { speed: drive.speed, distance: drive.distance, edges: drive.edges };
+        offsetUs = now();
+        power();
+        Object.assign(drive, keep);
+        break;
+      }
+      if (t >= args.seconds * 1e6) {
+        link.close();
+        events?.end();
+        process.stdout.write(`rp2040-bench: ${args.seconds} s emulated; ${link.sent} bytes to the chip, ${link.fromDevice} from it\n`);
+        process.exit(0);
+      }
+    }
+    setImmediate(run);
+  };
+  process.on('SIGTERM', () => {
+    link.close();
+    events?.end(() => process.exit(0));
+  });
+  run();
+}
+
+main();

@@ -1,0 +1,120 @@
+// The chip: a UF2 written into flash as the UF2 bootloader writes it, the B1 boot ROM at 0,
+// and the start the ROM makes of a flash image.
+
+import { BasePeripheral, RP2040 } from 'rp2040js';
+
+const UF2_MAGIC = [0x0a324655, 0x9e5d5157];
+const UF2_END = 0x0ab16f30;
+const UF2_FLAG_FAMILY = 0x2000;
+const RP2040_FAMILY = 0xe48bff56;
+const FLASH_BASE = 0x10000000;
+export const FLASH_SIZE = 2 * 1024 * 1024;
+
+/// The flash image a UF2 file writes: every block checked (magics, family, a 256-byte
+/// payload inside the 2 MiB flash, block numbers 0..n-1, each once), as the RP2040's
+/// bootloader takes them. Throws naming the block and the field on anything else.
+export function flashFromUf2(bytes, name) {
+  if (bytes.length === 0 || bytes.length % 512 !== 0) {
+    throw new Error(`${name}: ${bytes.length} bytes, not a whole number of 512-byte UF2 blocks`);
+  }
+  const flash = new Uint8Array(FLASH_SIZE).fill(0xff);
+  const seen = new Set();
+  let total = null;
+  for (let off = 0; off < bytes.length; off += 512) {
+    const k = off / 512;
+    const dv = new DataView(bytes.buffer, bytes.byteOffset + off, 512);
+    const word = (i) => dv.getUint32(i, true);
+    if (word(0) !== UF2_MAGIC[0] || word(4) !== UF2_MAGIC[1] || word(508) !== UF2_END) {
+      throw new Error(`${name}: block ${k}: bad magic`);
+    }
+    const flags = word(8);
+    if (!(flags & UF2_FLAG_FAMILY) || word(28) !== RP2040_FAMILY) {
+      throw new Error(`${name}: block ${k}: family is not the RP2040's (0x${RP2040_FAMILY.toString(16)})`);
+    }
+    const addr = word(12);
+    const size = word(16);
+    if (size !== 256 || addr % 256 !== 0 || addr < FLASH_BASE || addr + size > FLASH_BASE + FLASH_SIZE) {
+      throw new Error(`${name}: block ${k}: ${size} bytes at 0x${addr.toString(16)}, not a flash page`);
+    }
+    const number = word(20);
+    const count = word(24);
+    if (total === null) total = count;
+    if (count !== total || number >= count || seen.has(number)) {
+      throw new Error(`${name}: block ${k}: number ${number} of ${count}`);
+    }
+    seen.add(number);
+    flash.set(bytes.subarray(off + 32, off + 32 + size), addr - FLASH_BASE);
+  }
+  if (seen.size !== total) {
+    throw new Error(`${name}: ${seen.size} of ${total} blocks`);
+  }
+  return flash;
+}
+
+/// The boot ROM's CRC-32 of a boot stage 2 (MSB first, polynomial 0x04c11db7, from
+/// 0xffffffff, not inverted): the last of its 256 bytes' four.
+export function boot2Crc(bytes) {
+  let crc = 0xffffffff;
+  for (const b of bytes) {
+    crc ^= b << 24;
+    for (let i = 0; i < 8; i++) {
+      crc = crc & 0x80000000 ? ((crc << 1) ^ 0x04c11db7) >>> 0 : (crc << 1) >>> 0;
+    }
+  }
+  return crc >>> 0;
+}
+
+/// VREG_AND_CHIP_RESET as after power-on: the chip-reset register says a power-on reset
+/// (HAD_POR), not a debugger's restart. rp2040js leaves the block unimplemented and reads it
+/// as all ones, and then the boot ROM takes PSM_RESTART_FLAG to be set and halts for a
+/// debugger (a `wfi` loop at 0x30).
+class ChipReset extends BasePeripheral {
+  constructor(rp2040) {
+    super(rp2040, 'VREG_AND_CHIP_RESET');
+    this.vreg = 0xb1; // enabled, 1.10 V
+    this.bod = 0x91; // enabled, 0.86 V
+  }
+  readUint32(offset) {
+    switch (offset) {
+      case 0x0:
+        return this.vreg;
+      case 0x4:
+        return this.bod;
+      case 0x8:
+        return 1 << 8; // HAD_POR
+      default:
+        return 0;
+    }
+  }
+  writeUint32(offset, value) {
+    if (offset === 0x0) this.vreg = value;
+    if (offset === 0x4) this.bod = value;
+  }
+}
+
+/// A chip with `flash` (kept, as the flash chip keeps it across resets; RAM and every
+/// peripheral fresh, with its own clock from 0) and the boot ROM,
+/// started as the ROM starts a flash image: it checks boot stage 2's CRC, copies its 256
+/// bytes to the top of SRAM (0x20041f00) and enters them with lr = 0, so that stage 2 goes
+/// on through the image's vector table. rp2040js's SSI does not serve the ROM's own reads of
+/// the flash (the ROM then falls back to USB boot), so this one step is ours; everything
+/// after it, stage 2 included, is the image's.
+export function chip(flash, bootrom) {
+  const mcu = new RP2040();
+  mcu.loadBootrom(new Uint32Array(bootrom.buffer, bootrom.byteOffset, bootrom.length / 4));
+  mcu.peripherals[0x40064] = new ChipReset(mcu);
+  mcu.flash.set(flash);
+  const boot2 = flash.subarray(0, 256);
+  const want = new DataView(boot2.buffer, boot2.byteOffset + 252, 4).getUint32(0, true);
+  const got = boot2Crc(boot2.subarray(0, 252));
+  if (want !== got) {
+    throw new Error(`boot stage 2's CRC is 0x${got.toString(16)}, its last word 0x${want.toString(16)}: the ROM would not boot it`);
+  }
+  // Boot stage 2 into SRAM, entered as the ROM enters it.
+  mcu.sram.set(mcu.flash.subarray(0, 256), 0x41f00);
+  // The ROM's own stack (its vector table's first word: 0x20041f00, just below stage 2).
+  mcu.core.SP = mcu.bootrom[0];
+  mcu.core.LR = 0;
+  mcu.core.PC = 0x20041f00;
+  return mcu;
+}
