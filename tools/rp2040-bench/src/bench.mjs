@@ -3,7 +3,7 @@
 // chip (robot.mjs), and its USB CDC on a pseudo-terminal, so that `botlab link` and
 // `botlab run` talk to the real image as to a Pico on a USB cable.
 //
-//   node src/bench.mjs --uf2 FILE [--bootrom FILE] [--link PATH] [--seconds S] [--events FILE]
+//   node src/bench.mjs --uf2 FILE [--bootrom FILE] [--link PATH] [--seconds S] [--events FILE] [--seed N]
 //
 // Everything is judged on emulated time: `--events` gets one JSON line per emulated
 // millisecond (the drive's duty, STBY, wheel speeds and travel, the LED) and one per event
@@ -17,7 +17,7 @@ import { USBCDC } from 'rp2040js';
 import { chip, flashFromUf2 } from './boot.mjs';
 import { Drive, Mpu6050, battery, led } from './robot.mjs';
 
-const USAGE = 'usage: bench.mjs --uf2 FILE [--bootrom FILE] [--link PATH] [--seconds S] [--events FILE]';
+const USAGE = 'usage: bench.mjs --uf2 FILE [--bootrom FILE] [--link PATH] [--seconds S] [--events FILE] [--seed N]';
 const MODEL_STEP_US = 20;
 const SAMPLE_US = 1000;
 
@@ -28,11 +28,11 @@ function fail(msg) {
 
 function parseArgs(argv) {
   const data = process.env.BOTLAB_DATA ?? path.join(import.meta.dirname, '../../../../shared/data');
-  const a = { bootrom: path.join(data, 'rp2040/bootrom-b1.bin'), seconds: Infinity, link: null, events: null, uf2: null };
+  const a = { bootrom: path.join(data, 'rp2040/bootrom-b1.bin'), seconds: Infinity, link: null, events: null, uf2: null, seed: 1 };
   for (let i = 0; i < argv.length; i++) {
     const key = argv[i];
     const value = argv[i + 1];
-    if (!['--uf2', '--bootrom', '--link', '--seconds', '--events'].includes(key) || value === undefined) {
+    if (!['--uf2', '--bootrom', '--link', '--seconds', '--events', '--seed'].includes(key) || value === undefined) {
       fail(`${key}: not an option with a value\n${USAGE}`);
     }
     i++;
@@ -40,6 +40,10 @@ function parseArgs(argv) {
       const s = Number(value);
       if (!Number.isFinite(s) || s <= 0 || s > 86400) fail(`--seconds ${value}: not a number of seconds in (0, 86400]`);
       a.seconds = s;
+    } else if (key === '--seed') {
+      const s = Number(value);
+      if (!Number.isInteger(s) || s < 0 || s > 0xffffffff) fail(`--seed ${value}: not an integer in [0, 2^32)`);
+      a.seed = s;
     } else {
       a[key.slice(2)] = value;
     }
@@ -70,9 +74,11 @@ class Link {
     this.usb = mcu.usbCtrl;
     this.cdc = new USBCDC(this.usb);
     this.armed = new Map(); // endpoint -> the size of the buffer the device armed
-    this.toDevice = [];
+    this.queue = []; // Buffers from the host, the first from `this.at`
+    this.at = 0;
     this.sent = 0;
     this.fromDevice = 0;
+    this.onEvent = onEvent;
     this.usb.onEndpointRead = (endpoint, size) => {
       this.armed.set(endpoint, size);
       this.pump();
@@ -88,21 +94,33 @@ class Link {
         stdio: ['pipe', 'pipe', 'inherit'],
       });
       this.socat.on('error', (e) => fail(`socat: ${e.message} (the Debian package socat)`));
-      this.socat.stdout.on('data', (b) => {
-        for (const x of b) this.toDevice.push(x);
-      });
+      this.socat.stdout.on('data', (b) => this.queue.push(b));
     }
   }
 
-  /// Hands what the host sent to the device's armed OUT buffer, one packet at a time.
+  /// Hands what the host sent to the device's armed OUT buffer, one packet at a time, and
+  /// logs each packet (`rx`, hex) at the emulated time it reaches the device.
   pump() {
     const ep = this.cdc.outEndpoint;
-    if (!this.cdc.initialized || ep <= 0 || this.toDevice.length === 0 || !this.armed.has(ep)) return;
+    if (!this.cdc.initialized || ep <= 0 || this.queue.length === 0 || !this.armed.has(ep)) return;
     const size = this.armed.get(ep);
     this.armed.delete(ep);
-    const packet = Uint8Array.from(this.toDevice.splice(0, Math.min(size, this.toDevice.length)));
-    this.sent += packet.length;
-    this.usb.endpointReadDone(ep, packet);
+    const packet = new Uint8Array(size);
+    let n = 0;
+    while (n < size && this.queue.length > 0) {
+      const head = this.queue[0];
+      const take = Math.min(size - n, head.length - this.at);
+      packet.set(head.subarray(this.at, this.at + take), n);
+      n += take;
+      this.at += take;
+      if (this.at === head.length) {
+        this.queue.shift();
+        this.at = 0;
+      }
+    }
+    this.sent += n;
+    this.onEvent('rx', { rx: Buffer.from(packet.subarray(0, n)).toString('hex') });
+    this.usb.endpointReadDone(ep, packet.subarray(0, n));
   }
 
   close() {
@@ -129,12 +147,12 @@ function main() {
   let drive;
   let link;
   const now = () => offsetUs + mcu.clock.nanos / 1000;
-  const onEvent = (event) => log({ t_us: Math.round(now()), event });
+  const onEvent = (event, more = {}) => log({ t_us: Math.round(now()), event, ...more });
 
   const power = () => {
     mcu = (() => {
       try {
-        return chip(flash, bootrom);
+        return chip(flash, bootrom, args.seed + resets);
       } catch (e) {
         fail(`${args.uf2}: ${e.message}`);
       }
@@ -150,6 +168,7 @@ function main() {
     };
   };
   let resetPending = false;
+  let resets = 0;
   power();
 
   let nextModelUs = 0;
@@ -188,6 +207,7 @@ function main() {
         onEvent('watchdog-reset');
         const keep = { speed: drive.speed, distance: drive.distance, edges: drive.edges };
         offsetUs = now();
+        resets++;
         power();
         Object.assign(drive, keep);
         break;

@@ -92,6 +92,36 @@ class ChipReset extends BasePeripheral {
   }
 }
 
+/// The ring oscillator: stable at once, its random bit from a seeded generator (rp2040js
+/// leaves it unimplemented: every bit reads 1, and every boot gets the same id).
+class RingOscillator extends BasePeripheral {
+  constructor(rp2040, seed) {
+    super(rp2040, 'ROSC');
+    this.state = (seed >>> 0) || 1;
+    this.regs = new Uint32Array(9);
+  }
+  readUint32(offset) {
+    switch (offset) {
+      case 0x18:
+        return (1 << 31) | (1 << 12); // STABLE, ENABLED
+      case 0x1c: {
+        // xorshift32
+        let x = this.state;
+        x ^= x << 13;
+        x ^= x >>> 17;
+        x ^= x << 5;
+        this.state = x >>> 0;
+        return this.state & 1;
+      }
+      default:
+        return offset < 0x24 ? this.regs[offset / 4] : 0;
+    }
+  }
+  writeUint32(offset, value) {
+    if (offset < 0x24) this.regs[offset / 4] = value;
+  }
+}
+
 /// A chip with `flash` (kept, as the flash chip keeps it across resets; RAM and every
 /// peripheral fresh, with its own clock from 0) and the boot ROM,
 /// started as the ROM starts a flash image: it checks boot stage 2's CRC, copies its 256
@@ -99,10 +129,11 @@ class ChipReset extends BasePeripheral {
 /// on through the image's vector table. rp2040js's SSI does not serve the ROM's own reads of
 /// the flash (the ROM then falls back to USB boot), so this one step is ours; everything
 /// after it, stage 2 included, is the image's.
-export function chip(flash, bootrom) {
+export function chip(flash, bootrom, seed = 1) {
   const mcu = new RP2040();
   mcu.loadBootrom(new Uint32Array(bootrom.buffer, bootrom.byteOffset, bootrom.length / 4));
   mcu.peripherals[0x40064] = new ChipReset(mcu);
+  mcu.peripherals[0x40060] = new RingOscillator(mcu, seed);
   mcu.flash.set(flash);
   const boot2 = flash.subarray(0, 256);
   const want = new DataView(boot2.buffer, boot2.byteOffset + 252, 4).getUint32(0, true);
