@@ -45,7 +45,13 @@ struct Coeffs {
     /// The fastest the calibrated motor can go at `max_duty`, forward and reverse, µm/s
     /// (both positive; [`MAX_SPEED_UM_S`] where the feed-forward line does not bound it).
     top: (i32, i32),
+    /// The motor's time constant in control periods: how far ahead of a ramp to drive.
+    lead_periods: i64,
 }
+
+/// The wheel's time constant the feed-forward leads a ramp by, s: a small gearmotor's (the
+/// MBot's Pololu 20.4:1, and the simulator's, take about 50 ms to reach 63 % of a step).
+const MOTOR_TAU_S: f64 = 0.05;
 
 /// The speed at which a feed-forward line `slope * v + intercept` reaches `max_duty`, µm/s:
 /// what the motor can do at all. A line that never reaches it (no slope) bounds nothing.
@@ -90,6 +96,7 @@ impl Coeffs {
                 top_speed(ff.fwd_slope, ff.fwd_intercept, l.max_duty),
                 top_speed(ff.rev_slope, ff.rev_intercept, l.max_duty),
             ),
+            lead_periods: q(MOTOR_TAU_S / dt),
         }
     }
 }
@@ -218,6 +225,7 @@ impl SpeedPid {
         let target = target_um_s.clamp(-c.top.1, c.top.0);
         let meas = measured_um_s.clamp(-MAX_SPEED_UM_S, MAX_SPEED_UM_S);
         let max = c.max_duty;
+        let mut step_taken = 0;
         self.ramped = if c.ramp > 0 {
             let r = self.ramped;
             // Slowing down (the target is on the near side of the setpoint) with the wheel
@@ -233,6 +241,7 @@ impl SpeedPid {
             if winds_up {
                 from
             } else {
+                step_taken = step;
                 from + step
             }
         } else {
@@ -240,8 +249,20 @@ impl SpeedPid {
         };
         let sp = self.ramped;
         let err = sp - meas;
+        // Feed-forward for where the ramp is going as well as where it is: a motor of time
+        // constant tau follows a ramp of slope a a*tau behind, so it is driven for the
+        // speed a*tau ahead. Without it a stop from 0.45 m/s at 2 m/s^2 left the wheel at
+        // 0.1 m/s when the ramp reached zero, and it came to rest 125 ms after the ramp.
+        let lead = i64::from(step_taken) * c.lead_periods;
+        let ahead =
+            (i64::from(sp) + lead).clamp(-i64::from(MAX_SPEED_UM_S), i64::from(MAX_SPEED_UM_S));
+        let ff = if sp == 0 {
+            0
+        } else {
+            self.ff_q32(ahead as i32)
+        };
         // Derivative on measurement: no kick when the setpoint steps.
-        let mut base = self.ff_q32(sp) + c.kp * i64::from(err);
+        let mut base = ff + c.kp * i64::from(err);
         if c.kd != 0 {
             if let Some(p) = self.prev_meas {
                 base -= c.kd * i64::from(meas - p);

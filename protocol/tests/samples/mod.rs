@@ -18,7 +18,7 @@ pub fn mcu() -> Vec<(&'static str, McuMsg)> {
             }),
         ),
         ("Telemetry", McuMsg::Telemetry(telemetry())),
-        ("Params", McuMsg::Params(Params::default())),
+        ("Params", McuMsg::Params(pinned_params())),
         ("Ack", McuMsg::Ack(Ack { seq: 300 })),
         (
             "Nack",
@@ -63,7 +63,7 @@ pub fn host() -> Vec<(&'static str, HostMsg)> {
             }),
         ),
         ("Stop", HostMsg::Stop),
-        ("SetParams", HostMsg::SetParams(Params::default())),
+        ("SetParams", HostMsg::SetParams(pinned_params())),
         ("GetParams", HostMsg::GetParams),
         (
             "ResetOdometry",
@@ -113,4 +113,17 @@ pub fn frame<M: Message>(seq: u16, msg: &M) -> Vec<u8> {
     let n = encode(seq, msg, &mut buf).unwrap();
     buf.truncate(n);
     buf
+}
+
+/// Parameters with fixed values (the defaults of protocol version 3's first release), so
+/// that a change of a default, which is no change of the wire, leaves the golden bytes be.
+fn pinned_params() -> Params {
+    Params {
+        pid: [PidGains {
+            kp: 0.8,
+            ki: 6.0,
+            kd: 0.0,
+        }; 2],
+        ..Params::default()
+    }
 }

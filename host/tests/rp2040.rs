@@ -1,0 +1,527 @@
+//! The board's real image on an RP2040 emulator we did not write (Wokwi's rp2040js, in
+//! `tools/rp2040-bench`, with the robot modelled around the chip): the host speaks the
+//! protocol to it over its USB CDC, bridged to a pseudo-terminal, and every check is judged
+//! on emulated time from the bench's log (`--events`: the drive's duty, STBY and the
+//! wheels each emulated millisecond, and each USB packet from the host as it reaches the
+//! chip).
+//!
+//! Needs node, the bench's packages (`npm ci` in `tools/rp2040-bench`), the board's UF2
+//! (`.ci/run` builds it; `BOTLAB_UF2` to point elsewhere) and the boot ROM in
+//! `BOTLAB_DATA/rp2040`; without them the test skips and says so (under CI it fails).
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use botlab_protocol::{
+    encode, HostDecoder, HostHello, HostMsg, McuDecoder, McuHello, McuMsg, Params, Telemetry,
+    WheelSpeeds, HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+};
+
+#[path = "common/mod.rs"]
+mod common;
+
+const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+/// What the bench needs, or why the test skips.
+fn bench_inputs() -> Option<(PathBuf, PathBuf)> {
+    let data = common::data_dir(&["rp2040"])?;
+    let uf2: PathBuf = std::env::var_os("BOTLAB_UF2")
+        .map(Into::into)
+        .unwrap_or_else(|| {
+            Path::new(ROOT)
+                .join("firmware/boards/target/thumbv6m-none-eabi/release/botlab-board-rp2040.uf2")
+        });
+    let bench = Path::new(ROOT).join("tools/rp2040-bench");
+    let node = Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let missing = if !node {
+        Some("node (the Debian package nodejs)".to_string())
+    } else if !bench.join("node_modules/rp2040js").is_dir() {
+        Some(format!("{}/node_modules (npm ci there)", bench.display()))
+    } else if !uf2.is_file() {
+        Some(format!(
+            "{} (cd firmware/boards/rp2040 && cargo build --release, then botlab-uf2)",
+            uf2.display()
+        ))
+    } else {
+        None
+    };
+    if let Some(m) = missing {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "the RP2040 bench lacks {m}, and under CI it must not skip"
+        );
+        eprintln!("SKIPPED: the RP2040 bench lacks {m}");
+        return None;
+    }
+    Some((uf2, data))
+}
+
+/// The bench, running the image with its USB on `dir/tty` and its log in `dir/events`.
+struct Bench {
+    child: common::Reaped,
+    dir: PathBuf,
+}
+
+impl Bench {
+    fn start(name: &str, uf2: &Path, data: &Path, seconds: f64) -> Self {
+        let dir = common::scratch(&format!("rp2040-{name}"));
+        let child = Command::new("node")
+            .arg(Path::new(ROOT).join("tools/rp2040-bench/src/bench.mjs"))
+            .arg("--uf2")
+            .arg(uf2)
+            .arg("--link")
+            .arg(dir.join("tty"))
+            .arg("--events")
+            .arg(dir.join("events"))
+            .args(["--seconds", &seconds.to_string()])
+            .env("BOTLAB_DATA", data)
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        while !dir.join("tty").exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "the bench made no tty"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Self {
+            child: common::Reaped(child),
+            dir,
+        }
+    }
+
+    /// Ends the bench (it flushes its log on SIGTERM) and reads the log.
+    fn finish(mut self) -> Events {
+        common::kill(&self.child.0, "TERM");
+        common::wait(&mut self.child.0, Duration::from_secs(20));
+        let text = std::fs::read_to_string(self.dir.join("events")).unwrap();
+        let _ = std::fs::remove_dir_all(&self.dir);
+        Events::parse(&text)
+    }
+}
+
+/// One emulated millisecond of the bench's log.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    t_us: u64,
+    duty: [f64; 2],
+    stby: bool,
+    v: [f64; 2],
+    d: [f64; 2],
+}
+
+/// The bench's log: the samples, the host's frames with the emulated time each reached the
+/// chip, and the named events.
+struct Events {
+    samples: Vec<Sample>,
+    frames: Vec<(u64, HostMsg)>,
+    named: Vec<(u64, String)>,
+}
+
+impl Events {
+    fn parse(text: &str) -> Self {
+        let mut samples = Vec::new();
+        let mut frames = Vec::new();
+        let mut named = Vec::new();
+        let mut decoder = HostDecoder::new();
+        for line in text.lines() {
+            let v: serde_json::Value = serde_json::from_str(line).unwrap();
+            let t = v["t_us"].as_u64().unwrap();
+            let pair = |k: &str| {
+                let a = v[k].as_array().unwrap();
+                [a[0].as_f64().unwrap(), a[1].as_f64().unwrap()]
+            };
+            if v.get("duty").is_some() {
+                samples.push(Sample {
+                    t_us: t,
+                    duty: pair("duty"),
+                    stby: v["stby"].as_bool().unwrap(),
+                    v: pair("v"),
+                    d: pair("d"),
+                });
+            } else if let Some(hex) = v["rx"].as_str() {
+                let bytes: Vec<u8> = (0..hex.len())
+                    .step_by(2)
+                    .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+                    .collect();
+                decoder.feed(&bytes, |f| {
+                    if let Ok(f) = f {
+                        frames.push((t, f.msg));
+                    }
+                });
+            } else {
+                named.push((t, v["event"].as_str().unwrap().to_string()));
+            }
+        }
+        Self {
+            samples,
+            frames,
+            named,
+        }
+    }
+
+    /// When the first frame after `after_us` that `f` picks reached the chip.
+    fn frame_at(&self, after_us: u64, f: impl Fn(&HostMsg) -> bool) -> u64 {
+        self.frames
+            .iter()
+            .find(|(t, m)| *t >= after_us && f(m))
+            .map(|(t, _)| *t)
+            .expect("no such frame reached the chip")
+    }
+
+    fn between(&self, from_us: u64, to_us: u64) -> impl Iterator<Item = &Sample> {
+        self.samples
+            .iter()
+            .filter(move |s| s.t_us >= from_us && s.t_us < to_us)
+    }
+
+    /// The first sample from `from_us` on after which `f` holds until `to_us`.
+    fn holds_from(&self, from_us: u64, to_us: u64, f: impl Fn(&Sample) -> bool) -> Option<u64> {
+        let mut since = None;
+        for s in self.between(from_us, to_us) {
+            if f(s) {
+                since.get_or_insert(s.t_us);
+            } else {
+                since = None;
+            }
+        }
+        since
+    }
+}
+
+/// The host's end of the USB link: frames out, frames in.
+struct Wire {
+    port: botlab_serial::SerialDevice,
+    seq: u16,
+    decoder: McuDecoder,
+    /// The last telemetry's MCU time, us.
+    mcu_us: u64,
+    last: Option<Telemetry>,
+}
+
+impl Wire {
+    fn open(path: &Path) -> Self {
+        Self {
+            port: botlab_serial::open_serial(path, 115_200, Duration::from_millis(5)).unwrap(),
+            seq: 0,
+            decoder: McuDecoder::new(),
+            mcu_us: 0,
+            last: None,
+        }
+    }
+
+    fn send(&mut self, msg: &HostMsg) {
+        self.seq = self.seq.wrapping_add(1);
+        let mut buf = [0u8; HOST_FRAME_MAX];
+        let n = encode(self.seq, msg, &mut buf).unwrap();
+        self.port.write_all(&buf[..n]).unwrap();
+    }
+
+    /// Reads for up to `wall`, returning the frames that came (telemetry is kept too).
+    fn read(&mut self, wall: Duration) -> Vec<McuMsg> {
+        let start = Instant::now();
+        let mut out = Vec::new();
+        let mut buf = [0u8; 4096];
+        loop {
+            match self.port.read(&mut buf) {
+                Ok(n) if n > 0 => {
+                    let mut got = Vec::new();
+                    self.decoder.feed(&buf[..n], |f| {
+                        if let Ok(f) = f {
+                            got.push(f.msg);
+                        }
+                    });
+                    for m in got {
+                        if let McuMsg::Telemetry(t) = &m {
+                            self.mcu_us = t.mcu_time_us;
+                            self.last = Some(t.clone());
+                        }
+                        out.push(m);
+                    }
+                    return out;
+                }
+                _ if start.elapsed() >= wall => return out,
+                _ => std::thread::sleep(Duration::from_millis(1)),
+            }
+        }
+    }
+
+    /// Sends `msg` (again each 100 ms of the chip's clock, as the host's link does: the
+    /// first may land in the tail of noise) until the answer `pick` finds comes back, for
+    /// at most two minutes of wall clock.
+    fn ask<T>(&mut self, msg: &HostMsg, pick: impl Fn(&McuMsg) -> Option<T>) -> T {
+        let start = Instant::now();
+        let mut next_send = 0;
+        loop {
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "no answer to {msg:?}"
+            );
+            if self.mcu_us >= next_send {
+                self.send(msg);
+                next_send = self.mcu_us + 100_000;
+            }
+            if let Some(t) = self.read(Duration::from_millis(50)).iter().find_map(&pick) {
+                return t;
+            }
+        }
+    }
+
+    /// Keeps `msg` going (re-sent every 50 ms of emulated time, well inside the command
+    /// watchdog) until the chip's clock has moved `us` on; `None` sends nothing. Returns the
+    /// telemetry that came meanwhile.
+    fn hold(&mut self, msg: Option<&HostMsg>, us: u64) -> Vec<Telemetry> {
+        let start_mcu = self.mcu_us;
+        let mut next_send = 0;
+        let mut out = Vec::new();
+        let wall = Instant::now();
+        while self.mcu_us < start_mcu + us {
+            assert!(
+                wall.elapsed() < Duration::from_secs(120),
+                "the chip's clock stopped"
+            );
+            if let Some(m) = msg {
+                if self.mcu_us >= next_send {
+                    self.send(m);
+                    next_send = self.mcu_us + 50_000;
+                }
+            }
+            for m in self.read(Duration::from_millis(20)) {
+                if let McuMsg::Telemetry(t) = m {
+                    out.push(t);
+                }
+            }
+        }
+        out
+    }
+}
+
+fn wheels(l: f32, r: f32) -> HostMsg {
+    HostMsg::WheelSpeeds(WheelSpeeds {
+        left_m_s: l,
+        right_m_s: r,
+    })
+}
+
+fn hello(w: &mut Wire) -> McuHello {
+    w.ask(
+        &HostMsg::Hello(HostHello {
+            protocol_version: PROTOCOL_VERSION,
+            schema_hash: SCHEMA_HASH,
+        }),
+        |m| match m {
+            McuMsg::Hello(h) => Some(h.clone()),
+            _ => None,
+        },
+    )
+}
+
+fn set_params(w: &mut Wire, p: Params) {
+    let got = w.ask(&HostMsg::SetParams(p.clone()), |m| match m {
+        McuMsg::Params(p) => Some(p.clone()),
+        _ => None,
+    });
+    assert_eq!(got, p);
+}
+
+/// Enumeration and the handshake; telemetry's rate; 1 MiB of noise on the link; a 0.3 m/s
+/// step on both wheels; a stop from full speed; a host that goes silent. All on one boot of
+/// the image, judged on the chip's emulated clock.
+#[test]
+fn the_real_image_on_an_emulated_rp2040_drives_the_modelled_robot() {
+    let Some((uf2, data)) = bench_inputs() else {
+        return;
+    };
+    let bench = Bench::start("drive", &uf2, &data, 3600.0);
+    let mut w = Wire::open(&bench.dir.join("tty"));
+    let h = hello(&mut w);
+    assert_eq!(
+        (h.protocol_version, h.schema_hash, h.board.as_str()),
+        (PROTOCOL_VERSION, SCHEMA_HASH, "rp2040-pico")
+    );
+    let defaults = Params::default();
+
+    // Telemetry's rate, over half a second of the chip's clock.
+    w.hold(None, 20_000);
+    let t = w.hold(None, 500_000);
+    let span = (t.last().unwrap().mcu_time_us - t[0].mcu_time_us) as f64 * 1e-6;
+    let rate = (t.len() - 1) as f64 / span;
+    let want = f64::from(defaults.telemetry_rate_hz);
+    println!(
+        "telemetry: {} frames at {rate:.1} Hz (configured {want})",
+        t.len()
+    );
+    assert!(
+        (rate / want - 1.0).abs() < 0.05,
+        "telemetry at {rate:.1} Hz"
+    );
+    assert_eq!(
+        t.last().unwrap().battery_mv / 100,
+        74,
+        "the battery's 7.4 V"
+    );
+
+    // 1 MiB of noise, then a valid frame: answered by the same boot, nothing moved.
+    let noise_from = w.mcu_us;
+    let mut rng = botlab::rng::Rng::new(35);
+    let noise: Vec<u8> = (0..1 << 20).map(|_| rng.next_u64() as u8).collect();
+    for chunk in noise.chunks(4096) {
+        w.port.write_all(chunk).unwrap();
+        w.read(Duration::ZERO);
+    }
+    let after = hello(&mut w);
+    assert_eq!(after.boot_id, h.boot_id, "the chip reset under noise");
+    let noise_to = w.mcu_us;
+    println!(
+        "1 MiB of noise over {:.2} s of the chip's clock",
+        (noise_to - noise_from) as f64 * 1e-6
+    );
+
+    // A step: the ramp at its highest (50 m/s^2, 6 ms to 0.3 m/s; the default is 2 m/s^2).
+    set_params(
+        &mut w,
+        Params {
+            max_accel_m_s2: 50.0,
+            ..defaults.clone()
+        },
+    );
+    let step_from = w.mcu_us;
+    w.hold(Some(&wheels(0.3, 0.3)), 1_000_000);
+    let step_stop = w.mcu_us;
+    w.send(&HostMsg::Stop);
+    w.hold(None, 600_000);
+    let odo = w.last.clone().unwrap();
+
+    // A stop from full speed with the default ramp.
+    set_params(&mut w, defaults.clone());
+    let full = 0.45f32;
+    let stop_from = w.mcu_us;
+    w.hold(Some(&wheels(full, full)), 800_000);
+    w.send(&HostMsg::Stop);
+    w.hold(None, 600_000);
+
+    // A host that goes silent mid-drive.
+    let silent_from = w.mcu_us;
+    w.hold(Some(&wheels(0.3, 0.3)), 600_000);
+    w.hold(None, 1_000_000);
+    let end = w.mcu_us;
+    drop(w);
+    let ev = bench.finish();
+
+    assert!(
+        ev.named.iter().any(|(_, e)| e == "usb-configured"),
+        "{:?}",
+        ev.named
+    );
+    assert!(
+        !ev.named.iter().any(|(_, e)| e == "watchdog-reset"),
+        "{:?}",
+        ev.named
+    );
+    let moved = ev
+        .between(noise_from, noise_to)
+        .filter(|s| s.duty != [0.0, 0.0] || s.v != [0.0, 0.0])
+        .count();
+    assert_eq!(moved, 0, "the noise moved the wheels");
+
+    // The step.
+    let t0 = ev.frame_at(step_from, |m| matches!(m, HostMsg::WheelSpeeds(_)));
+    let band = 0.05 * 0.3;
+    let settled = ev
+        .holds_from(t0, step_stop, |s| {
+            s.v.iter().all(|v| (v - 0.3).abs() < band)
+        })
+        .expect("never settled");
+    let peak = ev
+        .between(t0, step_stop)
+        .flat_map(|s| s.v)
+        .fold(0.0, f64::max);
+    let overshoot = peak / 0.3 - 1.0;
+    let settle_ms = (settled - t0) as f64 * 1e-3;
+    println!(
+        "step 0.3 m/s: settled within 5 % after {settle_ms:.1} ms, overshoot {:.1} %",
+        overshoot * 100.0
+    );
+    assert!(settle_ms <= 150.0, "settled after {settle_ms} ms");
+    assert!(overshoot <= 0.10, "overshoot {overshoot}");
+    let truth = ev
+        .samples
+        .iter()
+        .rfind(|s| s.t_us <= odo.mcu_time_us)
+        .unwrap();
+    let true_d = 0.5 * (truth.d[0] + truth.d[1]);
+    let odo_err = (f64::from(odo.pose.x_m) - true_d).abs() / true_d;
+    println!(
+        "odometry {:.4} m against the model's {true_d:.4} m: {:.2} %",
+        odo.pose.x_m,
+        odo_err * 100.0
+    );
+    assert!(odo_err < 0.01, "odometry {} against {true_d}", odo.pose.x_m);
+
+    // The stop from full speed: duty 0 and at rest within the ramp and 50 ms.
+    let ramp_ms = f64::from(full / defaults.max_accel_m_s2) * 1e3;
+    let t_stop = ev.frame_at(stop_from, |m| matches!(m, HostMsg::Stop));
+    let duty0 = ev
+        .holds_from(t_stop, silent_from, |s| s.duty == [0.0, 0.0])
+        .expect("duty never 0");
+    let rest = ev
+        .holds_from(t_stop, silent_from, |s| s.v.iter().all(|v| v.abs() < 0.005))
+        .expect("never at rest");
+    let (duty_ms, rest_ms) = (
+        (duty0 - t_stop) as f64 * 1e-3,
+        (rest - t_stop) as f64 * 1e-3,
+    );
+    println!(
+        "stop from {full} m/s: duty 0 after {duty_ms:.1} ms, at rest after {rest_ms:.1} ms (ramp {ramp_ms:.0} ms)"
+    );
+    assert!(duty_ms <= ramp_ms + 50.0 && rest_ms <= ramp_ms + 50.0);
+
+    // The silent host: the watchdog's ramp begins at the first control step after the
+    // timeout, so duty 0 comes within the timeout, the ramp and a control period; the wheel
+    // at rest within 50 ms more, as after a Stop.
+    let last_rx = ev
+        .frames
+        .iter()
+        .filter(|(t, _)| *t < end)
+        .map(|(t, _)| *t)
+        .max()
+        .unwrap();
+    let duty0 = ev
+        .holds_from(last_rx, end, |s| s.duty == [0.0, 0.0])
+        .expect("duty never 0 after the host fell silent");
+    let rest = ev
+        .holds_from(last_rx, end, |s| {
+            s.duty == [0.0, 0.0] && s.v.iter().all(|v| v.abs() < 0.005)
+        })
+        .expect("never at rest after the host fell silent");
+    let ramp_ms = 0.3 / f64::from(defaults.max_accel_m_s2) * 1e3;
+    let period_ms = 1e3 / f64::from(defaults.control_rate_hz);
+    let (duty_ms, silent_ms) = (
+        (duty0 - last_rx) as f64 * 1e-3,
+        (rest - last_rx) as f64 * 1e-3,
+    );
+    let timeout_ms = f64::from(defaults.cmd_timeout_ms);
+    println!(
+        "host silent: duty 0 {duty_ms:.1} ms and at rest {silent_ms:.1} ms after its last packet (timeout {timeout_ms} ms + ramp {ramp_ms:.0} ms)"
+    );
+    // The sample's millisecond on top.
+    assert!(
+        duty_ms <= timeout_ms + ramp_ms + period_ms + 1.0,
+        "duty 0 after {duty_ms} ms"
+    );
+    assert!(
+        silent_ms <= timeout_ms + ramp_ms + 50.0,
+        "at rest after {silent_ms} ms"
+    );
+    // STBY stays high (no panic, no reset) once the board raised it.
+    let up = ev.samples.iter().position(|s| s.stby).unwrap();
+    assert!(ev.samples[up..].iter().all(|s| s.stby));
+}
