@@ -171,10 +171,12 @@ fn explores_generated_worlds_completely() {
 
 #[test]
 fn comes_home_to_the_true_start_when_the_map_has_drifted() {
-    // In this generated maze the filter's pose drifts 5-6 cm at the end of a long corridor in
-    // the first 15 s and keeps that bend for the rest of the run: the map's start is no
+    // In this generated maze the map bends by 3 cm over the run: the map's start is no
     // longer the true one. The view from home finds the start again from the scans of it.
-    let world = World::open("gen:maze:32", WorldConfig::default()).unwrap();
+    // (gen:maze:32 drifted 5-6 cm until the speed loop led its ramps: its wheels now follow
+    // the planner's speeds closely enough that its map holds. Of gen:maze:20-60, this one's
+    // bends most.)
+    let world = World::open("gen:maze:60", WorldConfig::default()).unwrap();
     let cfg = MissionConfig {
         seed: 1,
         record: false,

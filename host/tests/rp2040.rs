@@ -15,8 +15,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use botlab_protocol::{
-    encode, HostDecoder, HostHello, HostMsg, McuDecoder, McuHello, McuMsg, Params, Telemetry,
-    WheelSpeeds, HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+    encode, HostDecoder, HostHello, HostMsg, McuDecoder, McuHello, McuMsg, Params, Status,
+    Telemetry, WheelSpeeds, HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
 };
 
 #[path = "common/mod.rs"]
@@ -68,7 +68,7 @@ struct Bench {
 }
 
 impl Bench {
-    fn start(name: &str, uf2: &Path, data: &Path, seconds: f64) -> Self {
+    fn start(name: &str, uf2: &Path, data: &Path, extra: &[&std::ffi::OsStr]) -> Self {
         let dir = common::scratch(&format!("rp2040-{name}"));
         let child = Command::new("node")
             .arg(Path::new(ROOT).join("tools/rp2040-bench/src/bench.mjs"))
@@ -78,8 +78,9 @@ impl Bench {
             .arg(dir.join("tty"))
             .arg("--events")
             .arg(dir.join("events"))
-            .args(["--seconds", &seconds.to_string()])
+            .args(extra)
             .env("BOTLAB_DATA", data)
+            .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())
             .spawn()
@@ -96,6 +97,19 @@ impl Bench {
             child: common::Reaped(child),
             dir,
         }
+    }
+
+    /// Turns the chip off and on (RAM and peripherals fresh, flash kept); the host's end of
+    /// its USB stays open, as behind a USB-serial adapter, and hears the new boot.
+    fn power_cycle(&mut self) {
+        let stdin = self.child.0.stdin.as_mut().unwrap();
+        stdin.write_all(b"power-cycle\n").unwrap();
+        stdin.flush().unwrap();
+    }
+
+    /// The host's end of the chip's USB.
+    fn open(&self) -> Wire {
+        Wire::open(&self.dir.join("tty"))
     }
 
     /// Ends the bench (it flushes its log on SIGTERM) and reads the log.
@@ -124,6 +138,8 @@ struct Events {
     samples: Vec<Sample>,
     frames: Vec<(u64, HostMsg)>,
     named: Vec<(u64, String)>,
+    /// The named events' whole lines.
+    details: Vec<serde_json::Value>,
 }
 
 impl Events {
@@ -131,6 +147,7 @@ impl Events {
         let mut samples = Vec::new();
         let mut frames = Vec::new();
         let mut named = Vec::new();
+        let mut details = Vec::new();
         let mut decoder = HostDecoder::new();
         for line in text.lines() {
             let v: serde_json::Value = serde_json::from_str(line).unwrap();
@@ -159,12 +176,14 @@ impl Events {
                 });
             } else {
                 named.push((t, v["event"].as_str().unwrap().to_string()));
+                details.push(v);
             }
         }
         Self {
             samples,
             frames,
             named,
+            details,
         }
     }
 
@@ -219,10 +238,14 @@ impl Wire {
     }
 
     fn send(&mut self, msg: &HostMsg) {
+        self.try_send(msg).unwrap();
+    }
+
+    fn try_send(&mut self, msg: &HostMsg) -> std::io::Result<()> {
         self.seq = self.seq.wrapping_add(1);
         let mut buf = [0u8; HOST_FRAME_MAX];
         let n = encode(self.seq, msg, &mut buf).unwrap();
-        self.port.write_all(&buf[..n]).unwrap();
+        self.port.write_all(&buf[..n])
     }
 
     /// Reads for up to `wall`, returning the frames that came (telemetry is kept too).
@@ -254,20 +277,26 @@ impl Wire {
         }
     }
 
-    /// Sends `msg` (again each 100 ms of the chip's clock, as the host's link does: the
-    /// first may land in the tail of noise) until the answer `pick` finds comes back, for
-    /// at most two minutes of wall clock.
+    /// Sends `msg` (again each 100 ms of the chip's clock, as the host's link does, or
+    /// each second of the wall clock while the chip says nothing: the first may land in the
+    /// tail of noise, or in a chip that is resetting) until the answer `pick` finds comes
+    /// back, for at most two minutes of wall clock.
     fn ask<T>(&mut self, msg: &HostMsg, pick: impl Fn(&McuMsg) -> Option<T>) -> T {
         let start = Instant::now();
         let mut next_send = 0;
+        let mut sent = Instant::now();
+        let mut first = true;
         loop {
             assert!(
                 start.elapsed() < Duration::from_secs(120),
                 "no answer to {msg:?}"
             );
-            if self.mcu_us >= next_send {
-                self.send(msg);
+            if first || self.mcu_us >= next_send || sent.elapsed() > Duration::from_secs(1) {
+                // A chip that is resetting may not take it: that is what the resend is for.
+                let _ = self.try_send(msg);
                 next_send = self.mcu_us + 100_000;
+                sent = Instant::now();
+                first = false;
             }
             if let Some(t) = self.read(Duration::from_millis(50)).iter().find_map(&pick) {
                 return t;
@@ -312,13 +341,18 @@ fn wheels(l: f32, r: f32) -> HostMsg {
 }
 
 fn hello(w: &mut Wire) -> McuHello {
+    hello_from(w, None)
+}
+
+/// The handshake with a boot other than `not` (the one before a reset).
+fn hello_from(w: &mut Wire, not: Option<u32>) -> McuHello {
     w.ask(
         &HostMsg::Hello(HostHello {
             protocol_version: PROTOCOL_VERSION,
             schema_hash: SCHEMA_HASH,
         }),
         |m| match m {
-            McuMsg::Hello(h) => Some(h.clone()),
+            McuMsg::Hello(h) if Some(h.boot_id) != not => Some(h.clone()),
             _ => None,
         },
     )
@@ -336,12 +370,24 @@ fn set_params(w: &mut Wire, p: Params) {
 /// step on both wheels; a stop from full speed; a host that goes silent. All on one boot of
 /// the image, judged on the chip's emulated clock.
 #[test]
+#[ignore = "a minute of emulation: .ci/run runs it (cargo test --workspace --test rp2040 -- --ignored)"]
 fn the_real_image_on_an_emulated_rp2040_drives_the_modelled_robot() {
     let Some((uf2, data)) = bench_inputs() else {
         return;
     };
-    let bench = Bench::start("drive", &uf2, &data, 3600.0);
-    let mut w = Wire::open(&bench.dir.join("tty"));
+    let elf = uf2.with_extension("");
+    let bench = Bench::start(
+        "drive",
+        &uf2,
+        &data,
+        &[
+            "--elf".as_ref(),
+            elf.as_os_str(),
+            "--profile".as_ref(),
+            "control_step".as_ref(),
+        ],
+    );
+    let mut w = bench.open();
     let h = hello(&mut w);
     assert_eq!(
         (h.protocol_version, h.schema_hash, h.board.as_str()),
@@ -521,7 +567,191 @@ fn the_real_image_on_an_emulated_rp2040_drives_the_modelled_robot() {
         silent_ms <= timeout_ms + ramp_ms + 50.0,
         "at rest after {silent_ms} ms"
     );
+    // The real control step's cost on the real image.
+    let p = ev
+        .details
+        .iter()
+        .find(|d| d["event"] == "profile")
+        .expect("no profile");
+    println!(
+        "control step: {} calls, {} cycles mean, {} max (interrupts taken during a step included)",
+        p["calls"], p["mean_cycles"], p["max_cycles"]
+    );
+    assert!(p["calls"].as_u64().unwrap() > 1000);
     // STBY stays high (no panic, no reset) once the board raised it.
     let up = ev.samples.iter().position(|s| s.stby).unwrap();
     assert!(ev.samples[up..].iter().all(|s| s.stby));
+}
+
+/// Motor calibration on the real image against the modelled motors: the fitted
+/// feed-forward within 2 % of the model's (slope 1/0.62 per m/s, intercept its 0.05
+/// deadband), written to the flash's parameter sector, and read back after a power cycle.
+#[test]
+#[ignore = "a minute and a half of emulation: .ci/run runs it (cargo test --workspace --test rp2040 -- --ignored)"]
+fn calibration_on_the_real_image_fits_the_model_and_survives_a_power_cycle() {
+    let Some((uf2, data)) = bench_inputs() else {
+        return;
+    };
+    let mut bench = Bench::start("calibrate", &uf2, &data, &[]);
+    let mut w = bench.open();
+    let h = hello(&mut w);
+    w.send(&HostMsg::StartCalibration);
+    // The host keeps the watchdog fed while it runs; its end shows in the status.
+    let start = w.mcu_us;
+    let mut next = 0;
+    let mut running = false;
+    loop {
+        assert!(
+            w.mcu_us < start + 40_000_000,
+            "calibration did not end in 40 s"
+        );
+        if w.mcu_us >= next {
+            w.send(&HostMsg::Heartbeat);
+            next = w.mcu_us + 50_000;
+        }
+        w.read(Duration::from_millis(20));
+        let calibrating = w
+            .last
+            .as_ref()
+            .is_some_and(|t| t.status.contains(Status::CALIBRATING));
+        if running && !calibrating {
+            break;
+        }
+        running |= calibrating;
+    }
+    let status = w.last.as_ref().unwrap().status;
+    assert!(
+        !status.contains(Status::UNCALIBRATED),
+        "calibration failed: {status:?}"
+    );
+    let fitted = w.ask(&HostMsg::GetParams, |m| match m {
+        McuMsg::Params(p) => Some(p.clone()),
+        _ => None,
+    });
+    println!(
+        "calibrated in {:.1} s of the chip's clock: {:?}",
+        (w.mcu_us - start) as f64 * 1e-6,
+        fitted.feedforward
+    );
+    let (slope, deadband) = (1.0 / 0.62, 0.05);
+    for ff in fitted.feedforward {
+        for (got, want) in [
+            (ff.fwd_slope, slope),
+            (ff.rev_slope, slope),
+            (ff.fwd_intercept, deadband),
+            (-ff.rev_intercept, deadband),
+        ] {
+            let err = (f64::from(got) / want - 1.0).abs();
+            assert!(
+                err < 0.02,
+                "{got} against the model's {want}: {:?}",
+                fitted.feedforward
+            );
+        }
+    }
+    // Stored once the wheels rest; then off and on.
+    w.hold(None, 500_000);
+    bench.power_cycle();
+    let after = hello_from(&mut w, Some(h.boot_id));
+    assert_ne!(after.boot_id, h.boot_id, "no new boot");
+    let stored = w.ask(&HostMsg::GetParams, |m| match m {
+        McuMsg::Params(p) => Some(p.clone()),
+        _ => None,
+    });
+    assert_eq!(stored, fitted, "the parameters after a power cycle");
+    drop(w);
+    let ev = bench.finish();
+    let writes: Vec<_> = ev
+        .details
+        .iter()
+        .filter(|d| d["event"] == "flash-erase" || d["event"] == "flash-program")
+        .collect();
+    println!("flash: {writes:?}");
+    assert!(
+        writes.iter().all(|d| d["addr"] == 2048 * 1024 - 4096),
+        "{writes:?}"
+    );
+    assert!(writes.iter().any(|d| d["event"] == "flash-program"));
+    // Whole sectors, as the ROM's erase is documented to take.
+    assert!(
+        writes
+            .iter()
+            .filter(|d| d["event"] == "flash-erase")
+            .all(|d| d["count"].as_u64().unwrap() % 4096 == 0),
+        "{writes:?}"
+    );
+}
+
+/// A panic while driving (a test build of the image, `bench-panic`): STBY drops at once and
+/// the hardware watchdog resets the chip within 200 ms; the chip comes back as a new boot.
+#[test]
+#[ignore = "half a minute of emulation: .ci/run runs it (cargo test --workspace --test rp2040 -- --ignored)"]
+fn a_panic_while_driving_drops_stby_and_the_watchdog_resets_the_chip() {
+    let Some((_, data)) = bench_inputs() else {
+        return;
+    };
+    let uf2 = Path::new(ROOT)
+        .join("firmware/boards/target-bench/thumbv6m-none-eabi/release/botlab-board-rp2040.uf2");
+    if !uf2.is_file() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "no bench-panic image at {}, and under CI it must not skip",
+            uf2.display()
+        );
+        eprintln!("SKIPPED: no bench-panic image at {}", uf2.display());
+        return;
+    }
+    let bench = Bench::start("panic", &uf2, &data, &[]);
+    let mut w = bench.open();
+    let h = hello(&mut w);
+    // Drive until the telemetry stops (the image panics once driven after 2 s of uptime).
+    let mut quiet = Instant::now();
+    let mut next = 0;
+    while quiet.elapsed() < Duration::from_secs(3) {
+        if w.mcu_us >= next {
+            // The chip's USB goes away at the reset: a failed write is that.
+            let _ = w.try_send(&wheels(0.3, 0.3));
+            next = w.mcu_us + 50_000;
+        }
+        if w.read(Duration::from_millis(20))
+            .iter()
+            .any(|m| matches!(m, McuMsg::Telemetry(_)))
+        {
+            quiet = Instant::now();
+        }
+        assert!(w.mcu_us < 10_000_000, "no panic in 10 s");
+    }
+    let after = hello_from(&mut w, Some(h.boot_id));
+    assert_ne!(after.boot_id, h.boot_id, "no new boot");
+    drop(w);
+    let ev = bench.finish();
+    let up = ev.samples.iter().position(|s| s.stby).unwrap();
+    let low = ev.samples[up..]
+        .iter()
+        .find(|s| !s.stby)
+        .expect("STBY never dropped");
+    let driving = ev.samples[up..]
+        .iter()
+        .rev()
+        .find(|s| s.t_us < low.t_us)
+        .unwrap();
+    assert!(
+        driving.duty.iter().all(|&d| d > 0.1),
+        "not driving before the panic: {driving:?}"
+    );
+    let reset = ev
+        .named
+        .iter()
+        .find(|(_, e)| e == "watchdog-reset")
+        .expect("no watchdog reset")
+        .0;
+    let ms = (reset - low.t_us) as f64 * 1e-3;
+    println!(
+        "panic at {:.3} s: STBY low, the watchdog's reset {ms:.1} ms later",
+        low.t_us as f64 * 1e-6
+    );
+    assert!(
+        reset >= low.t_us && ms <= 200.0,
+        "reset {ms} ms after STBY dropped"
+    );
 }

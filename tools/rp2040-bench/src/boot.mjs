@@ -149,3 +149,68 @@ export function chip(flash, bootrom, seed = 1) {
   mcu.core.PC = 0x20041f00;
   return mcu;
 }
+
+/// The boot ROM's functions by their two-letter codes ('RE', 'RP', ...), from its table at
+/// 0x14 (pairs of a 16-bit code and a 16-bit address, ending in a zero code).
+export function romFunctions(bootrom) {
+  const half = (a) => bootrom[a] | (bootrom[a + 1] << 8);
+  const out = new Map();
+  for (let a = half(0x14); half(a) !== 0 && a + 4 <= bootrom.length; a += 4) {
+    const code = half(a);
+    out.set(String.fromCharCode(code & 0xff, code >> 8), half(a + 2) & ~1);
+  }
+  return out;
+}
+
+/// The flash chip behind the ROM's flash functions. rp2040js's SSI is a stub (it answers
+/// any status read with "done" and moves no data), so the ROM's own erase and program,
+/// which speak SPI through it, would change nothing. Each of the ROM's flash entry points
+/// gets a breakpoint here, and the breakpoint does what the function does to a NOR flash:
+/// erase sets whole 4 KiB sectors to 0xff, program clears bits (it can only turn 1s into
+/// 0s); the XIP and cache functions have nothing to do. Everything around them (the board's
+/// store, rp2040-flash's RAM-resident sequence with interrupts off, boot stage 2's return to
+/// XIP) is the image's own code. `onEvent(name, fields)` hears each erase and program.
+export function flashChip(mcu, bootrom, onEvent) {
+  const funcs = romFunctions(bootrom);
+  const handlers = new Map();
+  const regs = mcu.core.registers;
+  const done = () => {
+    mcu.core.PC = regs[14] & ~1;
+  };
+  for (const code of ['IF', 'EX', 'FC', 'CX']) {
+    handlers.set(funcs.get(code), done);
+  }
+  handlers.set(funcs.get('RE'), () => {
+    // As the ROM does it: a sector erase at each 4 KiB step from `addr` until `count` is
+    // covered (the datasheet asks for whole sectors; a shorter count still erases one).
+    const [addr, count] = [regs[0] >>> 0, regs[1] >>> 0];
+    for (let a = addr; a < addr + count; a += 4096) {
+      const sector = a & ~4095;
+      if (sector + 4096 <= mcu.flash.length) mcu.flash.fill(0xff, sector, sector + 4096);
+    }
+    onEvent('flash-erase', { addr, count });
+    done();
+  });
+  handlers.set(funcs.get('RP'), () => {
+    const [addr, data, count] = [regs[0] >>> 0, regs[1] >>> 0, regs[2] >>> 0];
+    if (addr % 256 === 0 && count % 256 === 0 && addr + count <= mcu.flash.length) {
+      for (let i = 0; i < count; i++) {
+        mcu.flash[addr + i] &= mcu.readUint8(data + i);
+      }
+    }
+    onEvent('flash-program', { addr, count });
+    done();
+  });
+  // bkpt #0x42 at each entry (the ROM is Thumb: patch the first halfword).
+  for (const addr of handlers.keys()) {
+    const word = addr >> 2;
+    const shift = (addr & 2) * 8;
+    mcu.bootrom[word] = (mcu.bootrom[word] & ~(0xffff << shift)) | (0xbe42 << shift);
+  }
+  mcu.onBreak = () => {
+    const pc = (mcu.core.PC - 2) & ~1;
+    const h = handlers.get(pc);
+    if (!h) throw new Error(`breakpoint at 0x${pc.toString(16)}, not a flash function`);
+    h();
+  };
+}

@@ -16,8 +16,9 @@ mod encoders;
 mod store;
 
 use botlab_firmware::controller::Controller;
+use botlab_firmware::controller::ImuSample;
 use botlab_firmware::imu::{Mpu6050, DEFAULT_ADDRESS};
-use botlab_firmware::motor::{DualInputMotor, MotorConfig};
+use botlab_firmware::motor::{DualInputMotor, Motor, MotorConfig};
 use botlab_firmware::params::ParamStore;
 use botlab_protocol::{encode, HostDecoder, McuMsg, MCU_FRAME_MAX};
 use embedded_hal::digital::OutputPin;
@@ -212,7 +213,17 @@ fn main() -> ! {
             };
             let (counts, _illegal) = encoders::counts();
             let sample = if imu_ok { imu.read().ok() } else { None };
-            controller.step(now, counts, sample, battery_mv);
+            control_step(&mut controller, now, counts, sample, battery_mv);
+            // A test build only (the RP2040 bench's): a panic while the wheels are driven,
+            // to show STBY dropping and the hardware watchdog's reset. Never in the image.
+            #[cfg(feature = "bench-panic")]
+            if now > 2_000_000
+                && controller
+                    .status()
+                    .contains(botlab_protocol::Status::MOTORS_ENABLED)
+            {
+                panic!("bench-panic");
+            }
             // The frame of the last step's sample goes out in this step, so that no step both
             // samples and encodes (see `Controller::telemetry`).
             if let Some(t) = pending.take() {
@@ -238,6 +249,19 @@ fn main() -> ! {
             let _ = controller.persist(&mut flash);
         }
     }
+}
+
+/// One control step, kept out of line so that the RP2040 bench can count its cycles on the
+/// real image (`--profile control_step`).
+#[inline(never)]
+fn control_step<L: Motor, R: Motor>(
+    controller: &mut Controller<L, R>,
+    now: u64,
+    counts: [i32; 2],
+    sample: Option<ImuSample>,
+    battery_mv: u16,
+) {
+    controller.step(now, counts, sample, battery_mv);
 }
 
 /// Writes a frame, polling USB while the endpoint is busy; gives up after a few tries so a

@@ -11,6 +11,8 @@ pub const OFFSET: u32 = 2048 * 1024 - 4096;
 const XIP_BASE: usize = 0x1000_0000;
 /// Flash is programmed in 256-byte pages.
 const PAGE: usize = 256;
+/// And erased in 4 KiB sectors: the ROM's `flash_range_erase` takes whole sectors only.
+const SECTOR: u32 = 4096;
 const _: () = assert!(RECORD_MAX <= PAGE, "a parameter record fits one flash page");
 
 /// The flash sector as a [`ParamStore`].
@@ -36,8 +38,13 @@ impl ParamStore for FlashStore {
         // SAFETY: interrupts are off for the whole erase and program, the second core is
         // not started and no DMA reads flash; rp2040-flash runs the ROM routines from RAM
         // and restores XIP with a copy of boot2.
+        // The sector is erased whole, then the page programmed: the ROM's erase wants a
+        // count of whole sectors (the RP2040 datasheet, 2.8.3.1.3). Erasing the page's 256
+        // bytes worked only because the ROM rounds each step up to a sector, which the
+        // RP2040 bench showed.
         critical_section::with(|_| unsafe {
-            rp2040_flash::flash::flash_range_erase_and_program(OFFSET, &page, true);
+            rp2040_flash::flash::flash_range_erase(OFFSET, SECTOR, true);
+            rp2040_flash::flash::flash_range_program(OFFSET, &page, true);
         });
         Ok(())
     }
