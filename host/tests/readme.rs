@@ -3,8 +3,10 @@
 //! the clone. In blocks with `$ ` prompts only the prompted lines run (the rest is output).
 //!
 //! Left out, and why: lines that start `cargo` (the build and test commands: this *is* the
-//! test run), and blocks for a robot or a Pi (`sudo`, `ssh`, `scp`, `rustup`, `/etc/`,
-//! `botlab run --config`, `journalctl`), which need hardware or a system to change.
+//! test run), blocks for a robot or a Pi (`sudo`, `ssh`, `scp`, `rustup`, `/etc/`,
+//! `botlab run --config`, `journalctl`), which need hardware or a system to change, and the
+//! RP2040 bench's (`tools/rp2040-bench`), which needs the clone's firmware build and npm
+//! packages; `tests/rp2040.rs` runs that bench.
 // They run the simulator (`botlab sim`, `botlab::runtime`'s simulated runs).
 #![cfg(feature = "sim")]
 
@@ -27,7 +29,8 @@ fn blocks(readme: &str) -> Vec<(usize, Vec<String>)> {
 }
 
 fn needs_a_robot(block: &[String]) -> bool {
-    const MARKS: [&str; 7] = [
+    const MARKS: [&str; 8] = [
+        "tools/rp2040-bench",
         "sudo",
         "ssh ",
         "scp ",

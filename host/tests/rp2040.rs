@@ -265,7 +265,7 @@ impl Wire {
                     for m in got {
                         if let McuMsg::Telemetry(t) = &m {
                             self.mcu_us = t.mcu_time_us;
-                            self.last = Some(t.clone());
+                            self.last = Some(*t);
                         }
                         out.push(m);
                     }
@@ -359,8 +359,8 @@ fn hello_from(w: &mut Wire, not: Option<u32>) -> McuHello {
 }
 
 fn set_params(w: &mut Wire, p: Params) {
-    let got = w.ask(&HostMsg::SetParams(p.clone()), |m| match m {
-        McuMsg::Params(p) => Some(p.clone()),
+    let got = w.ask(&HostMsg::SetParams(p), |m| match m {
+        McuMsg::Params(p) => Some(*p),
         _ => None,
     });
     assert_eq!(got, p);
@@ -436,7 +436,7 @@ fn the_real_image_on_an_emulated_rp2040_drives_the_modelled_robot() {
         &mut w,
         Params {
             max_accel_m_s2: 50.0,
-            ..defaults.clone()
+            ..defaults
         },
     );
     let step_from = w.mcu_us;
@@ -444,10 +444,10 @@ fn the_real_image_on_an_emulated_rp2040_drives_the_modelled_robot() {
     let step_stop = w.mcu_us;
     w.send(&HostMsg::Stop);
     w.hold(None, 600_000);
-    let odo = w.last.clone().unwrap();
+    let odo = w.last.unwrap();
 
     // A stop from full speed with the default ramp.
-    set_params(&mut w, defaults.clone());
+    set_params(&mut w, defaults);
     let full = 0.45f32;
     let stop_from = w.mcu_us;
     w.hold(Some(&wheels(full, full)), 800_000);
@@ -625,7 +625,7 @@ fn calibration_on_the_real_image_fits_the_model_and_survives_a_power_cycle() {
         "calibration failed: {status:?}"
     );
     let fitted = w.ask(&HostMsg::GetParams, |m| match m {
-        McuMsg::Params(p) => Some(p.clone()),
+        McuMsg::Params(p) => Some(*p),
         _ => None,
     });
     println!(
@@ -655,7 +655,7 @@ fn calibration_on_the_real_image_fits_the_model_and_survives_a_power_cycle() {
     let after = hello_from(&mut w, Some(h.boot_id));
     assert_ne!(after.boot_id, h.boot_id, "no new boot");
     let stored = w.ask(&HostMsg::GetParams, |m| match m {
-        McuMsg::Params(p) => Some(p.clone()),
+        McuMsg::Params(p) => Some(*p),
         _ => None,
     });
     assert_eq!(stored, fitted, "the parameters after a power cycle");

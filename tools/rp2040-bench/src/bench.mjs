@@ -81,6 +81,7 @@ function read(file, what) {
 class Link {
   constructor(linkPath, onEvent) {
     this.onEvent = onEvent;
+    this.linkPath = linkPath;
     this.queue = []; // Buffers from the host, the first from `this.at`
     this.at = 0;
     this.sent = 0;
@@ -111,7 +112,10 @@ class Link {
       this.armed.set(endpoint, size);
       this.pump();
     };
-    this.cdc.onDeviceConnected = () => this.onEvent('usb-configured');
+    this.cdc.onDeviceConnected = () => {
+      this.onEvent('usb-configured');
+      if (this.linkPath) process.stderr.write(`rp2040-bench: the board is up on ${this.linkPath}\n`);
+    };
     this.cdc.onSerialData = (bytes) => {
       this.fromDevice += bytes.length;
       if (this.socat) this.socat.stdin.write(Buffer.from(bytes));
