@@ -17,6 +17,7 @@
 import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
+import { fileURLToPath } from 'node:url';
 import { USBCDC } from 'rp2040js';
 
 import { chip, flashChip, flashFromUf2 } from './boot.mjs';
@@ -33,7 +34,7 @@ function fail(msg) {
 }
 
 function parseArgs(argv) {
-  const data = process.env.BOTLAB_DATA ?? path.join(import.meta.dirname, '../../../../shared/data');
+  const data = process.env.BOTLAB_DATA ?? path.join(path.dirname(fileURLToPath(import.meta.url)), '../../../../shared/data');
   const a = { bootrom: path.join(data, 'rp2040/bootrom-b1.bin'), seconds: Infinity, link: null, events: null, uf2: null, seed: 1, elf: null, profile: null };
   for (let i = 0; i < argv.length; i++) {
     const key = argv[i];
