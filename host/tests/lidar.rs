@@ -242,6 +242,10 @@ fn unplugged_it_comes_back() {
 /// scans: its info and health as the emulator gives them, and every point, placed from the
 /// robot's pose and the lidar's mount, within 5 cm of the room's walls.
 #[test]
+#[cfg_attr(
+    target_arch = "aarch64",
+    ignore = "the emulator's bytes are the same on every host: checked on x86-64, not again under qemu"
+)]
 fn independent_rplidar_drivers_read_the_emulator_and_see_the_room() {
     let Some(py) = common::peer_python(&["rplidar", "pyrplidar", "serial"]) else {
         return;

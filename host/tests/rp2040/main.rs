@@ -9,20 +9,25 @@
 //! (`.ci/run` builds it; `BOTLAB_UF2` to point elsewhere) and the boot ROM in
 //! `BOTLAB_DATA/rp2040`; without them the test skips and says so (under CI it fails).
 
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use botlab_protocol::{
-    encode, HostDecoder, HostHello, HostMsg, McuDecoder, McuHello, McuMsg, Params, Status,
-    Telemetry, WheelSpeeds, HOST_FRAME_MAX, PROTOCOL_VERSION, SCHEMA_HASH,
+    HostHello, HostMsg, McuHello, McuMsg, Params, Status, WheelSpeeds, PROTOCOL_VERSION,
+    SCHEMA_HASH,
 };
 
-#[path = "common/mod.rs"]
+mod bench;
+#[path = "../common/mod.rs"]
 mod common;
+mod wire;
 
-const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+use bench::Bench;
+use wire::Wire;
+
+pub const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 
 /// What the bench needs, or why the test skips.
 fn bench_inputs() -> Option<(PathBuf, PathBuf)> {
@@ -59,278 +64,6 @@ fn bench_inputs() -> Option<(PathBuf, PathBuf)> {
         return None;
     }
     Some((uf2, data))
-}
-
-/// The bench, running the image with its USB on `dir/tty` and its log in `dir/events`.
-struct Bench {
-    child: common::Reaped,
-    dir: PathBuf,
-}
-
-impl Bench {
-    fn start(name: &str, uf2: &Path, data: &Path, extra: &[&std::ffi::OsStr]) -> Self {
-        let dir = common::scratch(&format!("rp2040-{name}"));
-        let child = Command::new("node")
-            .arg(Path::new(ROOT).join("tools/rp2040-bench/src/bench.mjs"))
-            .arg("--uf2")
-            .arg(uf2)
-            .arg("--link")
-            .arg(dir.join("tty"))
-            .arg("--events")
-            .arg(dir.join("events"))
-            .args(extra)
-            .env("BOTLAB_DATA", data)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap();
-        let start = Instant::now();
-        while !dir.join("tty").exists() {
-            assert!(
-                start.elapsed() < Duration::from_secs(20),
-                "the bench made no tty"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        Self {
-            child: common::Reaped(child),
-            dir,
-        }
-    }
-
-    /// Turns the chip off and on (RAM and peripherals fresh, flash kept); the host's end of
-    /// its USB stays open, as behind a USB-serial adapter, and hears the new boot.
-    fn power_cycle(&mut self) {
-        let stdin = self.child.0.stdin.as_mut().unwrap();
-        stdin.write_all(b"power-cycle\n").unwrap();
-        stdin.flush().unwrap();
-    }
-
-    /// The host's end of the chip's USB.
-    fn open(&self) -> Wire {
-        Wire::open(&self.dir.join("tty"))
-    }
-
-    /// Ends the bench (it flushes its log on SIGTERM) and reads the log.
-    fn finish(mut self) -> Events {
-        common::kill(&self.child.0, "TERM");
-        common::wait(&mut self.child.0, Duration::from_secs(20));
-        let text = std::fs::read_to_string(self.dir.join("events")).unwrap();
-        let _ = std::fs::remove_dir_all(&self.dir);
-        Events::parse(&text)
-    }
-}
-
-/// One emulated millisecond of the bench's log.
-#[derive(Debug, Clone, Copy)]
-struct Sample {
-    t_us: u64,
-    duty: [f64; 2],
-    stby: bool,
-    v: [f64; 2],
-    d: [f64; 2],
-}
-
-/// The bench's log: the samples, the host's frames with the emulated time each reached the
-/// chip, and the named events.
-struct Events {
-    samples: Vec<Sample>,
-    frames: Vec<(u64, HostMsg)>,
-    named: Vec<(u64, String)>,
-    /// The named events' whole lines.
-    details: Vec<serde_json::Value>,
-}
-
-impl Events {
-    fn parse(text: &str) -> Self {
-        let mut samples = Vec::new();
-        let mut frames = Vec::new();
-        let mut named = Vec::new();
-        let mut details = Vec::new();
-        let mut decoder = HostDecoder::new();
-        for line in text.lines() {
-            let v: serde_json::Value = serde_json::from_str(line).unwrap();
-            let t = v["t_us"].as_u64().unwrap();
-            let pair = |k: &str| {
-                let a = v[k].as_array().unwrap();
-                [a[0].as_f64().unwrap(), a[1].as_f64().unwrap()]
-            };
-            if v.get("duty").is_some() {
-                samples.push(Sample {
-                    t_us: t,
-                    duty: pair("duty"),
-                    stby: v["stby"].as_bool().unwrap(),
-                    v: pair("v"),
-                    d: pair("d"),
-                });
-            } else if let Some(hex) = v["rx"].as_str() {
-                let bytes: Vec<u8> = (0..hex.len())
-                    .step_by(2)
-                    .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
-                    .collect();
-                decoder.feed(&bytes, |f| {
-                    if let Ok(f) = f {
-                        frames.push((t, f.msg));
-                    }
-                });
-            } else {
-                named.push((t, v["event"].as_str().unwrap().to_string()));
-                details.push(v);
-            }
-        }
-        Self {
-            samples,
-            frames,
-            named,
-            details,
-        }
-    }
-
-    /// When the first frame after `after_us` that `f` picks reached the chip.
-    fn frame_at(&self, after_us: u64, f: impl Fn(&HostMsg) -> bool) -> u64 {
-        self.frames
-            .iter()
-            .find(|(t, m)| *t >= after_us && f(m))
-            .map(|(t, _)| *t)
-            .expect("no such frame reached the chip")
-    }
-
-    fn between(&self, from_us: u64, to_us: u64) -> impl Iterator<Item = &Sample> {
-        self.samples
-            .iter()
-            .filter(move |s| s.t_us >= from_us && s.t_us < to_us)
-    }
-
-    /// The first sample from `from_us` on after which `f` holds until `to_us`.
-    fn holds_from(&self, from_us: u64, to_us: u64, f: impl Fn(&Sample) -> bool) -> Option<u64> {
-        let mut since = None;
-        for s in self.between(from_us, to_us) {
-            if f(s) {
-                since.get_or_insert(s.t_us);
-            } else {
-                since = None;
-            }
-        }
-        since
-    }
-}
-
-/// The host's end of the USB link: frames out, frames in.
-struct Wire {
-    port: botlab_serial::SerialDevice,
-    seq: u16,
-    decoder: McuDecoder,
-    /// The last telemetry's MCU time, us.
-    mcu_us: u64,
-    last: Option<Telemetry>,
-}
-
-impl Wire {
-    fn open(path: &Path) -> Self {
-        Self {
-            port: botlab_serial::open_serial(path, 115_200, Duration::from_millis(5)).unwrap(),
-            seq: 0,
-            decoder: McuDecoder::new(),
-            mcu_us: 0,
-            last: None,
-        }
-    }
-
-    fn send(&mut self, msg: &HostMsg) {
-        self.try_send(msg).unwrap();
-    }
-
-    fn try_send(&mut self, msg: &HostMsg) -> std::io::Result<()> {
-        self.seq = self.seq.wrapping_add(1);
-        let mut buf = [0u8; HOST_FRAME_MAX];
-        let n = encode(self.seq, msg, &mut buf).unwrap();
-        self.port.write_all(&buf[..n])
-    }
-
-    /// Reads for up to `wall`, returning the frames that came (telemetry is kept too).
-    fn read(&mut self, wall: Duration) -> Vec<McuMsg> {
-        let start = Instant::now();
-        let mut out = Vec::new();
-        let mut buf = [0u8; 4096];
-        loop {
-            match self.port.read(&mut buf) {
-                Ok(n) if n > 0 => {
-                    let mut got = Vec::new();
-                    self.decoder.feed(&buf[..n], |f| {
-                        if let Ok(f) = f {
-                            got.push(f.msg);
-                        }
-                    });
-                    for m in got {
-                        if let McuMsg::Telemetry(t) = &m {
-                            self.mcu_us = t.mcu_time_us;
-                            self.last = Some(*t);
-                        }
-                        out.push(m);
-                    }
-                    return out;
-                }
-                _ if start.elapsed() >= wall => return out,
-                _ => std::thread::sleep(Duration::from_millis(1)),
-            }
-        }
-    }
-
-    /// Sends `msg` (again each 100 ms of the chip's clock, as the host's link does, or
-    /// each second of the wall clock while the chip says nothing: the first may land in the
-    /// tail of noise, or in a chip that is resetting) until the answer `pick` finds comes
-    /// back, for at most two minutes of wall clock.
-    fn ask<T>(&mut self, msg: &HostMsg, pick: impl Fn(&McuMsg) -> Option<T>) -> T {
-        let start = Instant::now();
-        let mut next_send = 0;
-        let mut sent = Instant::now();
-        let mut first = true;
-        loop {
-            assert!(
-                start.elapsed() < Duration::from_secs(120),
-                "no answer to {msg:?}"
-            );
-            if first || self.mcu_us >= next_send || sent.elapsed() > Duration::from_secs(1) {
-                // A chip that is resetting may not take it: that is what the resend is for.
-                let _ = self.try_send(msg);
-                next_send = self.mcu_us + 100_000;
-                sent = Instant::now();
-                first = false;
-            }
-            if let Some(t) = self.read(Duration::from_millis(50)).iter().find_map(&pick) {
-                return t;
-            }
-        }
-    }
-
-    /// Keeps `msg` going (re-sent every 50 ms of emulated time, well inside the command
-    /// watchdog) until the chip's clock has moved `us` on; `None` sends nothing. Returns the
-    /// telemetry that came meanwhile.
-    fn hold(&mut self, msg: Option<&HostMsg>, us: u64) -> Vec<Telemetry> {
-        let start_mcu = self.mcu_us;
-        let mut next_send = 0;
-        let mut out = Vec::new();
-        let wall = Instant::now();
-        while self.mcu_us < start_mcu + us {
-            assert!(
-                wall.elapsed() < Duration::from_secs(120),
-                "the chip's clock stopped"
-            );
-            if let Some(m) = msg {
-                if self.mcu_us >= next_send {
-                    self.send(m);
-                    next_send = self.mcu_us + 50_000;
-                }
-            }
-            for m in self.read(Duration::from_millis(20)) {
-                if let McuMsg::Telemetry(t) = m {
-                    out.push(t);
-                }
-            }
-        }
-        out
-    }
 }
 
 fn wheels(l: f32, r: f32) -> HostMsg {
@@ -690,8 +423,9 @@ fn a_panic_while_driving_drops_stby_and_the_watchdog_resets_the_chip() {
     let Some((_, data)) = bench_inputs() else {
         return;
     };
-    let uf2 = Path::new(ROOT)
-        .join("firmware/boards/target-bench/thumbv6m-none-eabi/release/botlab-board-rp2040.uf2");
+    // Where .ci/run puts it: `cargo build --release --features bench-panic` in
+    // firmware/boards/rp2040, botlab-uf2, and the .uf2 moved to this name.
+    let uf2 = Path::new(ROOT).join("firmware/boards/target/bench-panic/botlab-board-rp2040.uf2");
     if !uf2.is_file() {
         assert!(
             std::env::var_os("CI").is_none(),
