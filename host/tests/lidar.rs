@@ -41,6 +41,21 @@ struct Rig {
     _turn: std::sync::MutexGuard<'static, ()>,
 }
 
+impl Rig {
+    /// Drops our driver (it stops the scan and the motor, and lets go of the port); the rest
+    /// stays, the server first.
+    fn release_driver(
+        self,
+    ) -> (
+        SimServer,
+        std::path::PathBuf,
+        std::sync::MutexGuard<'static, ()>,
+    ) {
+        drop(self.lidar);
+        (self.server, self._dir, self._turn)
+    }
+}
+
 fn rig(name: &str, options: RplidarOptions, model: Model) -> Rig {
     rig_with_noise(name, options, model, 0.01)
 }
@@ -158,16 +173,7 @@ fn an_a2_streams_express_capsules() {
     assert!(got.len() >= 4, "{:?}", r.lidar.stats());
     check_geometry(&got[2]);
     // Dropping the driver stops the scan and the motor.
-    let r = {
-        let Rig {
-            lidar,
-            server,
-            _dir,
-            _turn,
-        } = r;
-        drop(lidar);
-        (server, _dir, _turn)
-    };
+    let r = r.release_driver();
     let start = Instant::now();
     let (stops, pwm) = loop {
         let (stops, pwm) = r.0.with_lidar(|e| (e.stops, e.motor_pwm)).unwrap();
@@ -257,35 +263,21 @@ fn independent_rplidar_drivers_read_the_emulator_and_see_the_room() {
     // Range noise of 5 mm, so that 5 cm is ten of its deviations.
     let r = rig_with_noise("peers", options, Model::A2, 0.005);
     // Our own driver lets go of the port first.
-    let Rig {
-        lidar,
-        server,
-        _dir,
-        _turn,
-    } = r;
-    drop(lidar);
+    let (server, _dir, _turn) = r.release_driver();
     let (mount, clockwise, beams) = server.with_sim(|s| {
         let l = s.config().lidar.as_ref().unwrap();
         (l.mount, l.clockwise, l.beams_per_rev)
     });
     assert!(clockwise);
     let robot = Pose::new(1.0, 0.0, 0.0);
-    let peer = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/lidar_peer.py");
     let path = server.lidar_path().unwrap();
     for lib in ["roboticia", "pyrplidar"] {
         for mode in ["standard", "express"] {
-            let out = std::process::Command::new(&py)
-                .args([peer, lib, mode])
-                .arg(&path)
-                .arg("3")
-                .output()
-                .unwrap();
-            assert!(
-                out.status.success(),
-                "{lib} {mode}: {}",
-                String::from_utf8_lossy(&out.stderr)
+            let v = common::peer(
+                &py,
+                "lidar_peer.py",
+                &[lib.as_ref(), mode.as_ref(), path.as_os_str(), "3".as_ref()],
             );
-            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
             // An A2 (model 0x28: family 2), firmware 1.29, hardware 7; healthy.
             assert_eq!(v["info"]["model"].as_u64().unwrap() >> 4, 2, "{lib}: {v}");
             assert_eq!(v["info"]["firmware"], serde_json::json!([1, 29]), "{lib}");

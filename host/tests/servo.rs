@@ -11,22 +11,27 @@ use botlab_sim::{ServeOptions, Sim, SimConfig, SimServer, World};
 #[path = "common/mod.rs"]
 mod common;
 
+/// The simulated robot with its arm, its servo bus at `link`, at `speed` times real time.
+fn arm_server(link: &std::path::Path, speed: f64) -> SimServer {
+    let sim = Sim::new(World::builtin("arena").unwrap(), SimConfig::default())
+        .with_arm(SimArmConfig::default());
+    SimServer::start(
+        sim,
+        ServeOptions {
+            speed,
+            servos: Some(Some(link.to_path_buf())),
+            ..ServeOptions::default()
+        },
+    )
+    .unwrap()
+}
+
 #[test]
 fn the_host_pings_moves_and_reads_the_simulated_servos_over_a_pty() {
     let dir = std::env::temp_dir().join(format!("botlab-servo-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let link = dir.join("servos");
-    let sim = Sim::new(World::builtin("arena").unwrap(), SimConfig::default())
-        .with_arm(SimArmConfig::default());
-    let server = SimServer::start(
-        sim,
-        ServeOptions {
-            speed: 4.0,
-            servos: Some(Some(link.clone())),
-            ..ServeOptions::default()
-        },
-    )
-    .unwrap();
+    let server = arm_server(&link, 4.0);
     assert_eq!(server.servo_path().unwrap(), link);
     let port = botlab_serial::open_serial(&link, 1_000_000, Duration::from_millis(5)).unwrap();
     let mut bus = DynamixelBus::new(port, &XL320);
@@ -71,28 +76,8 @@ fn robotis_sdk_drives_the_simulated_servos_and_writes_our_codecs_bytes() {
     };
     let dir = common::scratch("servo-sdk");
     let link = dir.join("servos");
-    let sim = Sim::new(World::builtin("arena").unwrap(), SimConfig::default())
-        .with_arm(SimArmConfig::default());
-    let server = SimServer::start(
-        sim,
-        ServeOptions {
-            servos: Some(Some(link.clone())),
-            ..ServeOptions::default()
-        },
-    )
-    .unwrap();
-    let peer = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/dynamixel_peer.py");
-    let out = std::process::Command::new(py)
-        .arg(peer)
-        .arg(&link)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let server = arm_server(&link, 1.0);
+    let v = common::peer(&py, "dynamixel_peer.py", &[link.as_os_str()]);
     let ops = v["ops"].as_array().unwrap();
     let get = |name: &str| {
         ops.iter()

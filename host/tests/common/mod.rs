@@ -128,6 +128,21 @@ pub fn peer_python(imports: &[&str]) -> Option<PathBuf> {
     None
 }
 
+/// Runs the peer `tests/peers/SCRIPT` with `args` under `py` and returns the JSON object it
+/// prints; a peer that fails fails the test, with its stderr.
+pub fn peer(py: &Path, script: &str, args: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/peers")
+        .join(script);
+    let out = Command::new(py).arg(&file).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{script} {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// Checks the recording at `path` as Foxglove reads it, through the PyPI `mcap` reader and
 /// Foxglove's own protobuf schemas (`tests/peers/mcap_peer.py`): every channel decodes,
 /// counts as the summary says, has increasing log times and Foxglove's fields; every
@@ -136,15 +151,7 @@ pub fn peer_python(imports: &[&str]) -> Option<PathBuf> {
 /// topics and the worst distance, m (`None` when there is no peer, and the test skips).
 pub fn foxglove_reads_as_botlab_does(path: &Path) -> Option<(Vec<String>, f64)> {
     let py = peer_python(&["mcap", "foxglove_schemas_protobuf"])?;
-    let peer = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/peers/mcap_peer.py");
-    let out = Command::new(py).arg(peer).arg(path).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}: {}",
-        path.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = peer(&py, "mcap_peer.py", &[path.as_os_str()]);
     let channels = v["channels"].as_object().unwrap();
     for (topic, c) in channels {
         assert!(c["count"].as_u64().unwrap() > 0, "{topic}: {c}");

@@ -182,17 +182,8 @@ fn a_ros2_peer_on_cyclone_dds_sees_the_robot_and_drives_it() {
         ),
         (simbag, &["/scan", "/odom", "/tf"][..]),
     ] {
-        let out = std::process::Command::new(&py)
-            .arg(&peer)
-            .arg(format!("bag:{}", bag.display()))
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let arg = format!("bag:{}", bag.display());
+        let v = common::peer(&py, "ros2_peer.py", &[arg.as_ref()]);
         println!("{v}");
         for t in topics {
             assert!(v["counts"][t].as_u64().unwrap_or(0) >= 1, "{t}: {v}");
