@@ -134,8 +134,10 @@ impl Robot {
         }
     }
 
-    /// Advances `dt_s` with `duty` on the motors (left, right), in `world`.
-    pub fn step(&mut self, duty: [f32; 2], dt_s: f64, world: &World) {
+    /// Advances `dt_s` with `duty` on the motors (left, right), in `world`, carrying
+    /// `carried` (a disc (x, y, radius) in the robot's frame, m: a block the arm holds) clear
+    /// of the walls as well.
+    pub fn step(&mut self, duty: [f32; 2], dt_s: f64, world: &World, carried: Option<[f64; 3]>) {
         let c = self.config;
         let mut ground = [0.0; 2];
         for i in 0..2 {
@@ -161,8 +163,34 @@ impl Robot {
         let mid = self.pose.theta + 0.5 * dtheta;
         let (nx, ny) = (self.pose.x + ds * mid.cos(), self.pose.y + ds * mid.sin());
         // A disc turning in place never hits anything new; a move that would touch a wall
-        // does not happen (the robot stops against it; the wheels may spin).
-        let blocked = ds != 0.0 && world.collides(nx, ny, c.body_radius_m);
+        // does not happen (the robot stops against it; the wheels may spin). A carried
+        // block is swung by turning too: a move or turn that would bring it into a wall it
+        // was clear of does not happen either (one already against a wall may move on).
+        let theta = wrap(self.pose.theta + dtheta);
+        // Where the carried disc would be for the robot at (x, y, th), and whether it is in
+        // a wall there (grown by `grow`, m).
+        let carried_hits = |x: f64, y: f64, th: f64, grow: f64| {
+            carried.is_some_and(|[bx, by, r]| {
+                let (s, co) = th.sin_cos();
+                world.collides_wall(x + co * bx - s * by, y + s * bx + co * by, r + grow)
+            })
+        };
+        let (x0, y0, th0) = (self.pose.x, self.pose.y, self.pose.theta);
+        // A move or turn that would bring it into a wall it was clear of does not happen
+        // (one already against a wall may move on: that contact is counted).
+        let swung_in = |x: f64, y: f64, th: f64| {
+            carried_hits(x, y, th, 0.0) && !carried_hits(x0, y0, th0, 0.0)
+        };
+        let body_blocked = ds != 0.0 && world.collides(nx, ny, c.body_radius_m);
+        // The body against a wall still turns; the carried block may stop the turn too.
+        let (moves, turns) = if body_blocked {
+            (false, !swung_in(x0, y0, theta))
+        } else if swung_in(nx, ny, theta) {
+            (false, false)
+        } else {
+            (true, true)
+        };
+        let blocked = body_blocked || !moves;
         if blocked {
             if !self.in_contact {
                 self.collisions += 1;
@@ -171,15 +199,31 @@ impl Robot {
         } else {
             // A contact ends once the robot is clear by a centimetre, so creeping along a
             // wall is one collision, not one per step.
-            if self.in_contact && !world.collides(nx, ny, c.body_radius_m + 0.01) {
+            if self.in_contact
+                && !world.collides(nx, ny, c.body_radius_m + 0.01)
+                && !carried_hits(nx, ny, theta, 0.01)
+            {
                 self.in_contact = false;
             }
             self.pose.x = nx;
             self.pose.y = ny;
             self.distance_m += ds.abs();
         }
-        self.pose.theta = wrap(self.pose.theta + dtheta);
-        self.yaw_rate = dtheta / dt_s;
+        if turns {
+            self.pose.theta = theta;
+            self.yaw_rate = dtheta / dt_s;
+        } else {
+            self.yaw_rate = 0.0;
+        }
+    }
+
+    /// Something the robot carries touched a wall while it stood (the arm moved it): a
+    /// collision, unless one is already under way.
+    pub fn touch(&mut self) {
+        if !self.in_contact {
+            self.collisions += 1;
+        }
+        self.in_contact = true;
     }
 
     /// Raw encoder counts (left, right), as the MCU's counters would read them.
@@ -211,6 +255,7 @@ pub use botlab_brain::geometry::wrap;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::FRAC_PI_2;
 
     fn open_world() -> World {
         World::builtin("arena").unwrap()
@@ -221,7 +266,7 @@ mod tests {
         let w = open_world();
         let mut r = Robot::new(RobotConfig::noise_free(), Pose::default(), 1);
         for _ in 0..1000 {
-            r.step([0.5, 0.5], 0.001, &w);
+            r.step([0.5, 0.5], 0.001, &w, None);
         }
         let v = 0.62 * (0.5 - 0.05);
         assert!((r.wheel_speed_m_s[0] - v).abs() < 1e-4);
@@ -237,7 +282,7 @@ mod tests {
         // Towards the +x wall at 2.5 m, from 2.0 m.
         let mut r = Robot::new(RobotConfig::noise_free(), Pose::new(2.0, -0.5, 0.0), 1);
         for _ in 0..5000 {
-            r.step([0.6, 0.6], 0.001, &w);
+            r.step([0.6, 0.6], 0.001, &w, None);
         }
         assert_eq!(r.collisions, 1);
         assert!(
@@ -247,12 +292,40 @@ mod tests {
         );
         // Backing away and driving in again is a second collision.
         for _ in 0..1000 {
-            r.step([-0.6, -0.6], 0.001, &w);
+            r.step([-0.6, -0.6], 0.001, &w, None);
         }
         for _ in 0..3000 {
-            r.step([0.6, 0.6], 0.001, &w);
+            r.step([0.6, 0.6], 0.001, &w, None);
         }
         assert_eq!(r.collisions, 2);
+    }
+
+    #[test]
+    fn a_carried_block_is_stopped_by_a_wall_it_swings_into() {
+        let w = open_world();
+        // 0.2 m from the +x wall at 2.5 m, facing +y, a block carried 0.24 m ahead: turning
+        // right swings it into the wall, which stops the turn, once.
+        let carried = Some([0.24, 0.0, 0.035]);
+        let mut r = Robot::new(RobotConfig::noise_free(), Pose::new(2.3, 0.0, FRAC_PI_2), 1);
+        for _ in 0..3000 {
+            r.step([0.4, -0.4], 0.001, &w, carried);
+        }
+        assert_eq!(r.collisions, 1);
+        let reach = 2.3 + 0.24 * r.pose.theta.cos() + 0.035;
+        assert!(reach < 2.5 + 1e-9 && reach > 2.48, "{reach} {}", r.pose.theta);
+        // Without the block the same turn goes round freely.
+        let mut free = Robot::new(RobotConfig::noise_free(), Pose::new(2.3, 0.0, FRAC_PI_2), 1);
+        for _ in 0..3000 {
+            free.step([0.4, -0.4], 0.001, &w, None);
+        }
+        assert_eq!(free.collisions, 0);
+        // Driving ahead into the wall stops at the block, not at the body.
+        let mut r = Robot::new(RobotConfig::noise_free(), Pose::new(2.0, 0.0, 0.0), 1);
+        for _ in 0..3000 {
+            r.step([0.5, 0.5], 0.001, &w, carried);
+        }
+        assert_eq!(r.collisions, 1);
+        assert!((r.pose.x + 0.24 + 0.035 - 2.5).abs() < 0.01, "{}", r.pose.x);
     }
 
     #[test]
@@ -265,7 +338,7 @@ mod tests {
         c.motors[0].radius_error = 0.02;
         let mut r = Robot::new(c, Pose::new(-1.0, 0.0, 0.0), 3);
         for _ in 0..500 {
-            r.step([0.4, 0.4], 0.001, &w);
+            r.step([0.4, 0.4], 0.001, &w, None);
         }
         let [l, rt] = r.encoder_counts();
         assert!(

@@ -2,6 +2,7 @@
 //! in fixed physics steps of simulation time, independent of the wall clock.
 
 use std::collections::VecDeque;
+use std::f64::consts::FRAC_1_SQRT_2;
 
 use crate::arm::{SimArm, SimArmConfig};
 use crate::lidar::{Lidar, LidarConfig, Scan};
@@ -112,8 +113,13 @@ impl Sim {
             self.next_control_us = t0 + self.mcu.control_period_us();
         }
         let p0 = self.robot.pose;
-        self.robot
-            .step(self.mcu.motor_duties(), dt_us as f64 * 1e-6, &self.world);
+        let carried = self.carried();
+        self.robot.step(
+            self.mcu.motor_duties(),
+            dt_us as f64 * 1e-6,
+            &self.world,
+            carried,
+        );
         self.time_us += dt_us;
         if let Some(arm) = &mut self.arm {
             let pose = self.robot.pose;
@@ -123,6 +129,12 @@ impl Sim {
                 &pose,
                 &mut self.world.blocks,
             );
+            // The arm itself swinging a held block into a wall is a contact too.
+            if let Some(b) = arm.held.and_then(|i| self.world.blocks.get(i)) {
+                if self.world.collides_wall(b.x, b.y, b.size_m * FRAC_1_SQRT_2) {
+                    self.robot.touch();
+                }
+            }
         }
         if let Some(l) = &mut self.lidar {
             if let Some(scan) = l.advance(t0, self.time_us, p0, self.robot.pose, &self.world) {
@@ -132,6 +144,16 @@ impl Sim {
                 self.scans.push_back(scan);
             }
         }
+    }
+
+    /// The block the arm holds as a disc (x, y, radius) in the robot's frame, m: its
+    /// footprint's circumscribed circle.
+    fn carried(&self) -> Option<[f64; 3]> {
+        let b = self.world.blocks.get(self.arm.as_ref()?.held?)?;
+        let p = self.robot.pose;
+        let (s, c) = p.theta.sin_cos();
+        let (dx, dy) = (b.x - p.x, b.y - p.y);
+        Some([c * dx + s * dy, -s * dx + c * dy, b.size_m * FRAC_1_SQRT_2])
     }
 
     /// Steps until simulation time reaches `t_us`.
