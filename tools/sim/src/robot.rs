@@ -312,7 +312,11 @@ mod tests {
         }
         assert_eq!(r.collisions, 1);
         let reach = 2.3 + 0.24 * r.pose.theta.cos() + 0.035;
-        assert!(reach < 2.5 + 1e-9 && reach > 2.48, "{reach} {}", r.pose.theta);
+        assert!(
+            reach < 2.5 + 1e-9 && reach > 2.48,
+            "{reach} {}",
+            r.pose.theta
+        );
         // Without the block the same turn goes round freely.
         let mut free = Robot::new(RobotConfig::noise_free(), Pose::new(2.3, 0.0, FRAC_PI_2), 1);
         for _ in 0..3000 {

@@ -1,7 +1,9 @@
 //! The last line before a wall: the forward (or backward) speed is limited so that the
 //! robot's disc stops short of every return of the latest scan, as nav2's collision monitor
 //! slows and stops in front of obstacles. The planner's clearance keeps paths away from
-//! walls; this keeps the disc off them where the follower cuts a corner.
+//! walls; this keeps the disc off them where the follower cuts a corner. A block the arm
+//! carries is a second disc of the footprint: the speed keeps it clear too, and so does the
+//! turn rate, since turning on the spot swings it round.
 
 use crate::slam::LaserScan;
 
@@ -14,6 +16,8 @@ pub struct GuardConfig {
     pub margin_m: f64,
     /// The speed allowed is what stops in this time before contact, s.
     pub horizon_s: f64,
+    /// What the arm carries, as a disc in the robot's frame: [x, y, radius], m.
+    pub carried: Option<[f64; 3]>,
 }
 
 impl Default for GuardConfig {
@@ -22,7 +26,18 @@ impl Default for GuardConfig {
             body_radius_m: 0.1,
             margin_m: 0.02,
             horizon_s: 0.3,
+            carried: None,
         }
+    }
+}
+
+impl GuardConfig {
+    /// How far the footprint reaches from the robot's origin, m: the body's radius, or the
+    /// far edge of what it carries.
+    pub fn extent_m(&self) -> f64 {
+        self.carried
+            .map_or(0.0, |[x, y, r]| x.hypot(y) + r)
+            .max(self.body_radius_m)
     }
 }
 
@@ -52,22 +67,42 @@ pub fn scan_points(scan: &LaserScan) -> impl Iterator<Item = (f64, f64)> + '_ {
 /// limits the speed (its y in the robot's frame; `None` when nothing does): turning away from
 /// it widens the way past it. When something is already nearer than the margin, the disc may
 /// move while it comes no nearer to the nearest point than it is (along a wall it is close
-/// to, or away), not only away.
+/// to, or away), not only away. A carried disc is kept clear the same way.
 pub fn guard_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> (f64, Option<f64>) {
     if v == 0.0 || !v.is_finite() {
         return (v, None);
     }
+    let body = free_ahead(v.signum(), points, (0.0, 0.0), cfg.body_radius_m, cfg);
+    let carried = cfg.carried.map_or((f64::INFINITY, None), |[x, y, r]| {
+        free_ahead(v.signum(), points, (x, y), r, cfg)
+    });
+    let (free, side_of) = if carried.0 < body.0 { carried } else { body };
+    let allowed = free / cfg.horizon_s;
+    if v.abs() <= allowed {
+        return (v, None);
+    }
+    (v.signum() * allowed, side_of)
+}
+
+/// How far a disc of `radius` at `centre` (robot frame) can move straight ahead (`sign` 1)
+/// or back (-1) before it is the margin from a point, m, and that point's side.
+fn free_ahead(
+    sign: f64,
+    points: &[(f64, f64)],
+    (cx, cy): (f64, f64),
+    radius: f64,
+    cfg: &GuardConfig,
+) -> (f64, Option<f64>) {
     let nearest = points
         .iter()
-        .map(|(x, y)| x.hypot(*y))
+        .map(|(x, y)| (x - cx).hypot(y - cy))
         .fold(f64::INFINITY, f64::min);
-    let keep = (cfg.body_radius_m + cfg.margin_m).min(nearest);
-    let sign = v.signum();
+    let keep = (radius + cfg.margin_m).min(nearest);
     let mut free = f64::INFINITY;
     let mut side_of = None;
     for &(x, y) in points {
         // In the direction of travel, and off the line of travel.
-        let (ahead, side) = (sign * x, y);
+        let (ahead, side) = (sign * (x - cx), y - cy);
         if side.abs() >= keep || ahead <= 0.0 {
             continue;
         }
@@ -75,14 +110,37 @@ pub fn guard_among(v: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> (f64, Op
         let d = (ahead - (keep * keep - side * side).sqrt()).max(0.0);
         if d < free {
             free = d;
-            side_of = Some(side);
+            side_of = Some(y);
         }
     }
-    let allowed = free / cfg.horizon_s;
-    if v.abs() <= allowed {
-        return (v, None);
+    (free, side_of)
+}
+
+/// The turn rate `w` (rad/s, counter-clockwise positive) limited so that turning for the
+/// horizon keeps the carried disc the margin clear of every point (robot frame), or no
+/// nearer than it is where it is already closer; without a carried disc, `w`.
+pub fn limit_turn(w: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
+    let Some([cx, cy, r]) = cfg.carried else {
+        return w;
+    };
+    if w == 0.0 || !w.is_finite() {
+        return w;
     }
-    (sign * allowed, side_of)
+    let (reach, at) = (cx.hypot(cy), cy.atan2(cx));
+    let gap = |turn: f64| {
+        let (x, y) = (reach * (at + turn).cos(), reach * (at + turn).sin());
+        points
+            .iter()
+            .map(|(px, py)| (px - x).hypot(py - y))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let keep = (r + cfg.margin_m).min(gap(0.0));
+    // The largest share of the horizon's turn that stays clear, in tenths.
+    let full = w * cfg.horizon_s;
+    let clear = (1..=10)
+        .take_while(|&k| gap(full * f64::from(k) / 10.0) >= keep)
+        .count();
+    w * clear as f64 / 10.0
 }
 
 #[cfg(test)]

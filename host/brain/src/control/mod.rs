@@ -5,4 +5,4 @@ pub mod follower;
 pub mod guard;
 
 pub use follower::{Follower, FollowerConfig, FollowerState, PathType};
-pub use guard::{guard_among, limit_speed, scan_points, GuardConfig};
+pub use guard::{guard_among, limit_speed, limit_turn, scan_points, GuardConfig};

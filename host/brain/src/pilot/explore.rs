@@ -1,6 +1,7 @@
 //! Frontier exploration, then home: the [`Explorer`] driven each control period, with a
 //! guard against what the lidar sees (and saw) near the robot.
 
+use super::guarded::NearReturns;
 use super::{Command, Pilot, PilotInput, PilotReport};
 use crate::explore::{ExploreConfig, ExploreState, Explorer};
 use crate::geometry::Pose;
@@ -12,28 +13,9 @@ pub struct ExplorePilot {
     /// Its goal is the start (a new exploration), which [`PilotInput::home`] corrects.
     pub(super) homing: bool,
     pub(super) next_update_us: u64,
-    /// Returns of the recent scans near the robot (the last [`GUARD_BLIND_MEMORY_US`]), in
-    /// the map frame, by scan time: a corner the lidar saw on the way in is still kept off
-    /// when it is nearer than the lidar's minimum range (0.15 m for an RPLidar).
-    pub(super) recent: std::collections::VecDeque<(i64, Vec<(f64, f64)>)>,
+    /// What the recent scans showed near the robot, for the guard.
+    pub(super) near: NearReturns,
 }
-
-/// How long [`ExplorePilot`] keeps a scan's returns near the robot, us.
-const GUARD_MEMORY_US: i64 = 1_000_000;
-
-/// How long it keeps the returns that are still within [`GUARD_BLIND_M`] of the robot, us:
-/// the lidar cannot see them again from there, however long the robot turns on the spot.
-const GUARD_BLIND_MEMORY_US: i64 = 10_000_000;
-
-/// [`ExplorePilot`] turns away from what holds its speed back at this rate, rad/s.
-const GUARD_TURN_RAD_S: f64 = 0.5;
-
-/// ... when that is more than this to one side of the line of travel, m.
-const GUARD_SIDE_M: f64 = 0.02;
-
-/// Nearer than this the lidar sees nothing (an RPLidar's 0.15 m minimum range, and a little
-/// for the disc's motion between scans), m.
-const GUARD_BLIND_M: f64 = 0.2;
 
 impl ExplorePilot {
     /// Exploring from `home`, where it returns.
@@ -42,7 +24,7 @@ impl ExplorePilot {
             explorer: Explorer::new(config, home),
             homing: true,
             next_update_us: 1_000_000,
-            recent: Default::default(),
+            near: NearReturns::default(),
         }
     }
 
@@ -66,55 +48,7 @@ impl Pilot for ExplorePilot {
         }
         let (v, w) = self.explorer.command(&input.pose, input.dt_s);
         let guard = self.explorer.config.guard;
-        let p = input.pose;
-        let (cos, sin) = (p.theta.cos(), p.theta.sin());
-        let mut points: Vec<(f64, f64)> = Vec::new();
-        if let Some(scan) = input.scan {
-            points.extend(crate::control::scan_points(scan));
-            if self.recent.back().is_none_or(|(t, _)| *t != scan.t_us) {
-                let near: Vec<(f64, f64)> = points
-                    .iter()
-                    .filter(|(x, y)| x.hypot(*y) < 0.5)
-                    .map(|&(x, y)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y))
-                    .collect();
-                self.recent.push_back((scan.t_us, near));
-            }
-            while self
-                .recent
-                .front()
-                .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
-            {
-                self.recent.pop_front();
-            }
-        }
-        // The remembered returns near the robot, back in its frame: the last second's within
-        // 0.35 m, older ones only where the lidar is blind.
-        let newest = self.recent.back().map_or(0, |(t, _)| *t);
-        for (t, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
-            let within = if newest - t > GUARD_MEMORY_US {
-                GUARD_BLIND_M
-            } else {
-                0.35
-            };
-            points.extend(pts.iter().filter_map(|&(mx, my)| {
-                let (dx, dy) = (mx - p.x, my - p.y);
-                (dx.hypot(dy) < within).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
-            }));
-        }
-        let (vv, limited_by) = crate::control::guard_among(v, &points, &guard);
-        // Held to under half the speed by something to one side: turn away from it at least
-        // at GUARD_TURN_RAD_S, so that the follower's straight line to its next waypoint (which
-        // may pass a corner closer than the planner's path) swings clear instead of stalling.
-        let mut w = w;
-        if let Some(side) = limited_by.filter(|s| s.abs() > GUARD_SIDE_M) {
-            if vv.abs() < 0.5 * v.abs() {
-                let away = -v.signum() * side.signum();
-                if w * away < GUARD_TURN_RAD_S {
-                    w = away * GUARD_TURN_RAD_S;
-                }
-            }
-        }
-        Command::drive((vv, w))
+        Command::drive(self.near.guard(input, (v, w), &guard))
     }
 
     fn state(&self) -> String {

@@ -14,7 +14,7 @@ impl ExplorePilot {
             explorer: Explorer::go_to(config, goal),
             homing: false,
             next_update_us: 1_000_000,
-            recent: Default::default(),
+            near: Default::default(),
         }
     }
 }

@@ -13,6 +13,7 @@ pub mod blocks;
 pub mod calibrate;
 pub mod explore;
 pub mod goto;
+pub mod guarded;
 pub mod operated;
 pub mod setup;
 pub mod square;

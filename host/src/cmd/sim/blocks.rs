@@ -23,8 +23,8 @@ pub struct TreasureArgs {
 pub struct BlockArgs {
     /// The scenario (TOML: world, start, drop_zone, [[block]] x y yaw tag), or `gen:N` for
     /// generated scenario N (a small rooms, maze or office world, the drop zone in a corner,
-    /// blocks in corners, dead ends and beside walls) [default: the shipped
-    /// tools/sim/scenarios/pickup.toml or treasure.toml].
+    /// blocks in corners, dead ends and beside walls), or `gen:FIRST-LAST` for each of them
+    /// on all cores [default: the shipped tools/sim/scenarios/pickup.toml or treasure.toml].
     #[arg(long)]
     scenario: Option<PathBuf>,
     /// The seed.
@@ -62,6 +62,11 @@ fn shipped_scenario(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../tools/sim/scenarios")
         .join(name)
+}
+
+/// A run of a sweep, by its scenario and seed.
+fn run_label(r: &botlab::runtime::blocks::BlockReport) -> String {
+    format!("{} seed {}", r.scenario, r.seed)
 }
 
 fn block_line(r: &botlab::runtime::blocks::BlockReport) -> String {
@@ -154,9 +159,26 @@ pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> 
         .scenario
         .clone()
         .unwrap_or_else(|| shipped_scenario(&format!("{name}.toml")));
-    let scenario = botlab::runtime::blocks::Scenario::open(&path)?;
-    for w in &scenario.warnings {
-        eprintln!("botlab: warning: {w}");
+    // `gen:FIRST-LAST`: the generated scenarios of that range, each in its own folder.
+    let range = path
+        .to_str()
+        .and_then(|p| p.strip_prefix("gen:"))
+        .filter(|r| r.contains('-'))
+        .map(|r| parse_seeds(r).map_err(|e| anyhow::anyhow!("--scenario gen:{r}: {e}")))
+        .transpose()?;
+    let scenarios = match range {
+        Some((f, l)) => (f..=l)
+            .map(|n| {
+                let s = botlab::runtime::blocks::Scenario::open(Path::new(&format!("gen:{n}")))?;
+                Ok((Some(format!("gen-{n}")), s))
+            })
+            .collect::<Result<Vec<_>>>()?,
+        None => vec![(None, botlab::runtime::blocks::Scenario::open(&path)?)],
+    };
+    for (_, s) in &scenarios {
+        for w in &s.warnings {
+            eprintln!("botlab: warning: {}: {w}", s.name);
+        }
     }
     let dir = a
         .out
@@ -166,9 +188,13 @@ pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> 
         Some((f, l)) => (f..=l).collect(),
         None => vec![a.seed],
     };
-    let results = on_all_cores(&seeds, |&seed| {
+    let jobs: Vec<(usize, u64)> = (0..scenarios.len())
+        .flat_map(|k| seeds.iter().map(move |&s| (k, s)))
+        .collect();
+    let results = on_all_cores(&jobs, |&(k, seed)| {
+        let (sub, scenario) = &scenarios[k];
         let out = botlab::runtime::blocks::run(
-            &scenario,
+            scenario,
             task,
             &botlab::runtime::blocks::RunOptions {
                 seed,
@@ -186,14 +212,16 @@ pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> 
                 },
             },
         );
-        let d = if seeds.len() > 1 {
-            dir.join(format!("seed-{seed}"))
-        } else {
-            dir.clone()
-        };
+        let mut d = dir.clone();
+        if let Some(sub) = sub {
+            d.push(sub);
+        }
+        if seeds.len() > 1 {
+            d.push(format!("seed-{seed}"));
+        }
         let written = write_blocks(&d, &out);
-        if !a.json && seeds.len() > 1 {
-            println!("seed {seed}: {}", block_line(&out.report));
+        if !a.json && jobs.len() > 1 {
+            println!("{}: {}", run_label(&out.report), block_line(&out.report));
         }
         (out.report, written)
     });
@@ -216,7 +244,7 @@ pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> 
         println!("wrote {} (map.png: map, blocks, drop zone)", dir.display());
     } else {
         use botlab::runtime::batch::{worst, Worse};
-        let labels: Vec<String> = reports.iter().map(|r| format!("seed {}", r.seed)).collect();
+        let labels: Vec<String> = reports.iter().map(run_label).collect();
         let slowest = |f: fn(&botlab::runtime::blocks::BlockReport) -> f64| {
             let runs = labels.iter().map(String::as_str).zip(&reports);
             worst(runs, f, Worse::Higher).unwrap_or((0.0, ""))
@@ -227,7 +255,7 @@ pub(super) fn blocks(a: BlockArgs, task: botlab::runtime::blocks::BlockTask) -> 
         let sim = slowest(|r| r.sim_time_s);
         let wall = slowest(|r| r.wall_time_s);
         println!(
-            "{passed} of {} seeds completed; slowest: blocks {:.1} s ({}), exploring {:.1} s ({}), run {:.1} s simulated ({}), {:.1} s wall ({})",
+            "{passed} of {} runs completed; slowest: blocks {:.1} s ({}), exploring {:.1} s ({}), run {:.1} s simulated ({}), {:.1} s wall ({})",
             reports.len(),
             blocks.0, blocks.1, explore.0, explore.1, sim.0, sim.1, wall.0, wall.1
         );

@@ -7,6 +7,8 @@
 use std::fmt::Write;
 use std::path::Path;
 
+use botlab_brain::pilot::blocks::drop::way_in;
+use botlab_brain::pilot::blocks::{BlockTaskConfig, Zone};
 use botlab_sim::rng::Rng;
 use botlab_sim::worldgen::{generate as generate_world, WorldKind};
 use botlab_sim::World;
@@ -75,6 +77,59 @@ fn places(w: &World, reach: &[bool], clear: (f64, f64)) -> Vec<(f64, f64, Place)
     out
 }
 
+/// Whether the robot can take a block at (x, y) turned `yaw` (what `cfg` says of the arm and
+/// the body): by one of its faces, square or a few degrees off, the grasp pose (the block at
+/// the arm's reach ahead) and the approach pose behind it reachable (`reach`, per cell), and
+/// the straight docking between them clear of walls.
+fn graspable(
+    w: &World,
+    reach: &[bool],
+    cfg: &BlockTaskConfig,
+    (x, y, yaw): (f64, f64, f64),
+) -> bool {
+    let g = &w.grid;
+    let reachable = |x: f64, y: f64| g.index(g.world_to_cell(x, y)).is_some_and(|i| reach[i]);
+    let body = cfg.explore.guard.body_radius_m + 0.01;
+    let grasp_back = cfg.mount.arm_in_robot_m[0] + cfg.reach_m;
+    (0..4).any(|k| {
+        [0.0, 0.1, -0.1].iter().any(|turn| {
+            let face = yaw + f64::from(k) * std::f64::consts::FRAC_PI_2 + turn;
+            let (c, s) = (face.cos(), face.sin());
+            let stand = (x + grasp_back * c, y + grasp_back * s);
+            let from = grasp_back + cfg.standoff_m;
+            let approach = (x + from * c, y + from * s);
+            let docking_clear = (0..=10).all(|i| {
+                let d = grasp_back + cfg.standoff_m * f64::from(i) / 10.0;
+                !w.collides_wall(x + d * c, y + d * s, body)
+            });
+            reachable(stand.0, stand.1) && reachable(approach.0, approach.1) && docking_clear
+        })
+    })
+}
+
+/// Whether a drop zone at `zone` takes three blocks, one after another, each by a way in
+/// (see [`way_in`]) whose docking starts somewhere the robot can reach.
+fn takes_three(w: &World, reach: &[bool], cfg: &BlockTaskConfig, zone: Zone) -> bool {
+    let cfg = BlockTaskConfig {
+        drop_zone: zone,
+        ..*cfg
+    };
+    let g = &w.grid;
+    let start = botlab_brain::geometry::Pose::new(w.start.x, w.start.y, w.start.theta);
+    let mut placed = Vec::new();
+    for _ in 0..3 {
+        let Some(way) = way_in(&cfg, g, &placed, &[], &start) else {
+            return false;
+        };
+        let (ax, ay) = (way.approach.x, way.approach.y);
+        if !g.index(g.world_to_cell(ax, ay)).is_some_and(|i| reach[i]) {
+            return false;
+        }
+        placed.push(way.spot);
+    }
+    true
+}
+
 /// Scenario `gen:N`.
 pub fn generated(n: u64) -> Result<Scenario, ScenarioError> {
     let name = format!("gen:{n}");
@@ -92,27 +147,51 @@ pub fn generated(n: u64) -> Result<Scenario, ScenarioError> {
     };
     let world = generate_world(kind, n, Some(size_m));
     let start = world.start;
-    let mut pick = |from: &[(f64, f64, Place)], want: &[Place], apart: &[(f64, f64, f64)]| {
-        let fit: Vec<(f64, f64, Place)> = from
+    // A place of the kinds wanted, apart from those taken, that `fits` (tried in a random
+    // order; each tried place draws its yaw).
+    let mut pick = |from: &[(f64, f64, Place)],
+                    want: &[Place],
+                    apart: &[(f64, f64, f64)],
+                    fits: &dyn Fn((f64, f64, f64)) -> bool| {
+        let mut fit: Vec<(f64, f64, Place)> = from
             .iter()
             .copied()
             .filter(|p| want.contains(&p.2))
             .filter(|p| apart.iter().all(|a| (p.0 - a.0).hypot(p.1 - a.1) >= a.2))
             .collect();
-        (!fit.is_empty()).then(|| fit[(rng.next_u64() % fit.len() as u64) as usize])
+        while !fit.is_empty() {
+            let p = fit.swap_remove((rng.next_u64() % fit.len() as u64) as usize);
+            let yaw = rng.uniform() * std::f64::consts::FRAC_PI_2;
+            if fits((p.0, p.1, yaw)) {
+                return Some((p, yaw));
+            }
+        }
+        None
     };
+    let cfg = BlockTaskConfig::default();
     // The drop zone (0.15 m): its centre 0.1 to 0.14 m from the walls of a corner, 1 m from
-    // the start at least.
+    // the start at least, with room for the robot to put three blocks in it.
     let radius = botlab_sim::robot::RobotConfig::default().body_radius_m;
     let reach = world.reachable_cells(radius + 0.02);
     let zones = places(&world, &reach, (0.1, 0.14));
-    let zone = pick(
+    let zone_fits = |(x, y, _): (f64, f64, f64)| {
+        let z = Zone {
+            x,
+            y,
+            radius_m: 0.15,
+        };
+        takes_three(&world, &reach, &cfg, z)
+    };
+    let (zone, _) = pick(
         &zones,
         &[Place::Corner, Place::DeadEnd],
         &[(start.x, start.y, 1.0)],
+        &zone_fits,
     )
     .ok_or_else(|| fail(format!("gen:{kind_name}:{n} has no corner for a drop zone")))?;
+    // Blocks the robot can take.
     let spots = places(&world, &reach, (0.045, 0.09));
+    let block_fits = |b: (f64, f64, f64)| graspable(&world, &reach, &cfg, b);
     let mut taken = vec![(start.x, start.y, 0.5), (zone.0, zone.1, 1.0)];
     let mut blocks = Vec::new();
     for want in [
@@ -120,24 +199,24 @@ pub fn generated(n: u64) -> Result<Scenario, ScenarioError> {
         &[Place::BesideWall][..],
         &[Place::Corner][..],
     ] {
-        let b = pick(&spots, want, &taken)
+        let (b, yaw) = pick(&spots, want, &taken, &block_fits)
             .or_else(|| {
                 pick(
                     &spots,
                     &[Place::BesideWall, Place::Corner, Place::DeadEnd],
                     &taken,
+                    &block_fits,
                 )
             })
             .ok_or_else(|| fail(format!("gen:{kind_name}:{n} has no room for three blocks")))?;
         taken.push((b.0, b.1, 0.6));
-        blocks.push(b);
+        blocks.push((b, yaw));
     }
     let mut text = format!(
         "# {kind_name} world {n}, {size_m} m\nworld = \"gen:{kind_name}:{n}\"\ndrop_zone = {{ x = {:.3}, y = {:.3}, radius = 0.15 }}\n",
         zone.0, zone.1
     );
-    for (i, b) in blocks.iter().enumerate() {
-        let yaw = rng.uniform() * std::f64::consts::FRAC_PI_2;
+    for (i, (b, yaw)) in blocks.iter().enumerate() {
         let _ = write!(
             text,
             "[[block]]\nx = {:.3}\ny = {:.3}\nyaw = {yaw:.3}\ntag = {}\n# {:?}\n",

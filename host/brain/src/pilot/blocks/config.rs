@@ -2,7 +2,7 @@
 //! ([`BlockTuning`]: every threshold, time and speed of the states, with its reason).
 
 use crate::arm::grasp::GraspConfig;
-use crate::arm::kinematics::Arm;
+use crate::arm::kinematics::{Arm, Joints};
 use crate::arm::CameraMount;
 use crate::explore::ExploreConfig;
 
@@ -59,6 +59,9 @@ pub struct BlockTaskConfig {
     pub approach: ApproachMode,
     /// Where to look next when nothing is in sight.
     pub search: SearchMode,
+    /// The arm's pose while it carries a block: upright, so the block rides above the arm's
+    /// base instead of a reach ahead of the robot, where turning would swing it into walls.
+    pub carry: Joints,
     /// The states' thresholds, times and speeds.
     pub tuning: BlockTuning,
 }
@@ -89,8 +92,39 @@ impl Default for BlockTaskConfig {
             blocks_expected: None,
             approach: ApproachMode::Direct,
             search: SearchMode::Nearest,
+            carry: Joints {
+                yaw: 0.0,
+                shoulder: std::f64::consts::FRAC_PI_2,
+                elbow: 0.0,
+                wrist: 0.0,
+            },
             tuning: BlockTuning::default(),
         }
+    }
+}
+
+impl BlockTaskConfig {
+    /// The block held in the carry pose as a disc in the robot's frame, [x, y, radius], m:
+    /// where the arm holds it, and its footprint's circumscribed circle.
+    pub fn carried_disc(&self) -> [f64; 3] {
+        let p = self.arm.forward(&self.carry).position;
+        let [ax, ay, _] = self.mount.arm_in_robot_m;
+        [
+            ax + p.x,
+            ay + p.y,
+            self.block_size_m * std::f64::consts::FRAC_1_SQRT_2,
+        ]
+    }
+
+    /// The navigation while carrying: the guard keeps the carried block clear as well, and
+    /// the paths are planned wide enough to turn with it anywhere along them.
+    pub fn carry_explore(&self) -> ExploreConfig {
+        let mut e = self.explore;
+        e.guard.carried = Some(self.carried_disc());
+        let turn = e.guard.extent_m() + e.guard.margin_m;
+        e.tight_clearance_m = e.tight_clearance_m.max(turn);
+        e.clearance_m = e.clearance_m.max(e.tight_clearance_m);
+        e
     }
 }
 
@@ -182,6 +216,25 @@ pub struct BlockTuning {
     /// The carry leg ends this far short of the release pose, m, so the last stretch is a
     /// straight docking.
     pub carry_approach_m: f64,
+    /// A drop spot keeps the carried block's circle this far from walls, and from the
+    /// blocks already down, m ...
+    pub drop_wall_margin_m: f64,
+    /// ... its stance keeps the body this far from walls (all along the docking to it), m ...
+    pub drop_body_margin_m: f64,
+    /// ... and the spot is this far inside the zone's edge, m (the release is a cm or two
+    /// off).
+    pub drop_in_zone_margin_m: f64,
+    /// Of the ways to put a block down, the one with the most room along its docking, up to
+    /// this much, m; less this weight times its spot's distance from the zone's centre ...
+    pub drop_room_enough_m: f64,
+    /// ... (per m) ...
+    pub drop_centre_weight: f64,
+    /// ... and this weight times the way's distance from the robot (per m).
+    pub drop_distance_weight: f64,
+    /// With no way into the drop zone on the map yet, the robot carries the block to the
+    /// place nearest the zone it can reach when that gains at least this, m (else it
+    /// explores for a way).
+    pub toward_zone_gain_m: f64,
     /// The block is let go this far beyond the grasp reach, m (clear of the robot's front).
     pub release_beyond_reach_m: f64,
     /// ... and this high above the floor under it, m (so it does not scrape).
@@ -189,12 +242,31 @@ pub struct BlockTuning {
     /// Docking to the release pose: within this, m (a drop spot needs only be as exact as
     /// the zone: the spots are 9 cm apart) ...
     pub place_tolerance_m: f64,
-    /// ... or after this long, s.
+    /// ... or after this long, s; then, farther than this from it, m, something is in the
+    /// way (a contact: another way in).
     pub place_timeout_s: f64,
+    /// ... (m).
+    pub place_given_up_m: f64,
     /// After a delivery the robot backs away from the zone this long, s ...
     pub leave_s: f64,
     /// ... at this speed, m/s.
     pub leave_speed_m_s: f64,
+    /// A contact: over a window of this long, s, ...
+    pub stall_window_s: f64,
+    /// ... driven more than this, m, ...
+    pub stall_min_drive_m: f64,
+    /// ... (or turned more than this on the spot, rad) ...
+    pub stall_min_turn_rad: f64,
+    /// ... while moving less than this share of it. A command slower than this (m/s) ...
+    pub stall_share: f64,
+    /// ... and turning slower than this (rad/s) drives nothing and ends a window.
+    pub stall_min_speed_m_s: f64,
+    /// ... (rad/s).
+    pub stall_min_turn_rad_s: f64,
+    /// After a contact the robot backs off this long, s ...
+    pub back_off_s: f64,
+    /// ... at this speed, m/s.
+    pub back_off_speed_m_s: f64,
     /// An arm stage is over once the joints are within this of their command, rad ...
     pub joint_tolerance_rad: f64,
     /// ... the gripper (opening) within this, rad ...
@@ -264,12 +336,28 @@ impl Default for BlockTuning {
             retreat_speed_m_s: 0.1,
             carry_tolerance_m: 0.03,
             carry_approach_m: 0.3,
+            drop_wall_margin_m: 0.015,
+            drop_body_margin_m: 0.03,
+            drop_in_zone_margin_m: 0.03,
+            drop_room_enough_m: 0.1,
+            drop_centre_weight: 0.3,
+            drop_distance_weight: 0.02,
+            toward_zone_gain_m: 0.2,
             release_beyond_reach_m: 0.03,
             release_lift_m: 0.005,
             place_tolerance_m: 0.012,
             place_timeout_s: 15.0,
+            place_given_up_m: 0.05,
             leave_s: 1.2,
             leave_speed_m_s: 0.15,
+            stall_window_s: 1.5,
+            stall_min_drive_m: 0.06,
+            stall_min_turn_rad: 0.6,
+            stall_share: 0.25,
+            stall_min_speed_m_s: 0.02,
+            stall_min_turn_rad_s: 0.15,
+            back_off_s: 1.0,
+            back_off_speed_m_s: 0.08,
             joint_tolerance_rad: 0.03,
             gripper_tolerance_rad: 0.05,
             stage_settle_s: 0.2,

@@ -14,6 +14,8 @@
 
 pub mod approach;
 pub mod config;
+pub mod contact;
+pub mod drop;
 pub mod search;
 pub mod sightings;
 pub mod states;
@@ -30,6 +32,17 @@ use crate::arm::grasp::GraspPlan;
 use crate::arm::kinematics::Joints;
 use crate::arm::{ArmCommand, Gripper, TagSighting};
 use crate::geometry::Pose;
+
+/// What a back-off after a contact goes back to, planned afresh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Resume {
+    /// The approach to a block (another face, or the same from a new start).
+    Approach(u16),
+    /// The carry of the held block (another way into the drop zone).
+    Carry(u16),
+    /// A survey where the robot stands.
+    Survey,
+}
 
 /// A visual-servoing step: the pose it started from, and (turn rad, move m).
 pub type ServoStep = (Pose, (f64, f64));
@@ -84,6 +97,9 @@ pub enum BlockState {
     },
     /// Backing away from the drop zone.
     Leave(u16),
+    /// Backing off after a contact (the robot was driven but did not move), then planning
+    /// afresh what it was doing.
+    BackOff(Resume),
     /// Driving to the next place to look from (nothing left in sight).
     Search,
     /// Nothing left.
@@ -113,9 +129,10 @@ impl BlockState {
     /// The block the robot holds in this state (the grab holds it from the lift on).
     pub fn held(&self) -> Option<u16> {
         match *self {
-            BlockState::Carry(id) | BlockState::Place(id) | BlockState::Release { id, .. } => {
-                Some(id)
-            }
+            BlockState::Carry(id)
+            | BlockState::Place(id)
+            | BlockState::Release { id, .. }
+            | BlockState::BackOff(Resume::Carry(id)) => Some(id),
             BlockState::Grab { id, stage } if stage >= 3 => Some(id),
             _ => None,
         }
@@ -137,6 +154,7 @@ impl BlockState {
             BlockState::Place(id) => format!("Place({id})"),
             BlockState::Release { id, .. } => format!("Release({id})"),
             BlockState::Leave(id) => format!("Leave({id})"),
+            BlockState::BackOff(r) => format!("BackOff({r:?})"),
         }
     }
 }
@@ -177,6 +195,18 @@ pub struct BlockPilot {
     /// Looks and confirmations that did not lead to a grasp, for the current block.
     aligns: u32,
     delivered: u32,
+    /// The way into the drop zone the carry is on, when the map showed one.
+    drop: Option<drop::DropPlan>,
+    /// Ways into the drop zone (spot, heading) given up after a contact on them.
+    refused_drops: Vec<((f64, f64), f64)>,
+    /// With no way in yet, when to look on the map again, us.
+    next_drop_look_us: u64,
+    /// The returns near the robot, for the guard on its own dockings.
+    near: crate::pilot::guarded::NearReturns,
+    /// Whether the robot moves as it is driven.
+    progress: contact::Progress,
+    /// Contacts seen (each backed off from).
+    contacts: u32,
     /// States with their times, s.
     pub history: Vec<(f64, String)>,
     /// The pose at each recent control period, to place a frame's tags where the robot was
@@ -222,6 +252,12 @@ impl BlockPilot {
             last_tag_us: 0,
             aligns: 0,
             delivered: 0,
+            drop: None,
+            refused_drops: Vec::new(),
+            next_drop_look_us: 0,
+            near: Default::default(),
+            progress: Default::default(),
+            contacts: 0,
             history: vec![(0.0, "Survey".into())],
             poses: std::collections::VecDeque::new(),
         }
@@ -235,6 +271,11 @@ impl BlockPilot {
     /// Blocks the pilot put in the drop zone.
     pub fn delivered(&self) -> u32 {
         self.delivered
+    }
+
+    /// Contacts the pilot saw and backed off from.
+    pub fn contacts(&self) -> u32 {
+        self.contacts
     }
 
     /// Into state `s`, from its start, at `now_us`.
@@ -278,24 +319,27 @@ impl BlockPilot {
 impl Pilot for BlockPilot {
     fn step(&mut self, input: &PilotInput) -> Command {
         self.update_blocks(input, self.state.held());
-        match self.state {
-            BlockState::Done => Command::Stop,
-            BlockState::Survey {
-                step,
-                until_us,
-                heading,
-            } => self.survey(input, step, until_us, heading),
-            BlockState::Search => self.search(input),
-            BlockState::Approach(id) => self.approach(input, id),
-            BlockState::Align { id, .. } => self.align(input, id),
-            BlockState::Confirm(id) => self.confirm(input, id),
-            BlockState::Grab { id, stage } => self.grab(input, id, stage),
-            BlockState::Retreat(id) => self.retreat(input, id),
-            BlockState::Carry(id) => self.carry(input, id),
-            BlockState::Place(id) => self.place(input, id),
-            BlockState::Release { id, stage } => self.release(input, id, stage),
-            BlockState::Leave(_) => self.leave(input),
+        let command = self.state_step(input);
+        // The legs' own navigation guards what it drives; the dockings, retreats and turns
+        // on the spot go through the same guard here, with the carried block's footprint.
+        let command = match command {
+            Command::Drive { v_m_s, omega_rad_s } if self.nav.is_none() => {
+                let mut guard = self.config.explore.guard;
+                if self.state.held().is_some() {
+                    guard.carried = Some(self.config.carried_disc());
+                }
+                Command::drive(self.near.guard(input, (v_m_s, omega_rad_s), &guard))
+            }
+            c => {
+                self.near
+                    .guard(input, (0.0, 0.0), &self.config.explore.guard);
+                c
+            }
+        };
+        if self.progress.stalled(input, &command, &self.config.tuning) {
+            self.contact(input.now_us);
         }
+        command
     }
 
     fn state(&self) -> String {
@@ -321,6 +365,31 @@ impl Pilot for BlockPilot {
             history: self.history.clone(),
             frontiers_left: None,
             blocks: Some(self.blocks_report()),
+        }
+    }
+}
+
+impl BlockPilot {
+    /// The current state's control period.
+    fn state_step(&mut self, input: &PilotInput) -> Command {
+        match self.state {
+            BlockState::Done => Command::Stop,
+            BlockState::Survey {
+                step,
+                until_us,
+                heading,
+            } => self.survey(input, step, until_us, heading),
+            BlockState::Search => self.search(input),
+            BlockState::Approach(id) => self.approach(input, id),
+            BlockState::Align { id, .. } => self.align(input, id),
+            BlockState::Confirm(id) => self.confirm(input, id),
+            BlockState::Grab { id, stage } => self.grab(input, id, stage),
+            BlockState::Retreat(id) => self.retreat(input, id),
+            BlockState::Carry(id) => self.carry(input, id),
+            BlockState::Place(id) => self.place(input, id),
+            BlockState::Release { id, stage } => self.release(input, id, stage),
+            BlockState::Leave(_) => self.leave(input),
+            BlockState::BackOff(resume) => self.back_off(input, resume),
         }
     }
 }

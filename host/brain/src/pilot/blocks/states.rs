@@ -267,7 +267,7 @@ impl BlockPilot {
         };
         self.arm_cmd = match GRAB_STAGES.get(stage as usize) {
             Some(&s) => stage_command(&plan, s),
-            None => self.stowed(Gripper::Closed),
+            None => self.carrying(),
         };
         if self.stage_done(now, stage, input.arm) {
             if stage == 3 && !self.holding(input.arm) {
@@ -285,7 +285,7 @@ impl BlockPilot {
                 return Command::Stop;
             }
             if stage >= 4 {
-                self.start_carry(now, id);
+                self.start_carry(now, id, &input.pose, input.map);
                 return Command::Stop;
             }
             self.next_stage(now);
@@ -304,12 +304,47 @@ impl BlockPilot {
         Command::Stop
     }
 
-    /// Driving the block to the pose short of its drop spot.
+    /// Driving the block to the pose short of its drop spot. With no way in on the map yet,
+    /// one is looked for once a second as the map grows. At the leg's end the way in is
+    /// checked again on the map as it now is: a better one is driven to first, a few times
+    /// at most.
     pub(super) fn carry(&mut self, input: &PilotInput, id: u16) -> Command {
+        let now = input.now_us;
+        self.arm_cmd = self.carrying();
+        if self.drop.is_none() && now >= self.next_drop_look_us {
+            self.next_drop_look_us = now + 1_000_000;
+            if let Some(p) = input.map.and_then(|m| self.plan_drop(m, &input.pose)) {
+                self.follow_drop(now, id, p);
+                return Command::Stop;
+            }
+        }
         match self.drive_leg(input, self.config.tuning.carry_tolerance_m) {
             Leg::Driving(c) => c,
+            Leg::Ended { there, completed } if self.target.is_some() && (there || completed) => {
+                let better = input
+                    .map
+                    .and_then(|m| self.plan_drop(m, &input.pose))
+                    .filter(|p| {
+                        self.drop.is_none_or(|d| {
+                            d.stance.distance(&p.stance) > self.config.tuning.carry_tolerance_m
+                        })
+                    });
+                match better {
+                    Some(p) if self.reapproaches < self.config.tuning.max_reapproaches => {
+                        self.reapproaches += 1;
+                        self.follow_drop(now, id, p);
+                    }
+                    _ => self.set(now, BlockState::Place(id)),
+                }
+                Command::Stop
+            }
             _ => {
-                self.set(input.now_us, BlockState::Place(id));
+                // No way to the docking's start (another way in), or a leg towards the zone
+                // over: plan again from here.
+                if let Some(d) = self.drop {
+                    self.refused_drops.push((d.spot, d.stance.theta));
+                }
+                self.start_carry(now, id, &input.pose, input.map);
                 Command::Stop
             }
         }
@@ -323,8 +358,14 @@ impl BlockPilot {
             self.set(now, BlockState::Release { id, stage: 0 });
             return Command::Stop;
         };
+        self.arm_cmd = self.carrying();
         match Self::dock(&goal, &input.pose, t.dock_speed_m_s, t.place_tolerance_m) {
             Some(c) if self.elapsed_s(now) < t.place_timeout_s => c,
+            // Timed out well short of the stance: something is in the way.
+            Some(_) if goal.distance(&input.pose) > t.place_given_up_m => {
+                self.contact(now);
+                Command::Stop
+            }
             _ => {
                 let c = &self.config;
                 let centre = Vector3::new(
@@ -416,9 +457,14 @@ impl BlockPilot {
 
     /// A new leg to `goal`.
     pub(super) fn go(&mut self, goal: crate::geometry::Pose) {
+        self.go_with(goal, self.config.explore);
+    }
+
+    /// A new leg to `goal`, navigated as `explore` says.
+    fn go_with(&mut self, goal: crate::geometry::Pose, explore: crate::explore::ExploreConfig) {
         self.leg_goal = Some(goal);
         self.leg_nearest_m = f64::INFINITY;
-        self.nav = Some(crate::pilot::ExplorePilot::go_to(self.config.explore, goal));
+        self.nav = Some(crate::pilot::ExplorePilot::go_to(explore, goal));
     }
 
     /// The arm at rest with the gripper as given.
@@ -467,10 +513,50 @@ impl BlockPilot {
         })
     }
 
-    /// The carry to the next drop spot, from the zone's side facing the arena's middle.
-    pub(super) fn start_carry(&mut self, now: u64, id: u16) {
+    /// The arm holding a block as it carries it.
+    pub(super) fn carrying(&self) -> ArmCommand {
+        ArmCommand {
+            joints: self.config.carry,
+            gripper: Gripper::Closed,
+        }
+    }
+
+    /// The carry to the drop zone, by the way in the map shows (see [`super::drop`]); with
+    /// none in sight yet, towards the zone from its side facing the arena's middle, to look
+    /// again from there.
+    pub(super) fn start_carry(
+        &mut self,
+        now: u64,
+        id: u16,
+        pose: &crate::geometry::Pose,
+        map: Option<&crate::map::OccupancyGrid>,
+    ) {
+        if self.state.held().is_none() {
+            self.reapproaches = 0;
+        }
+        self.drop = None;
+        self.next_drop_look_us = now + 1_000_000;
+        if let Some(map) = map {
+            if let Some(p) = self.plan_drop(map, pose) {
+                self.follow_drop(now, id, p);
+                return;
+            }
+            // Nearer the zone to see it, or exploring for a way there.
+            self.target = None;
+            match self.toward_zone(map, pose) {
+                Some(goal) => self.go_with(goal, self.config.carry_explore()),
+                None => {
+                    self.leg_goal = None;
+                    self.leg_nearest_m = f64::INFINITY;
+                    let explore =
+                        crate::pilot::ExplorePilot::new(self.config.carry_explore(), *pose);
+                    self.nav = Some(explore);
+                }
+            }
+            self.set(now, BlockState::Carry(id));
+            return;
+        }
         let t = self.config.tuning;
-        self.reapproaches = 0;
         let (sx, sy) = self.drop_spot();
         let z = self.config.drop_zone;
         // Release with the block beyond the reach ahead of the arm, coming from the zone's
@@ -493,7 +579,15 @@ impl BlockPilot {
             heading,
         );
         self.target = Some(place);
-        self.go(approach);
+        self.go_with(approach, self.config.carry_explore());
+        self.set(now, BlockState::Carry(id));
+    }
+
+    /// The carry along way `p` into the drop zone.
+    fn follow_drop(&mut self, now: u64, id: u16, p: super::drop::DropPlan) {
+        self.drop = Some(p);
+        self.target = Some(p.stance);
+        self.go_with(p.approach, self.config.carry_explore());
         self.set(now, BlockState::Carry(id));
     }
 
@@ -524,7 +618,10 @@ impl BlockPilot {
     }
 
     pub(super) fn finish_delivery(&mut self, now: u64, id: u16) {
-        let (sx, sy) = self.drop_spot();
+        let (sx, sy) = self
+            .drop
+            .take()
+            .map_or_else(|| self.drop_spot(), |d| d.spot);
         if let Some(b) = self.blocks.get_mut(&id) {
             b.delivered = true;
             b.x = sx;

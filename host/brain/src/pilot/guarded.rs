@@ -1,0 +1,100 @@
+//! A pilot's command through the guard ([`crate::control::guard`]): the returns of the
+//! latest scan and of the recent ones still near the robot (those the lidar cannot see again
+//! from where it stands) hold the speed back, turn it away from what holds it, and keep a
+//! carried block from being swung into a wall.
+
+use std::collections::VecDeque;
+
+use super::PilotInput;
+use crate::control::{guard_among, limit_turn, scan_points, GuardConfig};
+
+/// How long the recent scans' returns near the robot are kept, us.
+const GUARD_MEMORY_US: i64 = 1_000_000;
+
+/// How long the returns that are still within [`GUARD_BLIND_M`] of the robot are kept, us:
+/// the lidar cannot see them again from there, however long the robot turns on the spot.
+const GUARD_BLIND_MEMORY_US: i64 = 10_000_000;
+
+/// The command turns away from what holds its speed back at this rate, rad/s ...
+const GUARD_TURN_RAD_S: f64 = 0.5;
+
+/// ... when that is more than this to one side of the line of travel, m.
+const GUARD_SIDE_M: f64 = 0.02;
+
+/// Nearer than this the lidar sees nothing (an RPLidar's 0.15 m minimum range, and a little
+/// for the disc's motion between scans), m.
+const GUARD_BLIND_M: f64 = 0.2;
+
+/// Returns of the recent scans near the robot (the last [`GUARD_BLIND_MEMORY_US`]), in the
+/// map frame, by scan time: a corner the lidar saw on the way in is still kept off when it
+/// is nearer than the lidar's minimum range (0.15 m for an RPLidar).
+#[derive(Debug, Clone, Default)]
+pub struct NearReturns {
+    recent: VecDeque<(i64, Vec<(f64, f64)>)>,
+}
+
+impl NearReturns {
+    /// `(v, w)` through the guard `cfg`, with this period's scan taken in.
+    pub fn guard(
+        &mut self,
+        input: &PilotInput,
+        (v, w): (f64, f64),
+        cfg: &GuardConfig,
+    ) -> (f64, f64) {
+        let points = self.points(input);
+        let (vv, limited_by) = guard_among(v, &points, cfg);
+        // Held to under half the speed by something to one side: turn away from it at least
+        // at GUARD_TURN_RAD_S, so that the follower's straight line to its next waypoint (which
+        // may pass a corner closer than the planner's path) swings clear instead of stalling.
+        let mut w = w;
+        if let Some(side) = limited_by.filter(|s| s.abs() > GUARD_SIDE_M) {
+            if vv.abs() < 0.5 * v.abs() {
+                let away = -v.signum() * side.signum();
+                if w * away < GUARD_TURN_RAD_S {
+                    w = away * GUARD_TURN_RAD_S;
+                }
+            }
+        }
+        (vv, limit_turn(w, &points, cfg))
+    }
+
+    /// The latest scan's returns and the remembered ones near the robot, in its frame.
+    fn points(&mut self, input: &PilotInput) -> Vec<(f64, f64)> {
+        let p = input.pose;
+        let (cos, sin) = (p.theta.cos(), p.theta.sin());
+        let mut points: Vec<(f64, f64)> = Vec::new();
+        if let Some(scan) = input.scan {
+            points.extend(scan_points(scan));
+            if self.recent.back().is_none_or(|(t, _)| *t != scan.t_us) {
+                let near: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|(x, y)| x.hypot(*y) < 0.5)
+                    .map(|&(x, y)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y))
+                    .collect();
+                self.recent.push_back((scan.t_us, near));
+            }
+            while self
+                .recent
+                .front()
+                .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
+            {
+                self.recent.pop_front();
+            }
+        }
+        // The remembered returns near the robot, back in its frame: the last second's within
+        // 0.35 m, older ones only where the lidar is blind.
+        let newest = self.recent.back().map_or(0, |(t, _)| *t);
+        for (t, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
+            let within = if newest - t > GUARD_MEMORY_US {
+                GUARD_BLIND_M
+            } else {
+                0.35
+            };
+            points.extend(pts.iter().filter_map(|&(mx, my)| {
+                let (dx, dy) = (mx - p.x, my - p.y);
+                (dx.hypot(dy) < within).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
+            }));
+        }
+        points
+    }
+}
