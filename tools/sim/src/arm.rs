@@ -16,7 +16,7 @@ use crate::rng::Rng;
 use crate::servo::SimServoBus;
 use botlab_brain::geometry::wrap as wrap_angle;
 
-use crate::world::Pose;
+use crate::world::{Pose, World};
 
 /// What the arm is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,8 +115,9 @@ impl SimArm {
     }
 
     /// One physics step of `dt_s` ending at `t_us`: the servos move, the gripper takes,
-    /// carries or lets go of blocks, and the camera takes a frame when one is due.
-    pub fn step(&mut self, dt_s: f64, t_us: u64, pose: &Pose, blocks: &mut [Block]) {
+    /// carries or lets go of blocks, and the camera takes a frame when one is due, of the
+    /// blocks no wall of `walls` hides (its own blocks are not looked at).
+    pub fn step(&mut self, dt_s: f64, t_us: u64, pose: &Pose, blocks: &mut [Block], walls: &World) {
         self.bus.step(dt_s);
         if self.held.is_some() {
             // The jaws stop on the block, short of closed (what tells the host it holds one).
@@ -183,7 +184,13 @@ impl SimArm {
             let period = (1e6 / self.config.camera.rate_hz.max(0.1)) as u64;
             self.next_frame_us = t_us + period;
             let cam = robot_to_map(pose) * self.config.mount.camera_to_robot();
-            let f = render(&self.config.camera, &cam, blocks, &mut self.rng);
+            let lens = cam.translation.vector;
+            let in_sight: Vec<Block> = blocks
+                .iter()
+                .filter(|b| b.held || !walls.hides(lens.x, lens.y, b.x, b.y, b.size_m))
+                .copied()
+                .collect();
+            let f = render(&self.config.camera, &cam, &in_sight, &mut self.rng);
             self.frame = Some((t_us, f));
         }
     }

@@ -123,12 +123,16 @@ impl Sim {
         self.time_us += dt_us;
         if let Some(arm) = &mut self.arm {
             let pose = self.robot.pose;
+            // The walls hide blocks from the camera; the blocks are the arm's to move.
+            let mut blocks = std::mem::take(&mut self.world.blocks);
             arm.step(
                 dt_us as f64 * 1e-6,
                 self.time_us,
                 &pose,
-                &mut self.world.blocks,
+                &mut blocks,
+                &self.world,
             );
+            self.world.blocks = blocks;
             // The arm itself swinging a held block into a wall is a contact too.
             if let Some(b) = arm.held.and_then(|i| self.world.blocks.get(i)) {
                 if self.world.collides_wall(b.x, b.y, b.size_m * FRAC_1_SQRT_2) {

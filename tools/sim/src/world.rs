@@ -224,6 +224,20 @@ impl World {
         self.collides_wall(x, y, r)
     }
 
+    /// Whether a wall stands between (x0, y0) and a block of edge `size_m` at (x1, y1) (on
+    /// the straight line, up to the block's near side; the camera sees a block by its
+    /// centre's line of sight).
+    pub fn hides(&self, x0: f64, y0: f64, x1: f64, y1: f64, size_m: f64) -> bool {
+        let d = (x1 - x0).hypot(y1 - y0);
+        let upto = d - 0.5 * size_m;
+        let step = 0.5 * self.grid.resolution_m;
+        let n = (upto / step).ceil().max(0.0) as u32;
+        (1..n).any(|k| {
+            let s = f64::from(k) * step / d;
+            self.is_solid_at(x0 + s * (x1 - x0), y0 + s * (y1 - y0))
+        })
+    }
+
     /// Whether a disc of radius `r` at (x, y) overlaps a wall (blocks aside).
     pub fn collides_wall(&self, x: f64, y: f64, r: f64) -> bool {
         let g = &self.grid;
@@ -469,6 +483,18 @@ fn arena() -> World {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_wall_hides_a_block_behind_it_and_not_one_beside_it() {
+        let w = World::builtin("arena").unwrap();
+        // The pillar at (1.6, 0) hides a block behind it; one beside it, and one against the
+        // +x wall (at 2.5 m) past it, are in sight.
+        assert!(w.hides(0.0, 0.0, 2.2, 0.0, 0.05));
+        assert!(!w.hides(0.0, 1.0, 2.0, 1.0, 0.05));
+        assert!(!w.hides(0.0, 1.0, 2.45, 1.0, 0.05));
+        // From outside the wall, nothing inside.
+        assert!(w.hides(3.0, 1.0, 2.0, 1.0, 0.05));
+    }
 
     #[test]
     fn shipped_worlds_are_closed_and_start_free() {

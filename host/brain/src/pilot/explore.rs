@@ -48,7 +48,7 @@ impl Pilot for ExplorePilot {
         }
         let (v, w) = self.explorer.command(&input.pose, input.dt_s);
         let guard = self.explorer.config.guard;
-        Command::drive(self.near.guard(input, (v, w), &guard))
+        Command::drive(self.near.guard(input, (v, w), &guard, true))
     }
 
     fn state(&self) -> String {

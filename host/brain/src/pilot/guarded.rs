@@ -34,12 +34,15 @@ pub struct NearReturns {
 }
 
 impl NearReturns {
-    /// `(v, w)` through the guard `cfg`, with this period's scan taken in.
+    /// `(v, w)` through the guard `cfg`, with this period's scan taken in; held back by
+    /// something to one side, it turns away when `turn_away` (a path follower's command,
+    /// not a docking's, whose line is the point).
     pub fn guard(
         &mut self,
         input: &PilotInput,
         (v, w): (f64, f64),
         cfg: &GuardConfig,
+        turn_away: bool,
     ) -> (f64, f64) {
         let points = self.points(input);
         let (vv, limited_by) = guard_among(v, &points, cfg);
@@ -47,7 +50,7 @@ impl NearReturns {
         // at GUARD_TURN_RAD_S, so that the follower's straight line to its next waypoint (which
         // may pass a corner closer than the planner's path) swings clear instead of stalling.
         let mut w = w;
-        if let Some(side) = limited_by.filter(|s| s.abs() > GUARD_SIDE_M) {
+        if let Some(side) = limited_by.filter(|s| turn_away && s.abs() > GUARD_SIDE_M) {
             if vv.abs() < 0.5 * v.abs() {
                 let away = -v.signum() * side.signum();
                 if w * away < GUARD_TURN_RAD_S {

@@ -89,7 +89,7 @@ fn graspable(
 ) -> bool {
     let g = &w.grid;
     let reachable = |x: f64, y: f64| g.index(g.world_to_cell(x, y)).is_some_and(|i| reach[i]);
-    let body = cfg.explore.guard.body_radius_m + 0.01;
+    let body = cfg.explore.guard.body_radius_m + 2.0 * cfg.tuning.dock_guard_margin_m;
     let grasp_back = cfg.mount.arm_in_robot_m[0] + cfg.reach_m;
     (0..4).any(|k| {
         [0.0, 0.1, -0.1].iter().any(|turn| {

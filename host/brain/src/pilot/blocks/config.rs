@@ -193,6 +193,10 @@ pub struct BlockTuning {
     pub dock_tolerance_m: f64,
     /// ... and given this long before the confirmation judges where it stopped, s.
     pub dock_timeout_s: f64,
+    /// The pilot's own slow moves (dockings, retreats, turns on the spot) keep the body (and
+    /// a carried block) this far from what the lidar sees, m: less than a path's margin, a
+    /// block in a corner is docked to past walls a few cm beside the line.
+    pub dock_guard_margin_m: f64,
     /// Confirming takes only frames taken this long after it stopped, us (an earlier frame
     /// may have been taken while moving).
     pub confirm_frame_delay_us: u64,
@@ -326,6 +330,7 @@ impl Default for BlockTuning {
             dock_speed_m_s: 0.15,
             dock_tolerance_m: 0.004,
             dock_timeout_s: 10.0,
+            dock_guard_margin_m: 0.008,
             confirm_frame_delay_us: 150_000,
             grasp_reach_min_m: 0.08,
             grasp_reach_max_m: 0.15,

@@ -325,14 +325,15 @@ impl Pilot for BlockPilot {
         let command = match command {
             Command::Drive { v_m_s, omega_rad_s } if self.nav.is_none() => {
                 let mut guard = self.config.explore.guard;
+                guard.margin_m = self.config.tuning.dock_guard_margin_m;
                 if self.state.held().is_some() {
                     guard.carried = Some(self.config.carried_disc());
                 }
-                Command::drive(self.near.guard(input, (v_m_s, omega_rad_s), &guard))
+                Command::drive(self.near.guard(input, (v_m_s, omega_rad_s), &guard, false))
             }
             c => {
-                self.near
-                    .guard(input, (0.0, 0.0), &self.config.explore.guard);
+                let guard = self.config.explore.guard;
+                self.near.guard(input, (0.0, 0.0), &guard, false);
                 c
             }
         };
