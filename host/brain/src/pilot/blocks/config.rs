@@ -288,9 +288,23 @@ pub struct BlockTuning {
     pub leg_passed_m: f64,
     /// ... drew away by more than this, m.
     pub leg_drawing_away_m: f64,
-    /// Places to look from are at least this far apart, m (the camera finds a tag out to
-    /// about 1 m).
-    pub viewpoint_spacing_m: f64,
+    /// The camera finds a tag out to this far, m ...
+    pub look_range_m: f64,
+    /// ... within this much of its field of view, rad (a tag at the image's edge is cut) ...
+    pub camera_fov_rad: f64,
+    /// ... in a frame every this long, s (what it has looked at is kept at that rate).
+    pub look_period_s: f64,
+    /// The next place to look from is the one that sees the most not looked at yet per
+    /// metre of the way there, plus this, m ...
+    pub view_fixed_cost_m: f64,
+    /// ... of those that would see at least this much floor, m^2 (none: the search is over)
+    /// ...
+    pub view_min_gain_m2: f64,
+    /// ... and farther than this from where the robot looked all round (or failed to get
+    /// to), m.
+    pub view_apart_m: f64,
+    /// A survey's step is skipped when its view would see less than this not looked at, m^2.
+    pub survey_min_gain_m2: f64,
     /// Visual servoing: a turn step, rad (the report's) ...
     pub servo_turn_rad: f64,
     /// ... a move step, m (the report's) ...
@@ -371,7 +385,13 @@ impl Default for BlockTuning {
             holding_margin_rad: 0.1,
             leg_passed_m: 0.05,
             leg_drawing_away_m: 0.02,
-            viewpoint_spacing_m: 0.7,
+            look_range_m: 0.9,
+            camera_fov_rad: 1.0,
+            look_period_s: 0.2,
+            view_fixed_cost_m: 1.0,
+            view_min_gain_m2: 0.1,
+            view_apart_m: 0.3,
+            survey_min_gain_m2: 0.02,
             servo_turn_rad: 0.08,
             servo_move_m: 0.05,
             servo_bearing_rad: 0.04,

@@ -15,6 +15,7 @@
 pub mod approach;
 pub mod config;
 pub mod contact;
+pub mod coverage;
 pub mod drop;
 pub mod search;
 pub mod sightings;
@@ -179,6 +180,9 @@ pub struct BlockPilot {
     reapproaches: u32,
     /// Where full surveys were made (or a search found no way).
     looked_from: Vec<(f64, f64)>,
+    /// What the camera has looked at, and when it looks next, us.
+    coverage: coverage::Coverage,
+    next_look_us: u64,
     /// Candidate places driven to (the pocket, not the pose looked from).
     candidates_done: Vec<(f64, f64)>,
     /// The heading to look in once the search leg to a candidate place ends.
@@ -239,6 +243,8 @@ impl BlockPilot {
             face_lock: None,
             reapproaches: 0,
             looked_from: Vec::new(),
+            coverage: Default::default(),
+            next_look_us: 0,
             candidates_done: Vec::new(),
             look_into: None,
             target: None,
@@ -319,6 +325,7 @@ impl BlockPilot {
 impl Pilot for BlockPilot {
     fn step(&mut self, input: &PilotInput) -> Command {
         self.update_blocks(input, self.state.held());
+        self.look(input);
         let command = self.state_step(input);
         // The legs' own navigation guards what it drives; the dockings, retreats and turns
         // on the spot go through the same guard here, with the carried block's footprint.
@@ -371,6 +378,21 @@ impl Pilot for BlockPilot {
 }
 
 impl BlockPilot {
+    /// What the camera sees from here, taken into the coverage at its frame rate.
+    fn look(&mut self, input: &PilotInput) {
+        let (Some(map), true) = (input.map, input.now_us >= self.next_look_us) else {
+            return;
+        };
+        let t = self.config.tuning;
+        self.next_look_us = input.now_us + (t.look_period_s * 1e6) as u64;
+        let ahead = self.config.mount.arm_in_robot_m[0] + self.config.mount.camera_in_arm_m[0];
+        let lens = input
+            .pose
+            .compose(&crate::geometry::Pose::new(ahead, 0.0, 0.0));
+        self.coverage
+            .look(map, &lens, t.camera_fov_rad, t.look_range_m);
+    }
+
     /// The current state's control period.
     fn state_step(&mut self, input: &PilotInput) -> Command {
         match self.state {

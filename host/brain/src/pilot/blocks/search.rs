@@ -50,46 +50,6 @@ impl BlockPilot {
         self.candidates_done.push(pocket);
         Some((p, Some(look)))
     }
-
-    /// The nearest cell of the map's known free space, with room for the robot (the
-    /// explorer's clearance), that is more than a spacing from every place the robot has
-    /// looked all round from.
-    pub(super) fn next_viewpoint(
-        &self,
-        map: &crate::map::OccupancyGrid,
-        pose: &Pose,
-    ) -> Option<Pose> {
-        use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
-        let safe = ObstacleDistanceGrid::new(
-            map,
-            DistanceConfig {
-                robot_radius_m: self.config.explore.clearance_m,
-                unknown: UnknownCells::Obstacle,
-            },
-        );
-        let here = safe.component(map.world_to_cell(pose.x, pose.y));
-        let mut best: Option<(f64, Pose)> = None;
-        for cy in 0..map.height {
-            for cx in 0..map.width {
-                let c = (cx as i32, cy as i32);
-                if !safe.is_safe(c) || (here != 0 && safe.component(c) != here) {
-                    continue;
-                }
-                let (x, y) = map.cell_center(c);
-                let d = (x - pose.x).hypot(y - pose.y);
-                if best.is_some_and(|(bd, _)| d >= bd) {
-                    continue;
-                }
-                let seen = self.looked_from.iter().any(|&(lx, ly)| {
-                    (lx - x).hypot(ly - y) < self.config.tuning.viewpoint_spacing_m
-                });
-                if !seen {
-                    best = Some((d, Pose::new(x, y, (y - pose.y).atan2(x - pose.x))));
-                }
-            }
-        }
-        best.map(|(_, p)| p)
-    }
 }
 
 #[cfg(test)]

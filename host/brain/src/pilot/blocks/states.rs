@@ -95,7 +95,7 @@ impl BlockPilot {
                     let pocket = (self.config.search == SearchMode::Pockets)
                         .then(|| self.next_candidate(m, &pose))
                         .flatten();
-                    pocket.or_else(|| self.next_viewpoint(m, &pose).map(|v| (v, None)))
+                    pocket.or_else(|| self.next_view(m, &pose).map(|v| (v, None)))
                 });
                 match next {
                     Some((v, look)) => {
@@ -106,9 +106,18 @@ impl BlockPilot {
                     None => self.set(now, BlockState::Done),
                 }
             } else {
-                let next = wrap(heading + std::f64::consts::TAU / f64::from(t.survey_steps));
+                // The next step whose view has something not looked at yet; none: the
+                // survey is over.
+                let (mut step, mut next) = (step, heading);
+                loop {
+                    step += 1;
+                    next = wrap(next + std::f64::consts::TAU / f64::from(t.survey_steps));
+                    if step + 1 >= t.survey_steps || self.view_has_news(input, next) {
+                        break;
+                    }
+                }
                 self.state = BlockState::Survey {
-                    step: step + 1,
+                    step,
                     until_us: 0,
                     heading: next,
                 };
@@ -125,6 +134,19 @@ impl BlockPilot {
             return Command::Stop;
         }
         Command::drive((0.0, (t.survey_turn_gain * err).clamp(-1.0, 1.0)))
+    }
+
+    /// Whether the camera turned to `heading` where the robot stands would see enough not
+    /// looked at yet (with no map, always).
+    fn view_has_news(&self, input: &PilotInput, heading: f64) -> bool {
+        let Some(map) = input.map else { return true };
+        let t = &self.config.tuning;
+        let ahead = self.config.mount.arm_in_robot_m[0] + self.config.mount.camera_in_arm_m[0];
+        let p = input.pose;
+        let lens = (p.x + ahead * heading.cos(), p.y + ahead * heading.sin());
+        let cone = (heading - 0.5 * t.camera_fov_rad, t.camera_fov_rad);
+        let gain = self.coverage.gain_in(map, lens, cone, t.look_range_m);
+        gain * map.resolution_m * map.resolution_m >= t.survey_min_gain_m2
     }
 
     /// Driving to the next place to look from; there (or not reachable), a survey: one
