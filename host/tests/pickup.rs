@@ -60,6 +60,46 @@ fn two_blocks_are_carried_to_the_drop_zone_and_a_seed_repeats() {
 }
 
 #[test]
+fn a_block_goes_into_a_drop_zone_in_a_tight_corner_without_touching_a_wall() {
+    // The zone's centre 0.12 m from the arena's north wall (at 2.5 m) and from the wall that
+    // juts from it (to x = 0.2 m): coming in along the line from the arena's middle puts the
+    // robot against the jutting wall (the pilot before its ways in did: 7 collisions, and
+    // never let go); it has to come in at a slant, the block held clear of both walls.
+    let text = r#"
+world = "arena"
+start = [0.0, 0.0, 0.0]
+drop_zone = { x = 0.32, y = 2.38, radius = 0.15 }
+[[block]]
+x = 0.6
+y = 1.2
+yaw = 0.4
+tag = 7
+"#;
+    let path = scenario_file("corner", text);
+    let s = Scenario::open(&path).unwrap();
+    let r = run(&s, BlockTask::Pickup, &OPTS).report;
+    assert_eq!((r.blocks_total, r.blocks_delivered), (1, 1), "{r:?}");
+    assert_eq!(r.collisions, 0, "{r:?}");
+    std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
+}
+
+#[test]
+fn a_generated_maze_scenario_is_done_with_every_block_delivered_and_no_contact() {
+    // gen:1: a 3 m maze, the drop zone in a corner, blocks in a corner, beside a wall and in
+    // a dead end (`botlab sim pickup --scenario gen:1-50` runs fifty such).
+    let s = Scenario::open(std::path::Path::new("gen:1")).unwrap();
+    let opts = RunOptions {
+        seed: 1,
+        max_sim_s: 600.0,
+        ..OPTS
+    };
+    let r = run(&s, BlockTask::Pickup, &opts).report;
+    assert_eq!((r.blocks_total, r.blocks_delivered), (3, 3), "{r:?}");
+    assert_eq!(r.collisions, 0, "{r:?}");
+    assert!(r.completed, "{r:?}");
+}
+
+#[test]
 fn a_wrong_scenario_names_its_file_and_field() {
     let cases = [
         ("notoml", "world = \n", "expected"),
