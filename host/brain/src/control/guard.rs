@@ -199,6 +199,28 @@ mod tests {
     }
 
     #[test]
+    fn a_carried_block_is_kept_off_walls_ahead_and_off_walls_it_would_swing_into() {
+        let carrying = GuardConfig {
+            carried: Some([0.09, 0.0, 0.035]),
+            ..GuardConfig::default()
+        };
+        // A wall 0.18 m ahead: the body (0.12 m with the margin) could go 6 cm, the block
+        // (0.09 + 0.055) only 3.5 cm.
+        let wall: Vec<(f64, f64)> = (-20..=20).map(|k| (0.18, f64::from(k) * 0.01)).collect();
+        let free = guard_among(0.3, &wall, &GuardConfig::default()).0;
+        let held = guard_among(0.3, &wall, &carrying).0;
+        assert!((free - 0.06 / 0.3).abs() < 0.01, "{free}");
+        assert!((held - 0.035 / 0.3).abs() < 0.01, "{held}");
+        assert_eq!(carrying.extent_m(), 0.125);
+        // A corner a little to the left of the block, 6 cm from it: turning left swings the
+        // block into it, turning right does not; without a block nothing limits a turn.
+        let left = [(0.14 * 0.3f64.cos(), 0.14 * 0.3f64.sin())];
+        assert!(limit_turn(1.0, &left, &carrying) < 0.5);
+        assert_eq!(limit_turn(-1.0, &left, &carrying), -1.0);
+        assert_eq!(limit_turn(1.0, &left, &GuardConfig::default()), 1.0);
+    }
+
+    #[test]
     fn close_beside_a_wall_it_may_slide_along_it_but_not_into_it() {
         let cfg = GuardConfig::default();
         // A wall 0.11 m to the left, inside the margin, as points every 1 cm.

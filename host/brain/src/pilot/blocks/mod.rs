@@ -16,6 +16,7 @@ pub mod approach;
 pub mod config;
 pub mod contact;
 pub mod coverage;
+pub mod deliver;
 pub mod drop;
 pub mod search;
 pub mod sightings;
