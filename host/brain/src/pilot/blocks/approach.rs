@@ -270,6 +270,9 @@ impl BlockPilot {
         let clear = |x: f64, y: f64| f64::from(dist.distance_m(map.world_to_cell(x, y)));
         // With no face roomy enough, the one with the most room (as a share of what it needs).
         let mut roomiest = (f64::NEG_INFINITY, faces[0]);
+        // Faces found out of reach go last.
+        let refused = |f: f64| self.refused_faces.iter().any(|r| wrap(r - f).abs() < 0.4);
+        faces.sort_by_key(|&f| refused(f));
         for f in faces.iter().copied() {
             for turn in FACE_TURNS_RAD {
                 let g = self.grasp_pose_facing_exactly(b, wrap(f + turn));
@@ -299,6 +302,17 @@ impl BlockPilot {
         let Some(b) = self.blocks.get(&id).copied() else {
             return;
         };
+        // However it came back to this block (lost from view, out of reach, a contact),
+        // only so many approaches before it is given up.
+        self.approaches = match self.approaches {
+            (last, n) if last == id => (id, n + 1),
+            _ => (id, 1),
+        };
+        if self.approaches.1 > self.config.tuning.max_approaches {
+            self.approaches = (id, 0);
+            self.give_up(now, id, pose, map);
+            return;
+        }
         let face = self.choose_face(&b, pose, map);
         let g = self.grasp_pose_facing_exactly(&b, face);
         let back = self.config.standoff_m;

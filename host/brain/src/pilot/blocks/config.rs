@@ -159,8 +159,12 @@ pub enum SearchMode {
 pub struct BlockTuning {
     /// A survey turns all round in this many steps, stopping to look after each.
     pub survey_steps: u32,
-    /// A survey step is reached within this of its heading, rad.
+    /// A survey step is reached within this of its heading, rad (the field of view is
+    /// about 1 rad, a step 0.79: the views overlap by more) ...
     pub survey_heading_tolerance_rad: f64,
+    /// ... and looked from for this long, s (a frame is taken every 0.2 s; every frame,
+    /// turning or not, is looked at for tags).
+    pub survey_dwell_s: f64,
     /// A survey turns at this gain on its heading error, 1/s, up to 1 rad/s.
     pub survey_turn_gain: f64,
     /// A search leg (to the next place to look from) ends this near its goal, m.
@@ -179,6 +183,10 @@ pub struct BlockTuning {
     pub realign_min_along_m: f64,
     /// ... at most this many times per block.
     pub max_reapproaches: u32,
+    /// A block is approached at most this many times in a row, for whatever reason (lost
+    /// from view, out of reach, a contact), before it is given up (until the search's next
+    /// pass).
+    pub max_approaches: u32,
     /// Docking: level with the grasp pose (within this, m) yet still beside its line ...
     pub side_exit_along_m: f64,
     /// ... by more than this (m) ...
@@ -305,6 +313,11 @@ pub struct BlockTuning {
     pub view_apart_m: f64,
     /// A survey's step is skipped when its view would see less than this not looked at, m^2.
     pub survey_min_gain_m2: f64,
+    /// The search looks everywhere this many times at most (the coverage forgotten between
+    /// passes) ...
+    pub search_passes: u32,
+    /// ... each pass with the camera's range this share of the last's.
+    pub search_pass_range_share: f64,
     /// Visual servoing: a turn step, rad (the report's) ...
     pub servo_turn_rad: f64,
     /// ... a move step, m (the report's) ...
@@ -330,7 +343,8 @@ impl Default for BlockTuning {
     fn default() -> Self {
         Self {
             survey_steps: 8,
-            survey_heading_tolerance_rad: 0.03,
+            survey_heading_tolerance_rad: 0.08,
+            survey_dwell_s: 0.4,
             survey_turn_gain: 2.0,
             search_tolerance_m: 0.1,
             approach_tolerance_m: 0.03,
@@ -338,6 +352,7 @@ impl Default for BlockTuning {
             realign_lateral_m: 0.04,
             realign_min_along_m: 0.1,
             max_reapproaches: 3,
+            max_approaches: 8,
             side_exit_along_m: 0.01,
             side_exit_lateral_m: 0.015,
             side_exit_after_s: 2.0,
@@ -392,6 +407,8 @@ impl Default for BlockTuning {
             view_min_gain_m2: 0.1,
             view_apart_m: 0.3,
             survey_min_gain_m2: 0.02,
+            search_passes: 3,
+            search_pass_range_share: 0.7,
             servo_turn_rad: 0.08,
             servo_move_m: 0.05,
             servo_bearing_rad: 0.04,

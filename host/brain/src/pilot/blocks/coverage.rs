@@ -110,6 +110,37 @@ impl Coverage {
 }
 
 impl BlockPilot {
+    /// How far the camera is taken to find tags in this pass of the search: each pass
+    /// after the first takes it nearer, [`super::BlockTuning::search_pass_range_share`]
+    /// times (a tag seen at a slant, beside a wall, is found only nearer).
+    pub(super) fn look_range_m(&self) -> f64 {
+        let t = &self.config.tuning;
+        t.look_range_m * t.search_pass_range_share.powi(self.search_pass as i32)
+    }
+
+    /// The place to look from next, in this pass of the search or, with none left in it,
+    /// the next pass (the camera's coverage forgotten, its range nearer); `None` after the
+    /// last pass.
+    pub(super) fn next_view_or_pass(&mut self, map: &OccupancyGrid, pose: &Pose) -> Option<Pose> {
+        loop {
+            if let Some(v) = self.next_view(map, pose) {
+                return Some(v);
+            }
+            if self.search_pass + 1 >= self.config.tuning.search_passes {
+                return None;
+            }
+            self.search_pass += 1;
+            self.coverage = Coverage::default();
+            self.looked_from.clear();
+            // Blocks given up on are tried again, from wherever the robot now is.
+            for b in self.blocks.values_mut().filter(|b| b.failed) {
+                b.failed = false;
+                b.attempts = 0;
+            }
+            self.approaches = (0, 0);
+        }
+    }
+
     /// The place to look from next: of the known free places with room for the robot that
     /// it can reach, the one whose look all round would see the most not looked at yet per
     /// metre of the way there (plus [`super::BlockTuning::view_fixed_cost_m`]); `None` when
@@ -119,7 +150,9 @@ impl BlockPilot {
         let safe = ObstacleDistanceGrid::new(
             map,
             DistanceConfig {
-                robot_radius_m: self.config.explore.clearance_m,
+                // Where the explorer plans to at all (its tight clearance): a maze's
+                // corridors are narrower than its normal one.
+                robot_radius_m: self.config.explore.tight_clearance_m,
                 unknown: UnknownCells::Obstacle,
             },
         );
@@ -141,7 +174,7 @@ impl BlockPilot {
                 if !apart {
                     continue;
                 }
-                let gain = self.coverage.gain(map, (x, y), t.look_range_m);
+                let gain = self.coverage.gain(map, (x, y), self.look_range_m());
                 if gain < min_gain {
                     continue;
                 }

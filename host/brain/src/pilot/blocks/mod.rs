@@ -177,13 +177,20 @@ pub struct BlockPilot {
     /// The face (its normal's heading) the current block is docked at, kept from the
     /// approach until the block is taken or given up.
     face_lock: Option<f64>,
+    /// Faces of the current block docked to and found out of reach twice, not chosen again
+    /// while another has room.
+    refused_faces: Vec<f64>,
     /// Approaches planned again for the current block.
     reapproaches: u32,
+    /// The block last approached, and how many times since another was.
+    approaches: (u16, u32),
     /// Where full surveys were made (or a search found no way).
     looked_from: Vec<(f64, f64)>,
     /// What the camera has looked at, and when it looks next, us.
     coverage: coverage::Coverage,
     next_look_us: u64,
+    /// The search's pass (0 first).
+    search_pass: u32,
     /// Candidate places driven to (the pocket, not the pose looked from).
     candidates_done: Vec<(f64, f64)>,
     /// The heading to look in once the search leg to a candidate place ends.
@@ -242,10 +249,13 @@ impl BlockPilot {
             leg_goal: None,
             leg_nearest_m: f64::INFINITY,
             face_lock: None,
+            refused_faces: Vec::new(),
             reapproaches: 0,
+            approaches: (0, 0),
             looked_from: Vec::new(),
             coverage: Default::default(),
             next_look_us: 0,
+            search_pass: 0,
             candidates_done: Vec::new(),
             look_into: None,
             target: None,
@@ -296,6 +306,7 @@ impl BlockPilot {
                 | BlockState::Retreat(_)
         ) {
             self.face_lock = None;
+            self.refused_faces.clear();
         }
         self.state = s;
         self.since_us = now_us;
@@ -391,7 +402,7 @@ impl BlockPilot {
             .pose
             .compose(&crate::geometry::Pose::new(ahead, 0.0, 0.0));
         self.coverage
-            .look(map, &lens, t.camera_fov_rad, t.look_range_m);
+            .look(map, &lens, t.camera_fov_rad, self.look_range_m());
     }
 
     /// The current state's control period.

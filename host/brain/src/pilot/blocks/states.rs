@@ -76,7 +76,7 @@ impl BlockPilot {
     ) -> Command {
         let (now, pose) = (input.now_us, input.pose);
         let t = self.config.tuning;
-        let dwell = (self.config.dwell_s * 1e6) as u64;
+        let dwell = (t.survey_dwell_s * 1e6) as u64;
         if heading.is_nan() {
             self.state = BlockState::Survey {
                 step,
@@ -99,7 +99,7 @@ impl BlockPilot {
                     let pocket = (self.config.search == SearchMode::Pockets)
                         .then(|| self.next_candidate(m, &pose))
                         .flatten();
-                    pocket.or_else(|| self.next_view(m, &pose).map(|v| (v, None)))
+                    pocket.or_else(|| self.next_view_or_pass(m, &pose).map(|v| (v, None)))
                 });
                 match next {
                     Some((v, look)) => {
@@ -149,7 +149,7 @@ impl BlockPilot {
         let p = input.pose;
         let lens = (p.x + ahead * heading.cos(), p.y + ahead * heading.sin());
         let cone = (heading - 0.5 * t.camera_fov_rad, t.camera_fov_rad);
-        let gain = self.coverage.gain_in(map, lens, cone, t.look_range_m);
+        let gain = self.coverage.gain_in(map, lens, cone, self.look_range_m());
         gain * map.resolution_m * map.resolution_m >= t.survey_min_gain_m2
     }
 
@@ -273,8 +273,14 @@ impl BlockPilot {
             }
             None => {
                 self.aligns += 1;
-                if self.aligns > t.max_realigns {
+                if self.aligns > t.max_realigns || self.reapproaches > t.max_reapproaches {
                     self.give_up(now, id, &pose, input.map);
+                } else if self.aligns % 2 == 0 {
+                    // Twice short of this face (a wall beside it keeps the docking off its
+                    // line): another face, from its approach pose.
+                    self.refused_faces.extend(self.face_lock);
+                    self.reapproaches += 1;
+                    self.start_approach(now, id, &pose, input.map);
                 } else {
                     self.set(now, BlockState::Retreat(id));
                 }

@@ -114,7 +114,8 @@ fn a_survey_with_nothing_in_sight_turns_all_round_in_its_steps_and_without_a_map
     // Looked in eight headings: the last one a step short of the round.
     let step = std::f64::consts::TAU / f64::from(config().tuning.survey_steps);
     assert!(
-        wrap(pose.theta - (far.theta - step)).abs() < 0.05,
+        wrap(pose.theta - (far.theta - step)).abs()
+            < config().tuning.survey_heading_tolerance_rad + 0.01,
         "{pose:?}"
     );
     assert!(p.blocks.is_empty());
