@@ -390,6 +390,18 @@ impl Pilot for BlockPilot {
 }
 
 impl BlockPilot {
+    /// Where the camera's lens is, facing `heading`, for the robot at `pose` turned to
+    /// that heading (the camera sits on the robot's axis, ahead of the wheels).
+    pub(super) fn lens(&self, pose: &crate::geometry::Pose, heading: f64) -> crate::geometry::Pose {
+        let m = &self.config.mount;
+        let ahead = m.arm_in_robot_m[0] + m.camera_in_arm_m[0];
+        crate::geometry::Pose::new(
+            pose.x + ahead * heading.cos(),
+            pose.y + ahead * heading.sin(),
+            heading,
+        )
+    }
+
     /// What the camera sees from here, taken into the coverage at its frame rate.
     fn look(&mut self, input: &PilotInput) {
         let (Some(map), true) = (input.map, input.now_us >= self.next_look_us) else {
@@ -397,10 +409,7 @@ impl BlockPilot {
         };
         let t = self.config.tuning;
         self.next_look_us = input.now_us + (t.look_period_s * 1e6) as u64;
-        let ahead = self.config.mount.arm_in_robot_m[0] + self.config.mount.camera_in_arm_m[0];
-        let lens = input
-            .pose
-            .compose(&crate::geometry::Pose::new(ahead, 0.0, 0.0));
+        let lens = self.lens(&input.pose, input.pose.theta);
         self.coverage
             .look(map, &lens, t.camera_fov_rad, self.look_range_m());
     }

@@ -145,9 +145,8 @@ impl BlockPilot {
     fn view_has_news(&self, input: &PilotInput, heading: f64) -> bool {
         let Some(map) = input.map else { return true };
         let t = &self.config.tuning;
-        let ahead = self.config.mount.arm_in_robot_m[0] + self.config.mount.camera_in_arm_m[0];
-        let p = input.pose;
-        let lens = (p.x + ahead * heading.cos(), p.y + ahead * heading.sin());
+        let lens = self.lens(&input.pose, heading);
+        let lens = (lens.x, lens.y);
         let cone = (heading - 0.5 * t.camera_fov_rad, t.camera_fov_rad);
         let gain = self.coverage.gain_in(map, lens, cone, self.look_range_m());
         gain * map.resolution_m * map.resolution_m >= t.survey_min_gain_m2
