@@ -233,8 +233,8 @@ pub struct BlockTuning {
     pub drop_wall_margin_m: f64,
     /// ... its stance keeps the body this far from walls (all along the docking to it), m ...
     pub drop_body_margin_m: f64,
-    /// ... and the spot is this far inside the zone's edge, m (the release is a cm or two
-    /// off).
+    /// ... and the spot is this far inside the zone's edge, m (the release, and where the
+    /// robot thinks it stands, are a few cm off).
     pub drop_in_zone_margin_m: f64,
     /// Of the ways to put a block down, the one with the most room along its docking, up to
     /// this much, m; less this weight times its spot's distance from the zone's centre ...
@@ -372,9 +372,9 @@ impl Default for BlockTuning {
             carry_approach_m: 0.3,
             drop_wall_margin_m: 0.015,
             drop_body_margin_m: 0.03,
-            drop_in_zone_margin_m: 0.03,
+            drop_in_zone_margin_m: 0.05,
             drop_room_enough_m: 0.1,
-            drop_centre_weight: 0.3,
+            drop_centre_weight: 1.0,
             drop_distance_weight: 0.02,
             toward_zone_gain_m: 0.2,
             release_beyond_reach_m: 0.03,

@@ -274,7 +274,7 @@ impl BlockPilot {
                 self.aligns += 1;
                 if self.aligns > t.max_realigns || self.reapproaches > t.max_reapproaches {
                     self.give_up(now, id, &pose, input.map);
-                } else if self.aligns % 2 == 0 {
+                } else if self.aligns.is_multiple_of(2) {
                     // Twice short of this face (a wall beside it keeps the docking off its
                     // line): another face, from its approach pose.
                     self.refused_faces.extend(self.face_lock);
