@@ -61,29 +61,36 @@ impl NearReturns {
         (vv, limit_turn(w, &points, cfg))
     }
 
+    /// Takes this period's scan in (once per scan): its returns near the robot, kept in the
+    /// map frame, and the oldest ones let go.
+    pub fn remember(&mut self, input: &PilotInput) {
+        let Some(scan) = input.scan else { return };
+        if self.recent.back().is_none_or(|(t, _)| *t != scan.t_us) {
+            let p = input.pose;
+            let (cos, sin) = (p.theta.cos(), p.theta.sin());
+            let near: Vec<(f64, f64)> = scan_points(scan)
+                .filter(|(x, y)| x.hypot(*y) < 0.5)
+                .map(|(x, y)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y))
+                .collect();
+            self.recent.push_back((scan.t_us, near));
+        }
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
+        {
+            self.recent.pop_front();
+        }
+    }
+
     /// The latest scan's returns and the remembered ones near the robot, in its frame.
     fn points(&mut self, input: &PilotInput) -> Vec<(f64, f64)> {
+        self.remember(input);
         let p = input.pose;
         let (cos, sin) = (p.theta.cos(), p.theta.sin());
-        let mut points: Vec<(f64, f64)> = Vec::new();
-        if let Some(scan) = input.scan {
-            points.extend(scan_points(scan));
-            if self.recent.back().is_none_or(|(t, _)| *t != scan.t_us) {
-                let near: Vec<(f64, f64)> = points
-                    .iter()
-                    .filter(|(x, y)| x.hypot(*y) < 0.5)
-                    .map(|&(x, y)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y))
-                    .collect();
-                self.recent.push_back((scan.t_us, near));
-            }
-            while self
-                .recent
-                .front()
-                .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
-            {
-                self.recent.pop_front();
-            }
-        }
+        let mut points: Vec<(f64, f64)> = input
+            .scan
+            .map_or_else(Vec::new, |s| scan_points(s).collect());
         // The remembered returns near the robot, back in its frame: the last second's within
         // 0.35 m, older ones only where the lidar is blind.
         let newest = self.recent.back().map_or(0, |(t, _)| *t);

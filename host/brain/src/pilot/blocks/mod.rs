@@ -351,8 +351,7 @@ impl Pilot for BlockPilot {
                 Command::drive(self.near.guard(input, (v_m_s, omega_rad_s), &guard, false))
             }
             c => {
-                let guard = self.config.explore.guard;
-                self.near.guard(input, (0.0, 0.0), &guard, false);
+                self.near.remember(input);
                 c
             }
         };
