@@ -25,7 +25,7 @@ const GUARD_SIDE_M: f64 = 0.02;
 /// for the disc's motion between scans), m.
 const GUARD_BLIND_M: f64 = 0.2;
 
-/// Returns of the recent scans near the robot (the last [`GUARD_BLIND_MEMORY_US`]), in the
+/// Returns of the recent scans near the robot (the last `GUARD_BLIND_MEMORY_US`), in the
 /// map frame, by scan time: a corner the lidar saw on the way in is still kept off when it
 /// is nearer than the lidar's minimum range (0.15 m for an RPLidar).
 #[derive(Debug, Clone, Default)]

@@ -51,8 +51,9 @@ pub struct BlockArgs {
     /// 0.05 m moves, stopping to look between).
     #[arg(long, default_value = "direct", value_parser = ["direct", "servo"])]
     approach: String,
-    /// Where to look when no block is in sight: `nearest` (the nearest free place not yet
-    /// looked from) or `pockets` (the report's candidate places first: pockets of the map
+    /// Where to look when no block is in sight: `nearest` (the next best view: the place
+    /// whose look all round would see the most floor not looked at yet, per metre of the
+    /// way there) or `pockets` (the report's candidate places first: pockets of the map
     /// walled on three sides, looked into once each).
     #[arg(long, default_value = "nearest", value_parser = ["nearest", "pockets"])]
     search: String,

@@ -90,7 +90,7 @@ fn graspable(
     let g = &w.grid;
     let reachable = |x: f64, y: f64| g.index(g.world_to_cell(x, y)).is_some_and(|i| reach[i]);
     let body = cfg.explore.guard.body_radius_m + 2.0 * cfg.tuning.dock_guard_margin_m;
-    let grasp_back = cfg.mount.arm_in_robot_m[0] + cfg.reach_m;
+    let grasp_back = cfg.grasp_reach_m();
     (0..4).any(|k| {
         [0.0, 0.1, -0.1].iter().any(|turn| {
             let face = yaw + f64::from(k) * std::f64::consts::FRAC_PI_2 + turn;

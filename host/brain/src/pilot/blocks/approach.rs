@@ -232,7 +232,7 @@ impl BlockPilot {
     /// The grasp pose with the block along `face` (a heading from the block), `reach_m`
     /// ahead of the arm's base.
     pub(super) fn grasp_pose_facing_exactly(&self, b: &KnownBlock, face: f64) -> Pose {
-        let back = self.config.mount.arm_in_robot_m[0] + self.config.reach_m;
+        let back = self.config.grasp_reach_m();
         Pose::new(
             b.x + back * face.cos(),
             b.y + back * face.sin(),

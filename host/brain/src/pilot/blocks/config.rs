@@ -104,6 +104,17 @@ impl Default for BlockTaskConfig {
 }
 
 impl BlockTaskConfig {
+    /// How far ahead of the robot's origin a block's centre is at the grasp, m: the arm's
+    /// base, and the reach beyond it.
+    pub fn grasp_reach_m(&self) -> f64 {
+        self.mount.arm_in_robot_m[0] + self.reach_m
+    }
+
+    /// How far ahead of the robot's origin a block is let go, m: beyond the grasp reach.
+    pub fn release_reach_m(&self) -> f64 {
+        self.grasp_reach_m() + self.tuning.release_beyond_reach_m
+    }
+
     /// The block held in the carry pose as a disc in the robot's frame, [x, y, radius], m:
     /// where the arm holds it, and its footprint's circumscribed circle.
     pub fn carried_disc(&self) -> [f64; 3] {
@@ -143,9 +154,10 @@ pub enum ApproachMode {
 /// Where the robot looks next when nothing is in sight.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SearchMode {
-    /// The nearest free place with room for the robot that is farther than a spacing from
-    /// every place it has looked all round from (the default: it scores better, see the
-    /// block task's note).
+    /// The next best view ([`super::coverage`]): of the places the robot can reach, the one
+    /// whose look all round would see the most floor the camera has not looked at yet, per
+    /// metre of the way there (the default; the name is from when it was the nearest place
+    /// not looked from).
     Nearest,
     /// The BotLab report's candidate places first: pockets of the map walled in on three
     /// sides ([`crate::explore::pockets::candidate_places`]), nearest first, each looked into

@@ -72,9 +72,7 @@ impl BlockPilot {
             | BlockState::Confirm(id)
             | BlockState::Retreat(id) => Resume::Approach(id),
             BlockState::Carry(id) | BlockState::Place(id) => {
-                if let Some(d) = self.drop {
-                    self.refused_drops.push((d.spot, d.stance.theta));
-                }
+                self.refuse_drop();
                 Resume::Carry(id)
             }
             // Already backing off (backing into something): plan from here.

@@ -49,9 +49,7 @@ impl BlockPilot {
             _ => {
                 // No way to the docking's start (another way in), or a leg towards the zone
                 // over: plan again from here.
-                if let Some(d) = self.drop {
-                    self.refused_drops.push((d.spot, d.stance.theta));
-                }
+                self.refuse_drop();
                 self.start_carry(now, id, &input.pose, input.map);
                 Command::Stop
             }
@@ -174,18 +172,10 @@ impl BlockPilot {
         }
         let t = self.config.tuning;
         let (sx, sy) = self.drop_spot();
-        let z = self.config.drop_zone;
         // Release with the block beyond the reach ahead of the arm, coming from the zone's
-        // side that faces the arena's middle (the robot's start side: +x of the zone, or
-        // the side towards the origin).
-        let from = (0.0 - z.y).atan2(0.0 - z.x);
-        let from = if from.is_finite() && (z.x, z.y) != (0.0, 0.0) {
-            from
-        } else {
-            0.0
-        };
-        let back =
-            self.config.mount.arm_in_robot_m[0] + self.config.reach_m + t.release_beyond_reach_m;
+        // side that faces the arena's middle.
+        let from = self.drop_from();
+        let back = self.config.release_reach_m();
         let heading = wrap(from + std::f64::consts::PI);
         let place =
             crate::geometry::Pose::new(sx + back * from.cos(), sy + back * from.sin(), heading);
@@ -197,6 +187,13 @@ impl BlockPilot {
         self.target = Some(place);
         self.go_with(approach, self.config.carry_explore());
         self.set(now, BlockState::Carry(id));
+    }
+
+    /// The way in the carry is on, given up: not offered again.
+    pub(super) fn refuse_drop(&mut self) {
+        if let Some(d) = self.drop {
+            self.refused_drops.push((d.spot, d.stance.theta));
+        }
     }
 
     /// The carry along way `p` into the drop zone.

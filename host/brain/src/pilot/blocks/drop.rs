@@ -59,7 +59,7 @@ pub fn way_in(
     // The robot turns on the spot at the docking's start, carrying.
     let carrying = c.carry_explore().guard;
     let turn_room = carrying.extent_m() + carrying.margin_m;
-    let reach = c.mount.arm_in_robot_m[0] + c.reach_m + t.release_beyond_reach_m;
+    let reach = c.release_reach_m();
     let apart = c.block_size_m * std::f64::consts::SQRT_2 + t.drop_wall_margin_m;
     // Every sample of the segment from `a` to `b` has at least `room`; the least room.
     let along = |a: (f64, f64), b: (f64, f64), room: f64| -> Option<f64> {
@@ -264,7 +264,7 @@ mod tests {
             "{plan:?}"
         );
         // The spot is the release's reach ahead of the stance.
-        let reach = c.mount.arm_in_robot_m[0] + c.reach_m + c.tuning.release_beyond_reach_m;
+        let reach = c.release_reach_m();
         let (sx, sy) = (
             plan.stance.x + reach * plan.stance.theta.cos(),
             plan.stance.y + reach * plan.stance.theta.sin(),

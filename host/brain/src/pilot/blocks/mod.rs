@@ -9,8 +9,10 @@
 //! approach from the tag's pose, or the report's visual servoing), confirm (stopped, the
 //! block in range and square to the jaws), grab (pre-grasp, grasp, close, lift), release. A
 //! missed grasp backs off and tries again, three times. With nothing in sight it drives to
-//! the next place to look from ([`search`]). [`states`] has one function per state;
-//! [`config`] every tunable; [`treasure`] the treasure hunt (explore, then this).
+//! the next place to look from ([`coverage`], [`search`]). The carry goes into the zone by a
+//! way in chosen on the map ([`drop`], the states in [`deliver`]); a contact backs off and
+//! plans afresh ([`contact`]). [`states`] has one function per state; [`config`] every
+//! tunable; [`treasure`] the treasure hunt (explore, then this).
 
 pub mod approach;
 pub mod config;

@@ -1,5 +1,5 @@
-//! Where to look when no block is in sight: the nearest place not looked from yet, or
-//! first (with [`super::SearchMode::Pockets`]) the map's pockets, each looked into once.
+//! Where to look first with [`super::SearchMode::Pockets`]: the map's pockets, each looked
+//! into once; then, as by default, the next best view ([`super::coverage`]).
 
 use super::BlockPilot;
 use crate::explore::pockets::{candidate_places, CANDIDATE_SURVEY_M};
