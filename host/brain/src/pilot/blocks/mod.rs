@@ -10,7 +10,7 @@
 //! block in range and square to the jaws), grab (pre-grasp, grasp, close, lift), release. A
 //! missed grasp backs off and tries again, three times. With nothing in sight it drives to
 //! the next place to look from ([`coverage`], [`search`]). The carry goes into the zone by a
-//! way in chosen on the map ([`drop`], the states in [`deliver`]); a contact backs off and
+//! way in chosen on the map ([`mod@drop`], the states in [`deliver`]); a contact backs off and
 //! plans afresh ([`contact`]). [`states`] has one function per state; [`config`] every
 //! tunable; [`treasure`] the treasure hunt (explore, then this).
 
