@@ -5,6 +5,7 @@ use crate::arm::grasp::GraspConfig;
 use crate::arm::kinematics::{Arm, Joints};
 use crate::arm::CameraMount;
 use crate::explore::ExploreConfig;
+use crate::geometry::{wrap, Pose};
 
 /// A circle on the floor, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,6 +109,24 @@ impl BlockTaskConfig {
     /// base, and the reach beyond it.
     pub fn grasp_reach_m(&self) -> f64 {
         self.mount.arm_in_robot_m[0] + self.reach_m
+    }
+
+    /// The robot's pose to take a block at (x, y) by its face whose outward normal is `face`
+    /// (a heading in the map), turned `turn` from square to it: the arm's base on the face's
+    /// normal at `reach_m` from the block's centre, so that the jaws are square to the face
+    /// once the arm's yaw takes up the turn. Turned, the robot's centre stands off the
+    /// normal's line, away from a wall beside it.
+    pub fn grasp_pose(&self, (x, y): (f64, f64), face: f64, turn: f64) -> Pose {
+        let (fs, fc) = face.sin_cos();
+        let base = (x + self.reach_m * fc, y + self.reach_m * fs);
+        let heading = wrap(face + std::f64::consts::PI + turn);
+        let (hs, hc) = heading.sin_cos();
+        let [ax, ay, _] = self.mount.arm_in_robot_m;
+        Pose::new(
+            base.0 - (ax * hc - ay * hs),
+            base.1 - (ax * hs + ay * hc),
+            heading,
+        )
     }
 
     /// How far ahead of the robot's origin a block is let go, m: beyond the grasp reach.

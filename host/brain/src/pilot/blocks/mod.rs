@@ -176,9 +176,9 @@ pub struct BlockPilot {
     leg_goal: Option<Pose>,
     /// The nearest the robot has come to `leg_goal`, m.
     leg_nearest_m: f64,
-    /// The face (its normal's heading) the current block is docked at, kept from the
-    /// approach until the block is taken or given up.
-    face_lock: Option<f64>,
+    /// The face the current block is docked at and the robot's turn from square to it,
+    /// kept from the approach until the block is taken or given up.
+    face_lock: Option<approach::Grip>,
     /// Faces of the current block docked to and found out of reach twice, not chosen again
     /// while another has room.
     refused_faces: Vec<f64>,

@@ -277,7 +277,7 @@ impl BlockPilot {
                 } else if self.aligns.is_multiple_of(2) {
                     // Twice short of this face (a wall beside it keeps the docking off its
                     // line): another face, from its approach pose.
-                    self.refused_faces.extend(self.face_lock);
+                    self.refused_faces.extend(self.face_lock.map(|g| g.face));
                     self.reapproaches += 1;
                     self.start_approach(now, id, &pose, input.map);
                 } else {
