@@ -17,18 +17,27 @@ const GRASP_ROOM_M: f64 = 0.12;
 /// ... and its approach pose this far, room to turn, m.
 const APPROACH_ROOM_M: f64 = 0.17;
 
-/// The robot square to a face, then turned a little either way (its centre off the face's
-/// line, away from a wall beside it; the arm's yaw takes up the turn), rad.
+/// The robot square to a face at the grasp, or where a wall beside it leaves no room,
+/// turned a little either way (its centre off the face's line, away from the wall; the arm's
+/// yaw takes up the turn); and the approach pose on the docking's line, or that line turned
+/// about the block a little either way (the docking steers back onto it), rad.
 const FACE_TURNS_RAD: [f64; 7] = [0.0, 0.1, -0.1, 0.2, -0.2, 0.3, -0.3];
 
+/// The approach pose stands the config's `standoff_m` behind the grasp pose, or where that
+/// has no room, these shares of it (the docking's first look needs 0.1 m of it).
+const STANDOFF_SHARES: [f64; 3] = [1.0, 0.8, 0.6];
+
 /// How a block is taken: by its face whose outward normal is `face` (a heading in the map,
-/// from the block), the robot turned `turn` from square to it.
+/// from the block), the robot turned `turn` from square to it at the grasp, docking from
+/// `approach`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grip {
     /// The face's outward normal, rad.
     pub face: f64,
-    /// The robot's heading less the square one, rad.
+    /// The robot's heading at the grasp less the square one, rad.
     pub turn: f64,
+    /// Where the docking starts.
+    pub approach: Pose,
 }
 
 impl BlockPilot {
@@ -52,6 +61,7 @@ impl BlockPilot {
         let grip = *self.face_lock.get_or_insert_with(|| Grip {
             face: face_near(b.face_rad, (pose.y - b.y).atan2(pose.x - b.x)),
             turn: 0.0,
+            approach: pose,
         });
         let goal = self
             .config
@@ -256,7 +266,29 @@ impl BlockPilot {
                 .abs()
                 .total_cmp(&wrap(y - to_robot).abs())
         });
-        let square = |face| Grip { face, turn: 0.0 };
+        // The approach pose `share` of the standoff behind the grasp pose `g`, turned
+        // `about` round the block.
+        let approach = |g: &Pose, share: f64, about: f64| {
+            let back = share * self.config.standoff_m;
+            let (dx, dy) = (
+                g.x - back * g.theta.cos() - b.x,
+                g.y - back * g.theta.sin() - b.y,
+            );
+            let (s, c) = about.sin_cos();
+            Pose::new(
+                b.x + c * dx - s * dy,
+                b.y + s * dx + c * dy,
+                wrap(g.theta + about),
+            )
+        };
+        let square = |face| {
+            let g = self.config.grasp_pose((b.x, b.y), face, 0.0);
+            Grip {
+                face,
+                turn: 0.0,
+                approach: approach(&g, 1.0, 0.0),
+            }
+        };
         let Some(map) = map else {
             return square(faces[0]);
         };
@@ -273,18 +305,28 @@ impl BlockPilot {
         // Faces found out of reach go last.
         let refused = |f: f64| self.refused_faces.iter().any(|r| wrap(r - f).abs() < 0.4);
         faces.sort_by_key(|&f| refused(f));
+        // Square at the grasp first; of the approaches, the full standoff first.
         for f in faces.iter().copied() {
             for turn in FACE_TURNS_RAD {
-                let grip = Grip { face: f, turn };
                 let g = self.config.grasp_pose((b.x, b.y), f, turn);
-                let back = self.config.standoff_m;
-                let (ax, ay) = (g.x - back * g.theta.cos(), g.y - back * g.theta.sin());
-                let room = (clear(g.x, g.y) / GRASP_ROOM_M).min(clear(ax, ay) / APPROACH_ROOM_M);
-                if room >= 1.0 {
-                    return grip;
-                }
-                if room > roomiest.0 {
-                    roomiest = (room, grip);
+                let grasp_room = clear(g.x, g.y) / GRASP_ROOM_M;
+                let ways = STANDOFF_SHARES
+                    .iter()
+                    .flat_map(|&share| FACE_TURNS_RAD.map(|about| (share, about)));
+                for (share, about) in ways {
+                    let a = approach(&g, share, about);
+                    let room = grasp_room.min(clear(a.x, a.y) / APPROACH_ROOM_M);
+                    let grip = Grip {
+                        face: f,
+                        turn,
+                        approach: a,
+                    };
+                    if room >= 1.0 {
+                        return grip;
+                    }
+                    if room > roomiest.0 {
+                        roomiest = (room, grip);
+                    }
                 }
             }
         }
@@ -315,15 +357,8 @@ impl BlockPilot {
             return;
         }
         let grip = self.choose_face(&b, pose, map);
-        let g = self.config.grasp_pose((b.x, b.y), grip.face, grip.turn);
-        let back = self.config.standoff_m;
-        let approach = Pose::new(
-            g.x - back * g.theta.cos(),
-            g.y - back * g.theta.sin(),
-            g.theta,
-        );
         self.arm_cmd = self.stowed(Gripper::Open);
-        self.go(approach);
+        self.go(grip.approach);
         self.set(now, BlockState::Approach(id));
         self.face_lock = Some(grip);
     }
