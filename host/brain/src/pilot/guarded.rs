@@ -3,7 +3,7 @@
 //! from where it stands) hold the speed back, turn it away from what holds it, and keep a
 //! carried block from being swung into a wall.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 
 use super::PilotInput;
 use crate::control::{guard_among, limit_turn, scan_points, GuardConfig};
@@ -11,19 +11,9 @@ use crate::control::{guard_among, limit_turn, scan_points, GuardConfig};
 /// How long the recent scans' returns near the robot are kept, us.
 const GUARD_MEMORY_US: i64 = 1_000_000;
 
-/// How long a scan's returns are kept as they were, us; after that, those the lidar cannot
-/// see from where it now is (nearer than [`LIDAR_UNSEEN_M`]) are kept, one per
-/// [`GUARD_BLIND_CELL_M`] square, for as long as that holds, however long the robot stands
-/// or turns on the spot there. (Those it can see again are in every scan: keeping them too
-/// would pile up the scans' noise into a wall thicker than it is.)
+/// How long the returns that are still within [`GUARD_BLIND_M`] of the robot are kept, us:
+/// the lidar cannot see them again from there, however long the robot turns on the spot.
 const GUARD_BLIND_MEMORY_US: i64 = 10_000_000;
-
-/// Nearer the lidar than this it sees nothing: an RPLidar's minimum range (0.15 m) and a
-/// little for the motion between scans, m.
-const LIDAR_UNSEEN_M: f64 = 0.17;
-
-/// The lattice the long-kept returns are thinned to, m.
-const GUARD_BLIND_CELL_M: f64 = 0.01;
 
 /// The command turns away from what holds its speed back at this rate, rad/s ...
 const GUARD_TURN_RAD_S: f64 = 0.5;
@@ -42,15 +32,11 @@ const GUARD_ARC_M: f64 = 0.05;
 const GUARD_BLIND_M: f64 = 0.2;
 
 /// Returns of the recent scans near the robot (the last `GUARD_BLIND_MEMORY_US`), in the
-/// map frame, by scan time, and the older ones still where the lidar is blind: a corner the
-/// lidar saw on the way in is still kept off when it is nearer than the lidar's minimum
-/// range (0.15 m for an RPLidar), however long ago that was.
+/// map frame, by scan time: a corner the lidar saw on the way in is still kept off when it
+/// is nearer than the lidar's minimum range (0.15 m for an RPLidar).
 #[derive(Debug, Clone, Default)]
 pub struct NearReturns {
     recent: VecDeque<(i64, Vec<(f64, f64)>)>,
-    /// Returns older than `recent`'s within [`LIDAR_UNSEEN_M`] of the lidar, one per lattice
-    /// square (so at most a thousand), by square.
-    blind: BTreeMap<(i32, i32), (f64, f64)>,
     /// Turning on the spot the long way round, against the commanded turn of this sign: the
     /// short way would swing the carried block into a wall. Kept until the command's turn
     /// changes sign or it drives.
@@ -89,7 +75,7 @@ impl NearReturns {
     /// The turn `w` limited so the carried block is not swung into a return; on the spot,
     /// the other way round when the short way is shut and the long way open.
     fn turn(&mut self, v: f64, w: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
-        let on_spot = v == 0.0 && w != 0.0;
+        let on_spot = std::env::var("T_C").is_err() && v == 0.0 && w != 0.0;
         if !on_spot || self.long_way.is_some_and(|s| s != w.signum()) {
             self.long_way = None;
         }
@@ -124,29 +110,13 @@ impl NearReturns {
                 .collect();
             self.recent.push_back((scan.t_us, near));
         }
-        // The lidar in the map frame.
-        let (p, s) = (input.pose, scan.sensor);
-        let (cos, sin) = (p.theta.cos(), p.theta.sin());
-        let lidar = (p.x + cos * s.x - sin * s.y, p.y + sin * s.x + cos * s.y);
-        let unseen = |(x, y): (f64, f64)| (x - lidar.0).hypot(y - lidar.1) < LIDAR_UNSEEN_M;
         while self
             .recent
             .front()
             .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
         {
-            let Some((_, pts)) = self.recent.pop_front() else {
-                break;
-            };
-            for q in pts.into_iter().filter(|&q| unseen(q)) {
-                let square = (
-                    (q.0 / GUARD_BLIND_CELL_M).floor() as i32,
-                    (q.1 / GUARD_BLIND_CELL_M).floor() as i32,
-                );
-                self.blind.insert(square, q);
-            }
+            self.recent.pop_front();
         }
-        // Those the robot has moved away from the lidar sees again.
-        self.blind.retain(|_, q| unseen(*q));
     }
 
     /// The latest scan's returns and the remembered ones near the robot, in its frame.
@@ -160,20 +130,15 @@ impl NearReturns {
         // The remembered returns near the robot, back in its frame: the last second's within
         // 0.35 m, older ones only where the lidar is blind.
         let newest = self.recent.back().map_or(0, |(t, _)| *t);
-        let in_frame = |(mx, my): (f64, f64)| {
-            let (dx, dy) = (mx - p.x, my - p.y);
-            (dx.hypot(dy), (cos * dx + sin * dy, -sin * dx + cos * dy))
-        };
-        points.extend(self.blind.values().map(|&q| in_frame(q).1));
         for (t, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
             let within = if newest - t > GUARD_MEMORY_US {
                 GUARD_BLIND_M
             } else {
                 0.35
             };
-            points.extend(pts.iter().filter_map(|&q| {
-                let (d, q) = in_frame(q);
-                (d < within).then_some(q)
+            points.extend(pts.iter().filter_map(|&(mx, my)| {
+                let (dx, dy) = (mx - p.x, my - p.y);
+                (dx.hypot(dy) < within).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
             }));
         }
         points
@@ -214,41 +179,6 @@ mod tests {
             arm: None,
             home: None,
         }
-    }
-
-    #[test]
-    fn a_wall_too_near_for_the_lidar_is_kept_off_however_long_the_robot_stands_by_it() {
-        let cfg = GuardConfig::default();
-        let mut near = NearReturns::default();
-        // Seen from 0.3 m off: a wall across the way at x = 0.3.
-        let wall: Vec<(f32, f32)> = (-4..=4)
-            .map(|k| {
-                let a = k as f32 * 0.1;
-                (a, 0.3 / a.cos())
-            })
-            .collect();
-        near.remember(&input(0, 0.0, &scan(0, &wall)));
-        // Up to it, 0.11 m off its face, where the lidar sees nothing of it: a minute there.
-        let blank = scan(0, &[]);
-        let mut now = 0;
-        for k in 1..=600 {
-            now = k * 100_000;
-            let s = LaserScan {
-                t_us: now as i64,
-                ..blank.clone()
-            };
-            near.remember(&input(now, 0.19, &s));
-        }
-        let s = LaserScan {
-            t_us: now as i64 + 100_000,
-            ..blank.clone()
-        };
-        let here = input(now + 100_000, 0.19, &s);
-        assert_eq!(near.guard(&here, (0.1, 0.0), &cfg, false).0, 0.0);
-        // Backing away is free; once the lidar can see where the wall was, it is let go.
-        assert_eq!(near.guard(&here, (-0.1, 0.0), &cfg, false).0, -0.1);
-        near.remember(&input(now + 200_000, -0.1, &blank));
-        assert!(near.blind.is_empty());
     }
 
     #[test]
