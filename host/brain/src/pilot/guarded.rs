@@ -18,14 +18,8 @@ const GUARD_BLIND_MEMORY_US: i64 = 10_000_000;
 /// The command turns away from what holds its speed back at this rate, rad/s ...
 const GUARD_TURN_RAD_S: f64 = 0.5;
 
-/// ... when that is more than this to one side of the line of travel, m, and the command
-/// drives more than it turns: an arc wider than [`GUARD_ARC_M`] (a turn towards a heading,
-/// nearly on the spot, is left to turn as it was commanded: turning it the other way would
-/// undo it, each period, for ever).
+/// ... when that is more than this to one side of the line of travel, m.
 const GUARD_SIDE_M: f64 = 0.02;
-
-/// See [`GUARD_SIDE_M`], m.
-const GUARD_ARC_M: f64 = 0.05;
 
 /// Nearer than this the lidar sees nothing (an RPLidar's 0.15 m minimum range, and a little
 /// for the disc's motion between scans), m.
@@ -60,8 +54,7 @@ impl NearReturns {
         // at GUARD_TURN_RAD_S, so that the follower's straight line to its next waypoint (which
         // may pass a corner closer than the planner's path) swings clear instead of stalling.
         let mut w = w;
-        let drives = v.abs() > GUARD_ARC_M * w.abs();
-        if let Some(side) = limited_by.filter(|s| turn_away && drives && s.abs() > GUARD_SIDE_M) {
+        if let Some(side) = limited_by.filter(|s| turn_away && s.abs() > GUARD_SIDE_M) {
             if vv.abs() < 0.5 * v.abs() {
                 let away = -v.signum() * side.signum();
                 if w * away < GUARD_TURN_RAD_S {
@@ -75,7 +68,7 @@ impl NearReturns {
     /// The turn `w` limited so the carried block is not swung into a return; on the spot,
     /// the other way round when the short way is shut and the long way open.
     fn turn(&mut self, v: f64, w: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
-        let on_spot = std::env::var("T_C").is_err() && v == 0.0 && w != 0.0;
+        let on_spot = v == 0.0 && w != 0.0;
         if !on_spot || self.long_way.is_some_and(|s| s != w.signum()) {
             self.long_way = None;
         }
@@ -199,8 +192,9 @@ mod tests {
         // A turn the short way that is open is not reversed.
         let (_, w) = near.guard(&input(100_000, 0.0, &s), (0.0, -0.5), &cfg, true);
         assert_eq!(w, -0.5);
-        // Driving, the short way shut is only held, never reversed.
-        let (_, w) = near.guard(&input(150_000, 0.0, &s), (0.05, 1.0), &cfg, true);
+        // Driving (a docking's, which is not turned away), the short way shut is only held,
+        // never reversed.
+        let (_, w) = near.guard(&input(150_000, 0.0, &s), (0.05, 1.0), &cfg, false);
         assert!(w.abs() < 1e-12, "{w}");
     }
 }

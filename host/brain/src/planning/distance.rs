@@ -144,54 +144,6 @@ impl ObstacleDistanceGrid {
         crate::map::cell_index(self.width, self.height, c)
     }
 
-    /// How far the robot drives from cell `from` to each cell over safe cells, m (8-connected
-    /// steps between cell centres, a diagonal one √2 cells); infinite for a cell it cannot
-    /// reach, and for every cell when `from` is not safe. Dijkstra's search, O(cells log
-    /// cells), ties broken by cell index so the same map gives the same distances.
-    pub fn travel_m(&self, from: Cell) -> Vec<f32> {
-        use std::cmp::Reverse;
-        use std::collections::BinaryHeap;
-        let (w, h) = (self.width as i32, self.height as i32);
-        let mut dist = vec![f32::INFINITY; self.dist_m.len()];
-        let Some(start) = self.index(from).filter(|&i| self.is_safe_at(i)) else {
-            return dist;
-        };
-        let res = self.resolution_m as f32;
-        let steps = [
-            (1, 0, res),
-            (-1, 0, res),
-            (0, 1, res),
-            (0, -1, res),
-            (1, 1, res * std::f32::consts::SQRT_2),
-            (1, -1, res * std::f32::consts::SQRT_2),
-            (-1, 1, res * std::f32::consts::SQRT_2),
-            (-1, -1, res * std::f32::consts::SQRT_2),
-        ];
-        dist[start] = 0.0;
-        // Distances are non-negative, so their bits order as they do.
-        let mut open = BinaryHeap::from([Reverse((0u32, start))]);
-        while let Some(Reverse((bits, i))) = open.pop() {
-            let d = f32::from_bits(bits);
-            if d > dist[i] {
-                continue;
-            }
-            let (x, y) = ((i % self.width) as i32, (i / self.width) as i32);
-            for (dx, dy, cost) in steps {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                    continue;
-                }
-                let j = ny as usize * self.width + nx as usize;
-                let nd = d + cost;
-                if self.is_safe_at(j) && nd < dist[j] {
-                    dist[j] = nd;
-                    open.push(Reverse((nd.to_bits(), j)));
-                }
-            }
-        }
-        dist
-    }
-
     fn label_components(&mut self) {
         let (w, h) = (self.width, self.height);
         let radius = self.config.robot_radius_m as f32;
@@ -372,31 +324,5 @@ mod tests {
         };
         assert_eq!(ObstacleDistanceGrid::new(&g, cfg).distance_m((5, 5)), 0.0);
         assert!(ObstacleDistanceGrid::new(&g, DistanceConfig::default()).distance_m((5, 5)) > 0.2);
-    }
-
-    #[test]
-    fn travel_goes_round_a_wall_and_not_through_it() {
-        // A wall across x = 10 from y = 0 up to y = 14, open above: from (5, 2) to (15, 2)
-        // is 10 cells straight, but the way is round the wall's end.
-        let wall: Vec<Cell> = (0..15).map(|y| (10, y)).collect();
-        let g = grid_with(&wall, 21, 22);
-        let cfg = DistanceConfig {
-            robot_radius_m: 0.06,
-            ..DistanceConfig::default()
-        };
-        let d = ObstacleDistanceGrid::new(&g, cfg);
-        let travel = d.travel_m((5, 2));
-        let at = |c: Cell| travel[d.index(c).unwrap()];
-        assert_eq!(at((5, 2)), 0.0);
-        assert!((at((8, 2)) - 0.15).abs() < 1e-6, "{}", at((8, 2)));
-        // Round the end: up past y = 16 (two cells clear of the wall's end) and down again.
-        let round = at((15, 2));
-        assert!(
-            round > 2.0 * 14.0 * 0.05 && round < 2.0 * 18.0 * 0.05,
-            "{round}"
-        );
-        assert!(at((10, 5)).is_infinite());
-        // From a cell that is not safe, nothing is reached.
-        assert!(d.travel_m((10, 5)).iter().all(|v| v.is_infinite()));
     }
 }

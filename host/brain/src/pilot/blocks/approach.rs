@@ -17,28 +17,9 @@ const GRASP_ROOM_M: f64 = 0.12;
 /// ... and its approach pose this far, room to turn, m.
 const APPROACH_ROOM_M: f64 = 0.17;
 
-/// The robot square to a face at the grasp, or where a wall beside it leaves no room,
-/// turned a little either way (its centre off the face's line, away from the wall; the arm's
-/// yaw takes up the turn); and the approach pose on the docking's line, or that line turned
-/// about the block a little either way (the docking steers back onto it), rad.
+/// Each face as estimated, then turned a little either way (the estimate may be a few
+/// degrees off; the docking turns onto the face as seen from close by), rad.
 const FACE_TURNS_RAD: [f64; 7] = [0.0, 0.1, -0.1, 0.2, -0.2, 0.3, -0.3];
-
-/// The approach pose stands the config's `standoff_m` behind the grasp pose, or where that
-/// has no room, these shares of it (the docking's first look needs 0.1 m of it).
-const STANDOFF_SHARES: [f64; 3] = [1.0, 0.8, 0.6];
-
-/// How a block is taken: by its face whose outward normal is `face` (a heading in the map,
-/// from the block), the robot turned `turn` from square to it at the grasp, docking from
-/// `approach`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Grip {
-    /// The face's outward normal, rad.
-    pub face: f64,
-    /// The robot's heading at the grasp less the square one, rad.
-    pub turn: f64,
-    /// Where the docking starts.
-    pub approach: Pose,
-}
 
 impl BlockPilot {
     /// Docking on block `id` from its approach pose, up to the grasp pose.
@@ -58,14 +39,10 @@ impl BlockPilot {
         }
         // The face is chosen once per docking, so the goal does not jump to the next face as
         // the robot swings round; its position follows each new frame.
-        let grip = *self.face_lock.get_or_insert_with(|| Grip {
-            face: face_near(b.face_rad, (pose.y - b.y).atan2(pose.x - b.x)),
-            turn: 0.0,
-            approach: pose,
-        });
-        let goal = self
-            .config
-            .grasp_pose((b.x, b.y), face_near(b.face_rad, grip.face), grip.turn);
+        let face = *self
+            .face_lock
+            .get_or_insert_with(|| face_near(b.face_rad, (pose.y - b.y).atan2(pose.x - b.x)));
+        let goal = self.grasp_pose_facing(&b, face);
         self.target = Some(goal);
         let g = pose.between(&goal);
         let (sn, cs) = g.theta.sin_cos();
@@ -246,16 +223,32 @@ impl BlockPilot {
         Command::Stop
     }
 
-    /// How to take a block: of its four faces, the one most nearly facing the robot, square
-    /// or turned the least, whose grasp pose has room for the robot's body and whose approach
-    /// pose room to turn, on the map as it is (unknown counts as blocked); the roomiest if
-    /// none has.
+    /// The grasp pose for a block: facing its face (the one whose normal is nearest to
+    /// `towards`, a heading in the map), the block `reach_m` ahead of the arm's base.
+    fn grasp_pose_facing(&self, b: &KnownBlock, towards: f64) -> Pose {
+        self.grasp_pose_facing_exactly(b, face_near(b.face_rad, towards))
+    }
+
+    /// The grasp pose with the block along `face` (a heading from the block), `reach_m`
+    /// ahead of the arm's base.
+    pub(super) fn grasp_pose_facing_exactly(&self, b: &KnownBlock, face: f64) -> Pose {
+        let back = self.config.grasp_reach_m();
+        Pose::new(
+            b.x + back * face.cos(),
+            b.y + back * face.sin(),
+            wrap(face + std::f64::consts::PI),
+        )
+    }
+
+    /// The face to grasp a block by: of its four, the one most nearly facing the robot whose
+    /// grasp pose has room for the robot's body and whose approach pose room to turn, on the
+    /// map as it is (unknown counts as blocked); the nearest to facing if none has.
     pub(super) fn choose_face(
         &self,
         b: &KnownBlock,
         pose: &Pose,
         map: Option<&OccupancyGrid>,
-    ) -> Grip {
+    ) -> f64 {
         use crate::planning::distance::{DistanceConfig, ObstacleDistanceGrid, UnknownCells};
         let to_robot = (pose.y - b.y).atan2(pose.x - b.x);
         let mut faces: Vec<f64> = (0..4)
@@ -266,32 +259,7 @@ impl BlockPilot {
                 .abs()
                 .total_cmp(&wrap(y - to_robot).abs())
         });
-        // The approach pose `share` of the standoff behind the grasp pose `g`, turned
-        // `about` round the block.
-        let approach = |g: &Pose, share: f64, about: f64| {
-            let back = share * self.config.standoff_m;
-            let (dx, dy) = (
-                g.x - back * g.theta.cos() - b.x,
-                g.y - back * g.theta.sin() - b.y,
-            );
-            let (s, c) = about.sin_cos();
-            Pose::new(
-                b.x + c * dx - s * dy,
-                b.y + s * dx + c * dy,
-                wrap(g.theta + about),
-            )
-        };
-        let square = |face| {
-            let g = self.config.grasp_pose((b.x, b.y), face, 0.0);
-            Grip {
-                face,
-                turn: 0.0,
-                approach: approach(&g, 1.0, 0.0),
-            }
-        };
-        let Some(map) = map else {
-            return square(faces[0]);
-        };
+        let Some(map) = map else { return faces[0] };
         let dist = ObstacleDistanceGrid::new(
             map,
             DistanceConfig {
@@ -301,32 +269,21 @@ impl BlockPilot {
         );
         let clear = |x: f64, y: f64| f64::from(dist.distance_m(map.world_to_cell(x, y)));
         // With no face roomy enough, the one with the most room (as a share of what it needs).
-        let mut roomiest = (f64::NEG_INFINITY, square(faces[0]));
+        let mut roomiest = (f64::NEG_INFINITY, faces[0]);
         // Faces found out of reach go last.
         let refused = |f: f64| self.refused_faces.iter().any(|r| wrap(r - f).abs() < 0.4);
         faces.sort_by_key(|&f| refused(f));
-        // Square at the grasp first; of the approaches, the full standoff first.
         for f in faces.iter().copied() {
             for turn in FACE_TURNS_RAD {
-                let g = self.config.grasp_pose((b.x, b.y), f, turn);
-                let grasp_room = clear(g.x, g.y) / GRASP_ROOM_M;
-                let ways = STANDOFF_SHARES
-                    .iter()
-                    .flat_map(|&share| FACE_TURNS_RAD.map(|about| (share, about)));
-                for (share, about) in ways {
-                    let a = approach(&g, share, about);
-                    let room = grasp_room.min(clear(a.x, a.y) / APPROACH_ROOM_M);
-                    let grip = Grip {
-                        face: f,
-                        turn,
-                        approach: a,
-                    };
-                    if room >= 1.0 {
-                        return grip;
-                    }
-                    if room > roomiest.0 {
-                        roomiest = (room, grip);
-                    }
+                let g = self.grasp_pose_facing_exactly(b, wrap(f + turn));
+                let back = self.config.standoff_m;
+                let (ax, ay) = (g.x - back * g.theta.cos(), g.y - back * g.theta.sin());
+                let room = (clear(g.x, g.y) / GRASP_ROOM_M).min(clear(ax, ay) / APPROACH_ROOM_M);
+                if room >= 1.0 {
+                    return wrap(f + turn);
+                }
+                if room > roomiest.0 {
+                    roomiest = (room, wrap(f + turn));
                 }
             }
         }
@@ -356,11 +313,18 @@ impl BlockPilot {
             self.give_up(now, id, pose, map);
             return;
         }
-        let grip = self.choose_face(&b, pose, map);
+        let face = self.choose_face(&b, pose, map);
+        let g = self.grasp_pose_facing_exactly(&b, face);
+        let back = self.config.standoff_m;
+        let approach = Pose::new(
+            g.x - back * g.theta.cos(),
+            g.y - back * g.theta.sin(),
+            g.theta,
+        );
         self.arm_cmd = self.stowed(Gripper::Open);
-        self.go(grip.approach);
+        self.go(approach);
         self.set(now, BlockState::Approach(id));
-        self.face_lock = Some(grip);
+        self.face_lock = Some(face);
     }
 }
 
@@ -384,7 +348,7 @@ mod tests {
             attempts: 0,
             failed: false,
         };
-        let g = p.choose_face(&b, &Pose::new(1.5, 0.2, 3.0), Some(&dead_end()));
-        assert!(g.face.abs() < 1e-9, "{g:?}");
+        let f = p.choose_face(&b, &Pose::new(1.5, 0.2, 3.0), Some(&dead_end()));
+        assert!(f.abs() < 0.35, "{f}");
     }
 }

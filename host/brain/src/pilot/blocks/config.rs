@@ -5,7 +5,6 @@ use crate::arm::grasp::GraspConfig;
 use crate::arm::kinematics::{Arm, Joints};
 use crate::arm::CameraMount;
 use crate::explore::ExploreConfig;
-use crate::geometry::{wrap, Pose};
 
 /// A circle on the floor, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,24 +108,6 @@ impl BlockTaskConfig {
     /// base, and the reach beyond it.
     pub fn grasp_reach_m(&self) -> f64 {
         self.mount.arm_in_robot_m[0] + self.reach_m
-    }
-
-    /// The robot's pose to take a block at (x, y) by its face whose outward normal is `face`
-    /// (a heading in the map), turned `turn` from square to it: the arm's base on the face's
-    /// normal at `reach_m` from the block's centre, so that the jaws are square to the face
-    /// once the arm's yaw takes up the turn. Turned, the robot's centre stands off the
-    /// normal's line, away from a wall beside it.
-    pub fn grasp_pose(&self, (x, y): (f64, f64), face: f64, turn: f64) -> Pose {
-        let (fs, fc) = face.sin_cos();
-        let base = (x + self.reach_m * fc, y + self.reach_m * fs);
-        let heading = wrap(face + std::f64::consts::PI + turn);
-        let (hs, hc) = heading.sin_cos();
-        let [ax, ay, _] = self.mount.arm_in_robot_m;
-        Pose::new(
-            base.0 - (ax * hc - ay * hs),
-            base.1 - (ax * hs + ay * hc),
-            heading,
-        )
     }
 
     /// How far ahead of the robot's origin a block is let go, m: beyond the grasp reach.
@@ -327,12 +308,6 @@ pub struct BlockTuning {
     pub leg_passed_m: f64,
     /// ... drew away by more than this, m.
     pub leg_drawing_away_m: f64,
-    /// A driving leg is over, not there, once the robot has stayed within
-    /// [`BlockTuning::leg_stall_m`] of one place this long (its guard holds it at a wall
-    /// its goal is too near), s ...
-    pub leg_stall_s: f64,
-    /// ... m.
-    pub leg_stall_m: f64,
     /// The camera finds a tag out to this far, m ...
     pub look_range_m: f64,
     /// ... within this much of its field of view, rad (a tag at the image's edge is cut) ...
@@ -437,8 +412,6 @@ impl Default for BlockTuning {
             holding_margin_rad: 0.1,
             leg_passed_m: 0.05,
             leg_drawing_away_m: 0.02,
-            leg_stall_s: 15.0,
-            leg_stall_m: 0.05,
             look_range_m: 0.9,
             camera_fov_rad: 1.0,
             look_period_s: 0.2,
@@ -457,29 +430,6 @@ impl Default for BlockTuning {
             servo_frame_delay_us: 100_000,
             servo_lost_s: 3.0,
             servo_max_steps: 60,
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_turned_grasp_pose_keeps_the_arms_base_on_the_faces_normal() {
-        let c = BlockTaskConfig::default();
-        let [ax, _, _] = c.mount.arm_in_robot_m;
-        // The block at the origin, taken by its face towards -y (normal -pi/2).
-        let face = -std::f64::consts::FRAC_PI_2;
-        let square = c.grasp_pose((0.0, 0.0), face, 0.0);
-        assert!(square.x.abs() < 1e-12 && (square.y + c.grasp_reach_m()).abs() < 1e-12);
-        for turn in [0.3, -0.3] {
-            let g = c.grasp_pose((0.0, 0.0), face, turn);
-            let base = (g.x + ax * g.theta.cos(), g.y + ax * g.theta.sin());
-            assert!(base.0.abs() < 1e-12 && (base.1 + c.reach_m).abs() < 1e-12);
-            assert!((wrap(g.theta - square.theta) - turn).abs() < 1e-12);
-            // Turned left, the body stands off the normal to the right (+x here).
-            assert!((g.x - ax * turn.sin()).abs() < 1e-12, "{g:?}");
         }
     }
 }

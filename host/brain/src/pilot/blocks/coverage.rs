@@ -143,7 +143,7 @@ impl BlockPilot {
 
     /// The place to look from next: of the known free places with room for the robot that
     /// it can reach, the one whose look all round would see the most not looked at yet per
-    /// metre of the way there (round the walls) (plus [`super::BlockTuning::view_fixed_cost_m`]); `None` when
+    /// metre of the way there (plus [`super::BlockTuning::view_fixed_cost_m`]); `None` when
     /// no place would see [`super::BlockTuning::view_min_gain_m2`] more.
     pub(super) fn next_view(&self, map: &OccupancyGrid, pose: &Pose) -> Option<Pose> {
         let t = &self.config.tuning;
@@ -156,29 +156,17 @@ impl BlockPilot {
                 unknown: UnknownCells::Obstacle,
             },
         );
-        // The way there round the walls, not the straight line through them: a view in the
-        // next room is as far as its door makes it.
-        let travel = safe.travel_m(map.world_to_cell(pose.x, pose.y));
-        let here_safe = safe.is_safe(map.world_to_cell(pose.x, pose.y));
+        let here = safe.component(map.world_to_cell(pose.x, pose.y));
         let cell_area = map.resolution_m * map.resolution_m;
         let min_gain = t.view_min_gain_m2 / cell_area;
         let mut best: Option<(f64, Pose)> = None;
         for cy in (0..map.height).step_by(CANDIDATE_STRIDE) {
             for cx in (0..map.width).step_by(CANDIDATE_STRIDE) {
                 let c = (cx as i32, cy as i32);
-                let Some(i) = safe.index(c).filter(|&i| safe.is_safe_at(i)) else {
-                    continue;
-                };
-                let (x, y) = map.cell_center(c);
-                // Off the safe space (against a wall after a contact): as the crow flies.
-                let d = if here_safe {
-                    f64::from(travel[i])
-                } else {
-                    (x - pose.x).hypot(y - pose.y)
-                };
-                if !d.is_finite() {
+                if !safe.is_safe(c) || (here != 0 && safe.component(c) != here) {
                     continue;
                 }
+                let (x, y) = map.cell_center(c);
                 let apart = self
                     .looked_from
                     .iter()
@@ -190,6 +178,7 @@ impl BlockPilot {
                 if gain < min_gain {
                     continue;
                 }
+                let d = (x - pose.x).hypot(y - pose.y);
                 let score = gain / (d + t.view_fixed_cost_m);
                 if best.is_none_or(|(b, _)| score > b) {
                     let facing = wrap((y - pose.y).atan2(x - pose.x));

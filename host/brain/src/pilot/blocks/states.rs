@@ -17,8 +17,7 @@ pub(super) enum Leg {
     Idle,
     /// On the way: this period's command.
     Driving(Command),
-    /// Over: within the tolerance of the goal, and whether the navigator says it arrived
-    /// (neither when it stalled).
+    /// Over: within the tolerance of the goal, and whether the navigator says it arrived.
     Ended {
         /// Within the tolerance.
         there: bool,
@@ -194,10 +193,7 @@ impl BlockPilot {
                     self.aligns = 0;
                     self.set(now, BlockState::align(id));
                 } else {
-                    // No way there, or held off it: another face (after so many
-                    // approaches, the block is given up).
-                    self.refused_faces.extend(self.face_lock.map(|g| g.face));
-                    self.start_approach(now, id, &input.pose, input.map);
+                    self.give_up(now, id, &input.pose, input.map);
                 }
                 Command::Stop
             }
@@ -281,7 +277,7 @@ impl BlockPilot {
                 } else if self.aligns.is_multiple_of(2) {
                     // Twice short of this face (a wall beside it keeps the docking off its
                     // line): another face, from its approach pose.
-                    self.refused_faces.extend(self.face_lock.map(|g| g.face));
+                    self.refused_faces.extend(self.face_lock);
                     self.reapproaches += 1;
                     self.start_approach(now, id, &pose, input.map);
                 } else {
@@ -365,20 +361,7 @@ impl BlockPilot {
         let there = d < tolerance_m
             || (self.leg_nearest_m < tolerance_m + t.leg_passed_m
                 && d > self.leg_nearest_m + t.leg_drawing_away_m);
-        // A leg to a goal that stood in one place for the stall time: held at a wall its
-        // goal is too near (exploring, the explorer has its own ends).
-        let p = &input.pose;
-        let moved = self
-            .leg_moved
-            .is_none_or(|((x, y), _)| (p.x - x).hypot(p.y - y) > t.leg_stall_m);
-        if moved {
-            self.leg_moved = Some(((p.x, p.y), input.now_us));
-        }
-        let stalled = self.leg_goal.is_some()
-            && self.leg_moved.is_some_and(|(_, since)| {
-                input.now_us.saturating_sub(since) as f64 * 1e-6 > t.leg_stall_s
-            });
-        if !(nav.finished() || there || stalled) {
+        if !(nav.finished() || there) {
             return Leg::Driving(c);
         }
         let completed = nav.state() == "Completed";
@@ -399,7 +382,6 @@ impl BlockPilot {
     ) {
         self.leg_goal = Some(goal);
         self.leg_nearest_m = f64::INFINITY;
-        self.leg_moved = None;
         self.nav = Some(crate::pilot::ExplorePilot::go_to(explore, goal));
     }
 

@@ -96,7 +96,7 @@ fn run_until(
 /// The grasp pose of the test block by its -x face.
 fn grasp_pose(p: &BlockPilot) -> Pose {
     let b = p.blocks[&7];
-    p.config.grasp_pose((b.x, b.y), std::f64::consts::PI, 0.0)
+    p.grasp_pose_facing_exactly(&b, std::f64::consts::PI)
 }
 
 #[test]
