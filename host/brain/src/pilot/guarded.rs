@@ -69,16 +69,14 @@ impl NearReturns {
     /// the other way round when the short way is shut and the long way open.
     fn turn(&mut self, v: f64, w: f64, points: &[(f64, f64)], cfg: &GuardConfig) -> f64 {
         let on_spot = v == 0.0 && w != 0.0;
-        if !on_spot || self.long_way.is_some_and(|s| s != w.signum()) {
-            self.long_way = None;
-        }
-        if self.long_way.is_some() {
+        // Already going the long way for this same command: on, while that way is open.
+        if on_spot && self.long_way == Some(w.signum()) {
             let long = limit_turn(-w, points, cfg);
             if long != 0.0 {
                 return long;
             }
-            self.long_way = None;
         }
+        self.long_way = None;
         let short = limit_turn(w, points, cfg);
         if !on_spot || short != 0.0 {
             return short;
