@@ -2,7 +2,7 @@
 # Installs botlab on a Raspberry Pi (or any Debian-like robot computer) as a systemd
 # service: the binary, a system user of its own, the udev names, the configuration (kept if
 # one is there) and the unit. Run from the project root as root, after building:
-#   cargo build --release --target aarch64-unknown-linux-gnu -p botlab --no-default-features --features viz,pi,ros2   (on a laptop)
+#   cargo build --release --target aarch64-unknown-linux-gnu -p botlab --no-default-features --features viz,pi,ros2,fleet   (on a laptop)
 #   sudo deploy/install.sh target/aarch64-unknown-linux-gnu/release/botlab
 set -euo pipefail
 bin="${1:-target/release/botlab}"

@@ -7,6 +7,8 @@ pub mod camera;
 pub mod clock;
 pub mod config;
 pub mod eval;
+#[cfg(feature = "fleet")]
+pub mod fleet;
 pub mod lidar;
 pub mod link;
 pub mod logs;

@@ -40,6 +40,10 @@ enum Command {
     },
     /// Run the robot: the robot loop over its devices, from a configuration file.
     Run(cmd::run::RunArgs),
+    #[cfg(feature = "fleet")]
+    /// The fleet's base station on Zenoh: a router, every robot's state, commands to one
+    /// robot or all (`stop all`, `task mbot07 explore`, ... on its input).
+    Base(cmd::base::BaseArgs),
     /// Talk to a motor controller: `stats`, `drive`, `clear-fault`.
     Link {
         #[command(subcommand)]
@@ -101,5 +105,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Link { what } => cmd::link::run(what),
         Command::Run(a) => cmd::run::run(a),
+        #[cfg(feature = "fleet")]
+        Command::Base(a) => cmd::base::run(a),
     }
 }

@@ -1,5 +1,7 @@
 //! One module per subcommand: parse arguments, call the library, print.
 
+#[cfg(feature = "fleet")]
+pub mod base;
 pub mod bench;
 pub mod eval;
 pub mod link;

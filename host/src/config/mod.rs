@@ -24,6 +24,47 @@ use crate::lidar::{Model, ScanMode};
 use crate::map::limits::{cut, toml_line_of};
 use crate::runtime::session::{PilotSetup, Task};
 
+/// Why `name` may not be a robot's name in a fleet (its ROS namespace without the `/`: a
+/// letter or `_`, then letters, digits or `_`, at most 64), if not.
+pub fn check_robot_name(name: &str) -> Result<(), String> {
+    let ok = name.len() <= 64
+        && name
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "`{}`: a robot's name is a letter or _ then letters, digits or _ (at most 64)",
+            cut(name)
+        ))
+    }
+}
+
+/// Why `e` is not a Zenoh endpoint this build speaks (`tcp/<host>:<port>`), if not.
+pub fn check_endpoint(e: &str) -> Result<(), String> {
+    let Some(addr) = e.strip_prefix("tcp/") else {
+        return Err(format!(
+            "`{}`: an endpoint is tcp/<host>:<port> (the one transport in this build)",
+            cut(e)
+        ));
+    };
+    let ok = addr.rsplit_once(':').is_some_and(|(host, port)| {
+        !host.is_empty()
+            && port.parse::<u16>().is_ok()
+            && host
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-._[]:".contains(c))
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("`{}`: expected tcp/<host>:<port>", cut(e)))
+    }
+}
+
 /// Why `ns` is not a ROS 2 namespace (`/`, or `/a/b` of letters, digits and `_`), if not.
 pub fn check_namespace(ns: &str) -> Result<(), String> {
     if ns == "/" {
@@ -72,8 +113,8 @@ mod tests;
 
 pub use choices::{Servo, SlamMode, TaskName};
 pub use sections::{
-    ArmSection, CameraSection, LidarSection, LogProfile, LogSection, McuSection, OperatorSection,
-    RobotSection, Ros2Section, SlamSection, TaskSection, VizSection,
+    ArmSection, CameraSection, FleetSection, LidarSection, LogProfile, LogSection, McuSection,
+    OnBaseLost, OperatorSection, RobotSection, Ros2Section, SlamSection, TaskSection, VizSection,
 };
 
 /// The whole file.
@@ -109,6 +150,9 @@ pub struct RunConfig {
     /// The ROS 2 graph.
     #[serde(default)]
     pub ros2: Ros2Section,
+    /// The fleet, on Zenoh.
+    #[serde(default)]
+    pub fleet: FleetSection,
 }
 
 impl RunConfig {
@@ -346,6 +390,24 @@ impl RunConfig {
         if let Err(e) = check_namespace(&c.ros2.namespace) {
             return Err(err("ros2.namespace", e));
         }
+        if c.fleet.enabled {
+            check_robot_name(&c.fleet.name).map_err(|e| err("fleet.name", e))?;
+        }
+        if c.fleet.domain_id > 232 {
+            return Err(err(
+                "fleet.domain_id",
+                format!("{} is outside 0..=232", c.fleet.domain_id),
+            ));
+        }
+        for e in &c.fleet.connect {
+            check_endpoint(e).map_err(|e| err("fleet.connect", e))?;
+        }
+        if c.fleet.user.is_empty() != c.fleet.password_file.is_none() {
+            return Err(err(
+                "fleet.user",
+                "a user and a password_file go together (or neither)".into(),
+            ));
+        }
         let rel = |p: &mut PathBuf| {
             if p.is_relative() && !p.starts_with("/dev") {
                 *p = dir.join(&*p);
@@ -359,6 +421,9 @@ impl RunConfig {
         }
         if let Some(m) = c.slam.map.as_mut() {
             rel(m);
+        }
+        if let Some(p) = c.fleet.password_file.as_mut() {
+            rel(p);
         }
         Ok(c)
     }

@@ -347,3 +347,48 @@ impl Default for Ros2Section {
         }
     }
 }
+
+/// What a robot in a fleet does when the base station vanishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnBaseLost {
+    /// Go on with its task (a stop the base sent holds).
+    #[default]
+    Continue,
+    /// Stop, held until a resume.
+    Stop,
+}
+
+/// The robot in a classroom fleet, on Zenoh in `rmw_zenoh`'s format (the `fleet` feature).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FleetSection {
+    /// Join the fleet.
+    pub enabled: bool,
+    /// The robot's name, its ROS namespace without the `/` (`mbot07`).
+    pub name: String,
+    /// The ROS domain (`ROS_DOMAIN_ID`), 0 to 232.
+    pub domain_id: u16,
+    /// The base station's router (`tcp/192.168.1.10:7447`), one or more.
+    pub connect: Vec<String>,
+    /// The user the router knows this robot by (empty: no authentication).
+    pub user: String,
+    /// A file holding its password (one line), kept out of the configuration.
+    pub password_file: Option<PathBuf>,
+    /// When the base station vanishes: `continue` the task, or `stop`.
+    pub on_base_lost: OnBaseLost,
+}
+
+impl Default for FleetSection {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            name: String::new(),
+            domain_id: 0,
+            connect: Vec::new(),
+            user: String::new(),
+            password_file: None,
+            on_base_lost: OnBaseLost::Continue,
+        }
+    }
+}

@@ -1,4 +1,4 @@
-//! The robot loop's side of the ROS 2 graph and of the ROS 2 recording: what an observer
+//! The robot loop's side of the ROS 2 graph, of the fleet on Zenoh and of the ROS 2 recording: what an observer
 //! hands them, and when.
 
 use super::{Converter, Outgoing, Ros2Bridge, Ros2Recording};
@@ -9,6 +9,9 @@ use crate::slam::{Pose, Stamped};
 pub struct Ros2Feed {
     /// The bridge, on the graph.
     pub bridge: Option<Ros2Bridge>,
+    /// The robot in the fleet, on Zenoh.
+    #[cfg(feature = "fleet")]
+    pub fleet: Option<crate::fleet::FleetRobot>,
     /// The recording, and its own conversion.
     pub recording: Option<(Converter, Ros2Recording)>,
     last_odom: Option<Stamped>,
@@ -21,6 +24,8 @@ impl Ros2Feed {
     pub fn new(bridge: Option<Ros2Bridge>, recording: Option<Ros2Recording>) -> Self {
         Self {
             bridge,
+            #[cfg(feature = "fleet")]
+            fleet: None,
             recording: recording.map(|r| (Converter::default(), r)),
             last_odom: None,
             map_to_odom: None,
@@ -40,6 +45,10 @@ impl Ros2Feed {
             for x in &msgs {
                 rec.write(t, x);
             }
+        }
+        #[cfg(feature = "fleet")]
+        if let Some(f) = &self.fleet {
+            f.send(m.clone());
         }
         if let Some(b) = &self.bridge {
             b.send(m);

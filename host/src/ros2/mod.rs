@@ -20,11 +20,13 @@
 //! full queue drops, and counts), and what comes in goes to the operator's channel. A bridge
 //! that cannot start is said, and the robot runs on without it.
 
+pub mod cdr;
 pub mod convert;
 pub mod defs;
 pub mod feed;
 pub mod msgs;
 pub mod record;
+pub mod type_hash;
 
 pub use convert::{Converter, RosMsg};
 pub use feed::Ros2Feed;

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use super::cdr::cdr;
 use super::convert::RosMsg;
 
 /// A rosbag2 folder being written.
@@ -20,16 +21,6 @@ pub struct Ros2Recording {
     sequence: u32,
     /// Messages not written (an error), with the first error.
     pub failed: (u64, Option<String>),
-}
-
-/// CDR, little-endian, with its encapsulation header: a message as DDS carries it.
-pub fn cdr<T: serde::Serialize>(m: &T) -> Result<Vec<u8>, String> {
-    let mut out = vec![0, 1, 0, 0];
-    out.extend(
-        rustdds::cdr_encoding::to_vec::<T, byteorder::LittleEndian>(m)
-            .map_err(|e| e.to_string())?,
-    );
-    Ok(out)
 }
 
 impl Ros2Recording {

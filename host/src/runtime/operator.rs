@@ -21,7 +21,7 @@ use crate::slam::Pose;
 pub const QUEUE: usize = 256;
 
 /// The robot's status, for the operator.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RobotStatus {
     /// The loop's time, us.
     pub t_us: u64,

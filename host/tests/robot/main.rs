@@ -15,6 +15,8 @@ use botlab_sim::World;
 
 #[path = "../common/mod.rs"]
 mod common;
+#[cfg(feature = "fleet")]
+mod fleet;
 mod operator;
 #[cfg(feature = "ros2")]
 mod ros2;

@@ -88,7 +88,7 @@ pub enum OperatorCommand {
 }
 
 /// What the operator's side counted.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct OperatorCounts {
     /// Twists taken.
     pub twists: u64,

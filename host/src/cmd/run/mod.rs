@@ -207,7 +207,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let _ = &operator;
     let served = !c.viz.bind.is_empty() && cfg!(feature = "viz");
     let on_graph = c.ros2.enabled && cfg!(feature = "ros2");
-    let operated = c.operator.enabled && (served || on_graph);
+    let in_fleet = c.fleet.enabled && cfg!(feature = "fleet");
+    let operated = c.operator.enabled && (served || on_graph || in_fleet);
     if operated {
         let zone = c
             .task
@@ -264,9 +265,31 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         } else {
             None
         };
-        (bridge.is_some() || recording.is_some())
-            .then(|| botlab::ros2::Ros2Feed::new(bridge, recording))
+        // The fleet on Zenoh: one that cannot start is said too, and the robot runs on.
+        #[cfg(feature = "fleet")]
+        let fleet = if in_fleet {
+            let laser = Pose::new(c.lidar.mount[0], c.lidar.mount[1], 0.0);
+            let cfg = botlab::fleet::FleetConfig::of(&c.fleet).map_err(anyhow::Error::msg)?;
+            botlab::fleet::FleetRobot::join(&cfg, laser, operated.then(|| operator.clone()))
+        } else {
+            None
+        };
+        #[cfg(not(feature = "fleet"))]
+        let fleet: Option<()> = None;
+        (bridge.is_some() || recording.is_some() || fleet.is_some()).then(|| {
+            #[allow(unused_mut)]
+            let mut feed = botlab::ros2::Ros2Feed::new(bridge, recording);
+            #[cfg(feature = "fleet")]
+            {
+                feed.fleet = fleet;
+            }
+            feed
+        })
     };
+    #[cfg(not(feature = "fleet"))]
+    if c.fleet.enabled {
+        eprintln!("botlab: warning: [fleet] enabled, but this build has no fleet feature");
+    }
     #[cfg(not(feature = "ros2"))]
     if c.log.record && c.log.profile == botlab::config::LogProfile::Ros2 {
         anyhow::bail!("[log] profile = \"ros2\" needs a build with the ros2 feature");
@@ -379,6 +402,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             .as_ref()
             .and_then(|r| r.bridge.as_ref())
             .map(|b| b.counts()),
+        #[cfg(feature = "fleet")]
+        fleet: observer
+            .ros2
+            .as_ref()
+            .and_then(|r| r.fleet.as_ref())
+            .map(|f| f.counts()),
         lidar: lidar_stats,
         lidar_state: format!("{lidar_state:?}"),
         loop_stats: out.stats,
@@ -464,6 +493,9 @@ struct RunSummary {
     /// The ROS 2 bridge's counts, when the robot was on the graph.
     #[cfg(feature = "ros2")]
     ros2: Option<botlab::ros2::Ros2Counts>,
+    /// What the fleet's side counted (with `[fleet] enabled`).
+    #[cfg(feature = "fleet")]
+    fleet: Option<botlab::fleet::FleetCounts>,
     /// The lidar's counts.
     lidar: botlab::lidar::LidarStats,
     /// The lidar's last state.

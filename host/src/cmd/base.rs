@@ -1,0 +1,204 @@
+//! `botlab base`: the fleet's base station. It runs a Zenoh router (or joins one), shows
+//! every robot (its task, state, pose, battery, how long since it was heard), and sends
+//! commands typed on its input to one robot or to all.
+
+use std::io::BufRead;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use botlab::fleet::base::{access_control, parse_command, Base, FleetView};
+use botlab::fleet::Link;
+
+/// `botlab base`.
+#[derive(Args)]
+pub struct BaseArgs {
+    /// Where the router listens (repeat for more); none with `--connect`.
+    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    listen: Vec<String>,
+    /// Join this router instead of running one.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// The ROS domain (`ROS_DOMAIN_ID`).
+    #[arg(long, default_value_t = 0)]
+    domain: u16,
+    /// Who may join (`user:password` lines, as Zenoh's usrpwd dictionary): each robot by its
+    /// name, the base by `--base-user`; with it the router refuses anyone else, and robots
+    /// may publish only under their own namespace.
+    #[arg(long)]
+    users: Option<PathBuf>,
+    /// The base's own user in `--users`.
+    #[arg(long, default_value = "base")]
+    base_user: String,
+    /// Print the fleet as one JSON object a second (else a table).
+    #[arg(long)]
+    json: bool,
+    /// Stop after this many seconds (default: at a signal or the end of the input).
+    #[arg(long, value_parser = crate::cmd::num::positive)]
+    seconds: Option<f64>,
+}
+
+/// Reads a `user:password` file: the users, or why not.
+fn read_users(path: &std::path::Path) -> Result<Vec<(String, String)>> {
+    let text = botlab::map::limits::read_config(path)
+        .with_context(|| format!("--users {}", path.display()))?;
+    let mut users = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let Some((u, p)) = line.split_once(':') else {
+            bail!("{}:{}: expected user:password", path.display(), i + 1);
+        };
+        if u.is_empty() || p.is_empty() {
+            bail!("{}:{}: an empty user or password", path.display(), i + 1);
+        }
+        users.push((u.to_string(), p.to_string()));
+    }
+    Ok(users)
+}
+
+fn print_table(v: &FleetView) {
+    println!("fleet at {:.1} s: {} robots", v.t_s, v.robots.len());
+    for r in &v.robots {
+        let s = r.status.as_ref();
+        let pose = s.and_then(|s| s.pose).map_or("-".into(), |p| {
+            format!("({:.2}, {:.2}, {:.2})", p[0], p[1], p[2])
+        });
+        let heard = r
+            .last_seen_s
+            .map_or("never".into(), |t| format!("{:.1} s ago", v.t_s - t));
+        println!(
+            "  {:<12} {:<6} {:<10} {:<24} {:<22} {:>6} heard {}",
+            r.name,
+            if r.alive { "alive" } else { "LOST" },
+            s.map_or("-", |s| s.task.as_str()),
+            s.map_or("-".into(), |s| s.state.chars().take(24).collect::<String>()),
+            pose,
+            s.and_then(|s| s.battery_v)
+                .map_or("-".into(), |b| format!("{b:.2} V")),
+            heard
+        );
+    }
+}
+
+/// Runs the base station until a signal, the end of its input, or `--seconds`.
+pub fn run(a: BaseArgs) -> Result<ExitCode> {
+    let term = botlab::signals::termination_flag().context("signals")?;
+    let mut extra = Vec::new();
+    let users = a.users.as_deref().map(read_users).transpose()?;
+    let mut link = Link {
+        connect: a.connect.clone(),
+        listen: if a.connect.is_empty() {
+            a.listen.clone()
+        } else {
+            Vec::new()
+        },
+        credentials: None,
+    };
+    if let (Some(users), Some(path)) = (&users, &a.users) {
+        let Some(own) = users.iter().find(|(u, _)| *u == a.base_user) else {
+            bail!(
+                "--users {}: no line for the base's user `{}`",
+                path.display(),
+                a.base_user
+            );
+        };
+        link.credentials = Some(own.clone());
+        let robots: Vec<String> = users
+            .iter()
+            .map(|(u, _)| u.clone())
+            .filter(|u| *u != a.base_user && botlab::config::check_robot_name(u).is_ok())
+            .collect();
+        extra.push((
+            "transport/auth/usrpwd/dictionary_file".to_string(),
+            serde_json::to_string(&path.display().to_string())?,
+        ));
+        extra.push((
+            "access_control".to_string(),
+            access_control(a.domain, &robots, &a.base_user),
+        ));
+    }
+    let base = Base::start(&link, a.domain, &extra).map_err(anyhow::Error::msg)?;
+    if link.listen.is_empty() {
+        eprintln!(
+            "botlab: base station {} on {}",
+            base.zid(),
+            link.connect.join(", ")
+        );
+    } else {
+        eprintln!(
+            "botlab: base station {}: router on {}{}",
+            base.zid(),
+            link.listen.join(", "),
+            if users.is_some() {
+                " (users and access control on)"
+            } else {
+                ""
+            }
+        );
+    }
+    // Commands from the input, one a line, on a thread (reading blocks).
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Option<String>>(64);
+    std::thread::Builder::new()
+        .name("base-input".into())
+        .spawn(move || {
+            let stdin = std::io::stdin();
+            for line in stdin.lock().lines() {
+                let Ok(line) = line else { break };
+                if tx.send(Some(line)).is_err() {
+                    return;
+                }
+            }
+            let _ = tx.send(None);
+        })
+        .context("the input thread")?;
+    let started = Instant::now();
+    let mut next_print = Instant::now();
+    let mut input_open = true;
+    loop {
+        if term.load(Ordering::Relaxed) {
+            break;
+        }
+        if a.seconds
+            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
+        {
+            break;
+        }
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Ok(Some(line)) if line.trim().is_empty() || line.trim_start().starts_with('#') => {}
+            Ok(Some(line)) => match parse_command(&line).and_then(|(t, c)| base.command(&t, &c)) {
+                Ok(names) => eprintln!("botlab: `{}` sent to {}", line.trim(), names.join(", ")),
+                Err(e) => eprintln!("botlab: `{}`: {e}", botlab::map::limits::cut(line.trim())),
+            },
+            Ok(None) => {
+                input_open = false;
+                if a.seconds.is_none() {
+                    break;
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                if input_open && a.seconds.is_none() {
+                    break;
+                }
+            }
+        }
+        if Instant::now() >= next_print {
+            next_print += Duration::from_secs(1);
+            let v = base.view();
+            if a.json {
+                println!("{}", serde_json::to_string(&v)?);
+            } else {
+                print_table(&v);
+            }
+        }
+    }
+    base.close();
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,540 @@
+//! One robot on Zenoh: its node, its publishers and subscriptions in `rmw_zenoh`'s
+//! format, on a thread of its own. The loop's side never waits for the network: what it
+//! publishes goes through a bounded queue (a full queue drops, and counts), and what comes
+//! in goes to the operator's channel, each message checked where it enters.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig};
+
+use super::names::{gid, Attachment, Kind, NodeName, Qos, Topic};
+use super::{FleetConfig, OnBaseLost, BASE_NODE};
+use crate::pilot::{OperatorCommand, TaskChoice};
+use crate::ros2::cdr::{cdr, from_cdr};
+use crate::ros2::msgs::{BatteryState, PoseStamped, RosString, TfMessage, TransformStamped, Twist};
+use crate::ros2::{Converter, Outgoing, RosMsg};
+use crate::runtime::operator::OperatorHandle;
+use crate::slam::Pose;
+
+/// What the robot's side counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FleetCounts {
+    /// Messages published.
+    pub published: u64,
+    /// Messages the queue was too full to take, or Zenoh would not send.
+    pub dropped: u64,
+    /// Commands taken.
+    pub received: u64,
+    /// Messages refused (not CDR of the type, not finite, too big, too fast).
+    pub refused: u64,
+}
+
+#[derive(Default)]
+struct Counters {
+    published: AtomicU64,
+    dropped: AtomicU64,
+    received: AtomicU64,
+    refused: AtomicU64,
+}
+
+/// The outgoing queue's length (about 3 s of odometry at 100 Hz).
+const QUEUE: usize = 512;
+
+/// The biggest command read, bytes (a pose is about a hundred).
+const MAX_COMMAND: usize = 4096;
+
+/// Commands taken per topic per second, at most (a burst of [`BURST`] first); the rest
+/// are refused and counted, so a flood cannot crowd out a stop on its own topic.
+const RATE_HZ: f64 = 200.0;
+const BURST: f64 = 50.0;
+
+/// The robot on Zenoh; dropping it leaves (its tokens vanish with its session).
+pub struct FleetRobot {
+    tx: SyncSender<Outgoing>,
+    stop: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl FleetRobot {
+    /// Opens the session and declares the node as `config` says, with the lidar at `laser`
+    /// in `base_link`; commands go to `operator`.
+    pub fn start(
+        config: &FleetConfig,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+    ) -> Result<Self, String> {
+        super::names::check_robot_name(&config.name)?;
+        if config.domain > 232 {
+            return Err(format!("domain {} is outside 0..=232", config.domain));
+        }
+        let session = zenoh::open(config.link.config()?)
+            .wait()
+            .map_err(|e| format!("Zenoh: {e}"))?;
+        let counters = Arc::new(Counters::default());
+        let node = Node::declare(session, config, laser, operator, counters.clone())?;
+        let (tx, rx) = sync_channel(QUEUE);
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("fleet".into())
+            .spawn(move || node.run(&rx, &s))
+            .map_err(|e| format!("the fleet thread: {e}"))?;
+        Ok(Self {
+            tx,
+            stop,
+            counters,
+            thread: Some(thread),
+        })
+    }
+
+    /// [`FleetRobot::start`], saying on stderr where it joined, or why not (and that the
+    /// robot runs on without it).
+    pub fn join(
+        config: &FleetConfig,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+    ) -> Option<Self> {
+        match Self::start(config, laser, operator) {
+            Ok(r) => {
+                eprintln!(
+                    "botlab: in the fleet on Zenoh: {} (domain {}, {})",
+                    config.name,
+                    config.domain,
+                    if config.link.connect.is_empty() {
+                        "no router".into()
+                    } else {
+                        config.link.connect.join(", ")
+                    }
+                );
+                Some(r)
+            }
+            Err(e) => {
+                eprintln!("botlab: warning: {e}; the robot runs without the fleet");
+                None
+            }
+        }
+    }
+
+    /// Hands `m` to the node; never waits (a full queue drops it, and counts).
+    pub fn send(&self, m: Outgoing) {
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(m) {
+            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The counts so far.
+    pub fn counts(&self) -> FleetCounts {
+        let c = &self.counters;
+        FleetCounts {
+            published: c.published.load(Ordering::Relaxed),
+            dropped: c.dropped.load(Ordering::Relaxed),
+            received: c.received.load(Ordering::Relaxed),
+            refused: c.refused.load(Ordering::Relaxed),
+        }
+    }
+}
+
+impl Drop for FleetRobot {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+enum Sender {
+    Plain(zenoh::pubsub::Publisher<'static>),
+    Latched(zenoh_ext::AdvancedPublisher<'static>),
+}
+
+/// A publisher and what its samples carry.
+struct Out {
+    sender: Sender,
+    gid: [u8; 16],
+    sequence: i64,
+}
+
+impl Out {
+    fn put<T: serde::Serialize>(&mut self, m: &T, counters: &Counters) {
+        let Ok(payload) = cdr(m) else {
+            counters.dropped.fetch_add(1, Ordering::Relaxed);
+            return;
+        };
+        self.sequence += 1;
+        let a = Attachment {
+            sequence: self.sequence,
+            source_ns: SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as i64),
+            gid: self.gid,
+        }
+        .encode()
+        .to_vec();
+        let r = match &self.sender {
+            Sender::Plain(p) => p.put(payload).attachment(a).wait(),
+            Sender::Latched(p) => p.put(payload).attachment(a).wait(),
+        };
+        let c = if r.is_ok() {
+            &counters.published
+        } else {
+            &counters.dropped
+        };
+        c.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// A token bucket: [`RATE_HZ`] a second after a burst of [`BURST`].
+struct Rate {
+    tokens: f64,
+    at: Instant,
+}
+
+impl Rate {
+    fn new() -> Self {
+        Self {
+            tokens: BURST,
+            at: Instant::now(),
+        }
+    }
+
+    fn take(&mut self) -> bool {
+        let now = Instant::now();
+        let dt = now.duration_since(self.at).as_secs_f64();
+        self.at = now;
+        self.tokens = (self.tokens + dt * RATE_HZ).min(BURST);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The node: its session, publishers, subscriptions and tokens.
+struct Node {
+    session: zenoh::Session,
+    scan: Out,
+    odom: Out,
+    tf: Out,
+    tf_static: Out,
+    map: Out,
+    plan: Out,
+    battery: Out,
+    status: Out,
+    laser: Pose,
+    operator: Option<OperatorHandle>,
+    counters: Arc<Counters>,
+    convert: Converter,
+    status_t_us: u64,
+    _held: Vec<Box<dyn std::any::Any + Send>>,
+}
+
+/// A command from `topic` made of a message's bytes.
+type Parse = fn(&[u8], &str) -> Result<OperatorCommand, String>;
+
+fn parse_twist(b: &[u8], topic: &str) -> Result<OperatorCommand, String> {
+    let t: Twist = from_cdr(b).map_err(|e| format!("{topic}: {e}"))?;
+    crate::ros2::twist(&t, topic)
+}
+
+fn parse_goal(b: &[u8], topic: &str) -> Result<OperatorCommand, String> {
+    let g: PoseStamped = from_cdr(b).map_err(|e| format!("{topic}: {e}"))?;
+    crate::ros2::goal(&g).map_err(|e| e.replacen("/goal_pose", topic, 1))
+}
+
+fn parse_task(b: &[u8], topic: &str) -> Result<OperatorCommand, String> {
+    let s: RosString = from_cdr(b).map_err(|e| format!("{topic}: {e}"))?;
+    TaskChoice::parse(s.data.trim())
+        .map(OperatorCommand::Task)
+        .map_err(|e| format!("{topic}: {e}"))
+}
+
+fn parse_stop(_: &[u8], _: &str) -> Result<OperatorCommand, String> {
+    Ok(OperatorCommand::Stop)
+}
+
+fn parse_resume(_: &[u8], _: &str) -> Result<OperatorCommand, String> {
+    Ok(OperatorCommand::Resume)
+}
+
+impl Node {
+    fn declare(
+        session: zenoh::Session,
+        config: &FleetConfig,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+        counters: Arc<Counters>,
+    ) -> Result<Self, String> {
+        let ns = config.namespace();
+        let node = NodeName {
+            domain: config.domain,
+            zid: session.zid().to_string(),
+            nid: 0,
+            namespace: ns.clone(),
+            name: "botlab".into(),
+        };
+        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh, {what}: {e}");
+        let mut held: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
+        let token = |key: String| {
+            session
+                .liveliness()
+                .declare_token(key)
+                .wait()
+                .map_err(|e| zerr("a liveliness token", e))
+        };
+        held.push(Box::new(token(node.token())?));
+        let mut id = 0;
+        let mut out = |name: &str, ty: &'static str, qos: Qos, held: &mut Vec<_>| {
+            id += 1;
+            let topic =
+                Topic::new(config.domain, &ns, name, ty).ok_or(format!("no type hash for {ty}"))?;
+            let t = node.endpoint_token(id, Kind::Publisher, &topic, qos);
+            let builder = session
+                .declare_publisher(topic.key())
+                .congestion_control(zenoh::qos::CongestionControl::Drop);
+            let sender = if qos.transient_local {
+                Sender::Latched(
+                    builder
+                        .cache(CacheConfig::default().max_samples(qos.depth as usize))
+                        .publisher_detection()
+                        .wait()
+                        .map_err(|e| zerr(name, e))?,
+                )
+            } else {
+                Sender::Plain(builder.wait().map_err(|e| zerr(name, e))?)
+            };
+            held.push(Box::new(token(t.clone())?) as Box<dyn std::any::Any + Send>);
+            Ok::<_, String>(Out {
+                sender,
+                gid: gid(&t),
+                sequence: 0,
+            })
+        };
+        let scan = out("scan", "sensor_msgs/msg/LaserScan", Qos::SENSOR, &mut held)?;
+        let odom = out(
+            "odom",
+            "nav_msgs/msg/Odometry",
+            Qos::reliable(10),
+            &mut held,
+        )?;
+        let tf = out(
+            "tf",
+            "tf2_msgs/msg/TFMessage",
+            Qos::reliable(100),
+            &mut held,
+        )?;
+        let tf_static = out(
+            "tf_static",
+            "tf2_msgs/msg/TFMessage",
+            Qos::LATCHED,
+            &mut held,
+        )?;
+        let map = out("map", "nav_msgs/msg/OccupancyGrid", Qos::LATCHED, &mut held)?;
+        let plan = out("plan", "nav_msgs/msg/Path", Qos::reliable(10), &mut held)?;
+        let battery = out(
+            "battery_state",
+            "sensor_msgs/msg/BatteryState",
+            Qos::SENSOR,
+            &mut held,
+        )?;
+        let status = out(
+            "botlab/status",
+            "std_msgs/msg/String",
+            Qos::reliable(10),
+            &mut held,
+        )?;
+        let commands: [(&str, &'static str, Parse); 5] = [
+            ("cmd_vel", "geometry_msgs/msg/Twist", parse_twist),
+            ("goal_pose", "geometry_msgs/msg/PoseStamped", parse_goal),
+            ("botlab/task", "std_msgs/msg/String", parse_task),
+            ("botlab/stop", "std_msgs/msg/Empty", parse_stop),
+            ("botlab/resume", "std_msgs/msg/Empty", parse_resume),
+        ];
+        for (name, ty, parse) in commands {
+            id += 1;
+            let topic =
+                Topic::new(config.domain, &ns, name, ty).ok_or(format!("no type hash for {ty}"))?;
+            let t = node.endpoint_token(id, Kind::Subscription, &topic, Qos::reliable(10));
+            let full = topic.name.clone();
+            let (op, c) = (operator.clone(), counters.clone());
+            let rate = Mutex::new(Rate::new());
+            let sub = session
+                .declare_subscriber(topic.key())
+                .callback(move |sample| {
+                    let b = sample.payload().to_bytes();
+                    let command = if b.len() > MAX_COMMAND {
+                        Err(format!("{full}: {} bytes (at most {MAX_COMMAND})", b.len()))
+                    } else if !rate.lock().is_ok_and(|mut r| r.take()) {
+                        Err(format!("{full}: more than {RATE_HZ} a second"))
+                    } else {
+                        parse(&b, &full)
+                    };
+                    deliver(op.as_ref(), &c, command);
+                })
+                .wait()
+                .map_err(|e| zerr(name, e))?;
+            held.push(Box::new(sub));
+            held.push(Box::new(token(t)?));
+        }
+        // The base station: when its token goes, say so (and stop, if asked).
+        let base = format!(
+            "{}/{}/*/*/*/NN/%/%/{BASE_NODE}",
+            super::names::ADMIN_SPACE,
+            config.domain
+        );
+        let (op, on_lost) = (operator.clone(), config.on_base_lost);
+        let watch = session
+            .liveliness()
+            .declare_subscriber(base)
+            .history(true)
+            .callback(move |sample| match sample.kind() {
+                SampleKind::Put => eprintln!("botlab: the base station is here"),
+                SampleKind::Delete => {
+                    let what = match (on_lost, &op) {
+                        (OnBaseLost::Stop, Some(op)) => {
+                            op.send(OperatorCommand::Stop);
+                            "stopped (on_base_lost = \"stop\"): held until a resume"
+                        }
+                        _ => "going on with the task",
+                    };
+                    eprintln!("botlab: the base station is lost: {what}");
+                }
+            })
+            .wait()
+            .map_err(|e| zerr("the base station's token", e))?;
+        held.push(Box::new(watch));
+        Ok(Self {
+            session,
+            scan,
+            odom,
+            tf,
+            tf_static,
+            map,
+            plan,
+            battery,
+            status,
+            laser,
+            operator,
+            counters,
+            convert: Converter::default(),
+            status_t_us: 0,
+            _held: held,
+        })
+    }
+
+    fn run(mut self, rx: &Receiver<Outgoing>, stop: &AtomicBool) {
+        let laser = TransformStamped::new(0, "base_link", "laser", &self.laser);
+        self.tf_static.put(
+            &TfMessage {
+                transforms: vec![laser],
+            },
+            &self.counters,
+        );
+        while !stop.load(Ordering::Acquire) {
+            match rx.recv_timeout(Duration::from_millis(5)) {
+                Ok(m) => self.publish(m),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+            while let Ok(m) = rx.try_recv() {
+                self.publish(m);
+            }
+            self.status();
+        }
+        drop(self._held);
+        let _ = self.session.close().wait();
+    }
+
+    fn publish(&mut self, m: Outgoing) {
+        let mut msgs = Vec::new();
+        self.convert.convert(m, &mut msgs);
+        let c = &self.counters;
+        for m in msgs {
+            match m {
+                RosMsg::Scan(m) => self.scan.put(&m, c),
+                RosMsg::Odom(m) => self.odom.put(m.as_ref(), c),
+                RosMsg::Tf(m) => self.tf.put(&m, c),
+                RosMsg::Map(m) => self.map.put(&m, c),
+                RosMsg::Plan(m) => self.plan.put(&m, c),
+            }
+        }
+    }
+
+    fn status(&mut self) {
+        let Some(s) = self.operator.as_ref().and_then(OperatorHandle::status) else {
+            return;
+        };
+        if s.t_us == self.status_t_us {
+            return;
+        }
+        self.status_t_us = s.t_us;
+        let data = serde_json::to_string(&s).unwrap_or_default();
+        self.status.put(&RosString { data }, &self.counters);
+        if let Some(v) = s.battery_v {
+            self.battery
+                .put(&BatteryState::of(v, s.t_us as i64), &self.counters);
+        }
+    }
+}
+
+/// A command to the operator's channel, or a refusal (counted, with why on the status).
+fn deliver(op: Option<&OperatorHandle>, c: &Counters, command: Result<OperatorCommand, String>) {
+    match command {
+        Ok(command) => {
+            c.received.fetch_add(1, Ordering::Relaxed);
+            if let Some(op) = op {
+                op.send(command);
+            }
+        }
+        Err(why) => {
+            c.refused.fetch_add(1, Ordering::Relaxed);
+            if let Some(op) = op {
+                op.refuse(why);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commands_from_their_bytes_and_what_is_refused() {
+        let mut t = Twist::default();
+        t.linear.x = 0.2;
+        let b = cdr(&t).unwrap();
+        assert!(matches!(
+            parse_twist(&b, "/r/cmd_vel").unwrap(),
+            OperatorCommand::Twist { v_m_s, .. } if v_m_s == 0.2
+        ));
+        t.angular.z = f64::NAN;
+        let e = parse_twist(&cdr(&t).unwrap(), "/r/cmd_vel").unwrap_err();
+        assert!(e.contains("/r/cmd_vel") && e.contains("not finite"), "{e}");
+        assert!(parse_twist(&[0, 1, 0, 0, 1], "/r/cmd_vel").is_err());
+        let task = cdr(&RosString {
+            data: "explore".into(),
+        })
+        .unwrap();
+        assert!(matches!(
+            parse_task(&task, "/r/botlab/task").unwrap(),
+            OperatorCommand::Task(TaskChoice::Explore)
+        ));
+        let bad = cdr(&RosString {
+            data: "dance".into(),
+        })
+        .unwrap();
+        assert!(parse_task(&bad, "/r/botlab/task").is_err());
+        let mut r = Rate::new();
+        let taken = (0..1000).filter(|_| r.take()).count();
+        assert!((50..60).contains(&taken), "{taken}");
+    }
+}
