@@ -416,3 +416,134 @@ fn the_router_refuses_strangers_and_a_robot_writing_into_another_s_namespace() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A robot that starts before its router joins when it comes; a router that goes and comes
+/// back on the same port finds the robot again within 5 s, and the robot never stopped
+/// sending (its loop does not wait for the network).
+#[test]
+fn a_robot_joins_a_late_router_and_comes_back_after_the_router_restarts() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let (mut inbox, handle) = channel();
+    let robot = FleetRobot::start(
+        &robot_config("mbot05", &endpoint, None),
+        Pose::default(),
+        Some(handle),
+    )
+    .unwrap();
+    let link = Link {
+        listen: vec![endpoint.clone()],
+        ..Link::default()
+    };
+    let started = Instant::now();
+    let seen = |base: &Base| {
+        base.view()
+            .robots
+            .iter()
+            .any(|r| r.name == "mbot05" && r.alive && r.statuses >= 1)
+    };
+    for round in 0..2 {
+        std::thread::sleep(Duration::from_millis(500));
+        let base = Base::start(&link, 7, &[]).unwrap();
+        let t = Instant::now();
+        while !seen(&base) {
+            assert!(
+                t.elapsed() < Duration::from_secs(5),
+                "round {round}: the robot is not back within 5 s"
+            );
+            feed(&robot, &mut inbox, started.elapsed().as_secs_f64());
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        println!("round {round}: back after {:?}", t.elapsed());
+        base.close();
+    }
+    assert_eq!(robot.counts().dropped, 0, "{:?}", robot.counts());
+}
+
+/// The base's scene of the fleet, recorded: each robot's map, scan and frames under its
+/// name, read back by PyPI `mcap` with Foxglove's own protobuf schemas; the maps placed side
+/// by side in `fleet`.
+#[test]
+fn the_base_records_every_robot_in_one_foxglove_scene() {
+    let Some(py) = common::peer_python(&["mcap", "foxglove_schemas_protobuf"]) else {
+        return;
+    };
+    use botlab::fleet::view::{FleetViz, Layout, SHOWN};
+    let dir = common::scratch("fleet-view");
+    let mcap = dir.join("fleet.mcap");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut base = Base::start(
+        &Link {
+            listen: vec![endpoint.clone()],
+            ..Link::default()
+        },
+        7,
+        &[],
+    )
+    .unwrap();
+    let view = std::sync::Arc::new(FleetViz::new(Layout::SideBySide(20.0)));
+    view.record(&mcap).unwrap();
+    let refused = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    for (topic, ty) in SHOWN {
+        let (v, r) = (view.clone(), refused.clone());
+        base.watch(
+            topic,
+            ty,
+            matches!(topic, "map" | "tf_static"),
+            move |robot, b| {
+                if v.take(robot, topic, b).is_err() {
+                    r.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+            },
+        )
+        .unwrap();
+    }
+    let mut robots = Vec::new();
+    for name in ["mbot01", "mbot02"] {
+        let (inbox, h) = channel();
+        let r = FleetRobot::start(
+            &robot_config(name, &endpoint, None),
+            Pose::new(0.05, 0.0, 0.0),
+            Some(h),
+        )
+        .unwrap();
+        robots.push((r, inbox));
+    }
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(3) {
+        for (r, inbox) in robots.iter_mut() {
+            feed(r, inbox, t.elapsed().as_secs_f64());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    drop(robots);
+    base.close();
+    view.finish().unwrap();
+    assert_eq!(view.robots(), ["mbot01", "mbot02"]);
+    assert_eq!(refused.load(std::sync::atomic::Ordering::Relaxed), 0);
+    let v = common::peer(&py, "mcap_peer.py", &[mcap.as_os_str()]);
+    let ch = &v["channels"];
+    for t in [
+        "/mbot01/map",
+        "/mbot02/map",
+        "/mbot01/scan",
+        "/mbot02/scan",
+        "/tf",
+    ] {
+        assert!(ch[t]["count"].as_u64().unwrap_or(0) >= 1, "{t}: {ch}");
+        assert_eq!(ch[t]["count"], ch[t]["summary_count"], "{t}: {ch}");
+    }
+    assert_eq!(ch["/mbot01/map"]["schema"], "foxglove.Grid", "{ch}");
+    assert_eq!(ch["/mbot01/map"]["schema_matches"], true, "{ch}");
+    // Each robot's scans in its own laser frame.
+    let frames: Vec<&str> = v["scans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|s| s["frame"].as_str())
+        .collect();
+    assert!(
+        frames.contains(&"mbot01/laser") && frames.contains(&"mbot02/laser"),
+        "{frames:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -4,6 +4,8 @@
 #[cfg(feature = "sim")]
 pub mod apriltag;
 pub mod astar;
+#[cfg(all(feature = "fleet", feature = "sim"))]
+pub mod fleet;
 pub mod lidar;
 pub mod mcl;
 pub mod protocol;

@@ -34,10 +34,24 @@ pub struct BaseArgs {
     /// The base's own user in `--users`.
     #[arg(long, default_value = "base")]
     base_user: String,
+    /// Serve the whole fleet in one Foxglove scene here (`host:port`; the `viz` feature):
+    /// each robot's map, scan, plan and frames under its name.
+    #[arg(long)]
+    view: Option<String>,
+    /// Record that scene into this new MCAP file.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// The robots share one map: every robot's `map` at the scene's origin (else side by
+    /// side, `--spacing` m apart).
+    #[arg(long)]
+    shared_map: bool,
+    /// Between robots' maps side by side, m.
+    #[arg(long, default_value_t = 20.0, value_parser = |s: &str| crate::cmd::num::in_range(s, 0.0, 10_000.0))]
+    spacing: f64,
     /// Print the fleet as one JSON object a second (else a table).
     #[arg(long)]
     json: bool,
-    /// Stop after this many seconds (default: at a signal or the end of the input).
+    /// Stop after this many seconds (default: at a signal).
     #[arg(long, value_parser = crate::cmd::num::positive)]
     seconds: Option<f64>,
 }
@@ -87,9 +101,10 @@ fn print_table(v: &FleetView) {
     }
 }
 
-/// Runs the base station until a signal, the end of its input, or `--seconds`.
+/// Runs the base station until a signal or `--seconds`.
 pub fn run(a: BaseArgs) -> Result<ExitCode> {
     let term = botlab::signals::termination_flag().context("signals")?;
+    let refused = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let mut extra = Vec::new();
     let users = a.users.as_deref().map(read_users).transpose()?;
     let mut link = Link {
@@ -124,7 +139,48 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
             access_control(a.domain, &robots, &a.base_user),
         ));
     }
-    let base = Base::start(&link, a.domain, &extra).map_err(anyhow::Error::msg)?;
+    #[allow(unused_mut)]
+    let mut base = Base::start(&link, a.domain, &extra).map_err(anyhow::Error::msg)?;
+    // The fleet's scene: what every robot publishes, shown and recorded as it comes.
+    #[cfg(feature = "viz")]
+    let scene = if a.view.is_some() || a.record.is_some() {
+        use botlab::fleet::view::{FleetViz, Layout, SHOWN};
+        let layout = if a.shared_map {
+            Layout::Shared
+        } else {
+            Layout::SideBySide(a.spacing)
+        };
+        let v = std::sync::Arc::new(FleetViz::new(layout));
+        if let Some(p) = &a.record {
+            v.record(p).map_err(anyhow::Error::msg)?;
+            eprintln!("botlab: recording the fleet into {}", p.display());
+        }
+        if let Some(bind) = &a.view {
+            let addr = v.serve(bind).map_err(anyhow::Error::msg)?;
+            eprintln!("botlab: the fleet's view on ws://{addr} (Foxglove: Open connection)");
+        }
+        for (topic, ty) in SHOWN {
+            let (v, refused) = (v.clone(), refused.clone());
+            base.watch(
+                topic,
+                ty,
+                matches!(topic, "map" | "tf_static"),
+                move |robot, b| {
+                    if v.take(robot, topic, b).is_err() {
+                        refused.fetch_add(1, Ordering::Relaxed);
+                    }
+                },
+            )
+            .map_err(anyhow::Error::msg)?;
+        }
+        Some(v)
+    } else {
+        None
+    };
+    #[cfg(not(feature = "viz"))]
+    if a.view.is_some() || a.record.is_some() {
+        bail!("--view and --record need a build with the viz feature");
+    }
     if link.listen.is_empty() {
         eprintln!(
             "botlab: base station {} on {}",
@@ -160,7 +216,6 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
         .context("the input thread")?;
     let started = Instant::now();
     let mut next_print = Instant::now();
-    let mut input_open = true;
     loop {
         if term.load(Ordering::Relaxed) {
             break;
@@ -176,17 +231,10 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
                 Ok(names) => eprintln!("botlab: `{}` sent to {}", line.trim(), names.join(", ")),
                 Err(e) => eprintln!("botlab: `{}`: {e}", botlab::map::limits::cut(line.trim())),
             },
-            Ok(None) => {
-                input_open = false;
-                if a.seconds.is_none() {
-                    break;
-                }
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Ok(None) | Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            // The end of the input (a service's /dev/null) is not the end of the base.
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                if input_open && a.seconds.is_none() {
-                    break;
-                }
+                std::thread::sleep(Duration::from_millis(20));
             }
         }
         if Instant::now() >= next_print {
@@ -200,5 +248,14 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
         }
     }
     base.close();
+    #[cfg(feature = "viz")]
+    if let Some(v) = scene {
+        v.finish().map_err(anyhow::Error::msg)?;
+        eprintln!(
+            "botlab: the fleet's scene had {} robots ({} messages that did not decode)",
+            v.robots().len(),
+            refused.load(Ordering::Relaxed)
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

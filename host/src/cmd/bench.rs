@@ -249,6 +249,27 @@ pub enum BenchCmd {
         #[arg(long, hide = true)]
         peer: bool,
     },
+    /// What a fleet costs its base station: N simulated robots exploring at real time
+    /// through one `botlab base` process: its CPU and memory, each robot's traffic by
+    /// topic, a fleet-wide stop's latency to the last robot.
+    #[cfg(all(feature = "fleet", feature = "sim"))]
+    Fleet {
+        /// Robots (1 to 100).
+        #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u16).range(1..=100))]
+        robots: u16,
+        /// Wall seconds measured after the warm-up (5 to 3600).
+        #[arg(long, default_value_t = 30.0, value_parser = |s: &str| super::num::in_range(s, 5.0, 3600.0))]
+        seconds: f64,
+        /// Fleet-wide stops after that (1 to 1000).
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u16).range(1..=1000))]
+        rounds: u16,
+        /// Their world (each robot its own seed).
+        #[arg(long, default_value = "maze")]
+        world: String,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Encode + decode time and wire size of a Telemetry frame.
     Protocol {
         /// Print one JSON object instead of a table.
@@ -262,6 +283,20 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     match cmd {
+        #[cfg(all(feature = "fleet", feature = "sim"))]
+        BenchCmd::Fleet {
+            robots,
+            seconds,
+            rounds,
+            world,
+            json,
+        } => fleet(
+            &world,
+            usize::from(robots),
+            seconds,
+            usize::from(rounds),
+            json,
+        ),
         #[cfg(all(feature = "ros2", feature = "sim"))]
         BenchCmd::Ros2 {
             seconds,
@@ -470,4 +505,51 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+#[cfg(all(feature = "fleet", feature = "sim"))]
+fn fleet(world: &str, robots: usize, seconds: f64, rounds: usize, json: bool) -> Result<ExitCode> {
+    let w = botlab_sim::World::open(world, botlab_sim::WorldConfig::default())
+        .map_err(|e| anyhow::anyhow!("world {world}: {e}"))?;
+    let r = bench::fleet::bench(&w, robots, seconds, rounds, |endpoint, domain| {
+        let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+        std::process::Command::new(exe)
+            .args([
+                "base",
+                "--json",
+                "--listen",
+                endpoint,
+                "--domain",
+                &domain.to_string(),
+            ])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .map_err(|e| format!("starting the base: {e}"))
+    })
+    .map_err(anyhow::Error::msg)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "{} robots exploring {world} at real time ({} seen by the base), {:.0} s measured:",
+        r.robots, r.robots_seen, r.seconds
+    );
+    println!(
+        "  base station: {:.3} CPU s per s ({:.1} % of a core), {:.1} MB resident",
+        r.base_cpu,
+        r.base_cpu * 100.0,
+        r.base_rss_mb
+    );
+    println!("  each robot sends {:.0} B/s:", r.bytes_per_s_per_robot);
+    for (t, b) in &r.bytes_per_s_by_topic {
+        println!("    {t:<14} {b:>9.0} B/s");
+    }
+    println!(
+        "  stop all -> the last robot's Stop: p50 {:.1} ms, p99 {:.1} ms over {} rounds ({} missed)",
+        r.stop_p50_ms, r.stop_p99_ms, r.rounds, r.stops_missed
+    );
+    Ok(ExitCode::SUCCESS)
 }

@@ -287,6 +287,42 @@ fn the_shipped_file_parses_as_it_is_and_with_its_arm_uncommented() {
 }
 
 #[test]
+fn a_fleet_section_is_checked_key_by_key() {
+    for (extra, key) in [
+        ("name = \"mbot-7\"", "fleet.name: `mbot-7`"),
+        ("name = \"\"", "fleet.name: ``"),
+        (
+            "name = \"a\"\ndomain_id = 300",
+            "fleet.domain_id: 300 is outside 0..=232",
+        ),
+        (
+            "name = \"a\"\nconnect = [\"udp/1.2.3.4:7447\"]",
+            "fleet.connect: `udp/1.2.3.4:7447`",
+        ),
+        (
+            "name = \"a\"\nuser = \"a\"",
+            "fleet.user: a user and a password_file",
+        ),
+        (
+            "name = \"a\"\non_base_lost = \"panic\"",
+            "fleet.on_base_lost",
+        ),
+    ] {
+        let bad = format!("{GOOD}[fleet]\nenabled = true\n{extra}\n");
+        let e = RunConfig::parse(&bad, "b.toml", Path::new(".")).unwrap_err();
+        assert!(e.what.starts_with(key), "{extra}: {e}");
+    }
+    let ok = format!("{GOOD}[fleet]\nenabled = true\nname = \"mbot07\"\nconnect = [\"tcp/10.0.0.1:7447\"]\nuser = \"mbot07\"\npassword_file = \"pw\"\non_base_lost = \"stop\"\n");
+    let c = RunConfig::parse(&ok, "b.toml", Path::new("/etc/botlab")).unwrap();
+    assert_eq!(c.fleet.name, "mbot07");
+    assert_eq!(c.fleet.on_base_lost, OnBaseLost::Stop);
+    assert_eq!(
+        c.fleet.password_file.as_deref(),
+        Some(Path::new("/etc/botlab/pw"))
+    );
+}
+
+#[test]
 fn a_ros2_domain_or_namespace_out_of_range_names_its_key_and_line() {
     for (extra, key) in [
         ("domain_id = 233", "ros2.domain_id: 233 is outside 0..=232"),

@@ -100,11 +100,11 @@ impl Base {
         for (k, v) in extra {
             config
                 .insert_json5(k, v)
-                .map_err(|e| format!("Zenoh configuration {k}: {e}"))?;
+                .map_err(|e| format!("Zenoh configuration {k}: {}", super::plain(&e)))?;
         }
         let session = zenoh::open(config)
             .wait()
-            .map_err(|e| format!("Zenoh: {e}"))?;
+            .map_err(|e| format!("Zenoh: {}", super::plain(&e)))?;
         let node = NodeName {
             domain,
             zid: session.zid().to_string(),
@@ -112,7 +112,7 @@ impl Base {
             namespace: "/".into(),
             name: BASE_NODE.into(),
         };
-        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh, {what}: {e}");
+        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh, {what}: {}", super::plain(&e));
         let started = Instant::now();
         let shared = Arc::new(Mutex::new(Shared::default()));
         let mut held: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
@@ -210,6 +210,64 @@ impl Base {
         })
     }
 
+    /// Calls `f(robot, payload)` for each message on every robot's `topic` of `ros_type`
+    /// (`map`, `nav_msgs/msg/OccupancyGrid`); with `latched`, a transient-local topic's last
+    /// message too, from each publisher's cache (a base that starts late still gets it).
+    pub fn watch(
+        &mut self,
+        topic: &str,
+        ros_type: &'static str,
+        latched: bool,
+        f: impl Fn(&str, &[u8]) + Send + Sync + 'static,
+    ) -> Result<(), String> {
+        use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig};
+        let t = Topic::new(self.domain, "/", topic, ros_type).ok_or("no type hash")?;
+        let key = format!(
+            "{}/*/{topic}/{}/{}",
+            self.domain,
+            super::names::dds_type(ros_type),
+            t.hash
+        );
+        let s = self.shared.clone();
+        let started = self.started;
+        let on = move |sample: zenoh::sample::Sample| {
+            let Some(name) = sample.key_expr().as_str().split('/').nth(1) else {
+                return;
+            };
+            if super::names::check_robot_name(name).is_err() {
+                return;
+            }
+            let b = sample.payload().to_bytes();
+            if b.len() > 16 << 20 {
+                return;
+            }
+            if let Some(r) = lock(&s).robots.get_mut(name) {
+                r.last_seen_s = Some(started.elapsed().as_secs_f64());
+            }
+            f(name, &b);
+        };
+        let zerr = |e: zenoh::Error| format!("Zenoh, {topic}: {}", super::plain(&e));
+        if latched {
+            let sub = self
+                .session
+                .declare_subscriber(key)
+                .history(HistoryConfig::default().detect_late_publishers())
+                .callback(on)
+                .wait()
+                .map_err(zerr)?;
+            self._held.push(Box::new(sub));
+        } else {
+            let sub = self
+                .session
+                .declare_subscriber(key)
+                .callback(on)
+                .wait()
+                .map_err(zerr)?;
+            self._held.push(Box::new(sub));
+        }
+        Ok(())
+    }
+
     /// The session's id (hex).
     pub fn zid(&self) -> String {
         self.session.zid().to_string()
@@ -288,7 +346,7 @@ impl Base {
                 .put(key, payload.clone())
                 .attachment(a.encode().to_vec())
                 .wait()
-                .map_err(|e| format!("Zenoh, to {n}: {e}"))?;
+                .map_err(|e| format!("Zenoh, to {n}: {}", super::plain(&e)))?;
         }
         Ok(names)
     }

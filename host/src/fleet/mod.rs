@@ -6,8 +6,8 @@
 //! | topic (in the robot's namespace) | type | QoS | |
 //! |---|---|---|---|
 //! | `scan` | `sensor_msgs/LaserScan` | sensor data | each revolution |
-//! | `odom` | `nav_msgs/Odometry` | reliable, keep last 10 | `odom -> base_link` |
-//! | `tf` | `tf2_msgs/TFMessage` | reliable, keep last 100 | `map -> odom`, `odom -> base_link` |
+//! | `odom` | `nav_msgs/Odometry` | reliable, keep last 10 | `odom -> base_link`, at most 20 Hz |
+//! | `tf` | `tf2_msgs/TFMessage` | reliable, keep last 100 | `map -> odom`, `odom -> base_link`, with `odom` |
 //! | `tf_static` | `tf2_msgs/TFMessage` | transient local | `base_link -> laser` |
 //! | `map` | `nav_msgs/OccupancyGrid` | transient local | at most 1 Hz |
 //! | `plan` | `nav_msgs/Path` | reliable, keep last 10 | |
@@ -26,6 +26,10 @@
 pub mod base;
 pub mod names;
 pub mod robot;
+#[cfg(feature = "sim")]
+pub mod sim;
+#[cfg(feature = "viz")]
+pub mod view;
 
 pub use robot::{FleetCounts, FleetRobot};
 
@@ -33,6 +37,20 @@ pub use robot::{FleetCounts, FleetRobot};
 pub const BASE_NODE: &str = "botlab_base";
 
 pub use crate::config::{check_endpoint, OnBaseLost};
+
+/// A Zenoh error's text without the source location Zenoh appends to it
+/// (` at /…/orchestrator.rs:447.`).
+pub(crate) fn plain(e: &dyn std::fmt::Display) -> String {
+    let s = e.to_string();
+    match s.find(" at /") {
+        Some(i) => s[..i]
+            .trim_end()
+            .trim_end_matches('!')
+            .trim_end()
+            .to_string(),
+        None => s,
+    }
+}
 
 /// How a Zenoh session reaches the fleet.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -53,7 +71,7 @@ impl Link {
         let mut c = zenoh::Config::default();
         let set = |c: &mut zenoh::Config, k: &str, v: String| {
             c.insert_json5(k, &v)
-                .map_err(|e| format!("Zenoh configuration {k}: {e}"))
+                .map_err(|e| format!("Zenoh configuration {k}: {}", plain(&e)))
         };
         for e in self.connect.iter().chain(&self.listen) {
             check_endpoint(e)?;
@@ -74,6 +92,15 @@ impl Link {
         // lost to the base within 2 s (keep-alives every 0.45 s hold a live one).
         set(&mut c, "transport/link/tx/lease", "1800".into())?;
         set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
+        // A router that is not there yet, or goes away, is tried again (from 0.25 s apart
+        // to 1 s): a robot starts without its base and comes back after a restart.
+        set(&mut c, "connect/exit_on_failure", "false".into())?;
+        set(&mut c, "connect/timeout_ms", "0".into())?;
+        set(
+            &mut c,
+            "connect/retry",
+            "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 1.5 }".into(),
+        )?;
         // Samples carry Zenoh's timestamps, as rmw_zenoh's do (the advanced publisher's
         // cache orders by them).
         set(&mut c, "timestamping/enabled", "true".into())?;

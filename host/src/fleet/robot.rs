@@ -42,8 +42,23 @@ struct Counters {
     refused: AtomicU64,
 }
 
+/// The topics a robot publishes (in its namespace).
+const PUBLISHED: [&str; 8] = [
+    "scan",
+    "odom",
+    "tf",
+    "tf_static",
+    "map",
+    "plan",
+    "battery_state",
+    "botlab/status",
+];
+
 /// The outgoing queue's length (about 3 s of odometry at 100 Hz).
 const QUEUE: usize = 512;
+
+/// The shortest time between two odometry messages sent, us (20 Hz).
+const ODOM_PERIOD_US: i64 = 50_000;
 
 /// The biggest command read, bytes (a pose is about a hundred).
 const MAX_COMMAND: usize = 4096;
@@ -53,17 +68,26 @@ const MAX_COMMAND: usize = 4096;
 const RATE_HZ: f64 = 200.0;
 const BURST: f64 = 50.0;
 
+/// One topic's traffic: messages, payload and attachment bytes.
+#[derive(Default)]
+struct Traffic {
+    messages: AtomicU64,
+    bytes: AtomicU64,
+}
+
 /// The robot on Zenoh; dropping it leaves (its tokens vanish with its session).
 pub struct FleetRobot {
     tx: SyncSender<Outgoing>,
     stop: Arc<AtomicBool>,
     counters: Arc<Counters>,
+    traffic: Vec<(&'static str, Arc<Traffic>)>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl FleetRobot {
-    /// Opens the session and declares the node as `config` says, with the lidar at `laser`
-    /// in `base_link`; commands go to `operator`.
+    /// Checks `config` and starts the node's thread, which opens the session (again each
+    /// second until the router answers) and declares the node, with the lidar at `laser` in
+    /// `base_link`; commands go to `operator`.
     pub fn start(
         config: &FleetConfig,
         laser: Pose,
@@ -73,24 +97,73 @@ impl FleetRobot {
         if config.domain > 232 {
             return Err(format!("domain {} is outside 0..=232", config.domain));
         }
-        let session = zenoh::open(config.link.config()?)
-            .wait()
-            .map_err(|e| format!("Zenoh: {e}"))?;
+        let zconfig = config.link.config()?;
         let counters = Arc::new(Counters::default());
-        let node = Node::declare(session, config, laser, operator, counters.clone())?;
+        let traffic: Vec<(&'static str, Arc<Traffic>)> =
+            PUBLISHED.iter().map(|t| (*t, Arc::default())).collect();
         let (tx, rx) = sync_channel(QUEUE);
         let stop = Arc::new(AtomicBool::new(false));
-        let s = stop.clone();
+        let (config, c, tr, s) = (
+            config.clone(),
+            counters.clone(),
+            traffic.clone(),
+            stop.clone(),
+        );
         let thread = std::thread::Builder::new()
             .name("fleet".into())
-            .spawn(move || node.run(&rx, &s))
+            .spawn(move || {
+                // Until the router answers: what the loop hands over is dropped (and
+                // counted), and the session is tried again each second.
+                let mut said = false;
+                while !s.load(Ordering::Acquire) {
+                    let node = zenoh::open(zconfig.clone())
+                        .wait()
+                        .map_err(|e| format!("Zenoh: {}", super::plain(&e)))
+                        .and_then(|session| {
+                            Node::declare(session, &config, laser, operator.clone(), c.clone(), &tr)
+                        });
+                    match node {
+                        Ok(node) => {
+                            if said {
+                                eprintln!("botlab: in the fleet on Zenoh now");
+                            }
+                            return node.run(&rx, &s);
+                        }
+                        Err(e) if !said => {
+                            eprintln!("botlab: warning: {e}; trying again each second");
+                            said = true;
+                        }
+                        Err(_) => {}
+                    }
+                    let until = Instant::now() + Duration::from_secs(1);
+                    while Instant::now() < until && !s.load(Ordering::Acquire) {
+                        while rx.try_recv().is_ok() {
+                            c.dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                }
+            })
             .map_err(|e| format!("the fleet thread: {e}"))?;
         Ok(Self {
             tx,
             stop,
             counters,
+            traffic,
             thread: Some(thread),
         })
+    }
+
+    /// What each topic it publishes has sent so far: (topic, messages, bytes of payload
+    /// and attachment).
+    pub fn traffic(&self) -> Vec<(&'static str, u64, u64)> {
+        self.traffic
+            .iter()
+            .map(|(t, c)| {
+                let n = c.messages.load(Ordering::Relaxed);
+                (*t, n, c.bytes.load(Ordering::Relaxed))
+            })
+            .collect()
     }
 
     /// [`FleetRobot::start`], saying on stderr where it joined, or why not (and that the
@@ -159,6 +232,7 @@ struct Out {
     sender: Sender,
     gid: [u8; 16],
     sequence: i64,
+    traffic: Arc<Traffic>,
 }
 
 impl Out {
@@ -177,6 +251,10 @@ impl Out {
         }
         .encode()
         .to_vec();
+        self.traffic.messages.fetch_add(1, Ordering::Relaxed);
+        self.traffic
+            .bytes
+            .fetch_add((payload.len() + a.len()) as u64, Ordering::Relaxed);
         let r = match &self.sender {
             Sender::Plain(p) => p.put(payload).attachment(a).wait(),
             Sender::Latched(p) => p.put(payload).attachment(a).wait(),
@@ -234,6 +312,7 @@ struct Node {
     counters: Arc<Counters>,
     convert: Converter,
     status_t_us: u64,
+    last_odom_us: Option<i64>,
     _held: Vec<Box<dyn std::any::Any + Send>>,
 }
 
@@ -272,6 +351,7 @@ impl Node {
         laser: Pose,
         operator: Option<OperatorHandle>,
         counters: Arc<Counters>,
+        traffic: &[(&'static str, Arc<Traffic>)],
     ) -> Result<Self, String> {
         let ns = config.namespace();
         let node = NodeName {
@@ -281,7 +361,7 @@ impl Node {
             namespace: ns.clone(),
             name: "botlab".into(),
         };
-        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh, {what}: {e}");
+        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh, {what}: {}", super::plain(&e));
         let mut held: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
         let token = |key: String| {
             session
@@ -292,7 +372,7 @@ impl Node {
         };
         held.push(Box::new(token(node.token())?));
         let mut id = 0;
-        let mut out = |name: &str, ty: &'static str, qos: Qos, held: &mut Vec<_>| {
+        let mut out = |name: &'static str, ty: &'static str, qos: Qos, held: &mut Vec<_>| {
             id += 1;
             let topic =
                 Topic::new(config.domain, &ns, name, ty).ok_or(format!("no type hash for {ty}"))?;
@@ -316,6 +396,11 @@ impl Node {
                 sender,
                 gid: gid(&t),
                 sequence: 0,
+                traffic: traffic
+                    .iter()
+                    .find(|(t, _)| *t == name)
+                    .map(|(_, t)| t.clone())
+                    .unwrap_or_default(),
             })
         };
         let scan = out("scan", "sensor_msgs/msg/LaserScan", Qos::SENSOR, &mut held)?;
@@ -426,6 +511,7 @@ impl Node {
             counters,
             convert: Converter::default(),
             status_t_us: 0,
+            last_odom_us: None,
             _held: held,
         })
     }
@@ -454,6 +540,17 @@ impl Node {
     }
 
     fn publish(&mut self, m: Outgoing) {
+        // Odometry (and the tf it carries) at most every ODOM_PERIOD_US: what the fleet's
+        // Wi-Fi carries for thirty robots, where the loop has it at the telemetry's rate.
+        if let Outgoing::Odometry(o, _) = &m {
+            if self
+                .last_odom_us
+                .is_some_and(|t| (t..t + ODOM_PERIOD_US).contains(&o.t_us))
+            {
+                return;
+            }
+            self.last_odom_us = Some(o.t_us);
+        }
         let mut msgs = Vec::new();
         self.convert.convert(m, &mut msgs);
         let c = &self.counters;

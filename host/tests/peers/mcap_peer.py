@@ -7,7 +7,7 @@ channel with `json`, and prints one JSON object on stdout:
 - `channels`: per topic, its schema name and encodings, its message count (read, and as the
   summary's statistics say), whether log times increase, and whether the file's schema
   declares the same fields as Foxglove's;
-- `scans`: per `foxglove.LaserScan`, its log time (ns) and its points in its frame, computed
+- `scans`: per `foxglove.LaserScan`, its log time (ns), its frame and its points in it, computed
   as Foxglove's 3D panel does: beam k at `start_angle + (end_angle - start_angle) * k /
   (n - 1)`, placed by the message's pose.
 
@@ -122,7 +122,7 @@ def main():
                 m = c["cls"]()
                 m.ParseFromString(message.data)
                 if schema.name == "foxglove.LaserScan":
-                    scans.append({"log_time_ns": message.log_time, "points": points(m)})
+                    scans.append({"log_time_ns": message.log_time, "frame": m.frame_id, "points": points(m)})
             elif channel.message_encoding == "json":
                 v = json.loads(message.data)
                 if schema.name == "foxglove.LaserScan":

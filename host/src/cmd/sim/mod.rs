@@ -4,6 +4,8 @@
 //! ([`serve`]); here the arguments they share and the batch runner over seeds and worlds.
 
 mod blocks;
+#[cfg(feature = "fleet")]
+mod fleet;
 mod mission;
 mod serve;
 mod world;
@@ -77,6 +79,10 @@ pub enum SimCmd {
     /// Generate a world (maze, rooms, office, arena, building) from a seed, as a BotLab .map and a
     /// picture beside it; `--world gen:KIND:SEED` runs one directly.
     World(WorldGenArgs),
+    /// A fleet on a base station's router: N simulated robots exploring at real time, each
+    /// its own world, seed and Zenoh session (a build with the `fleet` feature).
+    #[cfg(feature = "fleet")]
+    Fleet(fleet::FleetArgs),
     /// Simple Block Pickup: carry the scenario's blocks to its drop zone with the arm and
     /// camera (tags detected on rendered frames); scored.
     Pickup(BlockArgs),
@@ -88,6 +94,8 @@ pub enum SimCmd {
 pub fn run(cmd: SimCmd) -> Result<ExitCode> {
     match cmd {
         SimCmd::Serve(a) => serve::serve(a),
+        #[cfg(feature = "fleet")]
+        SimCmd::Fleet(a) => fleet::fleet(a),
         SimCmd::Record(a) => world::record(a),
         SimCmd::World(a) => world::world(a),
         SimCmd::Pickup(a) => blocks::blocks(a, botlab::runtime::blocks::BlockTask::Pickup),

@@ -1,0 +1,261 @@
+//! What a fleet costs its base station: N simulated robots exploring at real time (in this
+//! process, each its own Zenoh session, `fleet::sim`) through one `botlab base` (a process
+//! of its own, so that its CPU and memory are its own). Measured:
+//!
+//! - the base's CPU (s per wall second, from `/proc`) and its resident memory;
+//! - each robot's traffic by topic (bytes per second of payload and attachment);
+//! - a fleet-wide stop's latency: from `stop all` on the base's input to the moment the
+//!   last robot's loop takes the stop (and sends its wheels `Stop`, in that tick), over
+//!   several rounds (stop, then resume).
+
+use std::io::Write;
+use std::process::Child;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use botlab_sim::World;
+
+use crate::fleet::sim::{run, SimRobot, SimRobotEnd, StopSeen};
+use crate::fleet::{FleetConfig, Link, OnBaseLost};
+
+/// The figures.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FleetBench {
+    /// Robots.
+    pub robots: usize,
+    /// Robots the base saw alive at the end of the warm-up.
+    pub robots_seen: usize,
+    /// Wall seconds measured (after the warm-up).
+    pub seconds: f64,
+    /// The base's CPU, s per wall second.
+    pub base_cpu: f64,
+    /// The base's resident memory at the end, MB.
+    pub base_rss_mb: f64,
+    /// Per topic: the mean over robots of each robot's bytes per second.
+    pub bytes_per_s_by_topic: Vec<(String, f64)>,
+    /// All topics, per robot, bytes per second.
+    pub bytes_per_s_per_robot: f64,
+    /// Stop rounds.
+    pub rounds: usize,
+    /// Per round, `stop all` to the last robot's stop, ms.
+    pub stop_last_ms: Vec<f64>,
+    /// Its median, ms.
+    pub stop_p50_ms: f64,
+    /// Its 99th percentile, ms (the largest of fewer than 100 rounds).
+    pub stop_p99_ms: f64,
+    /// Rounds in which a robot never took the stop within 5 s.
+    pub stops_missed: usize,
+    /// Each robot's end.
+    pub ends: Vec<SimRobotEnd>,
+}
+
+fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() {
+        return 0.0;
+    }
+    let i = ((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1;
+    s[i]
+}
+
+/// CPU seconds (user and system) and resident MB of process `pid`.
+fn usage(pid: u32) -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The fields after the command's closing parenthesis; utime and stime are 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = 100.0; // USER_HZ on Linux
+    let cpu = (f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / ticks;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss_kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()?;
+    Some((cpu, rss_kb / 1024.0))
+}
+
+/// A base station in its own process, and the fleet it sees.
+struct BaseProcess {
+    child: Child,
+    alive: Arc<Mutex<usize>>,
+}
+
+impl BaseProcess {
+    fn say(&mut self, line: &str) -> Result<(), String> {
+        let stdin = self.child.stdin.as_mut().ok_or("the base has no input")?;
+        writeln!(stdin, "{line}")
+            .and_then(|()| stdin.flush())
+            .map_err(|e| format!("the base's input: {e}"))
+    }
+}
+
+impl Drop for BaseProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Runs the bench: `robots` robots in `world` (each its own seed), `seconds` measured after
+/// a warm-up, then `rounds` fleet-wide stops; `base` starts the base station's process on
+/// the endpoint and domain given (with `--json` on its output and commands on its input).
+pub fn bench(
+    world: &World,
+    robots: usize,
+    seconds: f64,
+    rounds: usize,
+    base: impl FnOnce(&str, u16) -> Result<Child, String>,
+) -> Result<FleetBench, String> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_err(|e| format!("a free port: {e}"))?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let domain = 42;
+    let mut child = base(&endpoint, domain)?;
+    let out = child.stdout.take().ok_or("the base has no output")?;
+    let alive = Arc::new(Mutex::new(0));
+    let a = alive.clone();
+    std::thread::spawn(move || {
+        for line in std::io::BufRead::lines(std::io::BufReader::new(out)) {
+            let Ok(line) = line else { break };
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
+                let n = v["robots"]
+                    .as_array()
+                    .map_or(0, |r| r.iter().filter(|r| r["alive"] == true).count());
+                if let Ok(mut a) = a.lock() {
+                    *a = n;
+                }
+            }
+        }
+    });
+    let mut base = BaseProcess { child, alive };
+    // The router listening before the robots come.
+    std::thread::sleep(Duration::from_millis(500));
+    let cancel = Arc::new(AtomicBool::new(false));
+    let seen: Vec<StopSeen> = (0..robots).map(|_| Arc::default()).collect();
+    let mut threads = Vec::new();
+    for (i, s) in seen.iter().enumerate() {
+        let name = format!("mbot{:02}", i + 1);
+        let robot = SimRobot {
+            name: name.clone(),
+            world: world.clone(),
+            seed: 1 + i as u64,
+        };
+        let cfg = FleetConfig {
+            domain,
+            name,
+            link: Link {
+                connect: vec![endpoint.clone()],
+                ..Link::default()
+            },
+            on_base_lost: OnBaseLost::Continue,
+        };
+        let (c, s) = (cancel.clone(), s.clone());
+        threads.push(
+            std::thread::Builder::new()
+                .name(format!("robot{}", i + 1))
+                .spawn(move || run(&robot, &cfg, 3600.0, c, Some(s)))
+                .map_err(|e| format!("a robot's thread: {e}"))?,
+        );
+    }
+    let warm = Instant::now();
+    while *base.alive.lock().map_err(|_| "poisoned")? < robots {
+        if warm.elapsed() > Duration::from_secs(30) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    let robots_seen = *base.alive.lock().map_err(|_| "poisoned")?;
+    let pid = base.child.id();
+    let (cpu0, _) = usage(pid).ok_or("the base's /proc")?;
+    let t0 = Instant::now();
+    std::thread::sleep(Duration::from_secs_f64(seconds));
+    let (cpu1, rss) = usage(pid).ok_or("the base's /proc")?;
+    let measured = t0.elapsed().as_secs_f64();
+    // Stop rounds.
+    let mut stop_last_ms = Vec::new();
+    let mut missed = 0;
+    for _ in 0..rounds {
+        for s in &seen {
+            *s.lock().map_err(|_| "poisoned")? = None;
+        }
+        let sent = Instant::now();
+        base.say("stop all")?;
+        let until = sent + Duration::from_secs(5);
+        loop {
+            let at: Vec<Option<Instant>> = seen
+                .iter()
+                .map(|s| s.lock().ok().and_then(|s| *s))
+                .collect();
+            if at.iter().all(Option::is_some) {
+                let last = at.iter().flatten().max().copied().unwrap_or(sent);
+                stop_last_ms.push(last.duration_since(sent).as_secs_f64() * 1e3);
+                break;
+            }
+            if Instant::now() > until {
+                missed += 1;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        base.say("resume all")?;
+        base.say("task all explore")?;
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    cancel.store(true, Ordering::Relaxed);
+    let mut ends = Vec::new();
+    for t in threads {
+        ends.push(t.join().map_err(|_| "a robot's thread panicked")??);
+    }
+    drop(base);
+    // Traffic over the robots' whole runs.
+    let mut by_topic: Vec<(String, f64)> = Vec::new();
+    for e in &ends {
+        let dt = e.sim_time_s.max(1e-6);
+        for (t, _, b) in &e.traffic {
+            let rate = *b as f64 / dt / robots as f64;
+            match by_topic.iter_mut().find(|(x, _)| x == t) {
+                Some((_, r)) => *r += rate,
+                None => by_topic.push((t.clone(), rate)),
+            }
+        }
+    }
+    let per_robot = by_topic.iter().map(|(_, r)| r).sum();
+    Ok(FleetBench {
+        robots,
+        robots_seen,
+        seconds: measured,
+        base_cpu: (cpu1 - cpu0) / measured,
+        base_rss_mb: rss,
+        bytes_per_s_by_topic: by_topic,
+        bytes_per_s_per_robot: per_robot,
+        rounds,
+        stop_p50_ms: percentile(&stop_last_ms, 0.5),
+        stop_p99_ms: percentile(&stop_last_ms, 0.99),
+        stop_last_ms,
+        stops_missed: missed,
+        ends,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_are_samples_and_this_process_has_usage() {
+        let v = [5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(percentile(&v, 0.5), 3.0);
+        assert_eq!(percentile(&v, 0.99), 5.0);
+        assert_eq!(percentile(&[], 0.5), 0.0);
+        let (cpu, rss) = usage(std::process::id()).unwrap();
+        assert!(cpu >= 0.0 && rss > 1.0, "{cpu} {rss}");
+    }
+}
