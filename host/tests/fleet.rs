@@ -3,6 +3,8 @@
 //! base station's router and robots run in this process on loopback (no simulator: the
 //! robots' side is fed as the loop feeds it, and what comes in is read off the operator's
 //! channel).
+// The fleet's tests build botlab with `fleet` (a dev-dependency but on aarch64: Cargo.toml).
+#![cfg(feature = "fleet")]
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -442,7 +444,13 @@ fn a_robot_joins_a_late_router_and_comes_back_after_the_router_restarts() {
             .any(|r| r.name == "mbot05" && r.alive && r.statuses >= 1)
     };
     for round in 0..2 {
-        std::thread::sleep(Duration::from_millis(500));
+        // Half a second with no router, the loop feeding the robot all the while.
+        let dropped = robot.counts().dropped;
+        let gap = Instant::now();
+        while gap.elapsed() < Duration::from_millis(500) {
+            feed(&robot, &mut inbox, started.elapsed().as_secs_f64());
+            std::thread::sleep(Duration::from_millis(50));
+        }
         let base = Base::start(&link, 7, &[]).unwrap();
         let t = Instant::now();
         while !seen(&base) {
@@ -455,8 +463,13 @@ fn a_robot_joins_a_late_router_and_comes_back_after_the_router_restarts() {
         }
         println!("round {round}: back after {:?}", t.elapsed());
         base.close();
+        // Before the first router, what the loop handed over waited for no one (dropped,
+        // counted); across the restart the session stood, and nothing was dropped, gap
+        // included.
+        if round == 1 {
+            assert_eq!(robot.counts().dropped, dropped, "{:?}", robot.counts());
+        }
     }
-    assert_eq!(robot.counts().dropped, 0, "{:?}", robot.counts());
 }
 
 /// The base's scene of the fleet, recorded: each robot's map, scan and frames under its
