@@ -21,7 +21,8 @@ enum Command {
     PlanTest(cmd::plan::PlanTestArgs),
     /// Plan one path on a map.
     Plan(cmd::plan::PlanArgs),
-    /// Measure speed: `protocol`, `astar`, `mcl`, `robot`, `sim`, `lidar`, `apriltag`, `ros2`.
+    /// Measure speed: `protocol`, `astar`, `mcl`, `robot`, `sim`, `lidar`, `apriltag`, `ros2`,
+    /// `fleet`.
     Bench {
         #[command(subcommand)]
         what: cmd::bench::BenchCmd,
@@ -33,7 +34,7 @@ enum Command {
     #[cfg(feature = "sim")]
     /// The simulated robot: `serve` it behind a pseudo-terminal, `explore` a world,
     /// `drive-square`, `record` a log with ground truth, generate a `world`, the block tasks
-    /// `pickup` and `treasure`.
+    /// `pickup` and `treasure`, a `fleet` on a base station's router.
     Sim {
         #[command(subcommand)]
         what: cmd::sim::SimCmd,

@@ -475,6 +475,7 @@ fn a_robot_joins_a_late_router_and_comes_back_after_the_router_restarts() {
 /// The base's scene of the fleet, recorded: each robot's map, scan and frames under its
 /// name, read back by PyPI `mcap` with Foxglove's own protobuf schemas; the maps placed side
 /// by side in `fleet`.
+#[cfg(feature = "viz")]
 #[test]
 fn the_base_records_every_robot_in_one_foxglove_scene() {
     let Some(py) = common::peer_python(&["mcap", "foxglove_schemas_protobuf"]) else {

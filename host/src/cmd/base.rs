@@ -104,6 +104,7 @@ fn print_table(v: &FleetView) {
 /// Runs the base station until a signal or `--seconds`.
 pub fn run(a: BaseArgs) -> Result<ExitCode> {
     let term = botlab::signals::termination_flag().context("signals")?;
+    #[cfg(feature = "viz")]
     let refused = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let mut extra = Vec::new();
     let users = a.users.as_deref().map(read_users).transpose()?;

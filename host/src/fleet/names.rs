@@ -267,7 +267,7 @@ mod tests {
         let t = Topic::new(0, "/", "chatter", "std_msgs/msg/String").unwrap();
         assert_eq!(
             node.endpoint_token(10, Kind::Publisher, &t, Qos::reliable(7)),
-            "@ros2_lv/0/aac3178e146ba6f1fc6e6a4085074183/0/10/MP/%/%/talker/%chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18/:,7:,:,:,,"
+            "@ros2_lv/0/aac3178e146ba6f1fc6e6a4085074183/0/10/MP/%/%/talker/%chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18/::,7:,:,:,,"
         );
         assert_eq!(Qos::SENSOR.key(), "2::,5:,:,:,,");
         assert_eq!(Qos::LATCHED.key(), ":1:,1:,:,:,,");
