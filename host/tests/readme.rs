@@ -89,39 +89,58 @@ fn every_command_of_the_readme_runs_as_written() {
         bin.display(),
         std::env::var("PATH").unwrap_or_default()
     );
-    let mut ran = 0;
-    for (line, block) in blocks(&readme) {
-        if needs_a_robot(&block) {
-            println!("README.md:{line}: for a robot, not run");
-            continue;
+    let runnable: Vec<(usize, String)> = blocks(&readme)
+        .into_iter()
+        .filter(|(line, block)| {
+            let robot = needs_a_robot(block);
+            if robot {
+                println!("README.md:{line}: for a robot, not run");
+            }
+            !robot
+        })
+        .map(|(line, block)| (line, script(&block)))
+        .filter(|(_, s)| s.contains("botlab"))
+        .collect();
+    // Two lanes, each block in its turn (the blocks share the folder but not their outputs,
+    // ports or devices): most of them keep one core busy, and CI has two.
+    let run_lane = |lane: Vec<(usize, String)>| {
+        for (line, s) in lane {
+            let t = Instant::now();
+            let out = Command::new("bash")
+                .arg("-c")
+                .arg(&s)
+                .current_dir(&proj)
+                .env("PATH", &path)
+                .env_remove("BOTLAB_DATA")
+                .output()
+                .unwrap();
+            println!(
+                "README.md:{line}: {} in {:.1} s",
+                if out.status.success() { "ok" } else { "FAILED" },
+                t.elapsed().as_secs_f64()
+            );
+            assert!(
+                out.status.success(),
+                "README.md:{line}: the block failed ({}):\n{s}\n--- stdout\n{}\n--- stderr\n{}",
+                out.status,
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
         }
-        let s = script(&block);
-        if !s.contains("botlab") {
-            continue;
+    };
+    let ran = runnable.len();
+    let (a, b): (Vec<_>, Vec<_>) = runnable
+        .into_iter()
+        .enumerate()
+        .partition(|(i, _)| i % 2 == 0);
+    let strip = |v: Vec<(usize, (usize, String))>| v.into_iter().map(|(_, x)| x).collect();
+    std::thread::scope(|scope| {
+        let other = scope.spawn(|| run_lane(strip(b)));
+        run_lane(strip(a));
+        if let Err(e) = other.join() {
+            std::panic::resume_unwind(e);
         }
-        let t = Instant::now();
-        let out = Command::new("bash")
-            .arg("-c")
-            .arg(&s)
-            .current_dir(&proj)
-            .env("PATH", &path)
-            .env_remove("BOTLAB_DATA")
-            .output()
-            .unwrap();
-        println!(
-            "README.md:{line}: {} in {:.1} s",
-            if out.status.success() { "ok" } else { "FAILED" },
-            t.elapsed().as_secs_f64()
-        );
-        assert!(
-            out.status.success(),
-            "README.md:{line}: the block failed ({}):\n{s}\n--- stdout\n{}\n--- stderr\n{}",
-            out.status,
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        ran += 1;
-    }
+    });
     assert!(ran >= 6, "only {ran} blocks ran");
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -88,9 +88,9 @@ impl Link {
         set(&mut c, "connect/endpoints", json(&self.connect))?;
         set(&mut c, "listen/endpoints", json(&self.listen))?;
         set(&mut c, "scouting/multicast/enabled", "false".into())?;
-        // A link that goes quiet for 1.8 s is closed: a robot that drops off the network is
-        // lost to the base within 2 s (keep-alives every 0.45 s hold a live one).
-        set(&mut c, "transport/link/tx/lease", "1800".into())?;
+        // A link that goes quiet for 1.5 s is closed: a robot that drops off the network is
+        // lost to the base within 2 s (keep-alives every 0.375 s hold a live one).
+        set(&mut c, "transport/link/tx/lease", "1500".into())?;
         set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
         // A router that is not there yet, or goes away, is tried again (from 0.25 s apart
         // to 1 s): a robot starts without its base and comes back after a restart.
