@@ -24,6 +24,7 @@
 //! stops as `[fleet] on_base_lost` says.
 
 pub mod base;
+pub mod commands;
 pub mod names;
 pub mod robot;
 #[cfg(feature = "sim")]

@@ -12,11 +12,12 @@ use zenoh::sample::SampleKind;
 use zenoh::Wait;
 use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig};
 
+use super::commands::{Rate, COMMANDS, MAX_COMMAND, RATE_HZ};
 use super::names::{gid, Attachment, Kind, NodeName, Qos, Topic};
 use super::{FleetConfig, OnBaseLost, BASE_NODE};
-use crate::pilot::{OperatorCommand, TaskChoice};
-use crate::ros2::cdr::{cdr, from_cdr};
-use crate::ros2::msgs::{BatteryState, PoseStamped, RosString, TfMessage, TransformStamped, Twist};
+use crate::pilot::OperatorCommand;
+use crate::ros2::cdr::cdr;
+use crate::ros2::msgs::{BatteryState, RosString, TfMessage, TransformStamped};
 use crate::ros2::{Converter, Outgoing, RosMsg};
 use crate::runtime::operator::OperatorHandle;
 use crate::slam::Pose;
@@ -59,14 +60,6 @@ const QUEUE: usize = 512;
 
 /// The shortest time between two odometry messages sent, us (20 Hz).
 const ODOM_PERIOD_US: i64 = 50_000;
-
-/// The biggest command read, bytes (a pose is about a hundred).
-const MAX_COMMAND: usize = 4096;
-
-/// Commands taken per topic per second, at most (a burst of [`BURST`] first); the rest
-/// are refused and counted, so a flood cannot crowd out a stop on its own topic.
-const RATE_HZ: f64 = 200.0;
-const BURST: f64 = 50.0;
 
 /// One topic's traffic: messages, payload and attachment bytes.
 #[derive(Default)]
@@ -268,34 +261,6 @@ impl Out {
     }
 }
 
-/// A token bucket: [`RATE_HZ`] a second after a burst of [`BURST`].
-struct Rate {
-    tokens: f64,
-    at: Instant,
-}
-
-impl Rate {
-    fn new() -> Self {
-        Self {
-            tokens: BURST,
-            at: Instant::now(),
-        }
-    }
-
-    fn take(&mut self) -> bool {
-        let now = Instant::now();
-        let dt = now.duration_since(self.at).as_secs_f64();
-        self.at = now;
-        self.tokens = (self.tokens + dt * RATE_HZ).min(BURST);
-        if self.tokens >= 1.0 {
-            self.tokens -= 1.0;
-            true
-        } else {
-            false
-        }
-    }
-}
-
 /// The node: its session, publishers, subscriptions and tokens.
 struct Node {
     session: zenoh::Session,
@@ -314,34 +279,6 @@ struct Node {
     status_t_us: u64,
     last_odom_us: Option<i64>,
     _held: Vec<Box<dyn std::any::Any + Send>>,
-}
-
-/// A command from `topic` made of a message's bytes.
-type Parse = fn(&[u8], &str) -> Result<OperatorCommand, String>;
-
-fn parse_twist(b: &[u8], topic: &str) -> Result<OperatorCommand, String> {
-    let t: Twist = from_cdr(b).map_err(|e| format!("{topic}: {e}"))?;
-    crate::ros2::twist(&t, topic)
-}
-
-fn parse_goal(b: &[u8], topic: &str) -> Result<OperatorCommand, String> {
-    let g: PoseStamped = from_cdr(b).map_err(|e| format!("{topic}: {e}"))?;
-    crate::ros2::goal(&g).map_err(|e| e.replacen("/goal_pose", topic, 1))
-}
-
-fn parse_task(b: &[u8], topic: &str) -> Result<OperatorCommand, String> {
-    let s: RosString = from_cdr(b).map_err(|e| format!("{topic}: {e}"))?;
-    TaskChoice::parse(s.data.trim())
-        .map(OperatorCommand::Task)
-        .map_err(|e| format!("{topic}: {e}"))
-}
-
-fn parse_stop(_: &[u8], _: &str) -> Result<OperatorCommand, String> {
-    Ok(OperatorCommand::Stop)
-}
-
-fn parse_resume(_: &[u8], _: &str) -> Result<OperatorCommand, String> {
-    Ok(OperatorCommand::Resume)
 }
 
 impl Node {
@@ -436,14 +373,7 @@ impl Node {
             Qos::reliable(10),
             &mut held,
         )?;
-        let commands: [(&str, &'static str, Parse); 5] = [
-            ("cmd_vel", "geometry_msgs/msg/Twist", parse_twist),
-            ("goal_pose", "geometry_msgs/msg/PoseStamped", parse_goal),
-            ("botlab/task", "std_msgs/msg/String", parse_task),
-            ("botlab/stop", "std_msgs/msg/Empty", parse_stop),
-            ("botlab/resume", "std_msgs/msg/Empty", parse_resume),
-        ];
-        for (name, ty, parse) in commands {
+        for (name, ty, parse) in COMMANDS {
             id += 1;
             let topic =
                 Topic::new(config.domain, &ns, name, ty).ok_or(format!("no type hash for {ty}"))?;
@@ -597,41 +527,5 @@ fn deliver(op: Option<&OperatorHandle>, c: &Counters, command: Result<OperatorCo
                 op.refuse(why);
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn commands_from_their_bytes_and_what_is_refused() {
-        let mut t = Twist::default();
-        t.linear.x = 0.2;
-        let b = cdr(&t).unwrap();
-        assert!(matches!(
-            parse_twist(&b, "/r/cmd_vel").unwrap(),
-            OperatorCommand::Twist { v_m_s, .. } if v_m_s == 0.2
-        ));
-        t.angular.z = f64::NAN;
-        let e = parse_twist(&cdr(&t).unwrap(), "/r/cmd_vel").unwrap_err();
-        assert!(e.contains("/r/cmd_vel") && e.contains("not finite"), "{e}");
-        assert!(parse_twist(&[0, 1, 0, 0, 1], "/r/cmd_vel").is_err());
-        let task = cdr(&RosString {
-            data: "explore".into(),
-        })
-        .unwrap();
-        assert!(matches!(
-            parse_task(&task, "/r/botlab/task").unwrap(),
-            OperatorCommand::Task(TaskChoice::Explore)
-        ));
-        let bad = cdr(&RosString {
-            data: "dance".into(),
-        })
-        .unwrap();
-        assert!(parse_task(&bad, "/r/botlab/task").is_err());
-        let mut r = Rate::new();
-        let taken = (0..1000).filter(|_| r.take()).count();
-        assert!((50..60).contains(&taken), "{taken}");
     }
 }
