@@ -122,13 +122,17 @@ fn a_zenoh_peer_drives_one_robot_of_two_and_the_base_stops_all_and_sees_one_lost
     println!("mbot01 turned {d1:.3} rad, mbot02 {d2:.3} rad");
     assert!(d1 > 0.5, "mbot01 turned only {d1:.3} rad");
     assert!(d2.abs() < 0.05, "mbot02 turned {d2:.3} rad, told nothing");
-    // The base sees both, alive, with their tasks.
-    for (name, task) in [("mbot01", "teleop"), ("mbot02", "idle")] {
+    // The base sees both, alive, with what each took: mbot01 the twists (driven by hand,
+    // then idle again once they stop), mbot02 none.
+    for (name, twists) in [("mbot01", 10..=20), ("mbot02", 0..=0)] {
         let r = view
             .robot(name)
             .unwrap_or_else(|| panic!("the base has no {name}"));
         assert_eq!(r["alive"], true, "{r}");
-        assert_eq!(r["status"]["task"], task, "{r}");
+        let took = r["status"]["counts"]["twists"].as_u64().unwrap();
+        assert!(twists.contains(&took), "{name} took {took} twists: {r}");
+        let task = r["status"]["task"].as_str().unwrap();
+        assert!(["idle", "teleop"].contains(&task), "{r}");
     }
     // `stop all` on the base's input: both held by an emergency stop.
     {
