@@ -32,6 +32,11 @@ pub struct FleetBench {
     pub base_cpu: f64,
     /// The base's resident memory at the end, MB.
     pub base_rss_mb: f64,
+    /// The base recorded the fleet's scene (and so took every robot's map, scan, tf and
+    /// plan).
+    pub scene: bool,
+    /// The recording's size when the base was stopped, MB.
+    pub recorded_mb: Option<f64>,
     /// Per topic: the mean over robots of each robot's bytes per second.
     pub bytes_per_s_by_topic: Vec<(String, f64)>,
     /// All topics, per robot, bytes per second.
@@ -94,10 +99,30 @@ impl BaseProcess {
     }
 }
 
-impl Drop for BaseProcess {
-    fn drop(&mut self) {
+impl BaseProcess {
+    /// Ends the base as a signal does (it closes its recording), or kills it after 5 s.
+    fn stop(&mut self) {
+        if let Ok(pid) = i32::try_from(self.child.id()) {
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(pid),
+                nix::sys::signal::Signal::SIGTERM,
+            );
+        }
+        let until = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < until {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+impl Drop for BaseProcess {
+    fn drop(&mut self) {
+        self.stop();
     }
 }
 
@@ -109,7 +134,8 @@ pub fn bench(
     robots: usize,
     seconds: f64,
     rounds: usize,
-    base: impl FnOnce(&str, u16) -> Result<Child, String>,
+    base: impl FnOnce(&str, u16, Option<&std::path::Path>) -> Result<Child, String>,
+    scene: bool,
 ) -> Result<FleetBench, String> {
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
@@ -117,7 +143,14 @@ pub fn bench(
         .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let domain = 42;
-    let mut child = base(&endpoint, domain)?;
+    // With the scene, the base records every robot's map, scan, tf and plan (so it takes all
+    // of them); without, it takes only the robots' tokens and status.
+    let dir = std::env::temp_dir().join(format!("botlab-bench-fleet-{}", std::process::id()));
+    let recording = scene.then(|| dir.join("fleet.mcap"));
+    if scene {
+        std::fs::create_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let mut child = base(&endpoint, domain, recording.as_deref())?;
     let out = child.stdout.take().ok_or("the base has no output")?;
     let alive = Arc::new(Mutex::new(0));
     let a = alive.clone();
@@ -214,7 +247,15 @@ pub fn bench(
     for t in threads {
         ends.push(t.join().map_err(|_| "a robot's thread panicked")??);
     }
+    base.stop();
+    let recorded_mb = recording
+        .as_ref()
+        .and_then(|p| std::fs::metadata(p).ok())
+        .map(|m| m.len() as f64 / 1e6);
     drop(base);
+    if scene {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
     // Traffic over the robots' whole runs.
     let mut by_topic: Vec<(String, f64)> = Vec::new();
     for e in &ends {
@@ -234,6 +275,8 @@ pub fn bench(
         seconds: measured,
         base_cpu: (cpu1 - cpu0) / measured,
         base_rss_mb: rss,
+        scene,
+        recorded_mb,
         bytes_per_s_by_topic: by_topic,
         bytes_per_s_per_robot: per_robot,
         rounds,

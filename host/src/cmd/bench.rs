@@ -266,6 +266,10 @@ pub enum BenchCmd {
         /// Their world (each robot its own seed).
         #[arg(long, default_value = "maze")]
         world: String,
+        /// The base without its scene: only the robots' tokens and status (else it records
+        /// every robot's map, scan, tf and plan, and so takes them all).
+        #[arg(long)]
+        no_scene: bool,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -289,12 +293,14 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
             seconds,
             rounds,
             world,
+            no_scene,
             json,
         } => fleet(
             &world,
             usize::from(robots),
             seconds,
             usize::from(rounds),
+            !no_scene,
             json,
         ),
         #[cfg(all(feature = "ros2", feature = "sim"))]
@@ -508,27 +514,32 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
 }
 
 #[cfg(all(feature = "fleet", feature = "sim"))]
-fn fleet(world: &str, robots: usize, seconds: f64, rounds: usize, json: bool) -> Result<ExitCode> {
+fn fleet(
+    world: &str,
+    robots: usize,
+    seconds: f64,
+    rounds: usize,
+    scene: bool,
+    json: bool,
+) -> Result<ExitCode> {
     let w = botlab_sim::World::open(world, botlab_sim::WorldConfig::default())
         .map_err(|e| anyhow::anyhow!("world {world}: {e}"))?;
-    let r = bench::fleet::bench(&w, robots, seconds, rounds, |endpoint, domain| {
+    let start_base = |endpoint: &str, domain: u16, rec: Option<&std::path::Path>| {
         let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-        std::process::Command::new(exe)
-            .args([
-                "base",
-                "--json",
-                "--listen",
-                endpoint,
-                "--domain",
-                &domain.to_string(),
-            ])
-            .stdin(std::process::Stdio::piped())
+        let mut c = std::process::Command::new(exe);
+        c.args(["base", "--json", "--listen", endpoint, "--domain"])
+            .arg(domain.to_string());
+        if let Some(p) = rec {
+            c.arg("--record").arg(p);
+        }
+        c.stdin(std::process::Stdio::piped())
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::null())
             .spawn()
             .map_err(|e| format!("starting the base: {e}"))
-    })
-    .map_err(anyhow::Error::msg)?;
+    };
+    let r = bench::fleet::bench(&w, robots, seconds, rounds, start_base, scene)
+        .map_err(anyhow::Error::msg)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(ExitCode::SUCCESS);
@@ -543,6 +554,9 @@ fn fleet(world: &str, robots: usize, seconds: f64, rounds: usize, json: bool) ->
         r.base_cpu * 100.0,
         r.base_rss_mb
     );
+    if let Some(mb) = r.recorded_mb {
+        println!("  the base recorded every robot's map, scan, tf and plan: {mb:.1} MB");
+    }
     println!("  each robot sends {:.0} B/s:", r.bytes_per_s_per_robot);
     for (t, b) in &r.bytes_per_s_by_topic {
         println!("    {t:<14} {b:>9.0} B/s");
