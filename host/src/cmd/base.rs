@@ -145,7 +145,7 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
     // The fleet's scene: what every robot publishes, shown and recorded as it comes.
     #[cfg(feature = "viz")]
     let scene = if a.view.is_some() || a.record.is_some() {
-        use botlab::fleet::view::{FleetViz, Layout, SHOWN};
+        use botlab::fleet::view::{FleetViz, Layout};
         let layout = if a.shared_map {
             Layout::Shared
         } else {
@@ -160,20 +160,7 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
             let addr = v.serve(bind).map_err(anyhow::Error::msg)?;
             eprintln!("botlab: the fleet's view on ws://{addr} (Foxglove: Open connection)");
         }
-        for (topic, ty) in SHOWN {
-            let (v, refused) = (v.clone(), refused.clone());
-            base.watch(
-                topic,
-                ty,
-                matches!(topic, "map" | "tf_static"),
-                move |robot, b| {
-                    if v.take(robot, topic, b).is_err() {
-                        refused.fetch_add(1, Ordering::Relaxed);
-                    }
-                },
-            )
-            .map_err(anyhow::Error::msg)?;
-        }
+        botlab::fleet::view::show(&v, &mut base, &refused).map_err(anyhow::Error::msg)?;
         Some(v)
     } else {
         None

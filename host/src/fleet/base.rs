@@ -43,11 +43,16 @@ pub struct FleetView {
     pub t_s: f64,
     /// Every robot seen, by name.
     pub robots: Vec<RobotView>,
+    /// Tokens and messages refused: under a namespace that is not a robot's name (a
+    /// letter or `_`, then letters, digits or `_`), or too big.
+    pub refused: u64,
 }
 
 #[derive(Default)]
 struct Shared {
     robots: BTreeMap<String, RobotView>,
+    /// Tokens and messages under a namespace that is not a robot's name.
+    refused: u64,
 }
 
 fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -139,6 +144,7 @@ impl Base {
                         .and_then(|ns| ns.strip_prefix('%'))
                         .filter(|n| super::names::check_robot_name(n).is_ok())
                     else {
+                        lock(&s).refused += 1;
                         return;
                     };
                     let t = started.elapsed().as_secs_f64();
@@ -171,12 +177,10 @@ impl Base {
             session
                 .declare_subscriber(key)
                 .callback(move |sample| {
-                    let Some(name) = sample.key_expr().as_str().split('/').nth(1) else {
+                    let Some(name) = robot_of(sample.key_expr().as_str()) else {
+                        lock(&s).refused += 1;
                         return;
                     };
-                    if super::names::check_robot_name(name).is_err() {
-                        return;
-                    }
                     let b = sample.payload().to_bytes();
                     let st = (b.len() <= 64 * 1024)
                         .then(|| from_cdr::<RosString>(&b).ok())
@@ -231,16 +235,12 @@ impl Base {
         let s = self.shared.clone();
         let started = self.started;
         let on = move |sample: zenoh::sample::Sample| {
-            let Some(name) = sample.key_expr().as_str().split('/').nth(1) else {
+            let b = sample.payload().to_bytes();
+            let Some(name) = robot_of(sample.key_expr().as_str()).filter(|_| b.len() <= 16 << 20)
+            else {
+                lock(&s).refused += 1;
                 return;
             };
-            if super::names::check_robot_name(name).is_err() {
-                return;
-            }
-            let b = sample.payload().to_bytes();
-            if b.len() > 16 << 20 {
-                return;
-            }
             if let Some(r) = lock(&s).robots.get_mut(name) {
                 r.last_seen_s = Some(started.elapsed().as_secs_f64());
             }
@@ -275,9 +275,11 @@ impl Base {
 
     /// The fleet now.
     pub fn view(&self) -> FleetView {
+        let s = lock(&self.shared);
         FleetView {
             t_s: self.started.elapsed().as_secs_f64(),
-            robots: lock(&self.shared).robots.values().cloned().collect(),
+            robots: s.robots.values().cloned().collect(),
+            refused: s.refused,
         }
     }
 
@@ -356,6 +358,14 @@ impl Base {
         drop(self._held);
         let _ = self.session.close().timeout(Duration::from_secs(2)).wait();
     }
+}
+
+/// The robot a data key is under (`<domain>/<name>/...`), if its namespace is a robot's
+/// name.
+fn robot_of(key: &str) -> Option<&str> {
+    key.split('/')
+        .nth(1)
+        .filter(|n| super::names::check_robot_name(n).is_ok())
 }
 
 /// A command line as the base reads it: `stop all`, `stop mbot07`, `resume all`,

@@ -4,7 +4,7 @@
 //! in goes to the operator's channel, each message checked where it enters.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -18,30 +18,12 @@ use super::{FleetConfig, OnBaseLost, BASE_NODE};
 use crate::pilot::OperatorCommand;
 use crate::ros2::cdr::cdr;
 use crate::ros2::msgs::{BatteryState, RosString, TfMessage, TransformStamped};
-use crate::ros2::{Converter, Outgoing, RosMsg};
+use crate::ros2::{Converter, Counters, NodeCounts, Outbox, Outgoing, RosMsg};
 use crate::runtime::operator::OperatorHandle;
 use crate::slam::Pose;
 
 /// What the robot's side counted.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct FleetCounts {
-    /// Messages published.
-    pub published: u64,
-    /// Messages the queue was too full to take, or Zenoh would not send.
-    pub dropped: u64,
-    /// Commands taken.
-    pub received: u64,
-    /// Messages refused (not CDR of the type, not finite, too big, too fast).
-    pub refused: u64,
-}
-
-#[derive(Default)]
-struct Counters {
-    published: AtomicU64,
-    dropped: AtomicU64,
-    received: AtomicU64,
-    refused: AtomicU64,
-}
+pub type FleetCounts = NodeCounts;
 
 /// The topics a robot publishes (in its namespace).
 const PUBLISHED: [&str; 8] = [
@@ -55,9 +37,6 @@ const PUBLISHED: [&str; 8] = [
     "botlab/status",
 ];
 
-/// The outgoing queue's length (about 3 s of odometry at 100 Hz).
-const QUEUE: usize = 512;
-
 /// The shortest time between two odometry messages sent, us (20 Hz).
 const ODOM_PERIOD_US: i64 = 50_000;
 
@@ -70,11 +49,8 @@ struct Traffic {
 
 /// The robot on Zenoh; dropping it leaves (its tokens vanish with its session).
 pub struct FleetRobot {
-    tx: SyncSender<Outgoing>,
-    stop: Arc<AtomicBool>,
-    counters: Arc<Counters>,
+    outbox: Outbox,
     traffic: Vec<(&'static str, Arc<Traffic>)>,
-    thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl FleetRobot {
@@ -94,57 +70,41 @@ impl FleetRobot {
         let counters = Arc::new(Counters::default());
         let traffic: Vec<(&'static str, Arc<Traffic>)> =
             PUBLISHED.iter().map(|t| (*t, Arc::default())).collect();
-        let (tx, rx) = sync_channel(QUEUE);
-        let stop = Arc::new(AtomicBool::new(false));
-        let (config, c, tr, s) = (
-            config.clone(),
-            counters.clone(),
-            traffic.clone(),
-            stop.clone(),
-        );
-        let thread = std::thread::Builder::new()
-            .name("fleet".into())
-            .spawn(move || {
-                // Until the router answers: what the loop hands over is dropped (and
-                // counted), and the session is tried again each second.
-                let mut said = false;
-                while !s.load(Ordering::Acquire) {
-                    let node = zenoh::open(zconfig.clone())
-                        .wait()
-                        .map_err(|e| format!("Zenoh: {}", super::plain(&e)))
-                        .and_then(|session| {
-                            Node::declare(session, &config, laser, operator.clone(), c.clone(), &tr)
-                        });
-                    match node {
-                        Ok(node) => {
-                            if said {
-                                eprintln!("botlab: in the fleet on Zenoh now");
-                            }
-                            return node.run(&rx, &s);
+        let (config, c, tr) = (config.clone(), counters.clone(), traffic.clone());
+        let outbox = Outbox::spawn("fleet", counters, move |rx, s| {
+            // Until the router answers: what the loop hands over is dropped (and
+            // counted), and the session is tried again each second.
+            let mut said = false;
+            while !s.load(Ordering::Acquire) {
+                let node = zenoh::open(zconfig.clone())
+                    .wait()
+                    .map_err(|e| format!("Zenoh: {}", super::plain(&e)))
+                    .and_then(|session| {
+                        Node::declare(session, &config, laser, operator.clone(), c.clone(), &tr)
+                    });
+                match node {
+                    Ok(node) => {
+                        if said {
+                            eprintln!("botlab: in the fleet on Zenoh now");
                         }
-                        Err(e) if !said => {
-                            eprintln!("botlab: warning: {e}; trying again each second");
-                            said = true;
-                        }
-                        Err(_) => {}
+                        return node.run(&rx, &s);
                     }
-                    let until = Instant::now() + Duration::from_secs(1);
-                    while Instant::now() < until && !s.load(Ordering::Acquire) {
-                        while rx.try_recv().is_ok() {
-                            c.dropped.fetch_add(1, Ordering::Relaxed);
-                        }
-                        std::thread::sleep(Duration::from_millis(20));
+                    Err(e) if !said => {
+                        eprintln!("botlab: warning: {e}; trying again each second");
+                        said = true;
                     }
+                    Err(_) => {}
                 }
-            })
-            .map_err(|e| format!("the fleet thread: {e}"))?;
-        Ok(Self {
-            tx,
-            stop,
-            counters,
-            traffic,
-            thread: Some(thread),
-        })
+                let until = Instant::now() + Duration::from_secs(1);
+                while Instant::now() < until && !s.load(Ordering::Acquire) {
+                    while rx.try_recv().is_ok() {
+                        Counters::add(&c.dropped);
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+        })?;
+        Ok(Self { outbox, traffic })
     }
 
     /// What each topic it publishes has sent so far: (topic, messages, bytes of payload
@@ -189,29 +149,12 @@ impl FleetRobot {
 
     /// Hands `m` to the node; never waits (a full queue drops it, and counts).
     pub fn send(&self, m: Outgoing) {
-        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(m) {
-            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
-        }
+        self.outbox.send(m);
     }
 
     /// The counts so far.
     pub fn counts(&self) -> FleetCounts {
-        let c = &self.counters;
-        FleetCounts {
-            published: c.published.load(Ordering::Relaxed),
-            dropped: c.dropped.load(Ordering::Relaxed),
-            received: c.received.load(Ordering::Relaxed),
-            refused: c.refused.load(Ordering::Relaxed),
-        }
-    }
-}
-
-impl Drop for FleetRobot {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.outbox.counts()
     }
 }
 

@@ -294,6 +294,25 @@ impl FleetViz {
     }
 }
 
+/// Feeds `view` every robot's shown topics as `base` receives them (map and tf_static from
+/// the publishers' caches too); a message that does not decode is counted in `refused`.
+pub fn show(
+    view: &Arc<FleetViz>,
+    base: &mut super::base::Base,
+    refused: &Arc<std::sync::atomic::AtomicU64>,
+) -> Result<(), String> {
+    for (topic, ty) in SHOWN {
+        let (v, r) = (view.clone(), refused.clone());
+        let latched = matches!(topic, "map" | "tf_static");
+        base.watch(topic, ty, latched, move |robot, b| {
+            if v.take(robot, topic, b).is_err() {
+                r.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        })?;
+    }
+    Ok(())
+}
+
 /// The topics [`FleetViz::take`] shows, with their types.
 pub const SHOWN: [(&str, &str); 5] = [
     ("map", "nav_msgs/msg/OccupancyGrid"),

@@ -25,15 +25,17 @@ pub mod convert;
 pub mod defs;
 pub mod feed;
 pub mod msgs;
+pub mod outbox;
 pub mod record;
 pub mod type_hash;
 
 pub use convert::{Converter, RosMsg};
 pub use feed::Ros2Feed;
+pub use outbox::{Counters, NodeCounts, Outbox};
 pub use record::Ros2Recording;
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -72,36 +74,12 @@ pub enum Outgoing {
 }
 
 /// What the bridge counted.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct Ros2Counts {
-    /// Messages published.
-    pub published: u64,
-    /// Messages the queue was too full to take (the bridge behind).
-    pub dropped: u64,
-    /// Commands taken from the graph.
-    pub received: u64,
-    /// Messages from the graph refused (not finite, another frame, another type).
-    pub refused: u64,
-}
-
-#[derive(Default)]
-struct Counters {
-    published: AtomicU64,
-    dropped: AtomicU64,
-    received: AtomicU64,
-    refused: AtomicU64,
-}
+pub type Ros2Counts = NodeCounts;
 
 /// The node, on its thread; dropping it leaves the graph.
 pub struct Ros2Bridge {
-    tx: SyncSender<Outgoing>,
-    stop: Arc<AtomicBool>,
-    counters: Arc<Counters>,
-    thread: Option<std::thread::JoinHandle<()>>,
+    outbox: Outbox,
 }
-
-/// The outgoing queue's length (about 3 s of odometry at 100 Hz).
-const QUEUE: usize = 512;
 
 impl Ros2Bridge {
     /// Joins the graph as `config` says, with the lidar at `laser` in `base_link`; commands
@@ -123,21 +101,10 @@ impl Ros2Bridge {
                 NodeOptions::new().enable_rosout(false),
             )
             .map_err(|e| format!("the ROS 2 node: {e:?}"))?;
-        let (tx, rx) = sync_channel(QUEUE);
-        let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(Counters::default());
         let mut node_side = NodeSide::new(ctx, node, laser, operator, counters.clone())?;
-        let s = stop.clone();
-        let thread = std::thread::Builder::new()
-            .name("ros2".into())
-            .spawn(move || node_side.run(&rx, &s))
-            .map_err(|e| format!("the ROS 2 thread: {e}"))?;
-        Ok(Self {
-            tx,
-            stop,
-            counters,
-            thread: Some(thread),
-        })
+        let outbox = Outbox::spawn("ros2", counters, move |rx, stop| node_side.run(&rx, &stop))?;
+        Ok(Self { outbox })
     }
 
     /// [`Ros2Bridge::start`], saying on stderr where it joined, or why not (and that the
@@ -164,32 +131,12 @@ impl Ros2Bridge {
 
     /// Hands `m` to the node; never waits (a full queue drops it, and counts).
     pub fn send(&self, m: Outgoing) {
-        match self.tx.try_send(m) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
-                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        }
+        self.outbox.send(m);
     }
 
     /// The counts so far.
     pub fn counts(&self) -> Ros2Counts {
-        let c = &self.counters;
-        Ros2Counts {
-            published: c.published.load(Ordering::Relaxed),
-            dropped: c.dropped.load(Ordering::Relaxed),
-            received: c.received.load(Ordering::Relaxed),
-            refused: c.refused.load(Ordering::Relaxed),
-        }
-    }
-}
-
-impl Drop for Ros2Bridge {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.outbox.counts()
     }
 }
 

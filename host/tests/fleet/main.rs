@@ -196,6 +196,7 @@ fn a_zenoh_peer_reads_a_robot_in_rmw_zenoh_s_format_and_commands_it() {
         "goal:mbot07:1.5:0.5:0",
         "stop:mbot07",
         "bad:mbot07",
+        "badns:7bot-x",
         "wait:0.5",
     ]
     .map(String::from)
@@ -292,6 +293,9 @@ fn a_zenoh_peer_reads_a_robot_in_rmw_zenoh_s_format_and_commands_it() {
     let r = v.robots.iter().find(|r| r.name == "mbot07").unwrap();
     assert!(r.alive && r.statuses >= 5, "{r:?}");
     assert_eq!(r.status.as_ref().unwrap().task, "explore");
+    // The status under `7bot-x`: not a robot, refused and counted.
+    assert!(v.robots.iter().all(|r| r.name != "7bot-x"));
+    assert!(v.refused >= 1, "{v:?}");
     // The base's own stop reaches it.
     assert_eq!(
         base.command(&Target::All, &FleetCommand::Stop).unwrap(),
@@ -430,7 +434,7 @@ fn the_base_records_every_robot_in_one_foxglove_scene() {
     let Some(py) = common::peer_python(&["mcap", "foxglove_schemas_protobuf"]) else {
         return;
     };
-    use botlab::fleet::view::{FleetViz, Layout, SHOWN};
+    use botlab::fleet::view::{FleetViz, Layout};
     let dir = common::scratch("fleet-view");
     let mcap = dir.join("fleet.mcap");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
@@ -446,20 +450,7 @@ fn the_base_records_every_robot_in_one_foxglove_scene() {
     let view = std::sync::Arc::new(FleetViz::new(Layout::SideBySide(20.0)));
     view.record(&mcap).unwrap();
     let refused = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    for (topic, ty) in SHOWN {
-        let (v, r) = (view.clone(), refused.clone());
-        base.watch(
-            topic,
-            ty,
-            matches!(topic, "map" | "tf_static"),
-            move |robot, b| {
-                if v.take(robot, topic, b).is_err() {
-                    r.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                }
-            },
-        )
-        .unwrap();
-    }
+    botlab::fleet::view::show(&view, &mut base, &refused).unwrap();
     let mut robots = Vec::new();
     for name in ["mbot01", "mbot02"] {
         let (inbox, h) = channel();

@@ -19,6 +19,7 @@ printing one JSON object per phase on its own line:
 - `stop:ROBOT`, `resume:ROBOT`: one std_msgs/Empty on ROBOT's botlab/stop or botlab/resume;
 - `bad:ROBOT`: on ROBOT's cmd_vel, a payload that is not CDR, a Twist of NaN, and 2000
   Twists as fast as it can; then a goal of NaN;
+- `badns:NAME`: a status under a namespace that is not a robot's name (`7bot-x`);
 - `wait:S`: sleeps S seconds.
 
 A session the router refuses (no or wrong credentials) prints {"open": "refused", ...} and
@@ -206,6 +207,11 @@ def main():
                         cdr(msg("geometry_msgs/msg/PoseStamped", header=header("map"), pose=nan),
                             "geometry_msgs/msg/PoseStamped"))
             print(json.dumps({"phase": "bad", "robot": robot, "flood_hz": rate}), flush=True)
+        elif w[0] == "badns":
+            m = msg("std_msgs/msg/String", data="{}")
+            session.put(key(domain, w[1], "botlab/status", "std_msgs/msg/String"),
+                        cdr(m, "std_msgs/msg/String"))
+            print(json.dumps({"phase": "badns", "namespace": w[1]}), flush=True)
         elif w[0] == "wait":
             time.sleep(float(w[1]))
         else:

@@ -12,17 +12,7 @@ fn peer_python() -> Option<PathBuf> {
 
 /// The heading of the last pose of a TUM file being written, rad.
 fn heading(path: &Path) -> f64 {
-    let text = std::fs::read_to_string(path).unwrap();
-    let last = text
-        .lines()
-        .rev()
-        .find(|l| l.split_whitespace().count() == 8)
-        .unwrap();
-    let v: Vec<f64> = last
-        .split_whitespace()
-        .map(|x| x.parse().unwrap())
-        .collect();
-    2.0 * v[6].atan2(v[7])
+    super::ros2::last_truth(path).2
 }
 
 /// The base's last JSON line with both robots, read on a thread.

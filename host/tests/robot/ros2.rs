@@ -8,7 +8,7 @@ fn peer_python() -> Option<PathBuf> {
 }
 
 /// The last pose of a TUM file being written: x, y (m), heading (rad).
-fn last_truth(path: &Path) -> (f64, f64, f64) {
+pub(super) fn last_truth(path: &Path) -> (f64, f64, f64) {
     let text = std::fs::read_to_string(path).unwrap();
     let last = text
         .lines()
