@@ -6,7 +6,11 @@
 //! - each robot's traffic by topic (bytes per second of payload and attachment);
 //! - a fleet-wide stop's latency: from `stop all` on the base's input to the moment the
 //!   last robot's loop takes the stop (and sends its wheels `Stop`, in that tick), over
-//!   several rounds (stop, then resume).
+//!   several rounds (stop, then resume);
+//! - a router restart: the base (the router in its process) killed with SIGKILL and started
+//!   again a second later; how long until every robot has the new base's token (its session
+//!   back on the router), until the base sees them all again, and which robots' tasks the
+//!   restart stopped or changed (none should: `on_base_lost = "continue"`).
 
 use std::io::Write;
 use std::process::Child;
@@ -16,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use botlab_sim::World;
 
-use crate::fleet::sim::{run, SimRobot, SimRobotEnd, StopSeen};
+use crate::fleet::sim::{run, SimRobot, SimRobotEnd, Watch};
 use crate::fleet::{FleetConfig, Link, OnBaseLost};
 
 /// The figures.
@@ -51,8 +55,61 @@ pub struct FleetBench {
     pub stop_p99_ms: f64,
     /// Rounds in which a robot never took the stop within 5 s.
     pub stops_missed: usize,
+    /// The router's restart.
+    pub restart: Restart,
     /// Each robot's end.
     pub ends: Vec<SimRobotEnd>,
+}
+
+/// What a router restart did to the fleet.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    /// Seconds the router was down (killed to started again).
+    pub down_s: f64,
+    /// From the new base's start to the last robot having its token, s (`None`: some robot
+    /// was not back within 30 s).
+    pub back_last_s: Option<f64>,
+    /// Robots back within 5 s of the new base's start.
+    pub back_within_5_s: usize,
+    /// From the new base's start to its first view with every robot alive, s (its view is
+    /// once a second).
+    pub seen_all_s: Option<f64>,
+    /// Robots whose task the restart stopped or changed (the new base's view against the
+    /// old one's last).
+    pub tasks_changed: Vec<String>,
+    /// Robots compared: the old base's last view had their task.
+    pub tasks_compared: usize,
+}
+
+/// The last view a base printed: its time, and each robot's name, whether alive, its task
+/// and whether it is stopped.
+#[derive(Default, Clone)]
+struct Seen {
+    lines: u64,
+    robots: Vec<(String, bool, String, bool)>,
+}
+
+impl Seen {
+    fn alive(&self) -> usize {
+        self.robots.iter().filter(|r| r.1).count()
+    }
+
+    fn of(v: &serde_json::Value) -> Vec<(String, bool, String, bool)> {
+        let Some(rs) = v["robots"].as_array() else {
+            return Vec::new();
+        };
+        rs.iter()
+            .map(|r| {
+                let s = &r["status"];
+                (
+                    r["name"].as_str().unwrap_or_default().to_string(),
+                    r["alive"] == true,
+                    s["task"].as_str().unwrap_or_default().to_string(),
+                    s["stopped"] == true,
+                )
+            })
+            .collect()
+    }
 }
 
 fn percentile(v: &[f64], p: f64) -> f64 {
@@ -87,10 +144,34 @@ fn usage(pid: u32) -> Option<(f64, f64)> {
 /// A base station in its own process, and the fleet it sees.
 struct BaseProcess {
     child: Child,
-    alive: Arc<Mutex<usize>>,
+    seen: Arc<Mutex<Seen>>,
 }
 
 impl BaseProcess {
+    /// Starts the base with `start` and reads its views as it prints them.
+    fn start(start: impl FnOnce() -> Result<Child, String>) -> Result<Self, String> {
+        let mut child = start()?;
+        let out = child.stdout.take().ok_or("the base has no output")?;
+        let seen = Arc::new(Mutex::new(Seen::default()));
+        let s = seen.clone();
+        std::thread::spawn(move || {
+            for line in std::io::BufRead::lines(std::io::BufReader::new(out)) {
+                let Ok(line) = line else { break };
+                if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
+                    if let Ok(mut s) = s.lock() {
+                        s.lines += 1;
+                        s.robots = Seen::of(&v);
+                    }
+                }
+            }
+        });
+        Ok(Self { child, seen })
+    }
+
+    fn seen(&self) -> Result<Seen, String> {
+        Ok(self.seen.lock().map_err(|_| "poisoned")?.clone())
+    }
+
     fn say(&mut self, line: &str) -> Result<(), String> {
         let stdin = self.child.stdin.as_mut().ok_or("the base has no input")?;
         writeln!(stdin, "{line}")
@@ -128,13 +209,14 @@ impl Drop for BaseProcess {
 
 /// Runs the bench: `robots` robots in `world` (each its own seed), `seconds` measured after
 /// a warm-up, then `rounds` fleet-wide stops; `base` starts the base station's process on
-/// the endpoint and domain given (with `--json` on its output and commands on its input).
+/// the endpoint and domain given (with `--json` on its output and commands on its input),
+/// and again after the router's restart.
 pub fn bench(
     world: &World,
     robots: usize,
     seconds: f64,
     rounds: usize,
-    base: impl FnOnce(&str, u16, Option<&std::path::Path>) -> Result<Child, String>,
+    base_start: impl Fn(&str, u16, Option<&std::path::Path>) -> Result<Child, String>,
     scene: bool,
 ) -> Result<FleetBench, String> {
     let port = std::net::TcpListener::bind("127.0.0.1:0")
@@ -150,30 +232,13 @@ pub fn bench(
     if scene {
         std::fs::create_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    let mut child = base(&endpoint, domain, recording.as_deref())?;
-    let out = child.stdout.take().ok_or("the base has no output")?;
-    let alive = Arc::new(Mutex::new(0));
-    let a = alive.clone();
-    std::thread::spawn(move || {
-        for line in std::io::BufRead::lines(std::io::BufReader::new(out)) {
-            let Ok(line) = line else { break };
-            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
-                let n = v["robots"]
-                    .as_array()
-                    .map_or(0, |r| r.iter().filter(|r| r["alive"] == true).count());
-                if let Ok(mut a) = a.lock() {
-                    *a = n;
-                }
-            }
-        }
-    });
-    let mut base = BaseProcess { child, alive };
+    let mut base = BaseProcess::start(|| base_start(&endpoint, domain, recording.as_deref()))?;
     // The router listening before the robots come.
     std::thread::sleep(Duration::from_millis(500));
     let cancel = Arc::new(AtomicBool::new(false));
-    let seen: Vec<StopSeen> = (0..robots).map(|_| Arc::default()).collect();
+    let watches: Vec<Watch> = (0..robots).map(|_| Watch::default()).collect();
     let mut threads = Vec::new();
-    for (i, s) in seen.iter().enumerate() {
+    for (i, w) in watches.iter().enumerate() {
         let name = format!("mbot{:02}", i + 1);
         let robot = SimRobot {
             name: name.clone(),
@@ -189,23 +254,23 @@ pub fn bench(
             },
             on_base_lost: OnBaseLost::Continue,
         };
-        let (c, s) = (cancel.clone(), s.clone());
+        let (c, w) = (cancel.clone(), w.clone());
         threads.push(
             std::thread::Builder::new()
                 .name(format!("robot{}", i + 1))
-                .spawn(move || run(&robot, &cfg, 3600.0, c, Some(s)))
+                .spawn(move || run(&robot, &cfg, 3600.0, c, Some(w)))
                 .map_err(|e| format!("a robot's thread: {e}"))?,
         );
     }
     let warm = Instant::now();
-    while *base.alive.lock().map_err(|_| "poisoned")? < robots {
+    while base.seen()?.alive() < robots {
         if warm.elapsed() > Duration::from_secs(30) {
             break;
         }
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_secs(3));
-    let robots_seen = *base.alive.lock().map_err(|_| "poisoned")?;
+    let robots_seen = base.seen()?.alive();
     let pid = base.child.id();
     let (cpu0, _) = usage(pid).ok_or("the base's /proc")?;
     let t0 = Instant::now();
@@ -216,16 +281,16 @@ pub fn bench(
     let mut stop_last_ms = Vec::new();
     let mut missed = 0;
     for _ in 0..rounds {
-        for s in &seen {
-            *s.lock().map_err(|_| "poisoned")? = None;
+        for w in &watches {
+            *w.stop.lock().map_err(|_| "poisoned")? = None;
         }
         let sent = Instant::now();
         base.say("stop all")?;
         let until = sent + Duration::from_secs(5);
         loop {
-            let at: Vec<Option<Instant>> = seen
+            let at: Vec<Option<Instant>> = watches
                 .iter()
-                .map(|s| s.lock().ok().and_then(|s| *s))
+                .map(|w| w.stop.lock().ok().and_then(|s| *s))
                 .collect();
             if at.iter().all(Option::is_some) {
                 let last = at.iter().flatten().max().copied().unwrap_or(sent);
@@ -242,16 +307,26 @@ pub fn bench(
         base.say("task all explore")?;
         std::thread::sleep(Duration::from_millis(500));
     }
+    // The router's restart, with the fleet exploring again.
+    std::thread::sleep(Duration::from_secs(3));
+    let recorded_mb = recording
+        .as_ref()
+        .and_then(|p| std::fs::metadata(p).ok())
+        .map(|m| m.len() as f64 / 1e6);
+    let before = base.seen()?;
+    let killed = Instant::now();
+    let _ = base.child.kill();
+    let _ = base.child.wait();
+    std::thread::sleep(Duration::from_secs(1));
+    let after = recording.as_ref().map(|_| dir.join("after-restart.mcap"));
+    let started = Instant::now();
+    base = BaseProcess::start(|| base_start(&endpoint, domain, after.as_deref()))?;
+    let restart = restarted(&base, &watches, &before, killed, started)?;
     cancel.store(true, Ordering::Relaxed);
     let mut ends = Vec::new();
     for t in threads {
         ends.push(t.join().map_err(|_| "a robot's thread panicked")??);
     }
-    base.stop();
-    let recorded_mb = recording
-        .as_ref()
-        .and_then(|p| std::fs::metadata(p).ok())
-        .map(|m| m.len() as f64 / 1e6);
     drop(base);
     if scene {
         let _ = std::fs::remove_dir_all(&dir);
@@ -284,7 +359,67 @@ pub fn bench(
         stop_p99_ms: percentile(&stop_last_ms, 0.99),
         stop_last_ms,
         stops_missed: missed,
+        restart,
         ends,
+    })
+}
+
+/// Waits (at most 30 s) for every robot to have the new base's token and for the base to
+/// see them all, then compares each robot's task with what the old base saw last.
+fn restarted(
+    base: &BaseProcess,
+    watches: &[Watch],
+    before: &Seen,
+    killed: Instant,
+    started: Instant,
+) -> Result<Restart, String> {
+    let until = started + Duration::from_secs(30);
+    let came = |w: &Watch| {
+        w.base_came
+            .lock()
+            .ok()
+            .and_then(|t| *t)
+            .filter(|t| *t > started)
+    };
+    let (mut back_last_s, mut seen_all_s) = (None, None);
+    while Instant::now() < until && (back_last_s.is_none() || seen_all_s.is_none()) {
+        let at: Vec<Option<Instant>> = watches.iter().map(came).collect();
+        if back_last_s.is_none() && at.iter().all(Option::is_some) {
+            let last = at.iter().flatten().max().copied().unwrap_or(started);
+            back_last_s = Some(last.duration_since(started).as_secs_f64());
+        }
+        if seen_all_s.is_none() && base.seen()?.alive() == watches.len() {
+            seen_all_s = Some(started.elapsed().as_secs_f64());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // Two more views: each robot's status after the restart.
+    let lines = base.seen()?.lines;
+    while base.seen()?.lines < lines + 2 && Instant::now() < until + Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let now = base.seen()?;
+    let tasks_changed = before
+        .robots
+        .iter()
+        .filter(|(name, _, task, stopped)| {
+            !now.robots
+                .iter()
+                .any(|(n, _, t, st)| n == name && t == task && st == stopped)
+        })
+        .map(|r| r.0.clone())
+        .collect();
+    let five = started + Duration::from_secs(5);
+    Ok(Restart {
+        down_s: started.duration_since(killed).as_secs_f64(),
+        back_last_s,
+        back_within_5_s: watches
+            .iter()
+            .filter(|w| came(w).is_some_and(|t| t <= five))
+            .count(),
+        seen_all_s,
+        tasks_changed,
+        tasks_compared: before.robots.iter().filter(|r| !r.2.is_empty()).count(),
     })
 }
 

@@ -565,5 +565,24 @@ fn fleet(
         "  stop all -> the last robot's Stop: p50 {:.1} ms, p99 {:.1} ms over {} rounds ({} missed)",
         r.stop_p50_ms, r.stop_p99_ms, r.rounds, r.stops_missed
     );
+    let x = &r.restart;
+    let secs = |s: Option<f64>| s.map_or("not within 30 s".into(), |s| format!("{s:.2} s"));
+    println!(
+        "  router killed and started again {:.1} s later: every robot back in {} ({} of {} within 5 s), the base saw them all in {}",
+        x.down_s,
+        secs(x.back_last_s),
+        x.back_within_5_s,
+        r.robots,
+        secs(x.seen_all_s)
+    );
+    println!(
+        "  tasks the restart stopped or changed, of {} compared: {}",
+        x.tasks_compared,
+        if x.tasks_changed.is_empty() {
+            "none".into()
+        } else {
+            x.tasks_changed.join(", ")
+        }
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -18,7 +18,7 @@ use super::{FleetConfig, OnBaseLost, BASE_NODE};
 use crate::pilot::OperatorCommand;
 use crate::ros2::cdr::cdr;
 use crate::ros2::msgs::{BatteryState, RosString, TfMessage, TransformStamped};
-use crate::ros2::{Converter, Counters, NodeCounts, Outbox, Outgoing, RosMsg};
+use crate::ros2::{outbox, Converter, Counters, NodeCounts, Outbox, Outgoing, RosMsg};
 use crate::runtime::operator::OperatorHandle;
 use crate::slam::Pose;
 
@@ -53,6 +53,10 @@ pub struct FleetRobot {
     traffic: Vec<(&'static str, Arc<Traffic>)>,
 }
 
+/// When the base station's token last came (the robot's session has the router and the base
+/// is on it), on the wall clock.
+pub type BaseCame = Arc<Mutex<Option<Instant>>>;
+
 impl FleetRobot {
     /// Checks `config` and starts the node's thread, which opens the session (again each
     /// second until the router answers) and declares the node, with the lidar at `laser` in
@@ -61,6 +65,16 @@ impl FleetRobot {
         config: &FleetConfig,
         laser: Pose,
         operator: Option<OperatorHandle>,
+    ) -> Result<Self, String> {
+        Self::watched(config, laser, operator, BaseCame::default())
+    }
+
+    /// [`FleetRobot::start`], setting `base_came` each time the base station's token comes.
+    pub fn watched(
+        config: &FleetConfig,
+        laser: Pose,
+        operator: Option<OperatorHandle>,
+        base_came: BaseCame,
     ) -> Result<Self, String> {
         super::names::check_robot_name(&config.name)?;
         if config.domain > 232 {
@@ -71,6 +85,7 @@ impl FleetRobot {
         let traffic: Vec<(&'static str, Arc<Traffic>)> =
             PUBLISHED.iter().map(|t| (*t, Arc::default())).collect();
         let (config, c, tr) = (config.clone(), counters.clone(), traffic.clone());
+        let came = base_came.clone();
         let outbox = Outbox::spawn("fleet", counters, move |rx, s| {
             // Until the router answers: what the loop hands over is dropped (and
             // counted), and the session is tried again each second.
@@ -80,7 +95,8 @@ impl FleetRobot {
                     .wait()
                     .map_err(|e| format!("Zenoh: {}", super::plain(&e)))
                     .and_then(|session| {
-                        Node::declare(session, &config, laser, operator.clone(), c.clone(), &tr)
+                        let (op, c) = (operator.clone(), c.clone());
+                        Node::declare(session, &config, laser, op, c, &tr, came.clone())
                     });
                 match node {
                     Ok(node) => {
@@ -106,6 +122,7 @@ impl FleetRobot {
         })?;
         Ok(Self { outbox, traffic })
     }
+
 
     /// What each topic it publishes has sent so far: (topic, messages, bytes of payload
     /// and attachment).
@@ -232,6 +249,7 @@ impl Node {
         operator: Option<OperatorHandle>,
         counters: Arc<Counters>,
         traffic: &[(&'static str, Arc<Traffic>)],
+        came: BaseCame,
     ) -> Result<Self, String> {
         let ns = config.namespace();
         let node = NodeName {
@@ -335,7 +353,7 @@ impl Node {
                     } else {
                         parse(&b, &full)
                     };
-                    deliver(op.as_ref(), &c, command);
+                    c.deliver(op.as_ref(), command);
                 })
                 .wait()
                 .map_err(|e| zerr(name, e))?;
@@ -354,7 +372,12 @@ impl Node {
             .declare_subscriber(base)
             .history(true)
             .callback(move |sample| match sample.kind() {
-                SampleKind::Put => eprintln!("botlab: the base station is here"),
+                SampleKind::Put => {
+                    if let Ok(mut t) = came.lock() {
+                        *t = Some(Instant::now());
+                    }
+                    eprintln!("botlab: the base station is here");
+                }
                 SampleKind::Delete => {
                     let what = match (on_lost, &op) {
                         (OnBaseLost::Stop, Some(op)) => {
@@ -397,17 +420,7 @@ impl Node {
             },
             &self.counters,
         );
-        while !stop.load(Ordering::Acquire) {
-            match rx.recv_timeout(Duration::from_millis(5)) {
-                Ok(m) => self.publish(m),
-                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-            }
-            while let Ok(m) = rx.try_recv() {
-                self.publish(m);
-            }
-            self.status();
-        }
+        outbox::serve(&mut self, rx, stop, Self::publish, Self::status);
         drop(self._held);
         let _ = self.session.close().wait();
     }
@@ -455,20 +468,3 @@ impl Node {
     }
 }
 
-/// A command to the operator's channel, or a refusal (counted, with why on the status).
-fn deliver(op: Option<&OperatorHandle>, c: &Counters, command: Result<OperatorCommand, String>) {
-    match command {
-        Ok(command) => {
-            c.received.fetch_add(1, Ordering::Relaxed);
-            if let Some(op) = op {
-                op.send(command);
-            }
-        }
-        Err(why) => {
-            c.refused.fetch_add(1, Ordering::Relaxed);
-            if let Some(op) = op {
-                op.refuse(why);
-            }
-        }
-    }
-}

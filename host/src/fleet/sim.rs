@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use botlab_sim::{Sim, SimConfig, World};
 
+use super::robot::BaseCame;
 use super::{FleetConfig, FleetCounts, FleetRobot};
 use crate::pilot::operated::TwistLimits;
 use crate::pilot::OperatorCommand;
@@ -54,6 +55,15 @@ pub struct SimRobotEnd {
 /// When a robot's loop took an emergency stop from its operator channel (and sent the
 /// wheels `Stop`, in the same tick), on the wall clock: a bench's stopwatch.
 pub type StopSeen = Arc<Mutex<Option<Instant>>>;
+
+/// A bench's stopwatches on one robot.
+#[derive(Default, Clone)]
+pub struct Watch {
+    /// When its loop took an emergency stop.
+    pub stop: StopSeen,
+    /// When the base station's token last came to it.
+    pub base_came: BaseCame,
+}
 
 /// The operator's channel, watched for stops.
 struct Watched {
@@ -111,13 +121,13 @@ impl Observer for Paced {
 }
 
 /// Runs `robot` exploring its world in the fleet `fleet` says, for at most `max_s` seconds
-/// or until `cancel`; `stop_seen` is set when its loop takes an emergency stop.
+/// or until `cancel`; `watch`'s stopwatches follow it.
 pub fn run(
     robot: &SimRobot,
     fleet: &FleetConfig,
     max_s: f64,
     cancel: Arc<AtomicBool>,
-    stop_seen: Option<StopSeen>,
+    watch: Option<Watch>,
 ) -> Result<SimRobotEnd, String> {
     let sim_cfg = SimConfig {
         seed: robot.seed,
@@ -136,7 +146,9 @@ pub fn run(
     );
     session.brain.pilot.attach(TwistLimits::default(), None);
     let (inbox, handle) = channel();
-    let bridge = FleetRobot::start(fleet, Pose::new(lidar.x, lidar.y, 0.0), Some(handle))?;
+    let laser = Pose::new(lidar.x, lidar.y, 0.0);
+    let came = watch.as_ref().map(|w| w.base_came.clone()).unwrap_or_default();
+    let bridge = FleetRobot::watched(fleet, laser, Some(handle), came)?;
     let mut feed = Ros2Feed::new(None, None);
     feed.fleet = Some(bridge);
     let mut observer = Paced {
@@ -145,7 +157,10 @@ pub fn run(
         cancel,
         state: "Starting".into(),
     };
-    let mut operator = Watched { inbox, stop_seen };
+    let mut operator = Watched {
+        inbox,
+        stop_seen: watch.map(|w| w.stop),
+    };
     let (mut clock, mut mcu, mut lidar) = (rig.clock(), rig.mcu(), rig.lidar());
     let out = session.run(
         Devices {

@@ -298,19 +298,11 @@ impl NodeSide {
             transforms: vec![laser],
         });
         self.published(r);
-        while !stop.load(Ordering::Acquire) {
-            match rx.recv_timeout(Duration::from_millis(5)) {
-                Ok(m) => self.publish(m),
-                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-            }
-            // Whatever else waits, then what came in, then the status.
-            while let Ok(m) = rx.try_recv() {
-                self.publish(m);
-            }
-            self.take_commands();
-            self.status();
-        }
+        // Whatever waits, then what came in, then the status.
+        outbox::serve(self, rx, stop, Self::publish, |n| {
+            n.take_commands();
+            n.status();
+        });
     }
 
     fn publish(&mut self, m: Outgoing) {
@@ -343,28 +335,11 @@ impl NodeSide {
                 );
             }
         }
-        if std::env::var_os("BOTLAB_DEBUG_ROS2").is_some() {
-            eprintln!(
-                "writer {guid:?}: {:?} of {:?}",
-                self.writer_types.get(&guid),
-                self.writer_types
-            );
-        }
         self.writer_types.get(&guid).map(String::as_str)
     }
 
     fn command(&self, c: Result<OperatorCommand, String>) {
-        let Some(op) = &self.operator else { return };
-        match c {
-            Ok(c) => {
-                self.counters.received.fetch_add(1, Ordering::Relaxed);
-                op.send(c);
-            }
-            Err(why) => {
-                self.counters.refused.fetch_add(1, Ordering::Relaxed);
-                op.refuse(why);
-            }
-        }
+        self.counters.deliver(self.operator.as_ref(), c);
     }
 
     /// One publisher drives at a time: another's twists are refused until the driver's have

@@ -3,10 +3,13 @@
 //! the node's counts, and its stop. Dropping it stops the thread and waits for it.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
 use std::sync::Arc;
+use std::time::Duration;
 
 use super::Outgoing;
+use crate::pilot::OperatorCommand;
+use crate::runtime::operator::OperatorHandle;
 
 /// The outgoing queue's length (about 3 s of odometry at 100 Hz).
 const QUEUE: usize = 512;
@@ -42,6 +45,48 @@ impl Counters {
     /// Counts `c` (`&self.published`, ...) one more.
     pub fn add(c: &AtomicU64) {
         c.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Hands a command that came in to the operator's channel, or refuses it (counted, with
+    /// why on the status).
+    pub fn deliver(&self, op: Option<&OperatorHandle>, command: Result<OperatorCommand, String>) {
+        match command {
+            Ok(command) => {
+                Self::add(&self.received);
+                if let Some(op) = op {
+                    op.send(command);
+                }
+            }
+            Err(why) => {
+                Self::add(&self.refused);
+                if let Some(op) = op {
+                    op.refuse(why);
+                }
+            }
+        }
+    }
+}
+
+/// A node's loop on its thread, until `stop` or the loop's side is gone: each message on
+/// `rx` goes to `publish` as it comes (waiting at most 5 ms for one), and after each wait
+/// and whatever else had queued, `between` runs (commands taken, the status).
+pub fn serve<N>(
+    node: &mut N,
+    rx: &Receiver<Outgoing>,
+    stop: &AtomicBool,
+    publish: impl Fn(&mut N, Outgoing),
+    between: impl Fn(&mut N),
+) {
+    while !stop.load(Ordering::Acquire) {
+        match rx.recv_timeout(Duration::from_millis(5)) {
+            Ok(m) => publish(node, m),
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        while let Ok(m) = rx.try_recv() {
+            publish(node, m);
+        }
+        between(node);
     }
 }
 
