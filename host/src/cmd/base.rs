@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use botlab::fleet::base::{access_control, parse_command, Base, FleetView};
+use botlab::fleet::base::{access_control, parse_command, Base, FleetView, Users};
 use botlab::fleet::Link;
 
 /// `botlab base`.
@@ -34,6 +34,10 @@ pub struct BaseArgs {
     /// The base's own user in `--users`.
     #[arg(long, default_value = "base")]
     base_user: String,
+    /// A user in `--users` who may only watch (RViz2 on a laptop): it subscribes and sees
+    /// the graph, and can neither publish nor command (repeat for more).
+    #[arg(long)]
+    viewer: Vec<String>,
     /// Serve the whole fleet in one Foxglove scene here (`host:port`; the `viz` feature):
     /// each robot's map, scan, plan and frames under its name.
     #[arg(long)]
@@ -117,6 +121,9 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
         },
         credentials: None,
     };
+    if users.is_none() && !a.viewer.is_empty() {
+        bail!("--viewer needs --users (without it anyone may join, and do anything)");
+    }
     if let (Some(users), Some(path)) = (&users, &a.users) {
         let Some(own) = users.iter().find(|(u, _)| *u == a.base_user) else {
             bail!(
@@ -126,10 +133,17 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
             );
         };
         link.credentials = Some(own.clone());
+        if let Some(v) = a.viewer.iter().find(|v| !users.iter().any(|(u, _)| u == *v)) {
+            bail!("--viewer {v}: no line for it in --users {}", path.display());
+        }
+        if a.viewer.contains(&a.base_user) {
+            bail!("--viewer {}: that is the base's user", a.base_user);
+        }
         let robots: Vec<String> = users
             .iter()
             .map(|(u, _)| u.clone())
-            .filter(|u| *u != a.base_user && botlab::config::check_robot_name(u).is_ok())
+            .filter(|u| *u != a.base_user && !a.viewer.contains(u))
+            .filter(|u| botlab::config::check_robot_name(u).is_ok())
             .collect();
         extra.push((
             "transport/auth/usrpwd/dictionary_file".to_string(),
@@ -137,7 +151,14 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
         ));
         extra.push((
             "access_control".to_string(),
-            access_control(a.domain, &robots, &a.base_user),
+            access_control(
+                a.domain,
+                &Users {
+                    robots,
+                    base: a.base_user.clone(),
+                    viewers: a.viewer.clone(),
+                },
+            ),
         ));
     }
     #[allow(unused_mut)]

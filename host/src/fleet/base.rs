@@ -429,13 +429,34 @@ pub fn parse_command(line: &str) -> Result<(Target, FleetCommand), String> {
     Ok((target(words.get(1))?, c))
 }
 
-/// The access-control list a base's router enforces: each robot (a user named as the
-/// robot) publishes and declares only under its own namespace and its own tokens, and
-/// takes what comes there; the base's user may do anything; anyone else nothing.
-pub fn access_control(domain: u16, robots: &[String], base_user: &str) -> String {
+/// Who the router lets in, and as what: the robots (each a user named as the robot), the
+/// base's user, and the viewers (RViz2 on a laptop: they watch, never command).
+#[derive(Debug, Clone, Default)]
+pub struct Users {
+    /// The robots' names.
+    pub robots: Vec<String>,
+    /// The base's user.
+    pub base: String,
+    /// Users who may only watch.
+    pub viewers: Vec<String>,
+}
+
+/// The access-control list a base's router enforces: each robot publishes and declares
+/// only under its own namespace and its own tokens, and takes what comes there; the base's
+/// user may do anything; a viewer subscribes, queries (a late joiner's map) and declares its
+/// node and its subscriptions in the graph, and nothing else (no data, no command, never
+/// the base's token); anyone else nothing.
+pub fn access_control(domain: u16, users: &Users) -> String {
+    let Users {
+        robots,
+        base: base_user,
+        viewers,
+    } = users;
     let all = r#"["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]"#;
+    // `**` does not take a chunk that starts with `@` (Zenoh's verbatim chunks): the
+    // liveliness tokens and the advanced publishers' keys are named on their own.
     let mut rules = vec![format!(
-        r#"{{ id: "base", permission: "allow", flows: ["ingress", "egress"], messages: {all}, key_exprs: ["**"] }}"#
+        r#"{{ id: "base", permission: "allow", flows: ["ingress", "egress"], messages: {all}, key_exprs: ["**", "{ADMIN_SPACE}/**", "**/@adv/**"] }}"#
     )];
     let mut subjects = vec![format!(r#"{{ id: "base", usernames: [{base_user:?}] }}"#)];
     let mut policies = vec![r#"{ rules: ["base"], subjects: ["base"] }"#.to_string()];
@@ -469,6 +490,28 @@ pub fn access_control(domain: u16, robots: &[String], base_user: &str) -> String
         policies.push(format!(
             r#"{{ rules: ["robot{i}_out", "robot{i}_in", "robot{i}_watch", "robot{i}_interest"], subjects: ["robot{i}"] }}"#
         ));
+    }
+    if !viewers.is_empty() {
+        let watched =
+            format!(r#"["{domain}/**", "{domain}/**/@adv/**", "{ADMIN_SPACE}/{domain}/**"]"#);
+        rules.push(format!(
+            r#"{{ id: "viewer_in", permission: "allow", flows: ["egress"], messages: {all}, key_exprs: {watched} }}"#
+        ));
+        rules.push(format!(
+            r#"{{ id: "viewer_watch", permission: "allow", flows: ["ingress"], messages: ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"], key_exprs: {watched} }}"#
+        ));
+        // Its node, at the graph's root, and its subscriptions.
+        rules.push(format!(
+            r#"{{ id: "viewer_graph", permission: "allow", flows: ["ingress"], messages: ["liveliness_token"], key_exprs: ["{ADMIN_SPACE}/{domain}/*/*/*/NN/%/%/*", "{ADMIN_SPACE}/{domain}/*/*/*/MS/**"] }}"#
+        ));
+        rules.push(format!(
+            r#"{{ id: "viewer_not_base", permission: "deny", flows: ["ingress"], messages: ["liveliness_token"], key_exprs: ["{ADMIN_SPACE}/{domain}/*/*/*/NN/%/%/{BASE_NODE}"] }}"#
+        ));
+        subjects.push(format!(r#"{{ id: "viewers", usernames: {viewers:?} }}"#));
+        policies.push(
+            r#"{ rules: ["viewer_in", "viewer_watch", "viewer_graph", "viewer_not_base"], subjects: ["viewers"] }"#
+                .to_string(),
+        );
     }
     format!(
         "{{ enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}] }}",

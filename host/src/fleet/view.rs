@@ -1,6 +1,7 @@
 //! The fleet in one Foxglove scene, and in one recording (the `viz` feature): every
 //! robot's map, scan and path under its namespace (`/mbot07/map`, `/mbot07/scan`,
-//! `/mbot07/plan`), its frames under its name (`mbot07/map -> mbot07/odom ->
+//! `/mbot07/plan`), the robot itself where its pose is (`/mbot07/robot`: its footprint,
+//! heading and name in `mbot07/base_link`), its frames under its name (`mbot07/map -> mbot07/odom ->
 //! mbot07/base_link -> mbot07/laser`, from its own `tf` and `tf_static`), and each robot's
 //! `map` placed in the fleet's frame `fleet`: side by side, each robot's map its own, or
 //! all at the fleet's origin when the robots share one map.
@@ -15,8 +16,9 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use foxglove::messages::{
     packed_element_field::NumericType, Color, FrameTransform, FrameTransforms, Grid,
-    LaserScan as FgLaserScan, LinePrimitive, PackedElementField, Point3, Pose as FgPose,
-    Quaternion as FgQuaternion, SceneEntity, SceneUpdate, Timestamp, Vector2, Vector3 as FgVector3,
+    ArrowPrimitive, CylinderPrimitive, LaserScan as FgLaserScan, LinePrimitive, PackedElementField, Point3, Pose as FgPose,
+    Quaternion as FgQuaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector2,
+    Vector3 as FgVector3,
 };
 use foxglove::{Channel, Context, McapWriterHandle, WebSocketServerHandle};
 
@@ -37,6 +39,7 @@ struct RobotChannels {
     map: Channel<Grid>,
     scan: Channel<FgLaserScan>,
     plan: Channel<SceneUpdate>,
+    body: Channel<SceneUpdate>,
 }
 
 /// The scene.
@@ -72,6 +75,71 @@ fn fg_pose(p: &RosPose) -> FgPose {
             z: p.orientation.z,
             w: p.orientation.w,
         }),
+    }
+}
+
+fn at(x: f64, z: f64) -> Option<FgPose> {
+    Some(FgPose {
+        position: Some(FgVector3 { x, y: 0.0, z }),
+        orientation: Some(FgQuaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }),
+    })
+}
+
+/// The robot itself in its `base_link` (so where its pose is): its footprint, its heading
+/// and its name.
+fn body(robot: &str, stamp: Timestamp) -> SceneUpdate {
+    let color = Some(Color {
+        r: 1.0,
+        g: 0.55,
+        b: 0.1,
+        a: 0.9,
+    });
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: format!("{robot}/base_link"),
+            id: format!("{robot}/body"),
+            frame_locked: true,
+            cylinders: vec![CylinderPrimitive {
+                pose: at(0.0, 0.05),
+                size: Some(FgVector3 {
+                    x: 0.2,
+                    y: 0.2,
+                    z: 0.1,
+                }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: color.clone(),
+            }],
+            arrows: vec![ArrowPrimitive {
+                pose: at(0.0, 0.12),
+                shaft_length: 0.15,
+                shaft_diameter: 0.02,
+                head_length: 0.06,
+                head_diameter: 0.05,
+                color,
+            }],
+            texts: vec![TextPrimitive {
+                pose: at(0.0, 0.3),
+                billboard: true,
+                font_size: 14.0,
+                scale_invariant: true,
+                color: Some(Color {
+                    r: 1.0,
+                    g: 1.0,
+                    b: 1.0,
+                    a: 1.0,
+                }),
+                text: robot.to_string(),
+            }],
+            ..Default::default()
+        }],
     }
 }
 
@@ -141,6 +209,7 @@ impl FleetViz {
                     map: b("map").build(),
                     scan: b("scan").build(),
                     plan: b("plan").build(),
+                    body: b("robot").build(),
                 },
             );
         }
@@ -205,7 +274,11 @@ impl FleetViz {
                     }],
                     data: m.data.iter().map(|&v| v as u8).collect::<Vec<u8>>().into(),
                 };
-                self.with(robot, |r| r.map.log_with_time(&msg, t));
+                // The robot's body with each map, for a client that comes late.
+                self.with(robot, |r| {
+                    r.map.log_with_time(&msg, t);
+                    r.body.log_with_time(&body(robot, stamp), t);
+                });
             }
             "scan" => {
                 let s: LaserScan = from_cdr(cdr)?;

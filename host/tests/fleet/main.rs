@@ -322,19 +322,24 @@ fn a_zenoh_peer_reads_a_robot_in_rmw_zenoh_s_format_and_commands_it() {
 /// The router with users and access control: a client without credentials, or with a
 /// wrong password, is refused; a robot's user writing into another robot's namespace is
 /// dropped by the router (that robot takes nothing), while the base's user commands it and
-/// sees both robots.
+/// sees both robots; a viewer watches and does nothing else.
 #[test]
-fn the_router_refuses_strangers_and_a_robot_writing_into_another_s_namespace() {
+fn the_router_refuses_strangers_a_robot_writing_into_another_s_namespace_and_a_viewer_commanding() {
     let Some(py) = peer_python() else { return };
     let dir = common::scratch("fleet-acl");
     let users = dir.join("users.txt");
     std::fs::write(
         &users,
-        "base:base-secret\nmbot01:one-secret\nmbot02:two-secret\n",
+        "base:base-secret\nmbot01:one-secret\nmbot02:two-secret\nrviz:look-secret\n",
     )
     .unwrap();
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let robots = ["mbot01".to_string(), "mbot02".to_string()];
+    let who = botlab::fleet::base::Users {
+        robots: robots.to_vec(),
+        base: "base".into(),
+        viewers: vec!["rviz".into()],
+    };
     let base = Base::start(
         &Link {
             listen: vec![endpoint.clone()],
@@ -349,7 +354,7 @@ fn the_router_refuses_strangers_and_a_robot_writing_into_another_s_namespace() {
             ),
             (
                 "access_control".into(),
-                botlab::fleet::base::access_control(7, &robots, "base"),
+                botlab::fleet::base::access_control(7, &who),
             ),
         ],
     )
@@ -362,10 +367,12 @@ fn the_router_refuses_strangers_and_a_robot_writing_into_another_s_namespace() {
     )
     .unwrap();
     let (mut inbox2, h2) = channel();
-    let r2 = FleetRobot::start(
+    let base_came = botlab::fleet::robot::BaseCame::default();
+    let r2 = FleetRobot::watched(
         &robot_config("mbot02", &endpoint, Some(("mbot02", "two-secret"))),
         Pose::default(),
         Some(h2),
+        base_came.clone(),
     )
     .unwrap();
     // No credentials, a wrong password: refused at the door.
@@ -422,6 +429,34 @@ fn the_router_refuses_strangers_and_a_robot_writing_into_another_s_namespace() {
         let r = v.robots.iter().find(|r| r.name == *n).unwrap();
         assert!(r.alive && r.statuses >= 1, "{r:?}");
     }
+    // A viewer (RViz2's user) sees the robots, a late joiner's map included, and can
+    // neither command them nor pass for the base station.
+    let came = |b: &botlab::fleet::robot::BaseCame| *b.lock().unwrap();
+    let before = came(&base_came);
+    assert!(before.is_some(), "mbot02 never saw the base station");
+    let args = [
+        endpoint.as_str(),
+        "7",
+        "rviz:look-secret",
+        "node:botlab_base",
+        "listen:mbot01:1.5",
+        "twist:mbot01:0.2:0:0.5",
+        "stop:mbot02",
+        "wait:0.5",
+    ]
+    .map(String::from);
+    let lines = run_peer(&py, &args, &mut [(&r1, &mut inbox1), (&r2, &mut inbox2)]);
+    assert_eq!(lines[0]["open"], "ok", "{lines:?}");
+    let listen = lines.iter().find(|l| l["phase"] == "listen").unwrap();
+    assert!(listen["seen"]["scan"].as_u64() > Some(0), "{listen}");
+    assert!(listen["late"]["map"].as_u64() > Some(0), "{listen}");
+    let (got1, got2) = (commands(&mut inbox1), commands(&mut inbox2));
+    assert!(got1.is_empty() && got2.is_empty(), "{got1:?} {got2:?}");
+    assert_eq!(came(&base_came), before, "the viewer passed for the base");
+    // The same token from the base's user does reach mbot02 (so the check above can fail).
+    let args = [&endpoint, "7", "base:base-secret", "node:botlab_base", "wait:1"].map(String::from);
+    let lines = run_peer(&py, &args, &mut [(&r1, &mut inbox1), (&r2, &mut inbox2)]);
+    assert!(came(&base_came) > before, "the base's user's token did not come: {lines:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -499,5 +534,14 @@ fn the_base_records_every_robot_in_one_foxglove_scene() {
         frames.contains(&"mbot01/laser") && frames.contains(&"mbot02/laser"),
         "{frames:?}"
     );
+    // Each robot itself where its pose is: locked to its base_link, with its name.
+    for r in ["mbot01", "mbot02"] {
+        let e = &v["entities"][format!("{r}/body")];
+        assert_eq!(e["topic"], format!("/{r}/robot"), "{e}");
+        assert_eq!(e["frame"], format!("{r}/base_link"), "{e}");
+        assert_eq!(e["frame_locked"], true, "{e}");
+        assert_eq!(e["texts"], serde_json::json!([r]), "{e}");
+        assert_eq!((e["arrows"].as_u64(), e["cylinders"].as_u64()), (Some(1), Some(1)));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

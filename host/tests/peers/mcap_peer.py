@@ -9,7 +9,9 @@ channel with `json`, and prints one JSON object on stdout:
   declares the same fields as Foxglove's;
 - `scans`: per `foxglove.LaserScan`, its log time (ns), its frame and its points in it, computed
   as Foxglove's 3D panel does: beam k at `start_angle + (end_angle - start_angle) * k /
-  (n - 1)`, placed by the message's pose.
+  (n - 1)`, placed by the message's pose;
+- `entities`: per entity of a `foxglove.SceneUpdate` (the first 50 ids), its topic, id,
+  frame, whether it is locked to its frame, its primitives' counts and its texts.
 
 Exits 1, with the reason on stderr, on anything the libraries refuse.
 
@@ -89,6 +91,7 @@ def main():
     path = sys.argv[1]
     channels = {}
     scans = []
+    entities = {}
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -123,6 +126,15 @@ def main():
                 m.ParseFromString(message.data)
                 if schema.name == "foxglove.LaserScan":
                     scans.append({"log_time_ns": message.log_time, "frame": m.frame_id, "points": points(m)})
+                elif schema.name == "foxglove.SceneUpdate":
+                    for e in m.entities:
+                        if e.id not in entities and len(entities) < 50:
+                            entities[e.id] = {
+                                "topic": channel.topic, "frame": e.frame_id,
+                                "frame_locked": e.frame_locked,
+                                "arrows": len(e.arrows), "cylinders": len(e.cylinders),
+                                "lines": len(e.lines), "texts": [t.text for t in e.texts],
+                            }
             elif channel.message_encoding == "json":
                 v = json.loads(message.data)
                 if schema.name == "foxglove.LaserScan":
@@ -131,7 +143,7 @@ def main():
                 sys.exit(f"{channel.topic}: encoding {channel.message_encoding}")
     for c in channels.values():
         del c["cls"], c["last"]
-    json.dump({"channels": channels, "scans": scans}, sys.stdout)
+    json.dump({"channels": channels, "scans": scans, "entities": entities}, sys.stdout)
 
 
 if __name__ == "__main__":

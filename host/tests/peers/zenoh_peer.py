@@ -161,6 +161,7 @@ def main():
         return
     print(json.dumps({"open": "ok", "zid": str(session.zid())}), flush=True)
     seq = 0
+    held = []
     for p in phases:
         w = p.split(":")
         if w[0] == "listen":
@@ -212,6 +213,12 @@ def main():
             session.put(key(domain, w[1], "botlab/status", "std_msgs/msg/String"),
                         cdr(m, "std_msgs/msg/String"))
             print(json.dumps({"phase": "badns", "namespace": w[1]}), flush=True)
+        elif w[0] == "node":
+            # A node's token at the graph's root, held to the end (one named as the base
+            # station is a spoof).
+            k = f"@ros2_lv/{domain}/{session.zid()}/0/0/NN/%/%/{w[1]}"
+            held.append(session.liveliness().declare_token(k))
+            print(json.dumps({"phase": "node", "key": k}), flush=True)
         elif w[0] == "wait":
             time.sleep(float(w[1]))
         else:

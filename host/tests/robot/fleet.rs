@@ -171,3 +171,31 @@ fn a_zenoh_peer_drives_one_robot_of_two_and_the_base_stops_all_and_sees_one_lost
     drop(base);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `botlab base` refuses users it cannot take, each with the file and what is wrong, before
+/// it opens a port.
+#[test]
+fn the_base_refuses_a_users_file_or_viewer_it_cannot_take() {
+    let d = dir("fleet-users");
+    let users = d.join("users.txt");
+    let bad = d.join("bad.txt");
+    std::fs::write(&users, "base:b-secret\nmbot01:one\nrviz:look\n").unwrap();
+    std::fs::write(&bad, "base:b-secret\nmbot01\n").unwrap();
+    let (u, b) = (users.to_str().unwrap(), bad.to_str().unwrap());
+    for (args, why) in [
+        (vec!["--viewer", "rviz"], "--viewer needs --users"),
+        (vec!["--users", u, "--viewer", "ghost"], "--viewer ghost: no line"),
+        (vec!["--users", u, "--viewer", "base"], "that is the base's user"),
+        (vec!["--users", u, "--base-user", "hub"], "no line for the base's user `hub`"),
+        (vec!["--users", b], "bad.txt:2: expected user:password"),
+    ] {
+        let out = botlab()
+            .args(["base", "--listen", "tcp/127.0.0.1:0", "--seconds", "5"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} was taken");
+        assert!(err.contains(why), "{args:?}: {err}");
+    }
+}
