@@ -133,7 +133,11 @@ pub fn run(a: BaseArgs) -> Result<ExitCode> {
             );
         };
         link.credentials = Some(own.clone());
-        if let Some(v) = a.viewer.iter().find(|v| !users.iter().any(|(u, _)| u == *v)) {
+        if let Some(v) = a
+            .viewer
+            .iter()
+            .find(|v| !users.iter().any(|(u, _)| u == *v))
+        {
             bail!("--viewer {v}: no line for it in --users {}", path.display());
         }
         if a.viewer.contains(&a.base_user) {

@@ -123,7 +123,6 @@ impl FleetRobot {
         Ok(Self { outbox, traffic })
     }
 
-
     /// What each topic it publishes has sent so far: (topic, messages, bytes of payload
     /// and attachment).
     pub fn traffic(&self) -> Vec<(&'static str, u64, u64)> {
@@ -467,4 +466,3 @@ impl Node {
         }
     }
 }
-

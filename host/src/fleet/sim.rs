@@ -147,7 +147,10 @@ pub fn run(
     session.brain.pilot.attach(TwistLimits::default(), None);
     let (inbox, handle) = channel();
     let laser = Pose::new(lidar.x, lidar.y, 0.0);
-    let came = watch.as_ref().map(|w| w.base_came.clone()).unwrap_or_default();
+    let came = watch
+        .as_ref()
+        .map(|w| w.base_came.clone())
+        .unwrap_or_default();
     let bridge = FleetRobot::watched(fleet, laser, Some(handle), came)?;
     let mut feed = Ros2Feed::new(None, None);
     feed.fleet = Some(bridge);

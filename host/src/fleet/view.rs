@@ -15,10 +15,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use foxglove::messages::{
-    packed_element_field::NumericType, Color, FrameTransform, FrameTransforms, Grid,
-    ArrowPrimitive, CylinderPrimitive, LaserScan as FgLaserScan, LinePrimitive, PackedElementField, Point3, Pose as FgPose,
-    Quaternion as FgQuaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp, Vector2,
-    Vector3 as FgVector3,
+    packed_element_field::NumericType, ArrowPrimitive, Color, CylinderPrimitive, FrameTransform,
+    FrameTransforms, Grid, LaserScan as FgLaserScan, LinePrimitive, PackedElementField, Point3,
+    Pose as FgPose, Quaternion as FgQuaternion, SceneEntity, SceneUpdate, TextPrimitive, Timestamp,
+    Vector2, Vector3 as FgVector3,
 };
 use foxglove::{Channel, Context, McapWriterHandle, WebSocketServerHandle};
 

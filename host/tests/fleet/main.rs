@@ -454,9 +454,19 @@ fn the_router_refuses_strangers_a_robot_writing_into_another_s_namespace_and_a_v
     assert!(got1.is_empty() && got2.is_empty(), "{got1:?} {got2:?}");
     assert_eq!(came(&base_came), before, "the viewer passed for the base");
     // The same token from the base's user does reach mbot02 (so the check above can fail).
-    let args = [&endpoint, "7", "base:base-secret", "node:botlab_base", "wait:1"].map(String::from);
+    let args = [
+        &endpoint,
+        "7",
+        "base:base-secret",
+        "node:botlab_base",
+        "wait:1",
+    ]
+    .map(String::from);
     let lines = run_peer(&py, &args, &mut [(&r1, &mut inbox1), (&r2, &mut inbox2)]);
-    assert!(came(&base_came) > before, "the base's user's token did not come: {lines:?}");
+    assert!(
+        came(&base_came) > before,
+        "the base's user's token did not come: {lines:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -541,7 +551,10 @@ fn the_base_records_every_robot_in_one_foxglove_scene() {
         assert_eq!(e["frame"], format!("{r}/base_link"), "{e}");
         assert_eq!(e["frame_locked"], true, "{e}");
         assert_eq!(e["texts"], serde_json::json!([r]), "{e}");
-        assert_eq!((e["arrows"].as_u64(), e["cylinders"].as_u64()), (Some(1), Some(1)));
+        assert_eq!(
+            (e["arrows"].as_u64(), e["cylinders"].as_u64()),
+            (Some(1), Some(1))
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -184,9 +184,18 @@ fn the_base_refuses_a_users_file_or_viewer_it_cannot_take() {
     let (u, b) = (users.to_str().unwrap(), bad.to_str().unwrap());
     for (args, why) in [
         (vec!["--viewer", "rviz"], "--viewer needs --users"),
-        (vec!["--users", u, "--viewer", "ghost"], "--viewer ghost: no line"),
-        (vec!["--users", u, "--viewer", "base"], "that is the base's user"),
-        (vec!["--users", u, "--base-user", "hub"], "no line for the base's user `hub`"),
+        (
+            vec!["--users", u, "--viewer", "ghost"],
+            "--viewer ghost: no line",
+        ),
+        (
+            vec!["--users", u, "--viewer", "base"],
+            "that is the base's user",
+        ),
+        (
+            vec!["--users", u, "--base-user", "hub"],
+            "no line for the base's user `hub`",
+        ),
         (vec!["--users", b], "bad.txt:2: expected user:password"),
     ] {
         let out = botlab()

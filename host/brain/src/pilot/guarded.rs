@@ -3,7 +3,7 @@
 //! from where it stands) hold the speed back, turn it away from what holds it, and keep a
 //! carried block from being swung into a wall.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 
 use super::PilotInput;
 use crate::control::{guard_among, limit_turn, scan_points, GuardConfig};
@@ -11,9 +11,21 @@ use crate::control::{guard_among, limit_turn, scan_points, GuardConfig};
 /// How long the recent scans' returns near the robot are kept, us.
 const GUARD_MEMORY_US: i64 = 1_000_000;
 
-/// How long the returns that are still within [`GUARD_BLIND_M`] of the robot are kept, us:
-/// the lidar cannot see them again from there, however long the robot turns on the spot.
-const GUARD_BLIND_MEMORY_US: i64 = 10_000_000;
+/// Returns within this of the robot when a scan saw them are kept for as long as they are
+/// near and no later beam has passed through them, m: what comes within
+/// [`GUARD_BLIND_M`] of the robot must have been seen on the way in.
+const GUARD_KEEP_M: f64 = 0.3;
+
+/// A kept return is let go when a beam of a later scan, in its direction, reaches this much
+/// beyond it (the range's noise, and the pose's between scans), m.
+const GUARD_CLEAR_M: f64 = 0.03;
+
+/// The kept returns' lattice (one a cell: standing still by a wall does not pile its
+/// scans up), m.
+const GUARD_LATTICE_M: f64 = 0.01;
+
+/// Beams are looked up by direction in bins this wide, rad (half a degree).
+const GUARD_BIN_RAD: f64 = std::f64::consts::PI / 360.0;
 
 /// The command turns away from what holds its speed back at this rate, rad/s ...
 const GUARD_TURN_RAD_S: f64 = 0.5;
@@ -25,12 +37,15 @@ const GUARD_SIDE_M: f64 = 0.02;
 /// for the disc's motion between scans), m.
 const GUARD_BLIND_M: f64 = 0.2;
 
-/// Returns of the recent scans near the robot (the last `GUARD_BLIND_MEMORY_US`), in the
-/// map frame, by scan time: a corner the lidar saw on the way in is still kept off when it
-/// is nearer than the lidar's minimum range (0.15 m for an RPLidar).
+/// Returns of the recent scans near the robot, in the map frame: the last second's by scan
+/// time, and those a scan saw within [`GUARD_KEEP_M`] kept for as long as they are that
+/// near and no later beam has passed through them (as a costmap clears by raytracing), so a
+/// corner the lidar saw on the way in is still kept off when it is nearer than the lidar's
+/// minimum range (0.15 m for an RPLidar), however long the robot stands there.
 #[derive(Debug, Clone, Default)]
 pub struct NearReturns {
     recent: VecDeque<(i64, Vec<(f64, f64)>)>,
+    kept: BTreeMap<(i64, i64), (f64, f64)>,
     /// Turning on the spot the long way round, against the commanded turn of this sign: the
     /// short way would swing the carried block into a wall. Kept until the command's turn
     /// changes sign or it drives.
@@ -89,22 +104,57 @@ impl NearReturns {
     }
 
     /// Takes this period's scan in (once per scan): its returns near the robot, kept in the
-    /// map frame, and the oldest ones let go.
+    /// map frame; the kept ones its beams pass through, or the robot has left, let go.
     pub fn remember(&mut self, input: &PilotInput) {
         let Some(scan) = input.scan else { return };
-        if self.recent.back().is_none_or(|(t, _)| *t != scan.t_us) {
-            let p = input.pose;
-            let (cos, sin) = (p.theta.cos(), p.theta.sin());
-            let near: Vec<(f64, f64)> = scan_points(scan)
-                .filter(|(x, y)| x.hypot(*y) < 0.5)
-                .map(|(x, y)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y))
-                .collect();
-            self.recent.push_back((scan.t_us, near));
+        if self.recent.back().is_some_and(|(t, _)| *t == scan.t_us) {
+            return;
         }
+        let p = input.pose;
+        let (cos, sin) = (p.theta.cos(), p.theta.sin());
+        let to_map = |(x, y): (f64, f64)| (p.x + cos * x - sin * y, p.y + sin * x + cos * y);
+        // What the beams reach, by direction from the lidar: the nearest valid range of each
+        // bin (none where no beam came back, which clears nothing).
+        let bins = (std::f64::consts::TAU / GUARD_BIN_RAD).ceil() as usize;
+        let bin = |a: f64| (a.rem_euclid(std::f64::consts::TAU) / GUARD_BIN_RAD) as usize % bins;
+        let mut reach = vec![f64::NAN; bins];
+        let s = scan.sensor;
+        for (x, y) in scan_points(scan) {
+            let (dx, dy) = (x - s.x, y - s.y);
+            let r = &mut reach[bin(dy.atan2(dx))];
+            if r.is_nan() || dx.hypot(dy) < *r {
+                *r = dx.hypot(dy);
+            }
+        }
+        self.kept.retain(|_, &mut (mx, my)| {
+            let (dx, dy) = (mx - p.x, my - p.y);
+            if dx.hypot(dy) > GUARD_KEEP_M {
+                return false;
+            }
+            // In the robot's frame, then from the lidar.
+            let (x, y) = (cos * dx + sin * dy - s.x, -sin * dx + cos * dy - s.y);
+            let r = reach[bin(y.atan2(x))];
+            r.is_nan() || r < x.hypot(y) + GUARD_CLEAR_M
+        });
+        let near: Vec<(f64, f64)> = scan_points(scan)
+            .filter(|(x, y)| x.hypot(*y) < 0.5)
+            .collect();
+        for &(x, y) in &near {
+            if x.hypot(y) < GUARD_KEEP_M {
+                let m = to_map((x, y));
+                let cell = (
+                    (m.0 / GUARD_LATTICE_M).floor() as i64,
+                    (m.1 / GUARD_LATTICE_M).floor() as i64,
+                );
+                self.kept.insert(cell, m);
+            }
+        }
+        self.recent
+            .push_back((scan.t_us, near.into_iter().map(to_map).collect()));
         while self
             .recent
             .front()
-            .is_some_and(|(t, _)| scan.t_us - *t > GUARD_BLIND_MEMORY_US)
+            .is_some_and(|(t, _)| scan.t_us - *t > GUARD_MEMORY_US)
         {
             self.recent.pop_front();
         }
@@ -119,19 +169,19 @@ impl NearReturns {
             .scan
             .map_or_else(Vec::new, |s| scan_points(s).collect());
         // The remembered returns near the robot, back in its frame: the last second's within
-        // 0.35 m, older ones only where the lidar is blind.
-        let newest = self.recent.back().map_or(0, |(t, _)| *t);
-        for (t, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
-            let within = if newest - t > GUARD_MEMORY_US {
-                GUARD_BLIND_M
-            } else {
-                0.35
-            };
-            points.extend(pts.iter().filter_map(|&(mx, my)| {
-                let (dx, dy) = (mx - p.x, my - p.y);
-                (dx.hypot(dy) < within).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
-            }));
+        // 0.35 m, the kept ones only where the lidar is blind.
+        let to_robot = |&(mx, my): &(f64, f64), within: f64| {
+            let (dx, dy) = (mx - p.x, my - p.y);
+            (dx.hypot(dy) < within).then(|| (cos * dx + sin * dy, -sin * dx + cos * dy))
+        };
+        for (_, pts) in self.recent.iter().take(self.recent.len().saturating_sub(1)) {
+            points.extend(pts.iter().filter_map(|m| to_robot(m, 0.35)));
         }
+        points.extend(
+            self.kept
+                .values()
+                .filter_map(|m| to_robot(m, GUARD_BLIND_M)),
+        );
         points
     }
 }
@@ -170,6 +220,54 @@ mod tests {
             arm: None,
             home: None,
         }
+    }
+
+    #[test]
+    fn a_wall_seen_on_the_way_in_holds_for_as_long_as_the_robot_stands_by_it() {
+        let cfg = GuardConfig::default();
+        let mut near = NearReturns::default();
+        // A wall 0.25 m ahead, seen; then the robot 0.13 m on, where the lidar is blind to it.
+        let wall: Vec<(f32, f32)> = (-20..=20).map(|i| (i as f32 * 0.01, 0.25)).collect();
+        let seen = scan(0, &wall);
+        near.guard(&input(0, 0.0, &seen), (0.0, 0.0), &cfg, false);
+        let blind = scan(0, &[]);
+        for k in 1..=300 {
+            let t = k * 100_000;
+            let s = LaserScan {
+                t_us: t,
+                ..blind.clone()
+            };
+            let (v, _) = near.guard(&input(t as u64, 0.13, &s), (0.2, 0.0), &cfg, false);
+            assert!(
+                v < 0.05,
+                "{} s on, the wall is forgotten: v {v}",
+                k as f64 / 10.0
+            );
+        }
+    }
+
+    #[test]
+    fn a_kept_return_a_later_beam_passes_through_is_let_go() {
+        let cfg = GuardConfig::default();
+        let mut near = NearReturns::default();
+        // Something 0.25 m ahead, seen, then gone: a beam now reaches 1 m that way.
+        near.guard(
+            &input(0, 0.0, &scan(0, &[(0.0, 0.25)])),
+            (0.0, 0.0),
+            &cfg,
+            false,
+        );
+        near.guard(
+            &input(2_000_000, 0.0, &scan(2_000_000, &[(0.0, 1.0)])),
+            (0.0, 0.0),
+            &cfg,
+            false,
+        );
+        assert!(near.kept.is_empty(), "{:?}", near.kept);
+        // The robot on to where it was: nothing holds it.
+        let empty = scan(4_000_000, &[]);
+        let (v, _) = near.guard(&input(4_000_000, 0.13, &empty), (0.2, 0.0), &cfg, false);
+        assert_eq!(v, 0.2);
     }
 
     #[test]

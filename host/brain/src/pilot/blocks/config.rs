@@ -308,6 +308,12 @@ pub struct BlockTuning {
     pub leg_passed_m: f64,
     /// ... drew away by more than this, m.
     pub leg_drawing_away_m: f64,
+    /// A driving leg is over, not there, once the robot has stayed within
+    /// [`BlockTuning::leg_stall_m`] of one place this long (its guard holds it by a wall its
+    /// goal is too near, or a block it carries would be swung into), s ...
+    pub leg_stall_s: f64,
+    /// ... m.
+    pub leg_stall_m: f64,
     /// The camera finds a tag out to this far, m ...
     pub look_range_m: f64,
     /// ... within this much of its field of view, rad (a tag at the image's edge is cut) ...
@@ -412,6 +418,8 @@ impl Default for BlockTuning {
             holding_margin_rad: 0.1,
             leg_passed_m: 0.05,
             leg_drawing_away_m: 0.02,
+            leg_stall_s: 12.0,
+            leg_stall_m: 0.05,
             look_range_m: 0.9,
             camera_fov_rad: 1.0,
             look_period_s: 0.2,

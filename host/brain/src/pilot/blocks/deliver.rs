@@ -162,6 +162,7 @@ impl BlockPilot {
                 None => {
                     self.leg_goal = None;
                     self.leg_nearest_m = f64::INFINITY;
+                    self.leg_moved = None;
                     let explore =
                         crate::pilot::ExplorePilot::new(self.config.carry_explore(), *pose);
                     self.nav = Some(explore);

@@ -176,6 +176,9 @@ pub struct BlockPilot {
     leg_goal: Option<Pose>,
     /// The nearest the robot has come to `leg_goal`, m.
     leg_nearest_m: f64,
+    /// Where the robot was when it last moved [`BlockTuning::leg_stall_m`] on this leg,
+    /// and when, us.
+    leg_moved: Option<((f64, f64), u64)>,
     /// The face (its normal's heading) the current block is docked at, kept from the
     /// approach until the block is taken or given up.
     face_lock: Option<f64>,
@@ -250,6 +253,7 @@ impl BlockPilot {
             nav: None,
             leg_goal: None,
             leg_nearest_m: f64::INFINITY,
+            leg_moved: None,
             face_lock: None,
             refused_faces: Vec::new(),
             reapproaches: 0,

@@ -345,7 +345,8 @@ impl BlockPilot {
     }
 
     /// One control period of the leg to `leg_goal`: driving, or over (within `tolerance_m`
-    /// of the goal, or the navigator finished).
+    /// of the goal, the navigator finished, or the robot held in one place for
+    /// [`super::BlockTuning::leg_stall_s`]: not there).
     pub(super) fn drive_leg(&mut self, input: &PilotInput, tolerance_m: f64) -> Leg {
         let t = self.config.tuning;
         let Some(nav) = self.nav.as_mut() else {
@@ -361,7 +362,18 @@ impl BlockPilot {
         let there = d < tolerance_m
             || (self.leg_nearest_m < tolerance_m + t.leg_passed_m
                 && d > self.leg_nearest_m + t.leg_drawing_away_m);
-        if !(nav.finished() || there) {
+        let p = input.pose;
+        if self
+            .leg_moved
+            .is_none_or(|((x, y), _)| (p.x - x).hypot(p.y - y) > t.leg_stall_m)
+        {
+            self.leg_moved = Some(((p.x, p.y), input.now_us));
+        }
+        let stalled = self.leg_goal.is_some()
+            && self.leg_moved.is_some_and(|(_, since)| {
+                input.now_us.saturating_sub(since) as f64 * 1e-6 > t.leg_stall_s
+            });
+        if !(nav.finished() || there || stalled) {
             return Leg::Driving(c);
         }
         let completed = nav.state() == "Completed";
@@ -382,6 +394,7 @@ impl BlockPilot {
     ) {
         self.leg_goal = Some(goal);
         self.leg_nearest_m = f64::INFINITY;
+        self.leg_moved = None;
         self.nav = Some(crate::pilot::ExplorePilot::go_to(explore, goal));
     }
 

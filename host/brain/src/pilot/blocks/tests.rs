@@ -345,3 +345,33 @@ fn a_search_leg_ends_in_one_look_into_its_place() {
         p.block_state()
     );
 }
+
+#[test]
+fn a_leg_held_in_one_place_is_over_after_the_stall_time() {
+    let (mut p, now, goal) = approaching();
+    let stall = config().tuning.leg_stall_s;
+    // Held 0.3 m short of the approach pose (a guard that will not let it on), a little
+    // jitter in the pose.
+    let held = goal.compose(&Pose::new(-0.3, 0.0, 0.0));
+    let mut t = now;
+    while (t - now) as f64 * 1e-6 < stall - 1.0 {
+        t += DT_US;
+        let jitter = if (t / DT_US) % 2 == 0 { 0.01 } else { -0.01 };
+        step_at(&mut p, t, held.compose(&Pose::new(jitter, 0.0, 0.0)), None);
+        assert_eq!(
+            p.block_state(),
+            BlockState::Approach(7),
+            "at {} s",
+            (t - now) as f64 * 1e-6
+        );
+    }
+    while (t - now) as f64 * 1e-6 < stall + 1.0 {
+        t += DT_US;
+        step_at(&mut p, t, held, None);
+    }
+    assert_ne!(p.block_state(), BlockState::Approach(7));
+    assert!(
+        p.blocks[&7].failed,
+        "the block held out of reach is given up for now"
+    );
+}
