@@ -115,7 +115,7 @@ fn body(robot: &str, stamp: Timestamp) -> SceneUpdate {
                 }),
                 bottom_scale: 1.0,
                 top_scale: 1.0,
-                color: color.clone(),
+                color,
             }],
             arrows: vec![ArrowPrimitive {
                 pose: at(0.0, 0.12),
