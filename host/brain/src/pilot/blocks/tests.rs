@@ -356,7 +356,11 @@ fn a_leg_held_in_one_place_is_over_after_the_stall_time() {
     let mut t = now;
     while (t - now) as f64 * 1e-6 < stall - 1.0 {
         t += DT_US;
-        let jitter = if (t / DT_US).is_multiple_of(2) { 0.01 } else { -0.01 };
+        let jitter = if (t / DT_US).is_multiple_of(2) {
+            0.01
+        } else {
+            -0.01
+        };
         step_at(&mut p, t, held.compose(&Pose::new(jitter, 0.0, 0.0)), None);
         assert_eq!(
             p.block_state(),
