@@ -50,6 +50,7 @@ pub struct ObstacleDistanceGrid {
 }
 
 const FAR: f32 = 1e20;
+const SQRT_2: f32 = std::f32::consts::SQRT_2;
 
 impl ObstacleDistanceGrid {
     /// Computes distances and components for `grid`: O(cells), Felzenszwalb and Huttenlocher's
@@ -142,6 +143,51 @@ impl ObstacleDistanceGrid {
     #[inline]
     pub fn index(&self, c: Cell) -> Option<usize> {
         crate::map::cell_index(self.width, self.height, c)
+    }
+
+    /// The length of the shortest way over safe cells from `from` to every cell, m, by
+    /// 8-connected steps (a cell's side or its diagonal): infinite where no way goes, and
+    /// everywhere when `from` is not safe. Dijkstra's, O(cells log cells); what a planner's
+    /// path would be to within its smoothing, where a straight line would go through walls.
+    pub fn travel_m(&self, from: Cell) -> Vec<f32> {
+        use std::cmp::Reverse;
+        let (w, h) = (self.width, self.height);
+        let mut d = vec![f32::INFINITY; w * h];
+        let Some(start) = self.index(from).filter(|&i| self.is_safe_at(i)) else {
+            return d;
+        };
+        let res = self.resolution_m as f32;
+        let step = |dx: i32, dy: i32| {
+            if dx != 0 && dy != 0 {
+                res * SQRT_2
+            } else {
+                res
+            }
+        };
+        // Non-negative f32s order as their bits do.
+        let mut heap = std::collections::BinaryHeap::new();
+        d[start] = 0.0;
+        heap.push(Reverse((0f32.to_bits(), start)));
+        while let Some(Reverse((bits, i))) = heap.pop() {
+            let di = f32::from_bits(bits);
+            if di > d[i] {
+                continue;
+            }
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            for (dx, dy) in NEIGHBORS_8 {
+                let (nx, ny) = (x + dx as i64, y + dy as i64);
+                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                    continue;
+                }
+                let j = ny as usize * w + nx as usize;
+                let dj = di + step(dx, dy);
+                if self.is_safe_at(j) && dj < d[j] {
+                    d[j] = dj;
+                    heap.push(Reverse((dj.to_bits(), j)));
+                }
+            }
+        }
+        d
     }
 
     fn label_components(&mut self) {
@@ -262,6 +308,32 @@ mod tests {
             let got = d.distance_m((x, 0));
             assert!((got - cells * 0.05).abs() < 1e-3, "cell {x}: {got} m");
         }
+    }
+
+    #[test]
+    fn travel_goes_round_a_wall_not_through_it() {
+        // A 40 x 40 room (5 cm cells) with a wall along x = 20 from y = 0 to 29: from
+        // (10, 5) to (30, 5) the way goes up past the wall's end and down again.
+        let wall: Vec<Cell> = (0..30).map(|y| (20, y)).collect();
+        let g = grid_with(&wall, 40, 40);
+        let d = ObstacleDistanceGrid::new(
+            &g,
+            DistanceConfig {
+                robot_radius_m: 0.05,
+                unknown: UnknownCells::Free,
+            },
+        );
+        let t = d.travel_m((10, 5));
+        assert_eq!(t[d.index((10, 5)).unwrap()], 0.0);
+        let far = t[d.index((30, 5)).unwrap()];
+        // Straight: 1.0 m. Round the wall's end (safe from y = 31 on): at least the two
+        // sides of 26 cells up and down, 2.6 m.
+        assert!(far > 2.6 && far < 3.2, "{far} m");
+        // One cell along a free row is one cell's side; the wall itself is never reached.
+        assert!((t[d.index((11, 5)).unwrap()] - 0.05).abs() < 1e-6);
+        assert!(t[d.index((20, 10)).unwrap()].is_infinite());
+        // From an unsafe cell nothing is reachable.
+        assert!(d.travel_m((20, 10)).iter().all(|v| v.is_infinite()));
     }
 
     fn grid_with(obstacles: &[Cell], w: usize, h: usize) -> OccupancyGrid {

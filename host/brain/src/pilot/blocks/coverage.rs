@@ -143,7 +143,7 @@ impl BlockPilot {
 
     /// The place to look from next: of the known free places with room for the robot that
     /// it can reach, the one whose look all round would see the most not looked at yet per
-    /// metre of the way there (plus [`super::BlockTuning::view_fixed_cost_m`]); `None` when
+    /// metre of the way there, round the walls (plus [`super::BlockTuning::view_fixed_cost_m`]); `None` when
     /// no place would see [`super::BlockTuning::view_min_gain_m2`] more.
     pub(super) fn next_view(&self, map: &OccupancyGrid, pose: &Pose) -> Option<Pose> {
         let t = &self.config.tuning;
@@ -156,7 +156,11 @@ impl BlockPilot {
                 unknown: UnknownCells::Obstacle,
             },
         );
-        let here = safe.component(map.world_to_cell(pose.x, pose.y));
+        let at = map.world_to_cell(pose.x, pose.y);
+        let here = safe.component(at);
+        // The way there round the walls, not the straight line through them (the robot
+        // off the safe space, as beside a wall: the straight line).
+        let travel = safe.travel_m(at);
         let cell_area = map.resolution_m * map.resolution_m;
         let min_gain = t.view_min_gain_m2 / cell_area;
         let mut best: Option<(f64, Pose)> = None;
@@ -178,7 +182,10 @@ impl BlockPilot {
                 if gain < min_gain {
                     continue;
                 }
-                let d = (x - pose.x).hypot(y - pose.y);
+                let d = match safe.index(c) {
+                    Some(i) if here != 0 => f64::from(travel[i]),
+                    _ => (x - pose.x).hypot(y - pose.y),
+                };
                 let score = gain / (d + t.view_fixed_cost_m);
                 if best.is_none_or(|(b, _)| score > b) {
                     let facing = wrap((y - pose.y).atan2(x - pose.x));
@@ -225,5 +232,36 @@ mod tests {
         assert!(c.gain(&g, (1.0, 1.0), 0.9) < 1.0);
         assert!(!c.is_seen(&g, 3.0, 0.3));
         assert!(c.gain(&g, (3.0, 1.0), 0.9) > 0.5 * all);
+    }
+
+    /// A U: two 1 m arms of a 3 m x 2 m room, split by a wall along y = 1 but for its last
+    /// 0.6 m, all looked at but one patch in each arm.
+    #[test]
+    fn the_next_view_is_nearest_by_the_way_round_the_walls_not_through_them() {
+        let mut g = OccupancyGrid::new(70, 50, 0.05, -0.25, -0.25);
+        for cy in 0..50 {
+            for cx in 0..70 {
+                let (x, y) = g.cell_center((cx, cy));
+                let outer = !(0.0..3.0).contains(&x) || !(0.0..2.0).contains(&y);
+                let wall = (0.95..1.05).contains(&y) && x < 2.4;
+                g.set((cx, cy), if outer || wall { 100 } else { -100 });
+            }
+        }
+        let in_patch =
+            |x: f64, y: f64, (px, py): (f64, f64)| (x - px).abs() < 0.2 && (y - py).abs() < 0.2;
+        // Behind the wall from the robot, 1 m as a line goes and 5 m as the robot drives;
+        // ahead of it on its own side, 1.5 m either way.
+        let (behind, ahead) = ((0.4, 1.5), (1.9, 0.5));
+        let mut p = BlockPilot::new(super::super::BlockTaskConfig::default());
+        for cy in 0..50 {
+            for cx in 0..70 {
+                let (x, y) = g.cell_center((cx, cy));
+                if !in_patch(x, y, behind) && !in_patch(x, y, ahead) {
+                    p.coverage.seen.insert(Coverage::key(&g, x, y));
+                }
+            }
+        }
+        let v = p.next_view(&g, &Pose::new(0.4, 0.5, 0.0)).unwrap();
+        assert!(v.y < 1.0 && v.x > 1.0, "{v:?}");
     }
 }

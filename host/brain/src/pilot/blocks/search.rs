@@ -6,8 +6,8 @@ use crate::explore::pockets::{candidate_places, CANDIDATE_SURVEY_M};
 use crate::geometry::{wrap, Pose};
 
 impl BlockPilot {
-    /// The nearest candidate place not yet driven to whose survey pose is reachable: the
-    /// pose, and the heading to look in from it.
+    /// The nearest candidate place (by the way there) not yet driven to whose survey pose is
+    /// reachable: the pose, and the heading to look in from it.
     pub(super) fn next_candidate(
         &mut self,
         map: &crate::map::OccupancyGrid,
@@ -22,7 +22,9 @@ impl BlockPilot {
                 unknown: UnknownCells::Obstacle,
             },
         );
-        let here = safe.component(map.world_to_cell(pose.x, pose.y));
+        let at = map.world_to_cell(pose.x, pose.y);
+        let here = safe.component(at);
+        let travel = safe.travel_m(at);
         let mut places: Vec<(f64, Pose, f64, (f64, f64))> = candidate_places(map, &safe, clearance)
             .into_iter()
             .filter(|(x, y, _)| {
@@ -36,12 +38,11 @@ impl BlockPilot {
                 let c = map.world_to_cell(sx, sy);
                 (safe.is_safe(c) && (here == 0 || safe.component(c) == here)).then(|| {
                     let look = wrap(opening + std::f64::consts::PI);
-                    (
-                        (sx - pose.x).hypot(sy - pose.y),
-                        Pose::new(sx, sy, look),
-                        look,
-                        (x, y),
-                    )
+                    let d = match safe.index(c) {
+                        Some(i) if here != 0 => f64::from(travel[i]),
+                        _ => (sx - pose.x).hypot(sy - pose.y),
+                    };
+                    (d, Pose::new(sx, sy, look), look, (x, y))
                 })
             })
             .collect();
