@@ -157,13 +157,6 @@ impl ObstacleDistanceGrid {
             return d;
         };
         let res = self.resolution_m as f32;
-        let step = |dx: i32, dy: i32| {
-            if dx != 0 && dy != 0 {
-                res * SQRT_2
-            } else {
-                res
-            }
-        };
         // Non-negative f32s order as their bits do.
         let mut heap = std::collections::BinaryHeap::new();
         d[start] = 0.0;
@@ -173,14 +166,8 @@ impl ObstacleDistanceGrid {
             if di > d[i] {
                 continue;
             }
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            for (dx, dy) in NEIGHBORS_8 {
-                let (nx, ny) = (x + dx as i64, y + dy as i64);
-                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                    continue;
-                }
-                let j = ny as usize * w + nx as usize;
-                let dj = di + step(dx, dy);
+            for (j, diagonal) in neighbours(w, h, i) {
+                let dj = di + if diagonal { res * SQRT_2 } else { res };
                 if self.is_safe_at(j) && dj < d[j] {
                     d[j] = dj;
                     heap.push(Reverse((dj.to_bits(), j)));
@@ -208,13 +195,7 @@ impl ObstacleDistanceGrid {
             self.component[start] = next;
             stack.push(start);
             while let Some(i) = stack.pop() {
-                let (x, y) = ((i % w) as i64, (i / w) as i64);
-                for (dx, dy) in NEIGHBORS_8 {
-                    let (nx, ny) = (x + dx as i64, y + dy as i64);
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                        continue;
-                    }
-                    let j = ny as usize * w + nx as usize;
+                for (j, _) in neighbours(w, h, i) {
                     if self.component[j] == u32::MAX {
                         self.component[j] = next;
                         stack.push(j);
@@ -224,6 +205,17 @@ impl ObstacleDistanceGrid {
             next += 1;
         }
     }
+}
+
+/// The indices of cell `i`'s 8 neighbours inside a `w` x `h` grid, each with whether it is
+/// a diagonal one.
+fn neighbours(w: usize, h: usize, i: usize) -> impl Iterator<Item = (usize, bool)> {
+    let (x, y) = ((i % w) as i64, (i / w) as i64);
+    NEIGHBORS_8.into_iter().filter_map(move |(dx, dy)| {
+        let (nx, ny) = (x + i64::from(dx), y + i64::from(dy));
+        let inside = nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64;
+        inside.then(|| (ny as usize * w + nx as usize, dx != 0 && dy != 0))
+    })
 }
 
 /// The 8 neighbour offsets, counter-clockwise from +x (heading bin order).
