@@ -17,6 +17,14 @@ const GRASP_ROOM_M: f64 = 0.12;
 /// ... and its approach pose this far, room to turn, m.
 const APPROACH_ROOM_M: f64 = 0.17;
 
+/// The way in to a face, from its approach pose to the block, must cross no wall on the map;
+/// it is checked from this far out from the block's centre (nearer, the block's own cells),
+/// every [`WAY_SAMPLE_M`], m.
+const WAY_FROM_BLOCK_M: f64 = 0.08;
+
+/// See [`WAY_FROM_BLOCK_M`].
+const WAY_SAMPLE_M: f64 = 0.01;
+
 /// Each face as estimated, then turned a little either way (the estimate may be a few
 /// degrees off; the docking turns onto the face as seen from close by), rad.
 const FACE_TURNS_RAD: [f64; 7] = [0.0, 0.1, -0.1, 0.2, -0.2, 0.3, -0.3];
@@ -279,6 +287,13 @@ impl BlockPilot {
                 let back = self.config.standoff_m;
                 let (ax, ay) = (g.x - back * g.theta.cos(), g.y - back * g.theta.sin());
                 let room = (clear(g.x, g.y) / GRASP_ROOM_M).min(clear(ax, ay) / APPROACH_ROOM_M);
+                // A grasp pose with room beyond a wall the block stands against (the next
+                // room's floor) is no way in: it ranks below every face that is one.
+                let room = if crosses_wall(map, (b.x, b.y), (ax, ay)) {
+                    room.min(1.0) - 2.0
+                } else {
+                    room
+                };
                 if room >= 1.0 {
                     return wrap(f + turn);
                 }
@@ -328,11 +343,56 @@ impl BlockPilot {
     }
 }
 
+/// Whether the straight way from `from` (a block's centre, the first
+/// [`WAY_FROM_BLOCK_M`] left out) to `to` passes an occupied cell of `map`.
+fn crosses_wall(map: &OccupancyGrid, from: (f64, f64), to: (f64, f64)) -> bool {
+    let (dx, dy) = (to.0 - from.0, to.1 - from.1);
+    let len = dx.hypot(dy);
+    if len <= WAY_FROM_BLOCK_M {
+        return false;
+    }
+    let n = ((len - WAY_FROM_BLOCK_M) / WAY_SAMPLE_M).ceil() as usize;
+    (0..=n).any(|k| {
+        let d = (WAY_FROM_BLOCK_M + k as f64 * WAY_SAMPLE_M).min(len) / len;
+        map.get(map.world_to_cell(from.0 + d * dx, from.1 + d * dy)) > 0
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::BlockTaskConfig;
     use super::*;
     use crate::explore::pockets::tests::dead_end;
+
+    /// Two 1 m rooms split by a wall one 2.5 cm cell thick, a block in the west room 3 cm
+    /// from the wall and the robot in the east room: the east face's grasp pose has room
+    /// (the east room's floor), but its way in goes through the wall.
+    #[test]
+    fn a_face_whose_way_in_crosses_a_wall_is_not_taken() {
+        let p = BlockPilot::new(BlockTaskConfig::default());
+        let mut g = OccupancyGrid::new(100, 60, 0.025, -0.25, -0.25);
+        for cy in 0..60 {
+            for cx in 0..100 {
+                let (x, y) = g.cell_center((cx, cy));
+                let outer = !(0.0..2.0).contains(&x) || !(0.0..1.0).contains(&y);
+                let wall = (1.0..1.025).contains(&x);
+                g.set((cx, cy), if outer || wall { 100 } else { -100 });
+            }
+        }
+        let b = KnownBlock {
+            id: 1,
+            x: 1.0125 - 0.07,
+            y: 0.5,
+            face_rad: 0.0,
+            delivered: false,
+            attempts: 0,
+            failed: false,
+        };
+        let f = p.choose_face(&b, &Pose::new(1.6, 0.5, std::f64::consts::PI), Some(&g));
+        assert!(wrap(f - std::f64::consts::PI).abs() < 0.35, "{f}");
+        assert!(crosses_wall(&g, (b.x, b.y), (1.4, 0.5)));
+        assert!(!crosses_wall(&g, (b.x, b.y), (0.5, 0.5)));
+    }
 
     #[test]
     fn the_grasp_face_has_room_on_the_map() {
