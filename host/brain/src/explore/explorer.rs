@@ -164,8 +164,20 @@ fn near(a: Cell, b: Cell, r: i32) -> bool {
     (a.0 - b.0).abs() <= r && (a.1 - b.1).abs() <= r
 }
 
-/// The nearest safe cell to `c` within `r` cells (breadth-first).
+/// The nearest safe cell to `c` within `r` cells (breadth-first), over any cell: where the
+/// robot stands, which a map's wall may have grown over.
 fn nearest_safe(safe: &ObstacleDistanceGrid, c: Cell, r: i32) -> Option<Cell> {
+    nearest_safe_by(safe, c, r, false)
+}
+
+/// The nearest safe cell to a goal `c` within `r` cells that is reached from it without
+/// crossing an obstacle cell: a goal beside a wall is met on its own side of the wall, not
+/// in the next room (from where the last stretch to the goal would go through the wall).
+fn nearest_safe_this_side(safe: &ObstacleDistanceGrid, c: Cell, r: i32) -> Option<Cell> {
+    nearest_safe_by(safe, c, r, true)
+}
+
+fn nearest_safe_by(safe: &ObstacleDistanceGrid, c: Cell, r: i32, this_side: bool) -> Option<Cell> {
     if safe.is_safe(c) {
         return Some(c);
     }
@@ -175,6 +187,9 @@ fn nearest_safe(safe: &ObstacleDistanceGrid, c: Cell, r: i32) -> Option<Cell> {
         for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
             let n = (p.0 + dx, p.1 + dy);
             if !near(n, c, r) || !seen.insert(n) || safe.index(n).is_none() {
+                continue;
+            }
+            if this_side && safe.distance_m(n) <= 0.0 {
                 continue;
             }
             if safe.is_safe(n) {
@@ -463,9 +478,10 @@ impl Explorer {
                 for k in first..clearances.len() {
                     let g = safe_grid(k);
                     let reach = if k + 1 == clearances.len() { 6 } else { 2 };
-                    let (Some(from), Some(to)) =
-                        (nearest_safe(g, here, reach), nearest_safe(g, home, 6))
-                    else {
+                    let (Some(from), Some(to)) = (
+                        nearest_safe(g, here, reach),
+                        nearest_safe_this_side(g, home, 6),
+                    ) else {
                         continue;
                     };
                     if let Some(p) = self.plan(grid, g, from, to) {

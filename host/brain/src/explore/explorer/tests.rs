@@ -92,3 +92,30 @@ fn the_survey_counts_frontiers_left_and_given_up() {
     let s = x.survey(&g, &home);
     assert_eq!((s.reachable, s.given_up), (0, 1), "{s:?}");
 }
+
+/// A goal in a corridor too narrow to stand in, beside a wall with a room beyond it: the
+/// nearest safe cell is sought on the goal's side of the wall, not across it.
+#[test]
+fn a_goal_beside_a_wall_is_met_on_its_own_side() {
+    let mut g = OccupancyGrid::new(40, 20, 0.05, 0.0, 0.0);
+    g.cells.fill(-100);
+    for y in 0..20 {
+        g.set((20, y), 100);
+    }
+    for y in 0..12 {
+        g.set((15, y), 100);
+    }
+    let safe = ObstacleDistanceGrid::new(
+        &g,
+        DistanceConfig {
+            robot_radius_m: 0.15,
+            unknown: UnknownCells::Obstacle,
+        },
+    );
+    let goal = (18, 8);
+    assert!(!safe.is_safe(goal));
+    let across = nearest_safe(&safe, goal, 6).unwrap();
+    assert!(across.0 > 20, "{across:?}");
+    let here = nearest_safe_this_side(&safe, goal, 6).unwrap();
+    assert!(here.0 < 20 && safe.is_safe(here), "{here:?}");
+}
