@@ -76,6 +76,10 @@ fn read_users(path: &std::path::Path) -> Result<Vec<(String, String)>> {
         if u.is_empty() || p.is_empty() {
             bail!("{}:{}: an empty user or password", path.display(), i + 1);
         }
+        if users.iter().any(|(x, _)| x == u) {
+            // Zenoh's dictionary would keep one of the two passwords without a word.
+            bail!("{}:{}: user `{u}` a second time", path.display(), i + 1);
+        }
         users.push((u.to_string(), p.to_string()));
     }
     Ok(users)

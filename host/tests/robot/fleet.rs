@@ -181,7 +181,13 @@ fn the_base_refuses_a_users_file_or_viewer_it_cannot_take() {
     let bad = d.join("bad.txt");
     std::fs::write(&users, "base:b-secret\nmbot01:one\nrviz:look\n").unwrap();
     std::fs::write(&bad, "base:b-secret\nmbot01\n").unwrap();
-    let (u, b) = (users.to_str().unwrap(), bad.to_str().unwrap());
+    let twice = d.join("twice.txt");
+    std::fs::write(&twice, "base:b-secret\nmbot01:one\n# again\nmbot01:other\n").unwrap();
+    let (u, b, t) = (
+        users.to_str().unwrap(),
+        bad.to_str().unwrap(),
+        twice.to_str().unwrap(),
+    );
     for (args, why) in [
         (vec!["--viewer", "rviz"], "--viewer needs --users"),
         (
@@ -197,6 +203,10 @@ fn the_base_refuses_a_users_file_or_viewer_it_cannot_take() {
             "no line for the base's user `hub`",
         ),
         (vec!["--users", b], "bad.txt:2: expected user:password"),
+        (
+            vec!["--users", t],
+            "twice.txt:4: user `mbot01` a second time",
+        ),
     ] {
         let out = botlab()
             .args(["base", "--listen", "tcp/127.0.0.1:0", "--seconds", "5"])
