@@ -143,8 +143,9 @@ impl BlockPilot {
 
     /// The place to look from next: of the known free places with room for the robot that
     /// it can reach, the one whose look all round would see the most not looked at yet per
-    /// metre of the way there, round the walls (plus [`super::BlockTuning::view_fixed_cost_m`]); `None` when
-    /// no place would see [`super::BlockTuning::view_min_gain_m2`] more.
+    /// metre of the way there, round the walls (plus
+    /// [`super::BlockTuning::view_fixed_cost_m`]); `None` when no place would see
+    /// [`super::BlockTuning::view_min_gain_m2`] more.
     pub(super) fn next_view(&self, map: &OccupancyGrid, pose: &Pose) -> Option<Pose> {
         let t = &self.config.tuning;
         let safe = ObstacleDistanceGrid::new(
