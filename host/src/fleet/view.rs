@@ -1,10 +1,10 @@
 //! The fleet in one Foxglove scene, and in one recording (the `viz` feature): every
 //! robot's map, scan and path under its namespace (`/mbot07/map`, `/mbot07/scan`,
 //! `/mbot07/plan`), the robot itself where its pose is (`/mbot07/robot`: its footprint,
-//! heading and name in `mbot07/base_link`), its frames under its name (`mbot07/map -> mbot07/odom ->
-//! mbot07/base_link -> mbot07/laser`, from its own `tf` and `tf_static`), and each robot's
-//! `map` placed in the fleet's frame `fleet`: side by side, each robot's map its own, or
-//! all at the fleet's origin when the robots share one map.
+//! heading and name in `mbot07/base_link`), its frames under its name (`mbot07/map ->
+//! mbot07/odom -> mbot07/base_link -> mbot07/laser`, from its own `tf` and `tf_static`),
+//! and each robot's `map` placed in the fleet's frame `fleet`: side by side, each robot's
+//! map its own, or all at the fleet's origin when the robots share one map.
 //!
 //! Fed from what the base station receives ([`super::base::Base::watch`]); stamped on the
 //! base's wall clock (robots' clocks are their own).
@@ -78,9 +78,10 @@ fn fg_pose(p: &RosPose) -> FgPose {
     }
 }
 
-fn at(x: f64, z: f64) -> Option<FgPose> {
+/// `z` above the frame's origin, turned as the frame is.
+fn above(z: f64) -> Option<FgPose> {
     Some(FgPose {
-        position: Some(FgVector3 { x, y: 0.0, z }),
+        position: Some(FgVector3 { x: 0.0, y: 0.0, z }),
         orientation: Some(FgQuaternion {
             x: 0.0,
             y: 0.0,
@@ -107,7 +108,7 @@ fn body(robot: &str, stamp: Timestamp) -> SceneUpdate {
             id: format!("{robot}/body"),
             frame_locked: true,
             cylinders: vec![CylinderPrimitive {
-                pose: at(0.0, 0.05),
+                pose: above(0.05),
                 size: Some(FgVector3 {
                     x: 0.2,
                     y: 0.2,
@@ -118,7 +119,7 @@ fn body(robot: &str, stamp: Timestamp) -> SceneUpdate {
                 color,
             }],
             arrows: vec![ArrowPrimitive {
-                pose: at(0.0, 0.12),
+                pose: above(0.12),
                 shaft_length: 0.15,
                 shaft_diameter: 0.02,
                 head_length: 0.06,
@@ -126,7 +127,7 @@ fn body(robot: &str, stamp: Timestamp) -> SceneUpdate {
                 color,
             }],
             texts: vec![TextPrimitive {
-                pose: at(0.0, 0.3),
+                pose: above(0.3),
                 billboard: true,
                 font_size: 14.0,
                 scale_invariant: true,
