@@ -121,9 +121,9 @@ impl NearReturns {
         let s = scan.sensor;
         for (x, y) in scan_points(scan) {
             let (dx, dy) = (x - s.x, y - s.y);
-            let r = &mut reach[bin(dy.atan2(dx))];
-            if r.is_nan() || dx.hypot(dy) < *r {
-                *r = dx.hypot(dy);
+            let (d, r) = (dx.hypot(dy), &mut reach[bin(dy.atan2(dx))]);
+            if r.is_nan() || d < *r {
+                *r = d;
             }
         }
         self.kept.retain(|_, &mut (mx, my)| {
